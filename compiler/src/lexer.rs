@@ -1,0 +1,340 @@
+//! The lexer: source text to tokens, with logos.
+//!
+//! Whitespace and comments are skipped. Doc comments (`///`) are not tokens:
+//! they are collected into a side table keyed by the byte offset of the next
+//! token, and the parser's caller attaches them to the item or parameter that
+//! starts there. Invalid characters become diagnostics and are dropped, so the
+//! parser only ever sees valid tokens.
+
+use crate::diagnostic::{Code, Diagnostic};
+use crate::span::{FileId, Span};
+use logos::Logos;
+use std::collections::HashMap;
+use std::fmt;
+
+/// Longest identifier accepted, in bytes.
+pub const MAX_IDENT_LEN: usize = 256;
+
+#[derive(Logos, Debug, Clone, Copy, PartialEq, Eq)]
+#[logos(skip r"[ \t\r\n\f]+")]
+#[logos(skip r"//([^/\n][^\n]*)?")]
+#[logos(skip r"////[^\n]*")]
+#[logos(skip r"/\*([^*]|\*+[^*/])*\*+/")]
+pub enum Tok<'a> {
+    #[regex(r"///([^/\n][^\n]*)?")]
+    DocComment(&'a str),
+    #[regex(r"/\*([^*]|\*+[^*/])*\**")]
+    UnclosedComment,
+
+    #[token("fn")]
+    Fn,
+    #[token("pub")]
+    Pub,
+    #[token("use")]
+    Use,
+    #[token("as")]
+    As,
+    #[token("struct")]
+    Struct,
+    #[token("const")]
+    Const,
+    #[token("let")]
+    Let,
+    #[token("var")]
+    Var,
+    #[token("if")]
+    If,
+    #[token("else")]
+    Else,
+    #[token("for")]
+    For,
+    #[token("in")]
+    In,
+    /// `max` in a loop header (`for i in 0..n max 16`); elsewhere `max` is a name.
+    Max,
+    #[token("break")]
+    Break,
+    #[token("continue")]
+    Continue,
+    #[token("return")]
+    Return,
+    #[token("texture")]
+    Texture,
+    #[token("volume")]
+    Volume,
+    #[token("true")]
+    True,
+    #[token("false")]
+    False,
+
+    #[regex(r"[A-Za-z_][A-Za-z0-9_]*")]
+    Ident(&'a str),
+    #[regex(r"[0-9]+u?")]
+    #[regex(r"0[xX][0-9a-fA-F]+u?")]
+    Int(&'a str),
+    #[regex(r"[0-9]+\.[0-9]+([eE][+-]?[0-9]+)?")]
+    #[regex(r"[0-9]+[eE][+-]?[0-9]+")]
+    Float(&'a str),
+    #[regex(r"#[0-9a-zA-Z]+")]
+    Color(&'a str),
+
+    #[token("(")]
+    LParen,
+    #[token(")")]
+    RParen,
+    #[token("{")]
+    LBrace,
+    #[token("}")]
+    RBrace,
+    #[token("[")]
+    LBracket,
+    #[token("]")]
+    RBracket,
+    #[token(",")]
+    Comma,
+    #[token(";")]
+    Semi,
+    #[token(":")]
+    Colon,
+    #[token("::")]
+    PathSep,
+    #[token(".")]
+    Dot,
+    #[token("..")]
+    DotDot,
+    #[token("->")]
+    Arrow,
+    #[token("=")]
+    Eq,
+    #[token("==")]
+    EqEq,
+    #[token("!=")]
+    NotEq,
+    #[token("<")]
+    Lt,
+    #[token("<=")]
+    Le,
+    #[token(">")]
+    Gt,
+    #[token(">=")]
+    Ge,
+    #[token("+")]
+    Plus,
+    #[token("-")]
+    Minus,
+    #[token("*")]
+    Star,
+    #[token("/")]
+    Slash,
+    #[token("%")]
+    Percent,
+    #[token("!")]
+    Bang,
+    #[token("~")]
+    Tilde,
+    #[token("&")]
+    Amp,
+    #[token("|")]
+    Pipe,
+    #[token("^")]
+    Caret,
+    #[token("&&")]
+    AndAnd,
+    #[token("||")]
+    OrOr,
+    #[token("<<")]
+    Shl,
+    #[token(">>")]
+    Shr,
+    #[token("+=")]
+    PlusEq,
+    #[token("-=")]
+    MinusEq,
+    #[token("*=")]
+    StarEq,
+    #[token("/=")]
+    SlashEq,
+    #[token("%=")]
+    PercentEq,
+    #[token("&=")]
+    AmpEq,
+    #[token("|=")]
+    PipeEq,
+    #[token("^=")]
+    CaretEq,
+    #[token("<<=")]
+    ShlEq,
+    #[token(">>=")]
+    ShrEq,
+}
+
+impl fmt::Display for Tok<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Tok::Ident(s) => write!(f, "identifier `{s}`"),
+            Tok::Int(s) | Tok::Float(s) => write!(f, "number `{s}`"),
+            Tok::Color(s) => write!(f, "colour `{s}`"),
+            Tok::DocComment(_) => write!(f, "doc comment"),
+            other => write!(f, "`{}`", other.text()),
+        }
+    }
+}
+
+impl Tok<'_> {
+    /// The fixed spelling of a keyword or punctuation token.
+    pub fn text(&self) -> &'static str {
+        match self {
+            Tok::Fn => "fn",
+            Tok::Pub => "pub",
+            Tok::Use => "use",
+            Tok::As => "as",
+            Tok::Struct => "struct",
+            Tok::Const => "const",
+            Tok::Let => "let",
+            Tok::Var => "var",
+            Tok::If => "if",
+            Tok::Else => "else",
+            Tok::For => "for",
+            Tok::In => "in",
+            Tok::Max => "max",
+            Tok::Break => "break",
+            Tok::Continue => "continue",
+            Tok::Return => "return",
+            Tok::Texture => "texture",
+            Tok::Volume => "volume",
+            Tok::True => "true",
+            Tok::False => "false",
+            Tok::LParen => "(",
+            Tok::RParen => ")",
+            Tok::LBrace => "{",
+            Tok::RBrace => "}",
+            Tok::LBracket => "[",
+            Tok::RBracket => "]",
+            Tok::Comma => ",",
+            Tok::Semi => ";",
+            Tok::Colon => ":",
+            Tok::PathSep => "::",
+            Tok::Dot => ".",
+            Tok::DotDot => "..",
+            Tok::Arrow => "->",
+            Tok::Eq => "=",
+            Tok::EqEq => "==",
+            Tok::NotEq => "!=",
+            Tok::Lt => "<",
+            Tok::Le => "<=",
+            Tok::Gt => ">",
+            Tok::Ge => ">=",
+            Tok::Plus => "+",
+            Tok::Minus => "-",
+            Tok::Star => "*",
+            Tok::Slash => "/",
+            Tok::Percent => "%",
+            Tok::Bang => "!",
+            Tok::Tilde => "~",
+            Tok::Amp => "&",
+            Tok::Pipe => "|",
+            Tok::Caret => "^",
+            Tok::AndAnd => "&&",
+            Tok::OrOr => "||",
+            Tok::Shl => "<<",
+            Tok::Shr => ">>",
+            Tok::PlusEq => "+=",
+            Tok::MinusEq => "-=",
+            Tok::StarEq => "*=",
+            Tok::SlashEq => "/=",
+            Tok::PercentEq => "%=",
+            Tok::AmpEq => "&=",
+            Tok::PipeEq => "|=",
+            Tok::CaretEq => "^=",
+            Tok::ShlEq => "<<=",
+            Tok::ShrEq => ">>=",
+            Tok::Ident(_) => "identifier",
+            Tok::Int(_) | Tok::Float(_) => "number",
+            Tok::Color(_) => "colour",
+            Tok::DocComment(_) => "///",
+            Tok::UnclosedComment => "/*",
+        }
+    }
+}
+
+/// The lexer's output: tokens with byte offsets, and doc comments by the
+/// offset of the token that follows them.
+#[derive(Debug, Default)]
+pub struct Lexed<'a> {
+    pub tokens: Vec<(usize, Tok<'a>, usize)>,
+    pub docs: HashMap<usize, String>,
+}
+
+/// Splits `source` into tokens, reporting invalid input into `diags`.
+pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Lexed<'a> {
+    let mut out = Lexed::default();
+    let mut pending_doc: Option<String> = None;
+    // `max` is a keyword only inside a `for` header, outside any parentheses
+    // of it, and when it is not called like the `max` function.
+    let mut for_header: Option<u32> = None;
+    let mut depth = 0u32;
+    let mut lexer = Tok::lexer(source);
+    while let Some(result) = lexer.next() {
+        let range = lexer.span();
+        let span = Span::new(range.start, range.end);
+        match result {
+            Ok(Tok::DocComment(text)) => {
+                let line = text.trim_start_matches("///");
+                let line = line.strip_prefix(' ').unwrap_or(line);
+                let doc = pending_doc.get_or_insert_with(String::new);
+                if !doc.is_empty() {
+                    doc.push('\n');
+                }
+                doc.push_str(line.trim_end());
+            }
+            Ok(Tok::UnclosedComment) => {
+                diags.push(
+                    Diagnostic::new(Code::InvalidToken, file, Span::new(range.start, range.start + 2), "block comment is not closed")
+                        .with_label("comment starts here"),
+                );
+            }
+            Ok(mut tok) => {
+                match tok {
+                    Tok::For => for_header = Some(depth),
+                    Tok::LParen | Tok::LBracket => depth += 1,
+                    Tok::RParen | Tok::RBracket => depth = depth.saturating_sub(1),
+                    Tok::LBrace if for_header == Some(depth) => for_header = None,
+                    Tok::Ident("max") if for_header == Some(depth) && !lexer.remainder().trim_start().starts_with('(') => tok = Tok::Max,
+                    _ => {}
+                }
+                if let Tok::Ident(name) = tok {
+                    if name.len() > MAX_IDENT_LEN {
+                        diags.push(
+                            Diagnostic::new(
+                                Code::IdentifierTooLong,
+                                file,
+                                span,
+                                format!("identifier is {} bytes long, the limit is {MAX_IDENT_LEN}", name.len()),
+                            )
+                            .with_label("identifier too long"),
+                        );
+                    }
+                }
+                if let Some(doc) = pending_doc.take() {
+                    out.docs.insert(range.start, doc);
+                }
+                out.tokens.push((range.start, tok, range.end));
+            }
+            Err(()) => {
+                let text = &source[range.clone()];
+                let c = text.chars().next().unwrap_or('?');
+                let message = format!("unexpected character {c:?}");
+                let d = Diagnostic::new(Code::InvalidToken, file, span, message).with_label("not a token");
+                // Merge runs of adjacent bad characters into one diagnostic.
+                match diags.last_mut() {
+                    Some(last) if last.code == Code::InvalidToken && last.primary.span.end == span.start && last.primary.file == file => {
+                        last.primary.span.end = span.end;
+                        last.message = "unexpected characters".to_string();
+                    }
+                    _ => diags.push(d),
+                }
+            }
+        }
+    }
+    out
+}

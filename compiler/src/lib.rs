@@ -1,0 +1,23 @@
+//! The Patina compiler: source text to a checked, typed IR.
+//!
+//! The pipeline is [`lexer`] -> [`parser`] (AST) -> [`check`] (name resolution
+//! and type checking) -> [`tir`], the typed IR that every backend consumes,
+//! followed by checks over the IR such as [`uniformity`]. This crate does no
+//! IO: user modules arrive through a [`check::ModuleLoader`], and the standard
+//! library is embedded at build time by `patina-stdlib`.
+
+pub mod arena;
+pub mod ast;
+pub mod check;
+pub mod consteval;
+pub mod diagnostic;
+pub mod intrinsics;
+pub mod lexer;
+pub mod parser;
+pub mod print;
+pub mod span;
+pub mod tir;
+pub mod uniformity;
+
+pub use check::{check, Compilation, MemoryModules, ModuleLoader, NoModules};
+pub use diagnostic::{Code, Diagnostic, Severity};

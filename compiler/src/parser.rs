@@ -1,0 +1,199 @@
+//! The parser: tokens to AST, with error recovery.
+//!
+//! Parsing never fails: [`parse`] always returns a [`SourceFile`] (possibly
+//! with `Error` nodes where the source made no sense) plus the diagnostics it
+//! found, so one run reports several syntax errors. Before parsing, the token
+//! stream is checked for the nesting limit, so that neither the parser's stack
+//! nor any later recursive pass can grow without bound.
+
+use crate::ast::{Block, Expr, ExprKind, SourceFile, Stmt, StmtKind, MAX_DEPTH};
+use crate::diagnostic::{Code, Diagnostic};
+use crate::lexer::{self, Tok};
+use crate::span::{FileId, Span};
+use lalrpop_util::{ErrorRecovery, ParseError};
+use std::collections::HashMap;
+
+lalrpop_util::lalrpop_mod!(
+    #[allow(clippy::all, clippy::pedantic, unused, missing_debug_implementations, clippy::unwrap_used, clippy::expect_used)]
+    grammar,
+    "/patina.rs"
+);
+
+/// Largest source file accepted, in bytes.
+pub const MAX_SOURCE_LEN: usize = 1 << 20;
+
+/// State shared by the grammar's actions.
+#[derive(Debug)]
+pub struct ParseCtx {
+    file: FileId,
+    diags: Vec<Diagnostic>,
+    docs: HashMap<usize, String>,
+}
+
+impl ParseCtx {
+    /// Takes the doc comment that ends right before byte offset `start`.
+    pub fn doc(&mut self, start: usize) -> Option<String> {
+        self.docs.remove(&start)
+    }
+
+    pub fn recover(&mut self, e: ErrorRecovery<usize, Tok<'_>, ()>) {
+        let d = syntax_error(self.file, e.error);
+        self.diags.push(d);
+    }
+
+    fn too_deep(&mut self, span: Span) {
+        self.diags.push(
+            Diagnostic::new(Code::NestingTooDeep, self.file, span, format!("nesting is deeper than the limit of {MAX_DEPTH}"))
+                .with_label("too deeply nested")
+                .with_note("each operator, call, block and statement adds one level; split the expression with `let`"),
+        );
+    }
+
+    pub fn expr(&mut self, kind: ExprKind, span: Span) -> Expr {
+        let e = Expr::new(kind, span);
+        if e.depth <= MAX_DEPTH {
+            return e;
+        }
+        if e.depth == MAX_DEPTH + 1 {
+            self.too_deep(span);
+        }
+        Expr { kind: ExprKind::Error, span, depth: MAX_DEPTH + 1 }
+    }
+
+    pub fn stmt(&mut self, kind: StmtKind, span: Span) -> Stmt {
+        let s = Stmt::new(kind, span);
+        if s.depth <= MAX_DEPTH {
+            return s;
+        }
+        if s.depth == MAX_DEPTH + 1 {
+            self.too_deep(span);
+        }
+        Stmt { kind: StmtKind::Error, span, depth: MAX_DEPTH + 1 }
+    }
+
+    pub fn block(&mut self, stmts: Vec<Stmt>, tail: Option<Expr>, span: Span) -> Block {
+        let b = Block::new(stmts, tail.map(Box::new), span);
+        if b.depth <= MAX_DEPTH {
+            return b;
+        }
+        if b.depth == MAX_DEPTH + 1 {
+            self.too_deep(span);
+        }
+        Block { stmts: vec![Stmt { kind: StmtKind::Error, span, depth: 1 }], tail: None, span, depth: MAX_DEPTH + 1 }
+    }
+}
+
+fn describe_expected(expected: &[String]) -> Option<String> {
+    if expected.is_empty() || expected.len() > 8 {
+        return None;
+    }
+    let names: Vec<String> = expected
+        .iter()
+        .map(|e| {
+            let e = e.trim_matches('"');
+            match e {
+                "Ident" => "identifier".to_string(),
+                "Int" | "Float" => "number".to_string(),
+                "Color" => "colour".to_string(),
+                other => format!("`{}`", other.replace("\\\"", "\"")),
+            }
+        })
+        .collect();
+    let mut unique: Vec<String> = Vec::new();
+    for n in names {
+        if !unique.contains(&n) {
+            unique.push(n);
+        }
+    }
+    Some(if unique.len() == 1 {
+        format!("expected {}", unique[0])
+    } else {
+        format!("expected one of {}", unique.join(", "))
+    })
+}
+
+fn syntax_error(file: FileId, e: ParseError<usize, Tok<'_>, ()>) -> Diagnostic {
+    match e {
+        ParseError::UnrecognizedEof { location, expected } => {
+            let d = Diagnostic::new(Code::UnexpectedEof, file, Span::new(location, location), "unexpected end of file")
+                .with_label("the file ends here");
+            match describe_expected(&expected) {
+                Some(n) => d.with_note(n),
+                None => d,
+            }
+        }
+        ParseError::UnrecognizedToken { token: (lo, tok, hi), expected } => {
+            let d = Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("unexpected {tok}"));
+            match describe_expected(&expected) {
+                Some(n) => d.with_label(n),
+                None => d.with_label("not allowed here"),
+            }
+        }
+        ParseError::ExtraToken { token: (lo, tok, hi) } => {
+            Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("unexpected {tok}")).with_label("not allowed here")
+        }
+        ParseError::InvalidToken { location } => {
+            Diagnostic::new(Code::InvalidToken, file, Span::new(location, location + 1), "invalid token")
+        }
+        ParseError::User { error: () } => {
+            Diagnostic::new(Code::Internal, file, Span::default(), "the lexer reported an error to the parser")
+        }
+    }
+}
+
+/// Finds the first place where brackets or prefix operators nest too deeply.
+fn check_token_nesting(tokens: &[(usize, Tok<'_>, usize)]) -> Option<Span> {
+    let mut depth = 0u32;
+    let mut prefix_run = 0u32;
+    for &(lo, tok, hi) in tokens {
+        match tok {
+            Tok::LParen | Tok::LBracket | Tok::LBrace => depth += 1,
+            Tok::RParen | Tok::RBracket | Tok::RBrace => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        if matches!(tok, Tok::Minus | Tok::Bang | Tok::Tilde) {
+            prefix_run += 1;
+        } else {
+            prefix_run = 0;
+        }
+        if depth > MAX_DEPTH || prefix_run > MAX_DEPTH {
+            return Some(Span::new(lo, hi));
+        }
+    }
+    None
+}
+
+/// Parses one source file. Diagnostics are appended to `diags`.
+pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceFile {
+    let empty = SourceFile { items: Vec::new() };
+    if source.len() > MAX_SOURCE_LEN {
+        diags.push(
+            Diagnostic::new(
+                Code::SourceTooLarge,
+                file,
+                Span::new(0, 0),
+                format!("source file is {} bytes, the limit is {MAX_SOURCE_LEN}", source.len()),
+            )
+            .with_label("file starts here"),
+        );
+        return empty;
+    }
+    let lexed = lexer::lex(file, source, diags);
+    if let Some(span) = check_token_nesting(&lexed.tokens) {
+        diags.push(
+            Diagnostic::new(Code::NestingTooDeep, file, span, format!("nesting is deeper than the limit of {MAX_DEPTH}"))
+                .with_label("too deeply nested"),
+        );
+        return empty;
+    }
+    let mut ctx = ParseCtx { file, diags: Vec::new(), docs: lexed.docs };
+    let result = grammar::FileParser::new().parse(&mut ctx, lexed.tokens.into_iter().map(Ok::<_, ()>));
+    diags.append(&mut ctx.diags);
+    match result {
+        Ok(ast) => ast,
+        Err(e) => {
+            diags.push(syntax_error(file, e));
+            empty
+        }
+    }
+}

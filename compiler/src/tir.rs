@@ -1,0 +1,389 @@
+//! The typed IR: what the checker produces and every backend consumes.
+//!
+//! A [`Module`] is a whole program: the root file, every user module it uses
+//! and the parts of the standard library it reaches, with names already
+//! resolved and every expression typed. Types live in a deduplicating arena, so
+//! two types are equal exactly when their [`TypeId`]s are.
+//!
+//! Inside a [`Function`], [`Statement`]s form a tree of blocks, and each
+//! statement points into the function's arena of [`Expr`]s. Expressions are
+//! pure: evaluating one never changes state, so an expression is evaluated when
+//! the statement that owns it runs, and reads locals as they are at that
+//! moment. Constructs that are expressions in the source but need control flow
+//! (`if` and block expressions) are already rewritten into statements that
+//! store into a temporary local. The type of every expression and the span of
+//! every expression and statement are kept in side tables.
+//!
+//! What the checker guarantees to backends (the invariants they may assume):
+//! every operand has the type its operator or intrinsic requires, with vector
+//! and scalar operands of arithmetic already splatted to the same shape; every
+//! call names a function and passes all its arguments in parameter order;
+//! there is no recursion; every loop has a finite trip count (constant bounds
+//! or a `max_iterations` cap); derivatives only occur in uniform control flow.
+
+use crate::arena::{Arena, Handle, UniqueArena};
+use crate::ast::EntryKind;
+pub use crate::ast::{BinaryOp, UnaryOp};
+use crate::intrinsics::Intrinsic;
+use crate::span::{FileId, Span};
+
+pub type TypeId = Handle<Type>;
+pub type StructId = Handle<StructDef>;
+pub type ConstId = Handle<ConstDef>;
+pub type FunctionId = Handle<Function>;
+pub type LocalId = Handle<Local>;
+pub type ExprId = Handle<Expr>;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Scalar {
+    Bool,
+    Int,
+    Uint,
+    Float,
+}
+
+impl Scalar {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scalar::Bool => "bool",
+            Scalar::Int => "int",
+            Scalar::Uint => "uint",
+            Scalar::Float => "float",
+        }
+    }
+
+    pub fn is_numeric(self) -> bool {
+        self != Scalar::Bool
+    }
+
+    pub fn is_integer(self) -> bool {
+        matches!(self, Scalar::Int | Scalar::Uint)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TextureKind {
+    Texture2d,
+    Texture3d,
+    Texture2dArray,
+}
+
+impl TextureKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            TextureKind::Texture2d => "texture2d",
+            TextureKind::Texture3d => "texture3d",
+            TextureKind::Texture2dArray => "texture2d_array",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Type {
+    Scalar(Scalar),
+    /// A vector of 2, 3 or 4 components.
+    Vector { size: u8, scalar: Scalar },
+    /// A square float matrix of `size` columns of `size` rows, column-major.
+    Matrix { size: u8 },
+    Array { base: TypeId, len: u32 },
+    Struct(StructId),
+    Texture(TextureKind),
+}
+
+impl Type {
+    /// The scalar of a scalar or vector type.
+    pub fn scalar(self) -> Option<Scalar> {
+        match self {
+            Type::Scalar(s) | Type::Vector { scalar: s, .. } => Some(s),
+            Type::Matrix { .. } => Some(Scalar::Float),
+            _ => None,
+        }
+    }
+
+    /// Number of components of a scalar (1) or vector type.
+    pub fn components(self) -> Option<u8> {
+        match self {
+            Type::Scalar(_) => Some(1),
+            Type::Vector { size, .. } => Some(size),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct StructField {
+    pub name: String,
+    pub ty: TypeId,
+    pub doc: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct StructDef {
+    pub name: String,
+    pub module: String,
+    pub fields: Vec<StructField>,
+    pub doc: Option<String>,
+    pub file: FileId,
+}
+
+/// A value known at compile time.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ConstValue {
+    Bool(bool),
+    Int(i32),
+    Uint(u32),
+    Float(f32),
+    /// A vector, matrix (columns), array or struct (fields in order).
+    Composite(TypeId, Vec<ConstValue>),
+}
+
+impl ConstValue {
+    pub fn as_f64(&self) -> Option<f64> {
+        match *self {
+            ConstValue::Int(v) => Some(f64::from(v)),
+            ConstValue::Uint(v) => Some(f64::from(v)),
+            ConstValue::Float(v) => Some(f64::from(v)),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConstDef {
+    pub name: String,
+    pub module: String,
+    pub ty: TypeId,
+    pub value: ConstValue,
+    pub file: FileId,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum LocalKind {
+    Param,
+    Let,
+    Var,
+    LoopIndex,
+    /// A temporary made by the checker, such as the result of an `if` expression.
+    Temp,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Local {
+    pub name: String,
+    pub ty: TypeId,
+    pub kind: LocalKind,
+}
+
+/// Values every entry point and the functions it calls can read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum BuiltinInput {
+    /// `vec2`: texture coordinates of the shading point.
+    Uv,
+    /// `vec3`: the shading point.
+    Position,
+    /// `vec3`: the surface normal at the shading point.
+    Normal,
+    /// `float`: seconds since the start of an animation; uniform over a render.
+    Time,
+}
+
+impl BuiltinInput {
+    pub const ALL: [BuiltinInput; 4] = [BuiltinInput::Uv, BuiltinInput::Position, BuiltinInput::Normal, BuiltinInput::Time];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            BuiltinInput::Uv => "uv",
+            BuiltinInput::Position => "position",
+            BuiltinInput::Normal => "normal",
+            BuiltinInput::Time => "time",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<BuiltinInput> {
+        BuiltinInput::ALL.into_iter().find(|b| b.name() == name)
+    }
+
+    pub fn ty(self) -> Type {
+        match self {
+            BuiltinInput::Uv => Type::Vector { size: 2, scalar: Scalar::Float },
+            BuiltinInput::Position | BuiltinInput::Normal => Type::Vector { size: 3, scalar: Scalar::Float },
+            BuiltinInput::Time => Type::Scalar(Scalar::Float),
+        }
+    }
+
+    /// Whether the value is the same for every pixel of a render.
+    pub fn is_uniform(self) -> bool {
+        self == BuiltinInput::Time
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Literal {
+    Bool(bool),
+    Int(i32),
+    Uint(u32),
+    Float(f32),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Expr {
+    Literal(Literal),
+    Const(ConstId),
+    /// The zero value of a type (false, 0, 0.0, and so on component-wise).
+    ZeroValue(TypeId),
+    /// The current value of a local.
+    Local(LocalId),
+    /// An entry point parameter (a uniform or a texture), by index.
+    Uniform(u32),
+    Builtin(BuiltinInput),
+    Unary { op: UnaryOp, arg: ExprId },
+    /// Both operands have the same type, except for matrix products
+    /// (`mat * vec`, `vec * mat`, `mat * float`, `float * mat`) and shifts,
+    /// whose right operand is `uint` or `int` of the left's shape.
+    Binary { op: BinaryOp, left: ExprId, right: ExprId },
+    Call { function: FunctionId, args: Vec<ExprId> },
+    Intrinsic { fun: Intrinsic, args: Vec<ExprId> },
+    /// A vector from scalars and vectors of its scalar type whose sizes add up
+    /// to its size; a matrix from its columns; an array from its elements; a
+    /// struct from its fields in order.
+    Compose { ty: TypeId, components: Vec<ExprId> },
+    /// A vector with every component equal to a scalar.
+    Splat { size: u8, value: ExprId },
+    /// Component-wise conversion of a scalar or vector to another scalar type.
+    Convert { value: ExprId, to: Scalar },
+    /// `pattern[..len]` are component indices into the vector.
+    Swizzle { vector: ExprId, pattern: [u8; 4], len: u8 },
+    Field { base: ExprId, index: u32 },
+    /// Indexing an array, vector or matrix; the index is clamped into range.
+    Index { base: ExprId, index: ExprId },
+}
+
+/// One step of a path into a local: `v.field`, `v[i]` or a swizzle `v.xy`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Access {
+    Field(u32),
+    Index(ExprId),
+    /// Only as the last step: assigns to these components, which are distinct.
+    Swizzle { pattern: [u8; 4], len: u8 },
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Place {
+    pub local: LocalId,
+    pub path: Vec<Access>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Stmt {
+    /// Declares a local and gives it its first value.
+    Init { local: LocalId, value: ExprId },
+    Store { place: Place, value: ExprId },
+    If { cond: ExprId, accept: Block, reject: Block },
+    /// `for index in start..end`, evaluated once; at most `max_iterations`
+    /// iterations run when the bound is a runtime value.
+    For { index: LocalId, start: ExprId, end: ExprId, max_iterations: Option<u32>, body: Block },
+    Break,
+    Continue,
+    Return(ExprId),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Statement {
+    pub kind: Stmt,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Block {
+    pub stmts: Vec<Statement>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Function {
+    /// The name as written, such as `fbm`.
+    pub name: String,
+    /// The module that defines it: `std::noise`, a user module, or the root.
+    pub module: String,
+    pub is_pub: bool,
+    pub doc: Option<String>,
+    pub params: Vec<LocalId>,
+    /// Default values of parameters, in parameter order.
+    pub defaults: Vec<Option<ConstValue>>,
+    pub ret: TypeId,
+    pub locals: Arena<Local>,
+    pub exprs: Arena<Expr>,
+    /// The type of each expression, indexed like `exprs`.
+    pub expr_types: Vec<TypeId>,
+    pub body: Block,
+    pub file: FileId,
+    pub span: Span,
+    /// Set when this is the body of `Module::entry_points[i]`.
+    pub entry_point: Option<usize>,
+}
+
+impl Function {
+    pub fn expr_type(&self, e: ExprId) -> TypeId {
+        self.expr_types[e.index()]
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct EntryParam {
+    pub name: String,
+    pub ty: TypeId,
+    pub default: Option<ConstValue>,
+    pub range: Option<(f64, f64)>,
+    pub doc: Option<String>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct EntryPoint {
+    pub name: String,
+    pub kind: EntryKind,
+    pub function: FunctionId,
+    pub params: Vec<EntryParam>,
+    pub output: TypeId,
+    /// The output is linear RGB colour (declared `-> color`), not raw data.
+    pub output_is_color: bool,
+    pub doc: Option<String>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Module {
+    pub types: UniqueArena<Type>,
+    pub structs: Arena<StructDef>,
+    pub consts: Arena<ConstDef>,
+    pub functions: Arena<Function>,
+    pub entry_points: Vec<EntryPoint>,
+}
+
+impl Module {
+    pub fn ty(&self, t: TypeId) -> Type {
+        self.types[t]
+    }
+
+    /// The type's name as it is written in Patina.
+    pub fn type_name(&self, t: TypeId) -> String {
+        match self.types[t] {
+            Type::Scalar(s) => s.name().to_string(),
+            Type::Vector { size, scalar } => {
+                let prefix = match scalar {
+                    Scalar::Bool => "b",
+                    Scalar::Int => "i",
+                    Scalar::Uint => "u",
+                    Scalar::Float => "",
+                };
+                format!("{prefix}vec{size}")
+            }
+            Type::Matrix { size } => format!("mat{size}"),
+            Type::Array { base, len } => format!("[{}; {len}]", self.type_name(base)),
+            Type::Struct(s) => self.structs[s].name.clone(),
+            Type::Texture(k) => k.name().to_string(),
+        }
+    }
+
+    pub fn entry_point(&self, name: &str) -> Option<&EntryPoint> {
+        self.entry_points.iter().find(|e| e.name == name)
+    }
+}

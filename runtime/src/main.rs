@@ -1,0 +1,170 @@
+//! `patina`: the command-line compiler.
+//!
+//! `patina check FILE...` parses and checks programs and prints diagnostics.
+//! Exit status: 0 when every file is clean (warnings allowed), 1 when any
+//! error was reported, 2 for usage or IO errors.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use patina_compiler::diagnostic;
+use patina_compiler::parser::MAX_SOURCE_LEN;
+use patina_compiler::{Compilation, ModuleLoader};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "patina", version, about = "The Patina procedural texture language")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Parse and type-check programs, printing diagnostics.
+    Check {
+        /// Source files (`.ptn`).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// How to print diagnostics.
+        #[arg(long, value_enum, default_value_t = Format::Text)]
+        format: Format,
+        /// Also print an intermediate form of clean programs.
+        #[arg(long, value_enum)]
+        emit: Option<Emit>,
+        /// Colour diagnostics: auto, always or never.
+        #[arg(long, value_enum, default_value_t = ColorChoice::Auto)]
+        color: ColorChoice,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum Format {
+    Text,
+    Json,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum Emit {
+    /// The typed IR, as text.
+    Tir,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
+enum ColorChoice {
+    Auto,
+    Always,
+    Never,
+}
+
+/// Finds user modules next to the file that imports them: `use foo;` reads `foo.ptn`.
+struct FileLoader {
+    dir: PathBuf,
+}
+
+impl ModuleLoader for FileLoader {
+    fn load(&mut self, name: &str) -> Result<Option<(String, String)>, String> {
+        let path = self.dir.join(format!("{name}.ptn"));
+        if !path.exists() {
+            return Ok(None);
+        }
+        match read_source(&path) {
+            Ok(text) => Ok(Some((path.display().to_string(), text))),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Reads a source file: UTF-8, at most `MAX_SOURCE_LEN` bytes.
+fn read_source(path: &Path) -> Result<String, String> {
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_SOURCE_LEN as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    if bytes.len() > MAX_SOURCE_LEN {
+        return Err(format!("{} is larger than the limit of {MAX_SOURCE_LEN} bytes", path.display()));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("{} is not valid UTF-8 (first bad byte at offset {})", path.display(), e.utf8_error().valid_up_to()))
+}
+
+fn compile_file(path: &Path) -> Result<Compilation, String> {
+    let len = std::fs::metadata(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?.len();
+    if path.is_dir() {
+        return Err(format!("{} is a directory, not a source file", path.display()));
+    }
+    if len > MAX_SOURCE_LEN as u64 {
+        return Ok(Compilation::source_too_large(&path.display().to_string(), len));
+    }
+    let text = read_source(path)?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut loader = FileLoader { dir };
+    Ok(patina_compiler::check(&path.display().to_string(), &text, &mut loader))
+}
+
+fn check(files: &[PathBuf], format: Format, emit: Option<Emit>, color: ColorChoice) -> ExitCode {
+    use patina_compiler::diagnostic::Severity;
+    let mut any_error = false;
+    let mut json_items: Vec<serde_json::Value> = Vec::new();
+    for path in files {
+        let compilation = match compile_file(path) {
+            Ok(c) => c,
+            Err(msg) => {
+                eprintln!("error: {msg}");
+                return ExitCode::from(2);
+            }
+        };
+        any_error |= compilation.has_errors();
+        match format {
+            Format::Json => {
+                let text = diagnostic::render_json(&compilation.sources, &compilation.diagnostics);
+                if let Ok(serde_json::Value::Array(items)) = serde_json::from_str::<serde_json::Value>(&text) {
+                    json_items.extend(items);
+                }
+            }
+            Format::Text => {
+                use patina_compiler::diagnostic::termcolor;
+                let choice = match color {
+                    ColorChoice::Always => termcolor::ColorChoice::Always,
+                    ColorChoice::Never => termcolor::ColorChoice::Never,
+                    ColorChoice::Auto if std::io::IsTerminal::is_terminal(&std::io::stderr()) => termcolor::ColorChoice::Auto,
+                    ColorChoice::Auto => termcolor::ColorChoice::Never,
+                };
+                let mut stderr = termcolor::StandardStream::stderr(choice);
+                if let Err(e) = diagnostic::emit(&mut stderr, &compilation.sources, &compilation.diagnostics) {
+                    eprintln!("error: cannot print diagnostics: {e}");
+                    return ExitCode::from(2);
+                }
+                let errors = compilation.diagnostics.iter().filter(|d| d.severity() == Severity::Error).count();
+                let warnings = compilation.diagnostics.len() - errors;
+                if errors > 0 {
+                    eprintln!("{}: {errors} error(s), {warnings} warning(s)", path.display());
+                } else if emit == Some(Emit::Tir) {
+                    print!("{}", patina_compiler::print::module_to_string(&compilation.module, Some("main")));
+                }
+            }
+        }
+    }
+    if format == Format::Json {
+        println!("{}", serde_json::Value::Array(json_items));
+    }
+    if any_error {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match cli.command {
+        Command::Check { files, format, emit, color } => check(&files, format, emit, color),
+    }
+}
