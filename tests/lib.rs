@@ -1,1 +1,135 @@
-//! Shared helpers live in the test files.
+//! Helpers for the workspace tests: loading the case corpus and rendering a
+//! case's result the way a user sees it.
+
+use patina_compiler::{Compilation, ModuleLoader};
+use std::path::{Path, PathBuf};
+
+/// Loads user modules from the directory of the case being checked.
+#[derive(Debug)]
+pub struct DirLoader(pub PathBuf);
+
+impl ModuleLoader for DirLoader {
+    fn load(&mut self, name: &str) -> Result<Option<(String, String)>, String> {
+        // Modules shared by several cases live in `cases/modules`.
+        for dir in [self.0.clone(), cases_dir().join("modules")] {
+            let path = dir.join(format!("{name}.ptn"));
+            match std::fs::read_to_string(&path) {
+                Ok(text) => return Ok(Some((format!("{name}.ptn"), text))),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(e.to_string()),
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// The root of the case corpus.
+pub fn cases_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("cases")
+}
+
+/// Every `.ptn` file directly in `dir`, sorted by name.
+pub fn ptn_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|rd| rd.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "ptn")).collect())
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// Checks one case file, with its directory as the place for user modules.
+pub fn check_file(path: &Path) -> (String, Compilation) {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let c = patina_compiler::check(&name, &text, &mut DirLoader(dir));
+    (text, c)
+}
+
+/// The codes a case says it expects, from `// expect: E0200 W0001` lines.
+pub fn expected_codes(source: &str) -> Vec<String> {
+    let mut codes: Vec<String> = source
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("// expect:"))
+        .flat_map(|rest| rest.split_whitespace().map(str::to_string))
+        .collect();
+    codes.sort();
+    codes.dedup();
+    codes
+}
+
+/// The codes a compilation reported, sorted and deduplicated.
+pub fn reported_codes(c: &Compilation) -> Vec<String> {
+    let mut codes: Vec<String> = c.diagnostics.iter().map(|d| d.code.as_str().to_string()).collect();
+    codes.sort();
+    codes.dedup();
+    codes
+}
+
+/// A case's snapshot: the source, then what the user sees, then the typed IR of a clean program.
+pub fn snapshot_text(source: &str, c: &Compilation) -> String {
+    let mut out = String::new();
+    out.push_str("SOURCE:\n");
+    out.push_str(source);
+    if !source.ends_with('\n') {
+        out.push('\n');
+    }
+    out.push_str("\nDIAGNOSTICS:\n");
+    let rendered = c.render();
+    out.push_str(if rendered.is_empty() { "(none)\n" } else { &rendered });
+    if !c.has_errors() {
+        out.push_str("\nTIR:\n");
+        out.push_str(&patina_compiler::print::module_to_string(&c.module, Some("main")));
+    }
+    out
+}
+
+/// Parses `src` as an expression and prints it fully parenthesised, or
+/// `error` if it does not parse.
+pub fn parenthesise(src: &str) -> String {
+    use patina_compiler::ast::{Expr, ExprKind, Item, StmtKind};
+    fn show(e: &Expr) -> String {
+        match &e.kind {
+            ExprKind::Int(s) | ExprKind::Float(s) | ExprKind::Color(s) => s.clone(),
+            ExprKind::Bool(b) => b.to_string(),
+            ExprKind::Path(p) => p.to_text(),
+            ExprKind::Unary(op, a) => format!("({}{})", op.symbol(), show(a)),
+            ExprKind::Binary(op, a, b) => format!("({} {} {})", show(a), op.symbol(), show(b)),
+            ExprKind::Call { callee, args } => {
+                let args: Vec<String> = args
+                    .iter()
+                    .map(|a| match &a.name {
+                        Some(n) => format!("{} = {}", n.name, show(&a.value)),
+                        None => show(&a.value),
+                    })
+                    .collect();
+                format!("{}({})", callee.to_text(), args.join(", "))
+            }
+            ExprKind::Field(b, f) => format!("{}.{}", show(b), f.name),
+            ExprKind::Index(b, i) => format!("{}[{}]", show(b), show(i)),
+            ExprKind::Array(items) => format!("[{}]", items.iter().map(show).collect::<Vec<_>>().join(", ")),
+            ExprKind::Paren(inner) => show(inner),
+            ExprKind::If { cond, then, else_ } => {
+                let t = then.tail.as_ref().map_or(String::new(), |t| show(t));
+                let e = else_.as_ref().map_or(String::new(), |e| format!(" else {}", show(e)));
+                format!("if {} {{ {t} }}{e}", show(cond))
+            }
+            ExprKind::Block(b) => format!("{{ {} }}", b.tail.as_ref().map_or(String::new(), |t| show(t))),
+            ExprKind::Error => "error".to_string(),
+        }
+    }
+    let program = format!("fn f() -> float {{ let x = {src}; x }}");
+    let mut diags = Vec::new();
+    let ast = patina_compiler::parser::parse(patina_compiler::span::FileId(0), &program, &mut diags);
+    if !diags.is_empty() {
+        return "error".to_string();
+    }
+    for item in &ast.items {
+        if let Item::Fn(f) = item {
+            if let Some(StmtKind::Let { value: Some(v), .. }) = f.body.stmts.first().map(|s| &s.kind) {
+                return show(v);
+            }
+        }
+    }
+    "error".to_string()
+}

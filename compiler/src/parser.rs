@@ -178,7 +178,14 @@ pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceF
         );
         return empty;
     }
+    let before = diags.len();
     let lexed = lexer::lex(file, source, diags);
+    // The token right after an invalid character is where the parser would
+    // complain about the gap; that report only repeats the lexer's.
+    let after_bad: Vec<usize> = diags[before..]
+        .iter()
+        .filter_map(|d| lexed.tokens.iter().find(|t| t.0 >= d.primary.span.end as usize).map(|t| t.0))
+        .collect();
     if let Some(span) = check_token_nesting(&lexed.tokens) {
         diags.push(
             Diagnostic::new(Code::NestingTooDeep, file, span, format!("nesting is deeper than the limit of {MAX_DEPTH}"))
@@ -188,12 +195,15 @@ pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceF
     }
     let mut ctx = ParseCtx { file, diags: Vec::new(), docs: lexed.docs };
     let result = grammar::FileParser::new().parse(&mut ctx, lexed.tokens.into_iter().map(Ok::<_, ()>));
-    diags.append(&mut ctx.diags);
-    match result {
+    let mut parse_diags = ctx.diags;
+    let ast = match result {
         Ok(ast) => ast,
         Err(e) => {
-            diags.push(syntax_error(file, e));
+            parse_diags.push(syntax_error(file, e));
             empty
         }
-    }
+    };
+    parse_diags.retain(|d| !(d.code == Code::SyntaxError && after_bad.contains(&(d.primary.span.start as usize))));
+    diags.append(&mut parse_diags);
+    ast
 }

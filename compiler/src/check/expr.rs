@@ -118,6 +118,11 @@ impl Checker {
         if path.segments.len() == 1 {
             let name = &path.segments[0].name;
             if let Some((r, _)) = self.lookup_local(name) {
+                if let LocalRef::Local(l) = r {
+                    if self.cur.poisoned.contains(&l) {
+                        return None;
+                    }
+                }
                 return Some(self.local_ref_value(r, span));
             }
             let binding = self.modules[self.cur.module].scope.get(name).cloned();
@@ -172,6 +177,7 @@ impl Checker {
         }
         match self.modules[self.cur.module].scope.get(&first.name) {
             Some(Binding { def: Def::Module(m), .. }) => Some((*m, path.segments[1].name.clone())),
+            Some(Binding { def: Def::Unresolved, .. }) => None,
             _ => {
                 self.error(
                     Diagnostic::new(Code::UnknownModule, file, first.span, format!("`{}` is not an imported module", first.name))
@@ -201,6 +207,7 @@ impl Checker {
                 self.error(Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a module, not a value")).with_label("name an item with `module::item`"));
                 None
             }
+            Def::Unresolved => None,
             Def::Ambiguous(from) => {
                 self.error(
                     Diagnostic::new(Code::DuplicateDefinition, file, span, format!("`{name}` is ambiguous: glob imports bring it from {}", from.join(" and ")))
@@ -727,6 +734,7 @@ impl Checker {
             }
             match self.modules[self.cur.module].scope.get(&name).map(|b| b.def.clone()) {
                 Some(Def::Functions(f)) => Callee::Functions(f),
+                Some(Def::Unresolved) => return None,
                 Some(Def::Struct(s)) => Callee::Struct(s),
                 Some(Def::Ambiguous(from)) => {
                     self.error(
@@ -902,7 +910,13 @@ impl Checker {
             return None;
         }
         let Some((f, slots, _)) = best.first().map(|v| (*v).clone()) else {
-            if set.len() == 1 {
+            // When every overload rejects the same named argument, say so rather than listing overloads.
+            let same_name_problem = match mismatches.first() {
+                Some((_, ArgMismatch::UnknownName(a))) => mismatches.iter().all(|(_, m)| matches!(m, ArgMismatch::UnknownName(b) if b == a)),
+                Some((_, ArgMismatch::Repeated(a))) => mismatches.iter().all(|(_, m)| matches!(m, ArgMismatch::Repeated(b) if b == a)),
+                _ => false,
+            };
+            if set.len() == 1 || same_name_problem {
                 let (f, m) = &mismatches[0];
                 let sig = self.sigs[f.index()].clone();
                 let text = self.signature_text(*f);

@@ -111,6 +111,8 @@ pub(crate) enum Def {
     Module(ModIdx),
     /// Two glob imports bring this name from different places.
     Ambiguous(Vec<String>),
+    /// An import that failed and was reported; uses of it stay silent.
+    Unresolved,
 }
 
 #[derive(Clone, Debug)]
@@ -130,6 +132,8 @@ pub(crate) struct ModuleInfo {
     pub items: IndexMap<String, (Def, Span, bool)>,
     /// Names visible inside this module: its items and its imports.
     pub scope: IndexMap<String, Binding>,
+    /// Where the lexer or parser reported errors; items containing one are not body-checked.
+    pub syntax_errors: Vec<Span>,
 }
 
 /// A function's signature, known before any body is checked.
@@ -367,12 +371,20 @@ impl Checker {
         }
         self.check_recursion();
         crate::uniformity::check(&self.tir, &mut self.diags);
+        // After a syntax error, names from the lost code look undefined: those reports are follow-on errors.
+        let broken_files: Vec<FileId> = self.modules.iter().filter(|m| !m.syntax_errors.is_empty()).map(|m| m.file).collect();
+        self.diags.retain(|d| {
+            !(broken_files.contains(&d.primary.file)
+                && matches!(d.code, Code::UnknownName | Code::UnknownType | Code::MissingReturn | Code::UnusedVariable))
+        });
     }
 
     fn add_module(&mut self, name: String, file_name: &str, text: &str) -> ModIdx {
         let file = self.sources.add(file_name, text);
+        let before = self.diags.len();
         let ast = parser::parse(file, text, &mut self.diags);
-        self.modules.push(ModuleInfo { name, file, ast, items: IndexMap::new(), scope: IndexMap::new() });
+        let syntax_errors = self.diags[before..].iter().filter(|d| d.is_error()).map(|d| d.primary.span).collect();
+        self.modules.push(ModuleInfo { name, file, ast, items: IndexMap::new(), scope: IndexMap::new(), syntax_errors });
         self.modules.len() - 1
     }
 
@@ -560,18 +572,33 @@ impl Checker {
             let segs = &u.path.segments;
             match &u.tree {
                 ast::UseTree::Single { alias } => {
-                    if let Some(target) = self.module_by_path(segs).filter(|_| self.peek_module(segs)) {
+                    if self.peek_module(segs) {
                         let name = alias.clone().unwrap_or_else(|| segs[segs.len() - 1].clone());
-                        let from = self.modules[target].name.clone();
-                        self.bind_import(m, &name, Def::Module(target), from, false);
+                        match self.module_by_path(segs) {
+                            Some(target) => {
+                                let from = self.modules[target].name.clone();
+                                self.bind_import(m, &name, Def::Module(target), from, false);
+                            }
+                            None => self.bind_import(m, &name, Def::Unresolved, String::new(), false),
+                        }
                     } else if segs.len() >= 2 {
-                        let Some(target) = self.module_by_path(&segs[..segs.len() - 1]) else { continue };
+                        let Some(target) = self.module_by_path(&segs[..segs.len() - 1]) else {
+                            let name = alias.clone().unwrap_or_else(|| segs[segs.len() - 1].clone());
+                            self.bind_import(m, &name, Def::Unresolved, String::new(), false);
+                            continue;
+                        };
                         let item = &segs[segs.len() - 1];
                         self.import_item(m, target, item, alias.as_ref());
                     }
                 }
                 ast::UseTree::List(names) => {
-                    let Some(target) = self.module_by_path(segs) else { continue };
+                    let Some(target) = self.module_by_path(segs) else {
+                        for n in names {
+                            let name = n.alias.clone().unwrap_or_else(|| n.name.clone());
+                            self.bind_import(m, &name, Def::Unresolved, String::new(), false);
+                        }
+                        continue;
+                    };
                     for n in names {
                         self.import_item(m, target, &n.name, n.alias.as_ref());
                     }
@@ -608,8 +635,12 @@ impl Checker {
                     d = d.with_note(format!("did you mean `{s}`?"));
                 }
                 self.error(d);
+                let name = alias.cloned().unwrap_or_else(|| item.clone());
+                self.bind_import(m, &name, Def::Unresolved, String::new(), false);
             }
             Some((_, def_span, false)) => {
+                let name = alias.cloned().unwrap_or_else(|| item.clone());
+                self.bind_import(m, &name, Def::Unresolved, String::new(), false);
                 let tfile = self.file_of(target);
                 self.error(
                     Diagnostic::new(Code::PrivateItem, file, item.span, format!("`{}` is private to module `{from}`", item.name))
@@ -626,6 +657,13 @@ impl Checker {
 
     fn bind_import(&mut self, m: ModIdx, name: &ast::Ident, def: Def, from: String, glob: bool) {
         let file = self.file_of(m);
+        if def == Def::Unresolved {
+            let scope = &mut self.modules[m].scope;
+            if !scope.contains_key(&name.name) {
+                scope.insert(name.name.clone(), Binding { def, span: name.span, imported_from: Some(from), from_glob: false });
+            }
+            return;
+        }
         if is_builtin_name(&name.name) {
             if !glob {
                 self.error(
@@ -693,10 +731,16 @@ impl Checker {
                     if let Some(t) = builtin_type(name) {
                         return Some(self.intern(t));
                     }
-                    if let Some(Binding { def: Def::Struct(s), .. }) = self.modules[m].scope.get(name) {
-                        let s = *s;
-                        return Some(self.intern(Type::Struct(s)));
+                    match self.modules[m].scope.get(name) {
+                        Some(Binding { def: Def::Struct(s), .. }) => {
+                            let s = *s;
+                            return Some(self.intern(Type::Struct(s)));
+                        }
+                        Some(Binding { def: Def::Unresolved, .. }) => return None,
+                        _ => {}
                     }
+                } else if let Some(Binding { def: Def::Unresolved, .. }) = self.modules[m].scope.get(&path.segments[0].name) {
+                    return None;
                 } else if let Some(Binding { def: Def::Module(target), .. }) = self.modules[m].scope.get(&path.segments[0].name) {
                     let target = *target;
                     if path.segments.len() == 2 {
@@ -773,6 +817,14 @@ impl Checker {
         let result = (|| {
             let typed = self.expr(e)?;
             let id = match want {
+                Some(t) if self.fit_cost(&typed, t).is_none() && code != Code::NotConstant => {
+                    let (want, found) = (self.type_name(t), self.type_name(typed.ty));
+                    self.error(
+                        Diagnostic::new(code, file, typed.span, format!("expected a constant `{want}`, found `{found}`"))
+                            .with_label(format!("this is `{found}`")),
+                    );
+                    return None;
+                }
                 Some(t) => self.coerce(typed, t, "")?,
                 None => self.concretize(typed).id,
             };
@@ -1081,8 +1133,13 @@ impl Checker {
 
     fn check_bodies(&mut self, m: ModIdx, is_root: bool) {
         let items = std::mem::take(&mut self.modules[m].ast.items);
+        let errors = self.modules[m].syntax_errors.clone();
+        // A body with a syntax error in it would only produce follow-on errors.
+        let broken = |span: Span| errors.iter().any(|e| span.start <= e.start && e.start <= span.end);
         for item in &items {
             match item {
+                Item::Fn(f) if broken(f.span) => {}
+                Item::Entry(e) if broken(e.span) => {}
                 Item::Fn(f) => {
                     if let Some(id) = self.function_by_span(m, f.span) {
                         if !self.sigs[id.index()].name.is_empty() {
@@ -1137,8 +1194,12 @@ impl Checker {
         }
         let params = self.resolve_params(m, &e.params, true);
         let mut entry_params = Vec::new();
+        let mut invalid_params = Vec::new();
         for ((name, ty, default, range), p) in params.into_iter().zip(&e.params) {
-            let Some(ty) = ty else { continue };
+            let Some(ty) = ty else {
+                invalid_params.push(p.name.clone());
+                continue;
+            };
             let ok = matches!(self.tir.ty(ty), Type::Scalar(_) | Type::Vector { .. } | Type::Matrix { .. } | Type::Texture(_));
             if !ok {
                 let tn = self.type_name(ty);
@@ -1147,6 +1208,7 @@ impl Checker {
                         .with_label("not a uniform type")
                         .with_note("parameters are uniforms: scalars, vectors, matrices or textures"),
                 );
+                invalid_params.push(p.name.clone());
                 continue;
             }
             entry_params.push(tir::EntryParam { name, ty, default, range, doc: p.doc.clone(), span: p.span });
@@ -1173,6 +1235,12 @@ impl Checker {
         self.cur = FnState::new(m, func);
         for (i, p) in entry_params.iter().enumerate() {
             self.bind_local(&p.name, LocalRef::Uniform(i as u32, p.ty), p.span);
+        }
+        for name in invalid_params {
+            // Uses of a parameter that was already reported stay silent.
+            let l = self.new_local(&name.name, self.t.float, tir::LocalKind::Temp, name.span);
+            self.bind_local(&name.name, LocalRef::Local(l), name.span);
+            self.cur.poisoned.push(l);
         }
         self.check_body(&e.body, ret);
         let state = std::mem::replace(&mut self.cur, FnState::empty(&self.t));

@@ -95,6 +95,9 @@ impl Checker {
                 diverged_at.get_or_insert(s.span);
             }
         }
+        if let (Some(_), false, Some(t)) = (diverged_at, warned, &b.tail) {
+            self.error(Diagnostic::new(Code::UnreachableCode, self.cur_file(), t.span, "expression is unreachable").with_label("never evaluated"));
+        }
         let result = if !want_value {
             if let Some(t) = &b.tail {
                 // A tail in statement position is checked for errors; its value is unused.
