@@ -58,8 +58,13 @@ fn every_code_has_an_error_case() {
         let (source, _) = check_file(&f);
         covered.extend(expected_codes(&source));
     }
-    let missing: Vec<&str> =
-        Code::ALL.iter().filter(|c| **c != Code::Internal).map(|c| c.as_str()).filter(|c| !covered.contains(*c)).collect();
+    // E0005 needs a file over 1 MiB, so `oversized_source` generates its case.
+    let missing: Vec<&str> = Code::ALL
+        .iter()
+        .filter(|c| !matches!(c, Code::Internal | Code::SourceTooLarge))
+        .map(|c| c.as_str())
+        .filter(|c| !covered.contains(*c))
+        .collect();
     assert!(missing.is_empty(), "codes without an error case: {missing:?}");
 }
 
@@ -83,6 +88,10 @@ fn diagnostics_reference_is_current() {
         doc.push_str(&format!("\n## {}\n\n{}.\n", c.as_str(), capitalise(c.summary())));
         let example = cases.iter().find(|f| f.file_name().is_some_and(|n| n.to_string_lossy().starts_with(c.as_str())));
         match example {
+            None if *c == Code::SourceTooLarge => {
+                let comp = oversized_compilation();
+                doc.push_str(&format!("\nAny source file over 1 MiB, such as one of {} bytes:\n\n```text\n{}```\n", OVERSIZED_LEN, comp.render()));
+            }
             Some(f) => {
                 let (source, comp) = check_file(f);
                 let source: String = source.lines().filter(|l| !l.trim_start().starts_with("// expect:")).collect::<Vec<_>>().join("\n");
@@ -125,4 +134,18 @@ fn precedence_table() {
     }
     assert!(count >= 20, "precedence table too small");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+const OVERSIZED_LEN: usize = (1 << 20) + 1;
+
+fn oversized_compilation() -> patina_compiler::Compilation {
+    let source = "/".repeat(2) + &" ".repeat(OVERSIZED_LEN - 2);
+    patina_compiler::check("big.ptn", &source, &mut patina_compiler::NoModules)
+}
+
+#[test]
+fn oversized_source() {
+    let c = oversized_compilation();
+    assert_eq!(patina_tests::reported_codes(&c), vec!["E0005".to_string()]);
+    assert!(c.render().contains("1048577 bytes"), "{}", c.render());
 }

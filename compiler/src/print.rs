@@ -48,7 +48,8 @@ pub fn module_to_string(module: &Module, only_module: Option<&str>) -> String {
     out
 }
 
-fn const_text(module: &Module, v: &ConstValue) -> String {
+/// A compile-time value as Patina source would write it.
+pub fn const_text(module: &Module, v: &ConstValue) -> String {
     match v {
         ConstValue::Bool(b) => b.to_string(),
         ConstValue::Int(i) => i.to_string(),

@@ -837,7 +837,10 @@ impl Checker {
             .params
             .iter()
             .zip(&sig.defaults)
-            .map(|((n, t), d)| if d.is_some() { format!("{n}: {} = ...", self.type_name(*t)) } else { format!("{n}: {}", self.type_name(*t)) })
+            .map(|((n, t), d)| match d {
+                Some(d) => format!("{n}: {} = {}", self.type_name(*t), crate::print::const_text(&self.tir, d)),
+                None => format!("{n}: {}", self.type_name(*t)),
+            })
             .collect();
         format!("{}({}) -> {}", sig.name, params.join(", "), self.type_name(sig.ret))
     }
@@ -951,7 +954,7 @@ impl Checker {
                         let (want, found) = (self.type_name(sig.params[*p].1), self.type_name(args[*a].1.ty));
                         Diagnostic::new(Code::TypeMismatch, file, args[*a].1.span, format!("expected `{want}`, found `{found}`"))
                             .with_label(format!("argument `{}` is `{found}`", sig.params[*p].0))
-                            .with_secondary(sig.file, sig.span, "function defined here")
+                            .with_secondary(sig.file, sig.name_span, "function defined here")
                     }
                 };
                 self.error(d.with_note(format!("signature: {text}")));
@@ -1032,7 +1035,8 @@ impl Checker {
             let id = self.push_expr(Expr::Intrinsic { fun, args: ids }, ret, span);
             return Some(Typed { id, ty: ret, abs: None, span });
         }
-        let arities: Vec<usize> = def.overloads.iter().map(|o| o.params.len()).collect();
+        let mut arities: Vec<usize> = def.overloads.iter().map(|o| o.params.len()).collect();
+        arities.dedup();
         let arg_types: Vec<String> = args.iter().map(|t| self.type_name(t.ty)).collect();
         let mut d = if !arities.contains(&args.len()) {
             Diagnostic::new(

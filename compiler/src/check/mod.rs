@@ -145,6 +145,8 @@ pub(crate) struct Sig {
     pub defaults: Vec<Option<ConstValue>>,
     pub ret: TypeId,
     pub span: Span,
+    /// The span of the function's name, for labels that point at a definition.
+    pub name_span: Span,
     pub file: FileId,
     pub is_pub: bool,
 }
@@ -203,6 +205,8 @@ pub(crate) struct Checker {
     pub consts: Vec<ConstState>,
     pub cur: FnState,
     pub t: CommonTypes,
+    /// The span of each struct's name, indexed like `tir.structs`.
+    pub struct_name_spans: Vec<Span>,
 }
 
 /// Handles of the types the checker uses all the time.
@@ -330,6 +334,7 @@ impl Checker {
             consts: Vec::new(),
             cur: FnState::empty(&t),
             t,
+            struct_name_spans: Vec::new(),
         }
     }
 
@@ -534,6 +539,7 @@ impl Checker {
                         tir::StructDef { name: s.name.name.clone(), module: module_name.clone(), fields: Vec::new(), doc: s.doc.clone(), file },
                         s.span,
                     );
+                    self.struct_name_spans.push(s.name.span);
                     self.define(m, &s.name, Def::Struct(id), s.is_pub);
                 }
                 Item::Fn(f) => {
@@ -548,6 +554,7 @@ impl Checker {
                         defaults: Vec::new(),
                         ret: self.t.float,
                         span: f.span,
+                        name_span: f.name.span,
                         file,
                         is_pub: f.is_pub,
                     });
@@ -920,7 +927,7 @@ impl Checker {
                     if let Type::Struct(inner) = self.tir.ty(t) {
                         if inner == start_id {
                             let def = &self.tir.structs[start_id];
-                            let span = self.tir.structs.span(start_id);
+                            let span = self.struct_name_spans.get(start_id.index()).copied().unwrap_or_default();
                             let name = def.name.clone();
                             let file = def.file;
                             self.error(
@@ -1071,7 +1078,7 @@ impl Checker {
                     let ta: Vec<TypeId> = sa.params.iter().map(|p| p.1).collect();
                     let tb: Vec<TypeId> = sb.params.iter().map(|p| p.1).collect();
                     if ta == tb {
-                        let (span_a, span_b) = (sa.span, sb.span);
+                        let (span_a, span_b) = (sa.name_span, sb.name_span);
                         let names: Vec<String> = ta.iter().map(|t| self.type_name(*t)).collect();
                         self.error(
                             Diagnostic::new(
@@ -1253,6 +1260,7 @@ impl Checker {
             defaults: Vec::new(),
             ret,
             span: e.span,
+            name_span: e.name.span,
             file,
             is_pub: false,
         });
