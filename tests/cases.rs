@@ -3,6 +3,8 @@
 //! `// expect:` lines name, and each case's source, diagnostics and typed IR
 //! are snapshot-tested together so a reviewer sees what a user sees.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use patina_compiler::diagnostic::Code;
 use patina_tests::{cases_dir, check_file, expected_codes, ptn_files, reported_codes, snapshot_text};
 use std::collections::BTreeSet;
@@ -90,11 +92,16 @@ fn diagnostics_reference_is_current() {
         match example {
             None if *c == Code::SourceTooLarge => {
                 let comp = oversized_compilation();
-                doc.push_str(&format!("\nAny source file over 1 MiB, such as one of {} bytes:\n\n```text\n{}```\n", OVERSIZED_LEN, comp.render()));
+                doc.push_str(&format!(
+                    "\nAny source file over 1 MiB, such as one of {} bytes:\n\n```text\n{}```\n",
+                    OVERSIZED_LEN,
+                    comp.render()
+                ));
             }
             Some(f) => {
                 let (source, comp) = check_file(f);
-                let source: String = source.lines().filter(|l| !l.trim_start().starts_with("// expect:")).collect::<Vec<_>>().join("\n");
+                let source: String =
+                    source.lines().filter(|l| !l.trim_start().starts_with("// expect:")).collect::<Vec<_>>().join("\n");
                 doc.push_str(&format!("\n```patina\n{}\n```\n\n```text\n{}```\n", source.trim(), comp.render()));
             }
             None => doc.push_str("\nThis code marks a compiler bug; no program should cause it.\n"),
@@ -105,7 +112,10 @@ fn diagnostics_reference_is_current() {
         std::fs::write(&path, &doc).expect("write docs/DIAGNOSTICS.md");
     }
     let current = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(current == doc, "docs/DIAGNOSTICS.md is out of date; run PATINA_BLESS=1 cargo test -p patina-tests --test cases");
+    assert!(
+        current == doc,
+        "docs/DIAGNOSTICS.md is out of date; run PATINA_BLESS=1 cargo test -p patina-tests --test cases"
+    );
 }
 
 fn capitalise(s: &str) -> String {

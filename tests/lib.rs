@@ -31,7 +31,9 @@ pub fn cases_dir() -> PathBuf {
 /// Every `.ptn` file directly in `dir`, sorted by name.
 pub fn ptn_files(dir: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map(|rd| rd.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "ptn")).collect())
+        .map(|rd| {
+            rd.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "ptn")).collect()
+        })
         .unwrap_or_default();
     files.sort();
     files

@@ -172,12 +172,28 @@ pub struct Stmt {
 #[derive(Debug, Clone, PartialEq)]
 pub enum StmtKind {
     /// `let x: T = e;` (`mutable == false`) or `var x: T = e;`.
-    Let { mutable: bool, name: Ident, ty: Option<TypeExpr>, value: Option<Expr> },
+    Let {
+        mutable: bool,
+        name: Ident,
+        ty: Option<TypeExpr>,
+        value: Option<Expr>,
+    },
     /// `target = value;` or `target op= value;`
-    Assign { target: Expr, op: Option<BinaryOp>, op_span: Span, value: Expr },
+    Assign {
+        target: Expr,
+        op: Option<BinaryOp>,
+        op_span: Span,
+        value: Expr,
+    },
     /// An `if` or a block in statement position.
     Expr(Expr),
-    For { var: Ident, start: Expr, end: Expr, cap: Option<Expr>, body: Block },
+    For {
+        var: Ident,
+        start: Expr,
+        end: Expr,
+        cap: Option<Expr>,
+        body: Block,
+    },
     Break,
     Continue,
     Return(Option<Expr>),
@@ -274,14 +290,21 @@ pub enum ExprKind {
     Path(Path),
     Unary(UnaryOp, Box<Expr>),
     Binary(BinaryOp, Box<Expr>, Box<Expr>),
-    Call { callee: Path, args: Vec<Arg> },
+    Call {
+        callee: Path,
+        args: Vec<Arg>,
+    },
     Field(Box<Expr>, Ident),
     Index(Box<Expr>, Box<Expr>),
     /// `[a, b, c]`
     Array(Vec<Expr>),
     Paren(Box<Expr>),
     /// `if c { a } else { b }`; `else_` is a block or another `if`.
-    If { cond: Box<Expr>, then: Block, else_: Option<Box<Expr>> },
+    If {
+        cond: Box<Expr>,
+        then: Block,
+        else_: Option<Box<Expr>>,
+    },
     Block(Block),
     /// An expression the parser could not make sense of, or one nested too deeply; already reported.
     Error,
@@ -300,9 +323,7 @@ impl Expr {
             ExprKind::Binary(_, a, b) | ExprKind::Index(a, b) => a.depth.max(b.depth),
             ExprKind::Call { args, .. } => args.iter().map(|a| a.value.depth).max().unwrap_or(0),
             ExprKind::Array(items) => items.iter().map(|e| e.depth).max().unwrap_or(0),
-            ExprKind::If { cond, then, else_ } => {
-                cond.depth.max(then.depth).max(else_.as_ref().map_or(0, |e| e.depth))
-            }
+            ExprKind::If { cond, then, else_ } => cond.depth.max(then.depth).max(else_.as_ref().map_or(0, |e| e.depth)),
             ExprKind::Block(b) => b.depth,
         };
         Expr { kind, span, depth }
@@ -337,12 +358,7 @@ impl Stmt {
 
 impl Block {
     pub fn new(stmts: Vec<Stmt>, tail: Option<Box<Expr>>, span: Span) -> Block {
-        let depth = 1 + stmts
-            .iter()
-            .map(|s| s.depth)
-            .chain(tail.as_ref().map(|t| t.depth))
-            .max()
-            .unwrap_or(0);
+        let depth = 1 + stmts.iter().map(|s| s.depth).chain(tail.as_ref().map(|t| t.depth)).max().unwrap_or(0);
         Block { stmts, tail, span, depth }
     }
 }

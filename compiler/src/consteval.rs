@@ -24,11 +24,15 @@ pub fn zero_value(module: &Module, ty: TypeId) -> Option<ConstValue> {
         Type::Vector { size, scalar } => ConstValue::Composite(ty, vec![scalar_zero(scalar); size as usize]),
         Type::Matrix { size } => {
             let col = module_lookup_vector(module, size)?;
-            ConstValue::Composite(ty, vec![ConstValue::Composite(col, vec![ConstValue::Float(0.0); size as usize]); size as usize])
+            ConstValue::Composite(
+                ty,
+                vec![ConstValue::Composite(col, vec![ConstValue::Float(0.0); size as usize]); size as usize],
+            )
         }
         Type::Array { base, len } => ConstValue::Composite(ty, vec![zero_value(module, base)?; len as usize]),
         Type::Struct(s) => {
-            let fields = module.structs[s].fields.iter().map(|f| zero_value(module, f.ty)).collect::<Option<Vec<_>>>()?;
+            let fields =
+                module.structs[s].fields.iter().map(|f| zero_value(module, f.ty)).collect::<Option<Vec<_>>>()?;
             ConstValue::Composite(ty, fields)
         }
         Type::Texture(_) => return None,
@@ -201,11 +205,19 @@ enum BinErr {
     Unsupported,
 }
 
-fn binary_const(module: &Module, op: BinaryOp, l: &ConstValue, r: &ConstValue, ty: TypeId) -> Result<ConstValue, BinErr> {
+fn binary_const(
+    module: &Module,
+    op: BinaryOp,
+    l: &ConstValue,
+    r: &ConstValue,
+    ty: TypeId,
+) -> Result<ConstValue, BinErr> {
     use ConstValue as C;
     match (l, r) {
         (C::Composite(_, a), C::Composite(_, b)) => {
-            if matches!(module.ty(ty), Type::Matrix { .. } | Type::Vector { .. } | Type::Scalar(_)) && a.len() == b.len() {
+            if matches!(module.ty(ty), Type::Matrix { .. } | Type::Vector { .. } | Type::Scalar(_))
+                && a.len() == b.len()
+            {
                 // Only component-wise operations are folded; matrix products are not constant.
                 if let (Type::Matrix { .. }, BinaryOp::Mul) = (module.ty(ty), op) {
                     return Err(BinErr::Unsupported);

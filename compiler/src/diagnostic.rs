@@ -192,9 +192,7 @@ fn to_codespan(d: &Diagnostic, sources: &SourceMap) -> cs::Diagnostic<FileId> {
         range.start.min(len)..range.end.min(len)
     };
     let mut labels = vec![cs::Label::primary(d.primary.file, clamp(&d.primary)).with_message(&d.primary.message)];
-    labels.extend(
-        d.secondary.iter().map(|l| cs::Label::secondary(l.file, clamp(l)).with_message(&l.message)),
-    );
+    labels.extend(d.secondary.iter().map(|l| cs::Label::secondary(l.file, clamp(l)).with_message(&l.message)));
     cs::Diagnostic::new(severity)
         .with_code(d.code.as_str())
         .with_message(&d.message)

@@ -289,8 +289,13 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
             }
             Ok(Tok::UnclosedComment) => {
                 diags.push(
-                    Diagnostic::new(Code::InvalidToken, file, Span::new(range.start, range.start + 2), "block comment is not closed")
-                        .with_label("comment starts here"),
+                    Diagnostic::new(
+                        Code::InvalidToken,
+                        file,
+                        Span::new(range.start, range.start + 2),
+                        "block comment is not closed",
+                    )
+                    .with_label("comment starts here"),
                 );
             }
             Ok(mut tok) => {
@@ -299,7 +304,11 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
                     Tok::LParen | Tok::LBracket => depth += 1,
                     Tok::RParen | Tok::RBracket => depth = depth.saturating_sub(1),
                     Tok::LBrace if for_header == Some(depth) => for_header = None,
-                    Tok::Ident("max") if for_header == Some(depth) && !lexer.remainder().trim_start().starts_with('(') => tok = Tok::Max,
+                    Tok::Ident("max")
+                        if for_header == Some(depth) && !lexer.remainder().trim_start().starts_with('(') =>
+                    {
+                        tok = Tok::Max
+                    }
                     _ => {}
                 }
                 if let Tok::Ident(name) = tok {
@@ -327,7 +336,11 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
                 let d = Diagnostic::new(Code::InvalidToken, file, span, message).with_label("not a token");
                 // Merge runs of adjacent bad characters into one diagnostic.
                 match diags.last_mut() {
-                    Some(last) if last.code == Code::InvalidToken && last.primary.span.end == span.start && last.primary.file == file => {
+                    Some(last)
+                        if last.code == Code::InvalidToken
+                            && last.primary.span.end == span.start
+                            && last.primary.file == file =>
+                    {
                         last.primary.span.end = span.end;
                         last.message = "unexpected characters".to_string();
                     }

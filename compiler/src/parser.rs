@@ -14,7 +14,14 @@ use lalrpop_util::{ErrorRecovery, ParseError};
 use std::collections::HashMap;
 
 lalrpop_util::lalrpop_mod!(
-    #[allow(clippy::all, clippy::pedantic, unused, missing_debug_implementations, clippy::unwrap_used, clippy::expect_used)]
+    #[allow(
+        clippy::all,
+        clippy::pedantic,
+        unused,
+        missing_debug_implementations,
+        clippy::unwrap_used,
+        clippy::expect_used
+    )]
     grammar,
     "/patina.rs"
 );
@@ -43,9 +50,14 @@ impl ParseCtx {
 
     fn too_deep(&mut self, span: Span) {
         self.diags.push(
-            Diagnostic::new(Code::NestingTooDeep, self.file, span, format!("nesting is deeper than the limit of {MAX_DEPTH}"))
-                .with_label("too deeply nested")
-                .with_note("each operator, call, block and statement adds one level; split the expression with `let`"),
+            Diagnostic::new(
+                Code::NestingTooDeep,
+                self.file,
+                span,
+                format!("nesting is deeper than the limit of {MAX_DEPTH}"),
+            )
+            .with_label("too deeply nested")
+            .with_note("each operator, call, block and statement adds one level; split the expression with `let`"),
         );
     }
 
@@ -130,7 +142,8 @@ fn syntax_error(file: FileId, e: ParseError<usize, Tok<'_>, ()>) -> Diagnostic {
             }
         }
         ParseError::ExtraToken { token: (lo, tok, hi) } => {
-            Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("unexpected {tok}")).with_label("not allowed here")
+            Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("unexpected {tok}"))
+                .with_label("not allowed here")
         }
         ParseError::InvalidToken { location } => {
             Diagnostic::new(Code::InvalidToken, file, Span::new(location, location + 1), "invalid token")
@@ -188,8 +201,13 @@ pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceF
         .collect();
     if let Some(span) = check_token_nesting(&lexed.tokens) {
         diags.push(
-            Diagnostic::new(Code::NestingTooDeep, file, span, format!("nesting is deeper than the limit of {MAX_DEPTH}"))
-                .with_label("too deeply nested"),
+            Diagnostic::new(
+                Code::NestingTooDeep,
+                file,
+                span,
+                format!("nesting is deeper than the limit of {MAX_DEPTH}"),
+            )
+            .with_label("too deeply nested"),
         );
         return empty;
     }

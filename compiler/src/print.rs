@@ -34,14 +34,33 @@ pub fn module_to_string(module: &Module, only_module: Option<&str>) -> String {
             })
             .collect();
         let color = if ep.output_is_color { " (color)" } else { "" };
-        let _ = writeln!(out, "{kind} {}({}) -> {}{color} = fn#{}", ep.name, params.join(", "), module.type_name(ep.output), ep.function.index());
+        let _ = writeln!(
+            out,
+            "{kind} {}({}) -> {}{color} = fn#{}",
+            ep.name,
+            params.join(", "),
+            module.type_name(ep.output),
+            ep.function.index()
+        );
     }
     for (h, f) in module.functions.iter() {
         if only_module.is_some_and(|m| m != f.module) {
             continue;
         }
-        let params: Vec<String> = f.params.iter().map(|l| format!("{}#{}: {}", f.locals[*l].name, l.index(), module.type_name(f.locals[*l].ty))).collect();
-        let _ = writeln!(out, "fn#{} {}::{}({}) -> {} {{", h.index(), f.module, f.name, params.join(", "), module.type_name(f.ret));
+        let params: Vec<String> = f
+            .params
+            .iter()
+            .map(|l| format!("{}#{}: {}", f.locals[*l].name, l.index(), module.type_name(f.locals[*l].ty)))
+            .collect();
+        let _ = writeln!(
+            out,
+            "fn#{} {}::{}({}) -> {} {{",
+            h.index(),
+            f.module,
+            f.name,
+            params.join(", "),
+            module.type_name(f.ret)
+        );
         block(module, f, &f.body, 1, &mut out);
         out.push_str("}\n");
     }
@@ -71,7 +90,13 @@ fn block(m: &Module, f: &Function, b: &Block, depth: usize, out: &mut String) {
     for s in &b.stmts {
         match &s.kind {
             Stmt::Init { local: l, value } => {
-                let _ = writeln!(out, "{pad}init {}: {} = {}", local(f, *l), m.type_name(f.locals[*l].ty), expr(m, f, *value));
+                let _ = writeln!(
+                    out,
+                    "{pad}init {}: {} = {}",
+                    local(f, *l),
+                    m.type_name(f.locals[*l].ty),
+                    expr(m, f, *value)
+                );
             }
             Stmt::Store { place, value } => {
                 let mut target = local(f, place.local);
@@ -104,7 +129,13 @@ fn block(m: &Module, f: &Function, b: &Block, depth: usize, out: &mut String) {
             }
             Stmt::For { index, start, end, max_iterations, body } => {
                 let cap = max_iterations.map(|c| format!(" max {c}")).unwrap_or_default();
-                let _ = writeln!(out, "{pad}for {} in {}..{}{cap} {{", local(f, *index), expr(m, f, *start), expr(m, f, *end));
+                let _ = writeln!(
+                    out,
+                    "{pad}for {} in {}..{}{cap} {{",
+                    local(f, *index),
+                    expr(m, f, *start),
+                    expr(m, f, *end)
+                );
                 block(m, f, body, depth + 1, out);
                 let _ = writeln!(out, "{pad}}}");
             }
@@ -135,7 +166,11 @@ pub fn expr(m: &Module, f: &Function, e: ExprId) -> String {
         Expr::ZeroValue(t) => format!("zero<{}>", m.type_name(*t)),
         Expr::Local(l) => local(f, *l),
         Expr::Uniform(i) => {
-            let name = f.entry_point.and_then(|ep| m.entry_points.get(ep)).and_then(|ep| ep.params.get(*i as usize)).map_or("?", |p| p.name.as_str());
+            let name = f
+                .entry_point
+                .and_then(|ep| m.entry_points.get(ep))
+                .and_then(|ep| ep.params.get(*i as usize))
+                .map_or("?", |p| p.name.as_str());
             format!("uniform {name}")
         }
         Expr::Builtin(b) => b.name().to_string(),
@@ -155,7 +190,9 @@ pub fn expr(m: &Module, f: &Function, e: ExprId) -> String {
         }
         Expr::Field { base, index } => {
             let name = match m.ty(f.expr_type(*base)) {
-                crate::tir::Type::Struct(s) => m.structs[s].fields.get(*index as usize).map_or("?".to_string(), |fd| fd.name.clone()),
+                crate::tir::Type::Struct(s) => {
+                    m.structs[s].fields.get(*index as usize).map_or("?".to_string(), |fd| fd.name.clone())
+                }
                 _ => index.to_string(),
             };
             format!("{}.{name}", expr(m, f, *base))

@@ -82,10 +82,18 @@ impl TextureKind {
 pub enum Type {
     Scalar(Scalar),
     /// A vector of 2, 3 or 4 components.
-    Vector { size: u8, scalar: Scalar },
+    Vector {
+        size: u8,
+        scalar: Scalar,
+    },
     /// A square float matrix of `size` columns of `size` rows, column-major.
-    Matrix { size: u8 },
-    Array { base: TypeId, len: u32 },
+    Matrix {
+        size: u8,
+    },
+    Array {
+        base: TypeId,
+        len: u32,
+    },
     Struct(StructId),
     Texture(TextureKind),
 }
@@ -188,7 +196,8 @@ pub enum BuiltinInput {
 }
 
 impl BuiltinInput {
-    pub const ALL: [BuiltinInput; 4] = [BuiltinInput::Uv, BuiltinInput::Position, BuiltinInput::Normal, BuiltinInput::Time];
+    pub const ALL: [BuiltinInput; 4] =
+        [BuiltinInput::Uv, BuiltinInput::Position, BuiltinInput::Normal, BuiltinInput::Time];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -236,26 +245,58 @@ pub enum Expr {
     /// An entry point parameter (a uniform or a texture), by index.
     Uniform(u32),
     Builtin(BuiltinInput),
-    Unary { op: UnaryOp, arg: ExprId },
+    Unary {
+        op: UnaryOp,
+        arg: ExprId,
+    },
     /// Both operands have the same type, except for matrix products
     /// (`mat * vec`, `vec * mat`, `mat * float`, `float * mat`) and shifts,
     /// whose right operand is `uint` or `int` of the left's shape.
-    Binary { op: BinaryOp, left: ExprId, right: ExprId },
-    Call { function: FunctionId, args: Vec<ExprId> },
-    Intrinsic { fun: Intrinsic, args: Vec<ExprId> },
+    Binary {
+        op: BinaryOp,
+        left: ExprId,
+        right: ExprId,
+    },
+    Call {
+        function: FunctionId,
+        args: Vec<ExprId>,
+    },
+    Intrinsic {
+        fun: Intrinsic,
+        args: Vec<ExprId>,
+    },
     /// A vector from scalars and vectors of its scalar type whose sizes add up
     /// to its size; a matrix from its columns; an array from its elements; a
     /// struct from its fields in order.
-    Compose { ty: TypeId, components: Vec<ExprId> },
+    Compose {
+        ty: TypeId,
+        components: Vec<ExprId>,
+    },
     /// A vector with every component equal to a scalar.
-    Splat { size: u8, value: ExprId },
+    Splat {
+        size: u8,
+        value: ExprId,
+    },
     /// Component-wise conversion of a scalar or vector to another scalar type.
-    Convert { value: ExprId, to: Scalar },
+    Convert {
+        value: ExprId,
+        to: Scalar,
+    },
     /// `pattern[..len]` are component indices into the vector.
-    Swizzle { vector: ExprId, pattern: [u8; 4], len: u8 },
-    Field { base: ExprId, index: u32 },
+    Swizzle {
+        vector: ExprId,
+        pattern: [u8; 4],
+        len: u8,
+    },
+    Field {
+        base: ExprId,
+        index: u32,
+    },
     /// Indexing an array, vector or matrix; the index is clamped into range.
-    Index { base: ExprId, index: ExprId },
+    Index {
+        base: ExprId,
+        index: ExprId,
+    },
 }
 
 /// One step of a path into a local: `v.field`, `v[i]` or a swizzle `v.xy`.
@@ -264,7 +305,10 @@ pub enum Access {
     Field(u32),
     Index(ExprId),
     /// Only as the last step: assigns to these components, which are distinct.
-    Swizzle { pattern: [u8; 4], len: u8 },
+    Swizzle {
+        pattern: [u8; 4],
+        len: u8,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -276,12 +320,28 @@ pub struct Place {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Stmt {
     /// Declares a local and gives it its first value.
-    Init { local: LocalId, value: ExprId },
-    Store { place: Place, value: ExprId },
-    If { cond: ExprId, accept: Block, reject: Block },
+    Init {
+        local: LocalId,
+        value: ExprId,
+    },
+    Store {
+        place: Place,
+        value: ExprId,
+    },
+    If {
+        cond: ExprId,
+        accept: Block,
+        reject: Block,
+    },
     /// `for index in start..end`, evaluated once; at most `max_iterations`
     /// iterations run when the bound is a runtime value.
-    For { index: LocalId, start: ExprId, end: ExprId, max_iterations: Option<u32>, body: Block },
+    For {
+        index: LocalId,
+        start: ExprId,
+        end: ExprId,
+        max_iterations: Option<u32>,
+        body: Block,
+    },
     Break,
     Continue,
     Return(ExprId),

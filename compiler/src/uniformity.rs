@@ -115,7 +115,12 @@ impl Walker<'_> {
                     first(args)
                 }
             }
-            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::Local(_) => None,
+            Expr::Literal(_)
+            | Expr::Const(_)
+            | Expr::ZeroValue(_)
+            | Expr::Uniform(_)
+            | Expr::Builtin(_)
+            | Expr::Local(_) => None,
             Expr::Unary { arg, .. } => self.derivative(*arg),
             Expr::Binary { left, right, .. } => self.derivative(*left).or_else(|| self.derivative(*right)),
             Expr::Compose { components, .. } => first(components),
@@ -134,10 +139,15 @@ impl Walker<'_> {
         if let Some((at, what)) = self.derivative(e) {
             let span = self.func.exprs.span(at);
             self.errors.push(
-                Diagnostic::new(Code::DerivativeNonUniform, self.func.file, span, format!("{what} is in non-uniform control flow"))
-                    .with_label("derivative taken here")
-                    .with_secondary(self.func.file, reason, "control flow depends on this per-pixel value")
-                    .with_note("take the derivative before the branch, for example `let d = fwidth(x);`"),
+                Diagnostic::new(
+                    Code::DerivativeNonUniform,
+                    self.func.file,
+                    span,
+                    format!("{what} is in non-uniform control flow"),
+                )
+                .with_label("derivative taken here")
+                .with_secondary(self.func.file, reason, "control flow depends on this per-pixel value")
+                .with_note("take the derivative before the branch, for example `let d = fwidth(x);`"),
             );
         }
     }
@@ -224,7 +234,15 @@ pub fn check(module: &Module, diags: &mut Vec<Diagnostic>) {
             continue;
         }
         let uniform_local = func.locals.iter().map(|(_, l)| l.kind != LocalKind::Param).collect();
-        let mut w = Walker { func, facts: &facts, uniform_local, tainted: None, report: false, errors: Vec::new(), changed: true };
+        let mut w = Walker {
+            func,
+            facts: &facts,
+            uniform_local,
+            tainted: None,
+            report: false,
+            errors: Vec::new(),
+            changed: true,
+        };
         // Local uniformity only ever goes from true to false, so this settles.
         let mut rounds = 0;
         while w.changed && rounds <= func.locals.len() + 1 {

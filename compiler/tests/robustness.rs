@@ -1,5 +1,7 @@
 //! The front end never panics, overflows its stack or hangs, whatever the input.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use patina_compiler::{check, Code, NoModules};
 use proptest::prelude::*;
 
@@ -11,9 +13,9 @@ fn codes(src: &str) -> Vec<Code> {
 const VOCAB: &[&str] = &[
     "fn", "pub", "use", "as", "struct", "const", "let", "var", "if", "else", "for", "in", "max", "break", "continue",
     "return", "texture", "volume", "true", "false", "x", "uv", "p", "fbm", "noise", "vec3", "float", "int", "Foo", "0",
-    "1", "2.5", "0xffu", "#e8e0d0", "(", ")", "{", "}", "[", "]", ",", ";", ":", "::", ".", "..", "->", "=", "==", "!=",
-    "<", "<=", ">", ">=", "+", "-", "*", "/", "%", "!", "~", "&", "|", "^", "&&", "||", "<<", ">>", "+=", "*=", "xy",
-    "sin", "dx", "mix", "/*", "*/", "//", "///", "\n", "@", "\u{e9}",
+    "1", "2.5", "0xffu", "#e8e0d0", "(", ")", "{", "}", "[", "]", ",", ";", ":", "::", ".", "..", "->", "=", "==",
+    "!=", "<", "<=", ">", ">=", "+", "-", "*", "/", "%", "!", "~", "&", "|", "^", "&&", "||", "<<", ">>", "+=", "*=",
+    "xy", "sin", "dx", "mix", "/*", "*/", "//", "///", "\n", "@", "\u{e9}",
 ];
 
 /// Valid programs that the mutation test breaks in one place.

@@ -85,7 +85,9 @@ fn read_source(path: &Path) -> Result<String, String> {
     if bytes.len() > MAX_SOURCE_LEN {
         return Err(format!("{} is larger than the limit of {MAX_SOURCE_LEN} bytes", path.display()));
     }
-    String::from_utf8(bytes).map_err(|e| format!("{} is not valid UTF-8 (first bad byte at offset {})", path.display(), e.utf8_error().valid_up_to()))
+    String::from_utf8(bytes).map_err(|e| {
+        format!("{} is not valid UTF-8 (first bad byte at offset {})", path.display(), e.utf8_error().valid_up_to())
+    })
 }
 
 fn compile_file(path: &Path) -> Result<Compilation, String> {
@@ -127,7 +129,9 @@ fn check(files: &[PathBuf], format: Format, emit: Option<Emit>, color: ColorChoi
                 let choice = match color {
                     ColorChoice::Always => termcolor::ColorChoice::Always,
                     ColorChoice::Never => termcolor::ColorChoice::Never,
-                    ColorChoice::Auto if std::io::IsTerminal::is_terminal(&std::io::stderr()) => termcolor::ColorChoice::Auto,
+                    ColorChoice::Auto if std::io::IsTerminal::is_terminal(&std::io::stderr()) => {
+                        termcolor::ColorChoice::Auto
+                    }
                     ColorChoice::Auto => termcolor::ColorChoice::Never,
                 };
                 let mut stderr = termcolor::StandardStream::stderr(choice);

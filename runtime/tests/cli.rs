@@ -1,6 +1,8 @@
 //! The `patina` command line as a user runs it: exit codes, output formats
 //! and IO errors.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -119,7 +121,8 @@ fn oversized_source_is_e0005() {
     let path = scratch("big.ptn", &vec![b' '; (1 << 20) + 10]);
     let out = patina(&["check", &path.display().to_string()]);
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("error[E0005]: source file is 1048586 bytes, the limit is 1048576"));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("error[E0005]: source file is 1048586 bytes, the limit is 1048576"));
 }
 
 #[test]
@@ -127,7 +130,8 @@ fn user_modules_load_from_the_importing_files_directory() {
     let dir = std::env::temp_dir().join(format!("patina-cli-mods-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     std::fs::write(dir.join("stripes.ptn"), "pub fn stripes(x: float) -> float { fract(x * 8.0) }\n").expect("write");
-    std::fs::write(dir.join("main.ptn"), "use stripes::{stripes};\ntexture t() -> float { stripes(uv.x) }\n").expect("write");
+    std::fs::write(dir.join("main.ptn"), "use stripes::{stripes};\ntexture t() -> float { stripes(uv.x) }\n")
+        .expect("write");
     let out = patina(&["check", &dir.join("main.ptn").display().to_string()]);
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     let out = patina(&["check", &scratch("lonely.ptn", b"use nowhere::{x};\n").display().to_string()]);

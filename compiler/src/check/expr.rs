@@ -1,6 +1,6 @@
 //! Checking expressions: literals, names, operators, calls and constructors.
 
-use super::{Abstract, Binding, Checker, ConstState, Def, LocalRef, Typed, suggest};
+use super::{suggest, Abstract, Binding, Checker, ConstState, Def, LocalRef, Typed};
 use crate::ast::{self, BinaryOp, ExprKind, UnaryOp};
 use crate::diagnostic::{Code, Diagnostic};
 use crate::intrinsics::{self, Intrinsic, Pat};
@@ -25,7 +25,8 @@ impl Checker {
                 }
                 _ => {
                     self.error(
-                        Diagnostic::new(Code::InvalidLiteral, self.cur_file(), span, "float literal is out of range").with_label("too large for float"),
+                        Diagnostic::new(Code::InvalidLiteral, self.cur_file(), span, "float literal is out of range")
+                            .with_label("too large for float"),
                     );
                     None
                 }
@@ -73,12 +74,18 @@ impl Checker {
         };
         let file = self.cur_file();
         let Ok(v) = parsed else {
-            self.error(Diagnostic::new(Code::InvalidLiteral, file, span, "integer literal is out of range").with_label("too large"));
+            self.error(
+                Diagnostic::new(Code::InvalidLiteral, file, span, "integer literal is out of range")
+                    .with_label("too large"),
+            );
             return None;
         };
         if unsigned {
             let Ok(u) = u32::try_from(v) else {
-                self.error(Diagnostic::new(Code::InvalidLiteral, file, span, format!("{v} is out of range for `uint`")).with_label("too large for uint"));
+                self.error(
+                    Diagnostic::new(Code::InvalidLiteral, file, span, format!("{v} is out of range for `uint`"))
+                        .with_label("too large for uint"),
+                );
                 return None;
             };
             let id = self.push_expr(Expr::Literal(Literal::Uint(u)), self.t.uint, span);
@@ -136,8 +143,13 @@ impl Checker {
             }
             if builtin_type_or_intrinsic(name) {
                 self.error(
-                    Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a built-in function or type, not a value"))
-                        .with_label("call it with arguments"),
+                    Diagnostic::new(
+                        Code::NotAValue,
+                        file,
+                        span,
+                        format!("`{name}` is a built-in function or type, not a value"),
+                    )
+                    .with_label("call it with arguments"),
                 );
                 return None;
             }
@@ -153,12 +165,18 @@ impl Checker {
             }
             Some((_, _, false)) => {
                 let mname = self.modules[target].name.clone();
-                self.error(Diagnostic::new(Code::PrivateItem, file, span, format!("`{item}` is private to module `{mname}`")).with_label("not public"));
+                self.error(
+                    Diagnostic::new(Code::PrivateItem, file, span, format!("`{item}` is private to module `{mname}`"))
+                        .with_label("not public"),
+                );
                 None
             }
             None => {
                 let mname = self.modules[target].name.clone();
-                self.error(Diagnostic::new(Code::UnknownName, file, span, format!("module `{mname}` has no item `{item}`")).with_label("not found"));
+                self.error(
+                    Diagnostic::new(Code::UnknownName, file, span, format!("module `{mname}` has no item `{item}`"))
+                        .with_label("not found"),
+                );
                 None
             }
         }
@@ -180,9 +198,14 @@ impl Checker {
             Some(Binding { def: Def::Unresolved, .. }) => None,
             _ => {
                 self.error(
-                    Diagnostic::new(Code::UnknownModule, file, first.span, format!("`{}` is not an imported module", first.name))
-                        .with_label("not a module")
-                        .with_note(format!("import it with `use {};`", first.name)),
+                    Diagnostic::new(
+                        Code::UnknownModule,
+                        file,
+                        first.span,
+                        format!("`{}` is not an imported module", first.name),
+                    )
+                    .with_label("not a module")
+                    .with_note(format!("import it with `use {};`", first.name)),
                 );
                 None
             }
@@ -195,24 +218,36 @@ impl Checker {
             Def::Const(idx) => self.const_value(*idx, span),
             Def::Functions(_) => {
                 self.error(
-                    Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a function, not a value")).with_label("call it with arguments"),
+                    Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a function, not a value"))
+                        .with_label("call it with arguments"),
                 );
                 None
             }
             Def::Struct(_) => {
-                self.error(Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a struct type, not a value")).with_label("construct it with `(...)`"));
+                self.error(
+                    Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a struct type, not a value"))
+                        .with_label("construct it with `(...)`"),
+                );
                 None
             }
             Def::Module(_) => {
-                self.error(Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a module, not a value")).with_label("name an item with `module::item`"));
+                self.error(
+                    Diagnostic::new(Code::NotAValue, file, span, format!("`{name}` is a module, not a value"))
+                        .with_label("name an item with `module::item`"),
+                );
                 None
             }
             Def::Unresolved => None,
             Def::Ambiguous(from) => {
                 self.error(
-                    Diagnostic::new(Code::DuplicateDefinition, file, span, format!("`{name}` is ambiguous: glob imports bring it from {}", from.join(" and ")))
-                        .with_label("ambiguous name")
-                        .with_note("import it by name to choose one"),
+                    Diagnostic::new(
+                        Code::DuplicateDefinition,
+                        file,
+                        span,
+                        format!("`{name}` is ambiguous: glob imports bring it from {}", from.join(" and ")),
+                    )
+                    .with_label("ambiguous name")
+                    .with_note("import it by name to choose one"),
                 );
                 None
             }
@@ -228,7 +263,8 @@ impl Checker {
         match &self.consts[idx] {
             ConstState::InProgress => {
                 self.error(
-                    Diagnostic::new(Code::ConstEvalError, self.cur_file(), span, "constant depends on itself").with_label("cycle through this constant"),
+                    Diagnostic::new(Code::ConstEvalError, self.cur_file(), span, "constant depends on itself")
+                        .with_label("cycle through this constant"),
                 );
                 None
             }
@@ -275,7 +311,8 @@ impl Checker {
         candidates.extend(self.modules[self.cur.module].scope.keys().cloned());
         candidates.extend(BuiltinInput::ALL.iter().map(|b| b.name().to_string()));
         candidates.extend(intrinsics::TABLE.iter().map(|d| d.name.to_string()));
-        let mut d = Diagnostic::new(Code::UnknownName, self.cur_file(), span, format!("unknown name `{name}`")).with_label("not found in this scope");
+        let mut d = Diagnostic::new(Code::UnknownName, self.cur_file(), span, format!("unknown name `{name}`"))
+            .with_label("not found in this scope");
         if let Some(s) = suggest(name, candidates.iter().map(String::as_str)) {
             d = d.with_note(format!("did you mean `{s}`?"));
         } else if let Some((module, _)) = patina_stdlib::MODULES.iter().find(|(_, src)| defines_pub_fn(src, name)) {
@@ -290,9 +327,14 @@ impl Checker {
             Some(Abstract::Int(v)) => {
                 if i32::try_from(v).is_err() {
                     self.error(
-                        Diagnostic::new(Code::InvalidLiteral, self.cur_file(), t.span, format!("{v} is out of range for `int`"))
-                            .with_label("too large for int")
-                            .with_note("write it with a `u` suffix for a `uint`"),
+                        Diagnostic::new(
+                            Code::InvalidLiteral,
+                            self.cur_file(),
+                            t.span,
+                            format!("{v} is out of range for `int`"),
+                        )
+                        .with_label("too large for int")
+                        .with_note("write it with a `u` suffix for a `uint`"),
                     );
                 }
                 Typed { abs: None, ..t }
@@ -304,8 +346,12 @@ impl Checker {
     /// How an abstract literal can become `target`, if at all.
     fn abstract_fit(&self, a: Abstract, target: TypeId) -> Option<(u32, Literal)> {
         match (a, self.tir.ty(target)) {
-            (Abstract::Int(v), Type::Scalar(Scalar::Int)) => i32::try_from(v).ok().map(|i| (ABSTRACT_SAME_KIND, Literal::Int(i))),
-            (Abstract::Int(v), Type::Scalar(Scalar::Uint)) => u32::try_from(v).ok().map(|u| (ABSTRACT_SAME_KIND, Literal::Uint(u))),
+            (Abstract::Int(v), Type::Scalar(Scalar::Int)) => {
+                i32::try_from(v).ok().map(|i| (ABSTRACT_SAME_KIND, Literal::Int(i)))
+            }
+            (Abstract::Int(v), Type::Scalar(Scalar::Uint)) => {
+                u32::try_from(v).ok().map(|u| (ABSTRACT_SAME_KIND, Literal::Uint(u)))
+            }
             (Abstract::Int(v), Type::Scalar(Scalar::Float)) => Some((ABSTRACT_INT_TO_FLOAT, Literal::Float(v as f32))),
             (Abstract::Float(v), Type::Scalar(Scalar::Float)) => Some((ABSTRACT_SAME_KIND, Literal::Float(v as f32))),
             _ => None,
@@ -336,8 +382,9 @@ impl Checker {
             return Some(t.id);
         }
         let (want, found) = (self.type_name(target), self.type_name(t.ty));
-        let mut d = Diagnostic::new(Code::TypeMismatch, self.cur_file(), t.span, format!("expected `{want}`, found `{found}`"))
-            .with_label(format!("this is `{found}`"));
+        let mut d =
+            Diagnostic::new(Code::TypeMismatch, self.cur_file(), t.span, format!("expected `{want}`, found `{found}`"))
+                .with_label(format!("this is `{found}`"));
         if !context.is_empty() {
             d = d.with_note(context.to_string());
         }
@@ -365,7 +412,9 @@ impl Checker {
         let arg = self.concretize(arg);
         let t = self.tir.ty(arg.ty);
         let ok = match op {
-            UnaryOp::Neg => matches!(t.scalar(), Some(Scalar::Int | Scalar::Float)) && !matches!(t, Type::Matrix { .. }),
+            UnaryOp::Neg => {
+                matches!(t.scalar(), Some(Scalar::Int | Scalar::Float)) && !matches!(t, Type::Matrix { .. })
+            }
             UnaryOp::Not => t.scalar() == Some(Scalar::Bool),
             UnaryOp::BitNot => matches!(t.scalar(), Some(Scalar::Int | Scalar::Uint)),
         };
@@ -377,9 +426,14 @@ impl Checker {
                 UnaryOp::BitNot => "int, uint or their vectors",
             };
             self.error(
-                Diagnostic::new(Code::InvalidUnaryOperand, self.cur_file(), span, format!("cannot apply `{}` to `{tn}`", op.symbol()))
-                    .with_secondary(self.cur_file(), arg.span, format!("this is `{tn}`"))
-                    .with_note(format!("`{}` takes {what}", op.symbol())),
+                Diagnostic::new(
+                    Code::InvalidUnaryOperand,
+                    self.cur_file(),
+                    span,
+                    format!("cannot apply `{}` to `{tn}`", op.symbol()),
+                )
+                .with_secondary(self.cur_file(), arg.span, format!("this is `{tn}`"))
+                .with_note(format!("`{}` takes {what}", op.symbol())),
             );
             return None;
         }
@@ -399,7 +453,15 @@ impl Checker {
                 BinaryOp::Sub => x.checked_sub(y)?,
                 BinaryOp::Mul => x.checked_mul(y)?,
                 BinaryOp::Div | BinaryOp::Rem if y == 0 => {
-                    self.error(Diagnostic::new(Code::ConstEvalError, self.cur_file(), span, "division by zero in a constant expression").with_label("divides by zero"));
+                    self.error(
+                        Diagnostic::new(
+                            Code::ConstEvalError,
+                            self.cur_file(),
+                            span,
+                            "division by zero in a constant expression",
+                        )
+                        .with_label("divides by zero"),
+                    );
                     return Some(None);
                 }
                 BinaryOp::Div => x.checked_div(y)?,
@@ -457,9 +519,14 @@ impl Checker {
         let file = self.cur_file();
         let fail = |c: &mut Checker, note: &str| {
             let (ln, rn) = (c.type_name(l.ty), c.type_name(r.ty));
-            let mut d = Diagnostic::new(Code::InvalidBinaryOperands, file, span, format!("cannot apply `{}` to `{ln}` and `{rn}`", op.symbol()))
-                .with_secondary(file, l.span, format!("`{ln}`"))
-                .with_secondary(file, r.span, format!("`{rn}`"));
+            let mut d = Diagnostic::new(
+                Code::InvalidBinaryOperands,
+                file,
+                span,
+                format!("cannot apply `{}` to `{ln}` and `{rn}`", op.symbol()),
+            )
+            .with_secondary(file, l.span, format!("`{ln}`"))
+            .with_secondary(file, r.span, format!("`{rn}`"));
             if !note.is_empty() {
                 d = d.with_note(note.to_string());
             }
@@ -489,9 +556,19 @@ impl Checker {
                 let float = Some(Scalar::Float);
                 let result = match (op, lt, rt) {
                     (BinaryOp::Mul, Type::Matrix { size: a }, Type::Matrix { size: b }) if a == b => Some(l.ty),
-                    (BinaryOp::Add | BinaryOp::Sub, Type::Matrix { size: a }, Type::Matrix { size: b }) if a == b => Some(l.ty),
-                    (BinaryOp::Mul, Type::Matrix { size: a }, Type::Vector { size: b, scalar: Scalar::Float }) if a == b => Some(r.ty),
-                    (BinaryOp::Mul, Type::Vector { size: a, scalar: Scalar::Float }, Type::Matrix { size: b }) if a == b => Some(l.ty),
+                    (BinaryOp::Add | BinaryOp::Sub, Type::Matrix { size: a }, Type::Matrix { size: b }) if a == b => {
+                        Some(l.ty)
+                    }
+                    (BinaryOp::Mul, Type::Matrix { size: a }, Type::Vector { size: b, scalar: Scalar::Float })
+                        if a == b =>
+                    {
+                        Some(r.ty)
+                    }
+                    (BinaryOp::Mul, Type::Vector { size: a, scalar: Scalar::Float }, Type::Matrix { size: b })
+                        if a == b =>
+                    {
+                        Some(l.ty)
+                    }
                     (BinaryOp::Mul, Type::Matrix { .. }, Type::Scalar(_)) if rt.scalar() == float => Some(l.ty),
                     (BinaryOp::Mul, Type::Scalar(_), Type::Matrix { .. }) if lt.scalar() == float => Some(r.ty),
                     _ => None,
@@ -581,8 +658,13 @@ impl Checker {
                     Err(msg) => {
                         let tn = self.type_name(base.ty);
                         self.error(
-                            Diagnostic::new(Code::NoSuchField, file, field.span, format!("invalid swizzle `{}` on `{tn}`: {msg}", field.name))
-                                .with_label("not a swizzle of this vector"),
+                            Diagnostic::new(
+                                Code::NoSuchField,
+                                file,
+                                field.span,
+                                format!("invalid swizzle `{}` on `{tn}`: {msg}", field.name),
+                            )
+                            .with_label("not a swizzle of this vector"),
                         );
                         return None;
                     }
@@ -590,7 +672,11 @@ impl Checker {
                 let len = pattern.len() as u8;
                 let mut pat = [0u8; 4];
                 pat[..pattern.len()].copy_from_slice(&pattern);
-                let ty = if len == 1 { self.intern(Type::Scalar(scalar)) } else { self.intern(Type::Vector { size: len, scalar }) };
+                let ty = if len == 1 {
+                    self.intern(Type::Scalar(scalar))
+                } else {
+                    self.intern(Type::Vector { size: len, scalar })
+                };
                 let id = self.push_expr(Expr::Swizzle { vector: base.id, pattern: pat, len }, ty, span);
                 Some(Typed { id, ty, abs: None, span })
             }
@@ -605,8 +691,13 @@ impl Checker {
                     None => {
                         let name = def.name.clone();
                         let names: Vec<String> = def.fields.iter().map(|f| f.name.clone()).collect();
-                        let mut d = Diagnostic::new(Code::NoSuchField, file, field.span, format!("struct `{name}` has no field `{}`", field.name))
-                            .with_label("unknown field");
+                        let mut d = Diagnostic::new(
+                            Code::NoSuchField,
+                            file,
+                            field.span,
+                            format!("struct `{name}` has no field `{}`", field.name),
+                        )
+                        .with_label("unknown field");
                         if let Some(sg) = suggest(&field.name, names.iter().map(String::as_str)) {
                             d = d.with_note(format!("did you mean `{sg}`?"));
                         } else {
@@ -620,7 +711,8 @@ impl Checker {
             _ => {
                 let tn = self.type_name(base.ty);
                 self.error(
-                    Diagnostic::new(Code::NoSuchField, file, field.span, format!("`{tn}` has no fields")).with_secondary(file, base.span, format!("this is `{tn}`")),
+                    Diagnostic::new(Code::NoSuchField, file, field.span, format!("`{tn}` has no fields"))
+                        .with_secondary(file, base.span, format!("this is `{tn}`")),
                 );
                 None
             }
@@ -647,7 +739,13 @@ impl Checker {
         if !matches!(self.tir.ty(index.ty), Type::Scalar(Scalar::Int | Scalar::Uint)) {
             let tn = self.type_name(index.ty);
             self.error(
-                Diagnostic::new(Code::TypeMismatch, file, index.span, format!("index must be `int` or `uint`, found `{tn}`")).with_label(format!("this is `{tn}`")),
+                Diagnostic::new(
+                    Code::TypeMismatch,
+                    file,
+                    index.span,
+                    format!("index must be `int` or `uint`, found `{tn}`"),
+                )
+                .with_label(format!("this is `{tn}`")),
             );
             return None;
         }
@@ -668,7 +766,10 @@ impl Checker {
             return None;
         }
         if checked.len() as u32 > super::MAX_ARRAY_LEN {
-            self.error(Diagnostic::new(Code::InvalidArraySize, file, span, "array literal is too long").with_label("too many elements"));
+            self.error(
+                Diagnostic::new(Code::InvalidArraySize, file, span, "array literal is too long")
+                    .with_label("too many elements"),
+            );
             return None;
         }
         // The element type is the first non-abstract element's, else the first's default.
@@ -683,7 +784,10 @@ impl Checker {
             }
         };
         if matches!(self.tir.ty(elem), Type::Texture(_)) {
-            self.error(Diagnostic::new(Code::InvalidTypeUse, file, span, "arrays of textures are not allowed").with_label("texture elements"));
+            self.error(
+                Diagnostic::new(Code::InvalidTypeUse, file, span, "arrays of textures are not allowed")
+                    .with_label("texture elements"),
+            );
             return None;
         }
         let mut comps = Vec::new();
@@ -705,7 +809,9 @@ impl Checker {
             ConstValue::Composite(t, parts) => {
                 let part_types: Vec<TypeId> = match self.tir.ty(*t) {
                     Type::Vector { scalar, .. } => vec![self.intern(Type::Scalar(scalar)); parts.len()],
-                    Type::Matrix { size } => vec![self.intern(Type::Vector { size, scalar: Scalar::Float }); parts.len()],
+                    Type::Matrix { size } => {
+                        vec![self.intern(Type::Vector { size, scalar: Scalar::Float }); parts.len()]
+                    }
                     Type::Array { base, .. } => vec![base; parts.len()],
                     Type::Struct(s) => self.tir.structs[s].fields.iter().map(|f| f.ty).collect(),
                     _ => vec![self.t.float; parts.len()],
@@ -729,7 +835,15 @@ impl Checker {
         let target = if callee.segments.len() == 1 {
             if let Some((r, _)) = self.lookup_local(&name) {
                 let _ = r;
-                self.error(Diagnostic::new(Code::NotAValue, file, callee.span, format!("`{name}` is a local value, not a function")).with_label("not callable"));
+                self.error(
+                    Diagnostic::new(
+                        Code::NotAValue,
+                        file,
+                        callee.span,
+                        format!("`{name}` is a local value, not a function"),
+                    )
+                    .with_label("not callable"),
+                );
                 return None;
             }
             match self.modules[self.cur.module].scope.get(&name).map(|b| b.def.clone()) {
@@ -738,14 +852,22 @@ impl Checker {
                 Some(Def::Struct(s)) => Callee::Struct(s),
                 Some(Def::Ambiguous(from)) => {
                     self.error(
-                        Diagnostic::new(Code::DuplicateDefinition, file, callee.span, format!("`{name}` is ambiguous: glob imports bring it from {}", from.join(" and ")))
-                            .with_label("ambiguous name")
-                            .with_note("import it by name to choose one"),
+                        Diagnostic::new(
+                            Code::DuplicateDefinition,
+                            file,
+                            callee.span,
+                            format!("`{name}` is ambiguous: glob imports bring it from {}", from.join(" and ")),
+                        )
+                        .with_label("ambiguous name")
+                        .with_note("import it by name to choose one"),
                     );
                     return None;
                 }
                 Some(Def::Const(_) | Def::Module(_)) => {
-                    self.error(Diagnostic::new(Code::NotAValue, file, callee.span, format!("`{name}` is not a function")).with_label("not callable"));
+                    self.error(
+                        Diagnostic::new(Code::NotAValue, file, callee.span, format!("`{name}` is not a function"))
+                            .with_label("not callable"),
+                    );
                     return None;
                 }
                 None => {
@@ -762,21 +884,40 @@ impl Checker {
         } else {
             let (m, item) = self.qualified(callee)?;
             match self.modules[m].items.get(&item).cloned() {
-                Some((Def::Functions(f), _, true)) => Callee::Functions(f.into_iter().filter(|f| self.sigs[f.index()].is_pub).collect()),
+                Some((Def::Functions(f), _, true)) => {
+                    Callee::Functions(f.into_iter().filter(|f| self.sigs[f.index()].is_pub).collect())
+                }
                 Some((Def::Struct(s), _, true)) => Callee::Struct(s),
                 Some((_, _, false)) => {
                     let mname = self.modules[m].name.clone();
-                    self.error(Diagnostic::new(Code::PrivateItem, file, callee.span, format!("`{item}` is private to module `{mname}`")).with_label("not public"));
+                    self.error(
+                        Diagnostic::new(
+                            Code::PrivateItem,
+                            file,
+                            callee.span,
+                            format!("`{item}` is private to module `{mname}`"),
+                        )
+                        .with_label("not public"),
+                    );
                     return None;
                 }
                 Some(_) => {
-                    self.error(Diagnostic::new(Code::NotAValue, file, callee.span, format!("`{item}` is not a function")).with_label("not callable"));
+                    self.error(
+                        Diagnostic::new(Code::NotAValue, file, callee.span, format!("`{item}` is not a function"))
+                            .with_label("not callable"),
+                    );
                     return None;
                 }
                 None => {
                     let mname = self.modules[m].name.clone();
                     let names: Vec<String> = self.modules[m].items.keys().cloned().collect();
-                    let mut d = Diagnostic::new(Code::UnknownName, file, callee.span, format!("module `{mname}` has no item `{item}`")).with_label("not found");
+                    let mut d = Diagnostic::new(
+                        Code::UnknownName,
+                        file,
+                        callee.span,
+                        format!("module `{mname}` has no item `{item}`"),
+                    )
+                    .with_label("not found");
                     if let Some(s) = suggest(&item, names.iter().map(String::as_str)) {
                         d = d.with_note(format!("did you mean `{s}`?"));
                     }
@@ -795,9 +936,14 @@ impl Checker {
                 None => {
                     if let Some(first) = seen_named {
                         self.error(
-                            Diagnostic::new(Code::BadNamedArgument, file, a.value.span, "positional argument after a named argument")
-                                .with_label("positional")
-                                .with_secondary(file, first, "first named argument"),
+                            Diagnostic::new(
+                                Code::BadNamedArgument,
+                                file,
+                                a.value.span,
+                                "positional argument after a named argument",
+                            )
+                            .with_label("positional")
+                            .with_secondary(file, first, "first named argument"),
                         );
                         return None;
                     }
@@ -820,7 +966,15 @@ impl Checker {
             Callee::Intrinsic(i) => self.intrinsic_call(i, checked, span),
             Callee::Type(t) => {
                 if let Some((Some(n), _)) = checked.iter().find(|(n, _)| n.is_some()) {
-                    self.error(Diagnostic::new(Code::BadNamedArgument, file, n.span, "constructors of built-in types take positional arguments only").with_label("named argument"));
+                    self.error(
+                        Diagnostic::new(
+                            Code::BadNamedArgument,
+                            file,
+                            n.span,
+                            "constructors of built-in types take positional arguments only",
+                        )
+                        .with_label("named argument"),
+                    );
                     return None;
                 }
                 let ty = self.intern(t);
@@ -847,7 +1001,11 @@ impl Checker {
 
     /// Matches arguments to one candidate's parameters: the argument for each
     /// parameter (by index), and the cost, or why it does not apply.
-    fn match_args(&self, f: FunctionId, args: &[(Option<ast::Ident>, Typed)]) -> Result<(Vec<Option<usize>>, u32), ArgMismatch> {
+    fn match_args(
+        &self,
+        f: FunctionId,
+        args: &[(Option<ast::Ident>, Typed)],
+    ) -> Result<(Vec<Option<usize>>, u32), ArgMismatch> {
         let sig = &self.sigs[f.index()];
         let mut slots: Vec<Option<usize>> = vec![None; sig.params.len()];
         for (i, (name, _)) in args.iter().enumerate() {
@@ -885,7 +1043,13 @@ impl Checker {
         Ok((slots, cost))
     }
 
-    fn user_call(&mut self, name: &str, set: &[FunctionId], args: Vec<(Option<ast::Ident>, Typed)>, span: Span) -> Option<Typed> {
+    fn user_call(
+        &mut self,
+        name: &str,
+        set: &[FunctionId],
+        args: Vec<(Option<ast::Ident>, Typed)>,
+        span: Span,
+    ) -> Option<Typed> {
         let file = self.cur_file();
         let set: Vec<FunctionId> = set.iter().copied().filter(|f| !self.sigs[f.index()].name.is_empty()).collect();
         if set.is_empty() {
@@ -900,7 +1064,8 @@ impl Checker {
             }
         }
         let best_cost = viable.iter().map(|v| v.2).min();
-        let best: Vec<&(FunctionId, Vec<Option<usize>>, u32)> = viable.iter().filter(|v| Some(v.2) == best_cost).collect();
+        let best: Vec<&(FunctionId, Vec<Option<usize>>, u32)> =
+            viable.iter().filter(|v| Some(v.2) == best_cost).collect();
         let arg_types: Vec<String> = args.iter().map(|(_, t)| self.type_name(t.ty)).collect();
         if best.len() > 1 {
             let mut d = Diagnostic::new(Code::AmbiguousCall, file, span, format!("call to `{name}` is ambiguous"))
@@ -915,8 +1080,12 @@ impl Checker {
         let Some((f, slots, _)) = best.first().map(|v| (*v).clone()) else {
             // When every overload rejects the same named argument, say so rather than listing overloads.
             let same_name_problem = match mismatches.first() {
-                Some((_, ArgMismatch::UnknownName(a))) => mismatches.iter().all(|(_, m)| matches!(m, ArgMismatch::UnknownName(b) if b == a)),
-                Some((_, ArgMismatch::Repeated(a))) => mismatches.iter().all(|(_, m)| matches!(m, ArgMismatch::Repeated(b) if b == a)),
+                Some((_, ArgMismatch::UnknownName(a))) => {
+                    mismatches.iter().all(|(_, m)| matches!(m, ArgMismatch::UnknownName(b) if b == a))
+                }
+                Some((_, ArgMismatch::Repeated(a))) => {
+                    mismatches.iter().all(|(_, m)| matches!(m, ArgMismatch::Repeated(b) if b == a))
+                }
                 _ => false,
             };
             if set.len() == 1 || same_name_problem {
@@ -940,7 +1109,13 @@ impl Checker {
                     .with_label("argument missing"),
                     ArgMismatch::UnknownName(a) => {
                         let n = args[*a].0.clone().map(|n| (n.name, n.span)).unwrap_or_default();
-                        let mut d = Diagnostic::new(Code::BadNamedArgument, file, n.1, format!("`{name}` has no parameter `{}`", n.0)).with_label("unknown parameter");
+                        let mut d = Diagnostic::new(
+                            Code::BadNamedArgument,
+                            file,
+                            n.1,
+                            format!("`{name}` has no parameter `{}`", n.0),
+                        )
+                        .with_label("unknown parameter");
                         if let Some(s) = suggest(&n.0, sig.params.iter().map(|p| p.0.as_str())) {
                             d = d.with_note(format!("did you mean `{s}`?"));
                         }
@@ -948,19 +1123,30 @@ impl Checker {
                     }
                     ArgMismatch::Repeated(a) => {
                         let sp = args[*a].0.as_ref().map_or(args[*a].1.span, |n| n.span);
-                        Diagnostic::new(Code::BadNamedArgument, file, sp, "parameter is given more than once").with_label("given again here")
+                        Diagnostic::new(Code::BadNamedArgument, file, sp, "parameter is given more than once")
+                            .with_label("given again here")
                     }
                     ArgMismatch::Type(a, p) => {
                         let (want, found) = (self.type_name(sig.params[*p].1), self.type_name(args[*a].1.ty));
-                        Diagnostic::new(Code::TypeMismatch, file, args[*a].1.span, format!("expected `{want}`, found `{found}`"))
-                            .with_label(format!("argument `{}` is `{found}`", sig.params[*p].0))
-                            .with_secondary(sig.file, sig.name_span, "function defined here")
+                        Diagnostic::new(
+                            Code::TypeMismatch,
+                            file,
+                            args[*a].1.span,
+                            format!("expected `{want}`, found `{found}`"),
+                        )
+                        .with_label(format!("argument `{}` is `{found}`", sig.params[*p].0))
+                        .with_secondary(sig.file, sig.name_span, "function defined here")
                     }
                 };
                 self.error(d.with_note(format!("signature: {text}")));
             } else {
-                let mut d = Diagnostic::new(Code::NoMatchingOverload, file, span, format!("no overload of `{name}` takes ({})", arg_types.join(", ")))
-                    .with_label("no matching overload");
+                let mut d = Diagnostic::new(
+                    Code::NoMatchingOverload,
+                    file,
+                    span,
+                    format!("no overload of `{name}` takes ({})", arg_types.join(", ")),
+                )
+                .with_label("no matching overload");
                 for f in &set {
                     d = d.with_note(format!("candidate: {}", self.signature_text(*f)));
                 }
@@ -989,8 +1175,13 @@ impl Checker {
         let def = fun.def();
         if let Some((Some(n), _)) = args.iter().find(|(n, _)| n.is_some()) {
             self.error(
-                Diagnostic::new(Code::BadNamedArgument, file, n.span, format!("built-in function `{}` takes positional arguments only", def.name))
-                    .with_label("named argument"),
+                Diagnostic::new(
+                    Code::BadNamedArgument,
+                    file,
+                    n.span,
+                    format!("built-in function `{}` takes positional arguments only", def.name),
+                )
+                .with_label("named argument"),
             );
             return None;
         }
@@ -1023,7 +1214,8 @@ impl Checker {
             if !ov.class.contains(t) {
                 continue;
             }
-            let expected: Vec<TypeId> = ov.params.iter().map(|p| intrinsics::instantiate(*p, t)).map(|ty| self.intern(ty)).collect();
+            let expected: Vec<TypeId> =
+                ov.params.iter().map(|p| intrinsics::instantiate(*p, t)).map(|ty| self.intern(ty)).collect();
             if !args.iter().zip(&expected).all(|(a, e)| self.fit_cost(a, *e).is_some()) {
                 continue;
             }
@@ -1043,16 +1235,32 @@ impl Checker {
                 Code::WrongArgumentCount,
                 file,
                 span,
-                format!("`{}` takes {} arguments, {} given", def.name, arities.iter().map(ToString::to_string).collect::<Vec<_>>().join(" or "), args.len()),
+                format!(
+                    "`{}` takes {} arguments, {} given",
+                    def.name,
+                    arities.iter().map(ToString::to_string).collect::<Vec<_>>().join(" or "),
+                    args.len()
+                ),
             )
             .with_label("wrong number of arguments")
         } else {
-            Diagnostic::new(Code::NoMatchingOverload, file, span, format!("no overload of `{}` takes ({})", def.name, arg_types.join(", ")))
-                .with_label("no matching overload")
+            Diagnostic::new(
+                Code::NoMatchingOverload,
+                file,
+                span,
+                format!("no overload of `{}` takes ({})", def.name, arg_types.join(", ")),
+            )
+            .with_label("no matching overload")
         };
         for ov in def.overloads {
             let params: Vec<&str> = ov.params.iter().map(|p| pat_name(*p)).collect();
-            d = d.with_note(format!("overload: {}({}) -> {} where T is {}", def.name, params.join(", "), pat_name(ov.ret), ov.class.describe()));
+            d = d.with_note(format!(
+                "overload: {}({}) -> {} where T is {}",
+                def.name,
+                params.join(", "),
+                pat_name(ov.ret),
+                ov.class.describe()
+            ));
         }
         self.error(d);
         None
@@ -1062,9 +1270,14 @@ impl Checker {
         let tn = self.type_name(ty);
         let arg_types: Vec<String> = args.iter().map(|t| self.type_name(t.ty)).collect();
         self.error(
-            Diagnostic::new(Code::InvalidConstructor, self.cur_file(), span, format!("cannot construct `{tn}` from ({})", arg_types.join(", ")))
-                .with_label("invalid constructor arguments")
-                .with_note(note.to_string()),
+            Diagnostic::new(
+                Code::InvalidConstructor,
+                self.cur_file(),
+                span,
+                format!("cannot construct `{tn}` from ({})", arg_types.join(", ")),
+            )
+            .with_label("invalid constructor arguments")
+            .with_note(note.to_string()),
         );
         None
     }
@@ -1108,7 +1321,11 @@ impl Checker {
                     }
                     match self.tir.ty(a.ty) {
                         Type::Scalar(from) => {
-                            let value = if from == scalar { a.id } else { self.push_expr(Expr::Convert { value: a.id, to: scalar }, scalar_ty, a.span) };
+                            let value = if from == scalar {
+                                a.id
+                            } else {
+                                self.push_expr(Expr::Convert { value: a.id, to: scalar }, scalar_ty, a.span)
+                            };
                             return done(self, Expr::Splat { size, value });
                         }
                         Type::Vector { size: n, scalar: from } if n == size => {
@@ -1132,13 +1349,23 @@ impl Checker {
                         Type::Scalar(s) if s == scalar => total += 1,
                         Type::Vector { size: n, scalar: s } if s == scalar => total += u32::from(n),
                         _ => {
-                            return self.constructor_error(ty, span, &args, &format!("components of `{written}` must be `{}` scalars or vectors", scalar.name()))
+                            return self.constructor_error(
+                                ty,
+                                span,
+                                &args,
+                                &format!("components of `{written}` must be `{}` scalars or vectors", scalar.name()),
+                            )
                         }
                     }
                     comps.push(a.id);
                 }
                 if total != u32::from(size) {
-                    return self.constructor_error(ty, span, &args, &format!("the components add up to {total}, but `{written}` has {size}"));
+                    return self.constructor_error(
+                        ty,
+                        span,
+                        &args,
+                        &format!("the components add up to {total}, but `{written}` has {size}"),
+                    );
                 }
                 done(self, Expr::Compose { ty, components: comps })
             }
@@ -1156,7 +1383,12 @@ impl Checker {
                     let mut scalars = Vec::new();
                     for a in &args {
                         if self.fit_cost(a, self.t.float).is_none() {
-                            return self.constructor_error(ty, span, &args, &format!("`{written}` takes {n} `vec{n}` columns or {} floats", n * n));
+                            return self.constructor_error(
+                                ty,
+                                span,
+                                &args,
+                                &format!("`{written}` takes {n} `vec{n}` columns or {} floats", n * n),
+                            );
                         }
                         scalars.push(self.coerce(*a, self.t.float, "")?);
                     }
@@ -1166,7 +1398,12 @@ impl Checker {
                     }
                     return done(self, Expr::Compose { ty, components: cols });
                 }
-                self.constructor_error(ty, span, &args, &format!("`{written}` takes {n} `vec{n}` columns or {} floats, in column order", n * n))
+                self.constructor_error(
+                    ty,
+                    span,
+                    &args,
+                    &format!("`{written}` takes {n} `vec{n}` columns or {} floats, in column order", n * n),
+                )
             }
             _ => self.constructor_error(ty, span, &args, "this type has no constructor"),
         }
@@ -1182,21 +1419,42 @@ impl Checker {
                 None if i < slots.len() => i,
                 None => {
                     self.error(
-                        Diagnostic::new(Code::WrongArgumentCount, file, span, format!("struct `{}` has {} fields, {} given", def.name, def.fields.len(), args.len()))
-                            .with_label("too many values"),
+                        Diagnostic::new(
+                            Code::WrongArgumentCount,
+                            file,
+                            span,
+                            format!("struct `{}` has {} fields, {} given", def.name, def.fields.len(), args.len()),
+                        )
+                        .with_label("too many values"),
                     );
                     return None;
                 }
                 Some(n) => match def.fields.iter().position(|f| f.name == n.name) {
                     Some(idx) => idx,
                     None => {
-                        self.error(Diagnostic::new(Code::BadNamedArgument, file, n.span, format!("struct `{}` has no field `{}`", def.name, n.name)).with_label("unknown field"));
+                        self.error(
+                            Diagnostic::new(
+                                Code::BadNamedArgument,
+                                file,
+                                n.span,
+                                format!("struct `{}` has no field `{}`", def.name, n.name),
+                            )
+                            .with_label("unknown field"),
+                        );
                         return None;
                     }
                 },
             };
             if slots[idx].is_some() {
-                self.error(Diagnostic::new(Code::BadNamedArgument, file, t.span, format!("field `{}` is given more than once", def.fields[idx].name)).with_label("given again here"));
+                self.error(
+                    Diagnostic::new(
+                        Code::BadNamedArgument,
+                        file,
+                        t.span,
+                        format!("field `{}` is given more than once", def.fields[idx].name),
+                    )
+                    .with_label("given again here"),
+                );
                 return None;
             }
             slots[idx] = Some(*t);
@@ -1207,8 +1465,13 @@ impl Checker {
                 Some(t) => comps.push(self.coerce(t, f.ty, &format!("field `{}` of `{}`", f.name, def.name))?),
                 None => {
                     self.error(
-                        Diagnostic::new(Code::WrongArgumentCount, file, span, format!("missing field `{}` in constructor of `{}`", f.name, def.name))
-                            .with_label("field missing"),
+                        Diagnostic::new(
+                            Code::WrongArgumentCount,
+                            file,
+                            span,
+                            format!("missing field `{}` in constructor of `{}`", f.name, def.name),
+                        )
+                        .with_label("field missing"),
                     );
                     return None;
                 }
@@ -1271,7 +1534,10 @@ fn parse_swizzle(name: &str, size: u8) -> Result<Vec<u8>, String> {
         if name.chars().all(|c| set.contains(c)) {
             let idx: Vec<u8> = name.chars().map(|c| set.find(c).unwrap_or(0) as u8).collect();
             if let Some(&bad) = idx.iter().find(|&&i| i >= size) {
-                return Err(format!("component `{}` is past the end of a {size}-component vector", set.as_bytes()[bad as usize] as char));
+                return Err(format!(
+                    "component `{}` is past the end of a {size}-component vector",
+                    set.as_bytes()[bad as usize] as char
+                ));
             }
             return Ok(idx);
         }

@@ -136,6 +136,14 @@ pub(crate) struct ModuleInfo {
     pub syntax_errors: Vec<Span>,
 }
 
+/// A parameter after its type, default and range are resolved.
+pub(crate) struct ResolvedParam {
+    pub name: String,
+    pub ty: Option<TypeId>,
+    pub default: Option<ConstValue>,
+    pub range: Option<(f64, f64)>,
+}
+
 /// A function's signature, known before any body is checked.
 #[derive(Clone, Debug)]
 pub(crate) struct Sig {
@@ -219,8 +227,29 @@ pub(crate) struct CommonTypes {
 }
 
 pub(crate) const BUILTIN_TYPES: &[&str] = &[
-    "bool", "int", "uint", "float", "vec2", "vec3", "vec4", "ivec2", "ivec3", "ivec4", "uvec2", "uvec3", "uvec4",
-    "bvec2", "bvec3", "bvec4", "mat2", "mat3", "mat4", "color", "texture2d", "texture3d", "texture2d_array",
+    "bool",
+    "int",
+    "uint",
+    "float",
+    "vec2",
+    "vec3",
+    "vec4",
+    "ivec2",
+    "ivec3",
+    "ivec4",
+    "uvec2",
+    "uvec3",
+    "uvec4",
+    "bvec2",
+    "bvec3",
+    "bvec4",
+    "mat2",
+    "mat3",
+    "mat4",
+    "color",
+    "texture2d",
+    "texture3d",
+    "texture2d_array",
 ];
 
 pub(crate) fn builtin_type(name: &str) -> Option<Type> {
@@ -377,7 +406,8 @@ impl Checker {
         self.check_recursion();
         crate::uniformity::check(&self.tir, &mut self.diags);
         // After a syntax error, names from the lost code look undefined: those reports are follow-on errors.
-        let broken_files: Vec<FileId> = self.modules.iter().filter(|m| !m.syntax_errors.is_empty()).map(|m| m.file).collect();
+        let broken_files: Vec<FileId> =
+            self.modules.iter().filter(|m| !m.syntax_errors.is_empty()).map(|m| m.file).collect();
         self.diags.retain(|d| {
             !(broken_files.contains(&d.primary.file)
                 && matches!(d.code, Code::UnknownName | Code::UnknownType | Code::MissingReturn | Code::UnusedVariable))
@@ -389,7 +419,14 @@ impl Checker {
         let before = self.diags.len();
         let ast = parser::parse(file, text, &mut self.diags);
         let syntax_errors = self.diags[before..].iter().filter(|d| d.is_error()).map(|d| d.primary.span).collect();
-        self.modules.push(ModuleInfo { name, file, ast, items: IndexMap::new(), scope: IndexMap::new(), syntax_errors });
+        self.modules.push(ModuleInfo {
+            name,
+            file,
+            ast,
+            items: IndexMap::new(),
+            scope: IndexMap::new(),
+            syntax_errors,
+        });
         self.modules.len() - 1
     }
 
@@ -406,7 +443,11 @@ impl Checker {
     }
 
     /// Finds or loads the module a path names. Returns `None` if there is none.
-    fn ensure_module(&mut self, segments: &[ast::Ident], loader: &mut dyn ModuleLoader) -> Option<Result<ModIdx, String>> {
+    fn ensure_module(
+        &mut self,
+        segments: &[ast::Ident],
+        loader: &mut dyn ModuleLoader,
+    ) -> Option<Result<ModIdx, String>> {
         let (root, name) = Self::module_key(segments)?;
         let key = format!("{root}::{name}");
         if let Some(&m) = self.module_keys.get(&key) {
@@ -462,8 +503,13 @@ impl Checker {
                     None => {
                         let span = module_segs[0].span.to(module_segs[module_segs.len() - 1].span);
                         let text: Vec<&str> = module_segs.iter().map(|s| s.name.as_str()).collect();
-                        let mut d = Diagnostic::new(Code::UnknownModule, file, span, format!("no module named `{}`", text.join("::")))
-                            .with_label("not found");
+                        let mut d = Diagnostic::new(
+                            Code::UnknownModule,
+                            file,
+                            span,
+                            format!("no module named `{}`", text.join("::")),
+                        )
+                        .with_label("not found");
                         let last = &module_segs[module_segs.len() - 1].name;
                         if let Some(s) = suggest(last, patina_stdlib::MODULES.iter().map(|(n, _)| *n)) {
                             d = d.with_note(format!("the standard library has a module `{s}`"));
@@ -500,8 +546,13 @@ impl Checker {
         let file = self.file_of(m);
         if is_builtin_name(&name.name) {
             self.error(
-                Diagnostic::new(Code::BuiltinRedefined, file, name.span, format!("`{}` is a built-in name and cannot be redefined", name.name))
-                    .with_label("defined here"),
+                Diagnostic::new(
+                    Code::BuiltinRedefined,
+                    file,
+                    name.span,
+                    format!("`{}` is a built-in name and cannot be redefined", name.name),
+                )
+                .with_label("defined here"),
             );
             return;
         }
@@ -516,14 +567,21 @@ impl Checker {
             (Some((_, prev, _)), _) => {
                 let prev = *prev;
                 self.error(
-                    Diagnostic::new(Code::DuplicateDefinition, file, name.span, format!("`{}` is defined more than once", name.name))
-                        .with_label("defined again here")
-                        .with_secondary(file, prev, "first defined here"),
+                    Diagnostic::new(
+                        Code::DuplicateDefinition,
+                        file,
+                        name.span,
+                        format!("`{}` is defined more than once", name.name),
+                    )
+                    .with_label("defined again here")
+                    .with_secondary(file, prev, "first defined here"),
                 );
             }
             (None, def) => {
                 module.items.insert(name.name.clone(), (def.clone(), name.span, is_pub));
-                module.scope.insert(name.name.clone(), Binding { def, span: name.span, imported_from: None, from_glob: false });
+                module
+                    .scope
+                    .insert(name.name.clone(), Binding { def, span: name.span, imported_from: None, from_glob: false });
             }
         }
     }
@@ -536,7 +594,13 @@ impl Checker {
             match item {
                 Item::Struct(s) => {
                     let id = self.tir.structs.append(
-                        tir::StructDef { name: s.name.name.clone(), module: module_name.clone(), fields: Vec::new(), doc: s.doc.clone(), file },
+                        tir::StructDef {
+                            name: s.name.name.clone(),
+                            module: module_name.clone(),
+                            fields: Vec::new(),
+                            doc: s.doc.clone(),
+                            file,
+                        },
                         s.span,
                     );
                     self.struct_name_spans.push(s.name.span);
@@ -573,8 +637,12 @@ impl Checker {
 
     fn resolve_imports(&mut self, m: ModIdx) {
         let file = self.file_of(m);
-        let uses: Vec<ast::UseDecl> =
-            self.modules[m].ast.items.iter().filter_map(|i| if let Item::Use(u) = i { Some(u.clone()) } else { None }).collect();
+        let uses: Vec<ast::UseDecl> = self.modules[m]
+            .ast
+            .items
+            .iter()
+            .filter_map(|i| if let Item::Use(u) = i { Some(u.clone()) } else { None })
+            .collect();
         for u in uses {
             let segs = &u.path.segments;
             match &u.tree {
@@ -635,8 +703,13 @@ impl Checker {
         let found = self.modules[target].items.get(&item.name).cloned();
         match found {
             None => {
-                let mut d = Diagnostic::new(Code::UnknownImport, file, item.span, format!("module `{from}` has no item `{}`", item.name))
-                    .with_label("not found");
+                let mut d = Diagnostic::new(
+                    Code::UnknownImport,
+                    file,
+                    item.span,
+                    format!("module `{from}` has no item `{}`", item.name),
+                )
+                .with_label("not found");
                 let names: Vec<String> = self.modules[target].items.keys().cloned().collect();
                 if let Some(s) = suggest(&item.name, names.iter().map(String::as_str)) {
                     d = d.with_note(format!("did you mean `{s}`?"));
@@ -650,9 +723,14 @@ impl Checker {
                 self.bind_import(m, &name, Def::Unresolved, String::new(), false);
                 let tfile = self.file_of(target);
                 self.error(
-                    Diagnostic::new(Code::PrivateItem, file, item.span, format!("`{}` is private to module `{from}`", item.name))
-                        .with_label("not public")
-                        .with_secondary(tfile, def_span, "defined here without `pub`"),
+                    Diagnostic::new(
+                        Code::PrivateItem,
+                        file,
+                        item.span,
+                        format!("`{}` is private to module `{from}`", item.name),
+                    )
+                    .with_label("not public")
+                    .with_secondary(tfile, def_span, "defined here without `pub`"),
                 );
             }
             Some((def, _, true)) => {
@@ -667,16 +745,24 @@ impl Checker {
         if def == Def::Unresolved {
             let scope = &mut self.modules[m].scope;
             if !scope.contains_key(&name.name) {
-                scope.insert(name.name.clone(), Binding { def, span: name.span, imported_from: Some(from), from_glob: false });
+                scope.insert(
+                    name.name.clone(),
+                    Binding { def, span: name.span, imported_from: Some(from), from_glob: false },
+                );
             }
             return;
         }
         if is_builtin_name(&name.name) {
             if !glob {
                 self.error(
-                    Diagnostic::new(Code::BuiltinRedefined, file, name.span, format!("`{}` is a built-in name and cannot be imported", name.name))
-                        .with_label("imported here")
-                        .with_note("import it under another name with `as`"),
+                    Diagnostic::new(
+                        Code::BuiltinRedefined,
+                        file,
+                        name.span,
+                        format!("`{}` is a built-in name and cannot be imported", name.name),
+                    )
+                    .with_label("imported here")
+                    .with_note("import it under another name with `as`"),
                 );
             }
             return;
@@ -684,7 +770,10 @@ impl Checker {
         let module = &mut self.modules[m];
         match module.scope.get_mut(&name.name) {
             None => {
-                module.scope.insert(name.name.clone(), Binding { def, span: name.span, imported_from: Some(from), from_glob: glob });
+                module.scope.insert(
+                    name.name.clone(),
+                    Binding { def, span: name.span, imported_from: Some(from), from_glob: glob },
+                );
             }
             Some(existing) => {
                 if existing.def == def {
@@ -712,7 +801,12 @@ impl Checker {
                     )
                     .with_label("imported here")
                     .with_secondary(file, prev_span, "defined here")
-                    .with_note(format!("shadowing must be explicit: import it under another name, such as `{} as {}_{}`", name.name, from.rsplit("::").next().unwrap_or("m"), name.name)),
+                    .with_note(format!(
+                        "shadowing must be explicit: import it under another name, such as `{} as {}_{}`",
+                        name.name,
+                        from.rsplit("::").next().unwrap_or("m"),
+                        name.name
+                    )),
                     Some(prev) => Diagnostic::new(
                         Code::DuplicateDefinition,
                         file,
@@ -746,19 +840,25 @@ impl Checker {
                         Some(Binding { def: Def::Unresolved, .. }) => return None,
                         _ => {}
                     }
-                } else if let Some(Binding { def: Def::Unresolved, .. }) = self.modules[m].scope.get(&path.segments[0].name) {
+                } else if let Some(Binding { def: Def::Unresolved, .. }) =
+                    self.modules[m].scope.get(&path.segments[0].name)
+                {
                     return None;
-                } else if let Some(Binding { def: Def::Module(target), .. }) = self.modules[m].scope.get(&path.segments[0].name) {
+                } else if let Some(Binding { def: Def::Module(target), .. }) =
+                    self.modules[m].scope.get(&path.segments[0].name)
+                {
                     let target = *target;
                     if path.segments.len() == 2 {
-                        if let Some((Def::Struct(s), _, true)) = self.modules[target].items.get(&path.segments[1].name) {
+                        if let Some((Def::Struct(s), _, true)) = self.modules[target].items.get(&path.segments[1].name)
+                        {
                             let s = *s;
                             return Some(self.intern(Type::Struct(s)));
                         }
                     }
                 }
                 let name = path.to_text();
-                let mut d = Diagnostic::new(Code::UnknownType, file, path.span, format!("unknown type `{name}`")).with_label("not a type");
+                let mut d = Diagnostic::new(Code::UnknownType, file, path.span, format!("unknown type `{name}`"))
+                    .with_label("not a type");
                 let structs: Vec<String> = self.modules[m]
                     .scope
                     .iter()
@@ -778,14 +878,20 @@ impl Checker {
                 let (base_ty, len) = (base_ty?, len?);
                 if matches!(self.tir.ty(base_ty), Type::Texture(_)) {
                     self.error(
-                        Diagnostic::new(Code::InvalidTypeUse, file, base.span, "arrays of textures are not allowed").with_label("texture type"),
+                        Diagnostic::new(Code::InvalidTypeUse, file, base.span, "arrays of textures are not allowed")
+                            .with_label("texture type"),
                     );
                     return None;
                 }
                 if len == 0 || len > MAX_ARRAY_LEN {
                     self.error(
-                        Diagnostic::new(Code::InvalidArraySize, file, te.span, format!("array size must be between 1 and {MAX_ARRAY_LEN}, found {len}"))
-                            .with_label("invalid size"),
+                        Diagnostic::new(
+                            Code::InvalidArraySize,
+                            file,
+                            te.span,
+                            format!("array size must be between 1 and {MAX_ARRAY_LEN}, found {len}"),
+                        )
+                        .with_label("invalid size"),
                     );
                     return None;
                 }
@@ -802,13 +908,17 @@ impl Checker {
             ConstValue::Int(i) if i >= 0 => i as u32,
             ConstValue::Uint(u) => u,
             ConstValue::Int(i) => {
-                self.error(Diagnostic::new(code, file, e.span, format!("{what} must not be negative, found {i}")).with_label("negative"));
+                self.error(
+                    Diagnostic::new(code, file, e.span, format!("{what} must not be negative, found {i}"))
+                        .with_label("negative"),
+                );
                 return None;
             }
             _ => {
                 let tn = self.type_name(ty);
                 self.error(
-                    Diagnostic::new(code, file, e.span, format!("{what} must be an integer, found `{tn}`")).with_label("not an integer"),
+                    Diagnostic::new(code, file, e.span, format!("{what} must be an integer, found `{tn}`"))
+                        .with_label("not an integer"),
                 );
                 return None;
             }
@@ -817,7 +927,13 @@ impl Checker {
     }
 
     /// Checks and evaluates a constant expression in module `m`, coercing to `want` if given.
-    pub(crate) fn const_expr(&mut self, m: ModIdx, e: &ast::Expr, want: Option<TypeId>, code: Code) -> Option<(ConstValue, TypeId)> {
+    pub(crate) fn const_expr(
+        &mut self,
+        m: ModIdx,
+        e: &ast::Expr,
+        want: Option<TypeId>,
+        code: Code,
+    ) -> Option<(ConstValue, TypeId)> {
         let file = self.file_of(m);
         let scratch = new_function("<const>", "", self.t.float, file, e.span);
         let saved = std::mem::replace(&mut self.cur, FnState::new(m, scratch));
@@ -827,8 +943,13 @@ impl Checker {
                 Some(t) if self.fit_cost(&typed, t).is_none() && code != Code::NotConstant => {
                     let (want, found) = (self.type_name(t), self.type_name(typed.ty));
                     self.error(
-                        Diagnostic::new(code, file, typed.span, format!("expected a constant `{want}`, found `{found}`"))
-                            .with_label(format!("this is `{found}`")),
+                        Diagnostic::new(
+                            code,
+                            file,
+                            typed.span,
+                            format!("expected a constant `{want}`, found `{found}`"),
+                        )
+                        .with_label(format!("this is `{found}`")),
                     );
                     return None;
                 }
@@ -861,7 +982,8 @@ impl Checker {
                 Err(ConstError::DivisionByZero(at)) => {
                     let span = self.cur.func.exprs.span(at);
                     self.error(
-                        Diagnostic::new(Code::ConstEvalError, file, span, "division by zero in a constant expression").with_label("divides by zero"),
+                        Diagnostic::new(Code::ConstEvalError, file, span, "division by zero in a constant expression")
+                            .with_label("divides by zero"),
                     );
                     None
                 }
@@ -874,15 +996,18 @@ impl Checker {
     fn check_struct_recursion(&mut self) {
         // Field types are resolved here too, in module order.
         for m in 0..self.modules.len() {
-            let structs: Vec<ast::StructDecl> =
-                self.modules[m].ast.items.iter().filter_map(|i| if let Item::Struct(s) = i { Some(s.clone()) } else { None }).collect();
+            let structs: Vec<ast::StructDecl> = self.modules[m]
+                .ast
+                .items
+                .iter()
+                .filter_map(|i| if let Item::Struct(s) = i { Some(s.clone()) } else { None })
+                .collect();
             for s in structs {
-                let Some(Binding { def: Def::Struct(id), .. }) = self.modules[m].items.get(&s.name.name).map(|(d, sp, _)| Binding {
-                    def: d.clone(),
-                    span: *sp,
-                    imported_from: None,
-                    from_glob: false,
-                }) else {
+                let Some(Binding { def: Def::Struct(id), .. }) = self.modules[m]
+                    .items
+                    .get(&s.name.name)
+                    .map(|(d, sp, _)| Binding { def: d.clone(), span: *sp, imported_from: None, from_glob: false })
+                else {
                     continue;
                 };
                 if self.tir.structs.span(id) != s.span {
@@ -894,16 +1019,22 @@ impl Checker {
                 for f in &s.fields {
                     if let Some(prev) = seen.insert(f.name.name.clone(), f.name.span) {
                         self.error(
-                            Diagnostic::new(Code::DuplicateDefinition, file, f.name.span, format!("field `{}` is declared twice", f.name.name))
-                                .with_label("declared again here")
-                                .with_secondary(file, prev, "first declared here"),
+                            Diagnostic::new(
+                                Code::DuplicateDefinition,
+                                file,
+                                f.name.span,
+                                format!("field `{}` is declared twice", f.name.name),
+                            )
+                            .with_label("declared again here")
+                            .with_secondary(file, prev, "first declared here"),
                         );
                         continue;
                     }
                     let Some(ty) = self.resolve_type(m, &f.ty) else { continue };
                     if matches!(self.tir.ty(ty), Type::Texture(_)) {
                         self.error(
-                            Diagnostic::new(Code::InvalidTypeUse, file, f.ty.span, "struct fields cannot be textures").with_label("texture type"),
+                            Diagnostic::new(Code::InvalidTypeUse, file, f.ty.span, "struct fields cannot be textures")
+                                .with_label("texture type"),
                         );
                         continue;
                     }
@@ -931,9 +1062,14 @@ impl Checker {
                             let name = def.name.clone();
                             let file = def.file;
                             self.error(
-                                Diagnostic::new(Code::RecursiveStruct, file, span, format!("struct `{name}` contains itself"))
-                                    .with_label("recursive struct")
-                                    .with_note("a struct's size must be finite; use an array of fixed size instead"),
+                                Diagnostic::new(
+                                    Code::RecursiveStruct,
+                                    file,
+                                    span,
+                                    format!("struct `{name}` contains itself"),
+                                )
+                                .with_label("recursive struct")
+                                .with_note("a struct's size must be finite; use an array of fixed size instead"),
                             );
                             // Break the cycle so later passes terminate.
                             self.tir.structs[start_id].fields.clear();
@@ -951,13 +1087,18 @@ impl Checker {
     }
 
     /// Checks a parameter list, used by functions and entry points alike.
-    fn resolve_params(&mut self, m: ModIdx, params: &[ast::Param], is_entry: bool) -> Vec<(String, Option<TypeId>, Option<ConstValue>, Option<(f64, f64)>)> {
+    fn resolve_params(&mut self, m: ModIdx, params: &[ast::Param], is_entry: bool) -> Vec<ResolvedParam> {
         let file = self.file_of(m);
         if params.len() > MAX_PARAMS {
             let span = params[MAX_PARAMS].span.to(params[params.len() - 1].span);
             self.error(
-                Diagnostic::new(Code::TooManyParameters, file, span, format!("{} parameters, the limit is {MAX_PARAMS}", params.len()))
-                    .with_label("too many parameters"),
+                Diagnostic::new(
+                    Code::TooManyParameters,
+                    file,
+                    span,
+                    format!("{} parameters, the limit is {MAX_PARAMS}", params.len()),
+                )
+                .with_label("too many parameters"),
             );
         }
         let mut out = Vec::new();
@@ -966,9 +1107,14 @@ impl Checker {
         for p in params {
             if let Some(prev) = seen.insert(p.name.name.clone(), p.name.span) {
                 self.error(
-                    Diagnostic::new(Code::DuplicateDefinition, file, p.name.span, format!("parameter `{}` is declared twice", p.name.name))
-                        .with_label("declared again here")
-                        .with_secondary(file, prev, "first declared here"),
+                    Diagnostic::new(
+                        Code::DuplicateDefinition,
+                        file,
+                        p.name.span,
+                        format!("parameter `{}` is declared twice", p.name.name),
+                    )
+                    .with_label("declared again here")
+                    .with_secondary(file, prev, "first declared here"),
                 );
             }
             let ty = self.resolve_type(m, &p.ty);
@@ -978,7 +1124,13 @@ impl Checker {
                 if let Some(t) = ty {
                     if matches!(self.tir.ty(t), Type::Texture(_)) {
                         self.error(
-                            Diagnostic::new(Code::InvalidDefault, file, d.span, "texture parameters cannot have a default").with_label("default here"),
+                            Diagnostic::new(
+                                Code::InvalidDefault,
+                                file,
+                                d.span,
+                                "texture parameters cannot have a default",
+                            )
+                            .with_label("default here"),
                         );
                     } else {
                         default = self.const_expr(m, d, Some(t), Code::InvalidDefault).map(|(v, _)| v);
@@ -987,9 +1139,14 @@ impl Checker {
             } else if !is_entry {
                 if let Some(first) = first_default {
                     self.error(
-                        Diagnostic::new(Code::DefaultOrder, file, p.span, format!("parameter `{}` has no default but follows one that has", p.name.name))
-                            .with_label("needs a default")
-                            .with_secondary(file, first, "first parameter with a default"),
+                        Diagnostic::new(
+                            Code::DefaultOrder,
+                            file,
+                            p.span,
+                            format!("parameter `{}` has no default but follows one that has", p.name.name),
+                        )
+                        .with_label("needs a default")
+                        .with_secondary(file, first, "first parameter with a default"),
                     );
                 }
             }
@@ -997,15 +1154,25 @@ impl Checker {
             if let Some((lo, hi)) = &p.range {
                 if !is_entry {
                     self.error(
-                        Diagnostic::new(Code::InvalidDefault, file, lo.span.to(hi.span), "only entry point parameters can have a range")
-                            .with_label("range here"),
+                        Diagnostic::new(
+                            Code::InvalidDefault,
+                            file,
+                            lo.span.to(hi.span),
+                            "only entry point parameters can have a range",
+                        )
+                        .with_label("range here"),
                     );
                 } else if let Some(t) = ty {
                     if !matches!(self.tir.ty(t), Type::Scalar(Scalar::Int | Scalar::Uint | Scalar::Float)) {
                         let tn = self.type_name(t);
                         self.error(
-                            Diagnostic::new(Code::InvalidDefault, file, lo.span.to(hi.span), format!("a range needs a numeric scalar parameter, not `{tn}`"))
-                                .with_label("range here"),
+                            Diagnostic::new(
+                                Code::InvalidDefault,
+                                file,
+                                lo.span.to(hi.span),
+                                format!("a range needs a numeric scalar parameter, not `{tn}`"),
+                            )
+                            .with_label("range here"),
                         );
                     } else {
                         let l = self.const_expr(m, lo, Some(t), Code::InvalidDefault).and_then(|(v, _)| v.as_f64());
@@ -1013,8 +1180,13 @@ impl Checker {
                         if let (Some(l), Some(h)) = (l, h) {
                             if l > h {
                                 self.error(
-                                    Diagnostic::new(Code::InvalidDefault, file, lo.span.to(hi.span), format!("range is empty: {l} is above {h}"))
-                                        .with_label("empty range"),
+                                    Diagnostic::new(
+                                        Code::InvalidDefault,
+                                        file,
+                                        lo.span.to(hi.span),
+                                        format!("range is empty: {l} is above {h}"),
+                                    )
+                                    .with_label("empty range"),
                                 );
                             } else {
                                 range = Some((l, h));
@@ -1022,8 +1194,13 @@ impl Checker {
                                     if dv < l || dv > h {
                                         let span = p.default.as_ref().map_or(p.span, |d| d.span);
                                         self.error(
-                                            Diagnostic::new(Code::InvalidDefault, file, span, format!("default {dv} is outside the range {l}..{h}"))
-                                                .with_label("outside the range"),
+                                            Diagnostic::new(
+                                                Code::InvalidDefault,
+                                                file,
+                                                span,
+                                                format!("default {dv} is outside the range {l}..{h}"),
+                                            )
+                                            .with_label("outside the range"),
                                         );
                                     }
                                 }
@@ -1032,14 +1209,18 @@ impl Checker {
                     }
                 }
             }
-            out.push((p.name.name.clone(), ty, default, range));
+            out.push(ResolvedParam { name: p.name.name.clone(), ty, default, range });
         }
         out
     }
 
     fn resolve_signatures(&mut self, m: ModIdx) {
-        let fns: Vec<ast::FnDecl> =
-            self.modules[m].ast.items.iter().filter_map(|i| if let Item::Fn(f) = i { Some(f.clone()) } else { None }).collect();
+        let fns: Vec<ast::FnDecl> = self.modules[m]
+            .ast
+            .items
+            .iter()
+            .filter_map(|i| if let Item::Fn(f) = i { Some(f.clone()) } else { None })
+            .collect();
         let file = self.file_of(m);
         // Functions were appended to the arena in item order; find each by its span.
         for f in fns {
@@ -1048,14 +1229,17 @@ impl Checker {
             let ret = self.resolve_type(m, &f.ret);
             if let Some(r) = ret {
                 if matches!(self.tir.ty(r), Type::Texture(_)) {
-                    self.error(Diagnostic::new(Code::InvalidTypeUse, file, f.ret.span, "functions cannot return textures").with_label("texture type"));
+                    self.error(
+                        Diagnostic::new(Code::InvalidTypeUse, file, f.ret.span, "functions cannot return textures")
+                            .with_label("texture type"),
+                    );
                 }
             }
             let sig = &mut self.sigs[id.index()];
-            sig.params = params.iter().map(|(n, t, _, _)| (n.clone(), t.unwrap_or(self.t.float))).collect();
-            sig.defaults = params.iter().map(|(_, _, d, _)| d.clone()).collect();
+            sig.params = params.iter().map(|p| (p.name.clone(), p.ty.unwrap_or(self.t.float))).collect();
+            sig.defaults = params.iter().map(|p| p.default.clone()).collect();
             sig.ret = ret.unwrap_or(self.t.float);
-            let all_ok = params.iter().all(|p| p.1.is_some()) && ret.is_some();
+            let all_ok = params.iter().all(|p| p.ty.is_some()) && ret.is_some();
             if !all_ok {
                 // Mark the signature unusable so calls to it stay silent.
                 sig.params.clear();
@@ -1123,14 +1307,24 @@ impl Checker {
         let typed = self.expr(&decl.value);
         self.cur = saved;
         let abstract_value = if decl.ty.is_none() { typed.and_then(|t| t.abs) } else { None };
-        let value = if decl.ty.is_some() && want.is_none() { None } else { self.const_expr(m, &decl.value, want, Code::NotConstant) };
+        let value = if decl.ty.is_some() && want.is_none() {
+            None
+        } else {
+            self.const_expr(m, &decl.value, want, Code::NotConstant)
+        };
         let mut id = None;
         if let Some((v, ty)) = &value {
             if matches!(self.tir.ty(*ty), Type::Texture(_)) {
                 self.error(Diagnostic::new(Code::InvalidTypeUse, file, decl.span, "constants cannot be textures"));
             } else {
                 id = Some(self.tir.consts.append(
-                    tir::ConstDef { name: decl.name.name.clone(), module: self.modules[m].name.clone(), ty: *ty, value: v.clone(), file },
+                    tir::ConstDef {
+                        name: decl.name.name.clone(),
+                        module: self.modules[m].name.clone(),
+                        ty: *ty,
+                        value: v.clone(),
+                        file,
+                    },
                     decl.span,
                 ));
             }
@@ -1154,11 +1348,7 @@ impl Checker {
                         }
                     }
                 }
-                Item::Entry(e) => {
-                    if is_root {
-                        self.check_entry(m, e);
-                    }
-                }
+                Item::Entry(e) if is_root => self.check_entry(m, e),
                 _ => {}
             }
         }
@@ -1187,33 +1377,51 @@ impl Checker {
         let file = self.file_of(m);
         if is_builtin_name(&e.name.name) {
             self.error(
-                Diagnostic::new(Code::BuiltinRedefined, file, e.name.span, format!("`{}` is a built-in name and cannot be redefined", e.name.name))
-                    .with_label("defined here"),
+                Diagnostic::new(
+                    Code::BuiltinRedefined,
+                    file,
+                    e.name.span,
+                    format!("`{}` is a built-in name and cannot be redefined", e.name.name),
+                )
+                .with_label("defined here"),
             );
         }
         if let Some(prev) = self.tir.entry_points.iter().find(|p| p.name == e.name.name) {
             let prev_span = self.tir.functions.span(prev.function);
             self.error(
-                Diagnostic::new(Code::DuplicateDefinition, file, e.name.span, format!("entry point `{}` is defined more than once", e.name.name))
-                    .with_label("defined again here")
-                    .with_secondary(file, prev_span, "first defined here"),
+                Diagnostic::new(
+                    Code::DuplicateDefinition,
+                    file,
+                    e.name.span,
+                    format!("entry point `{}` is defined more than once", e.name.name),
+                )
+                .with_label("defined again here")
+                .with_secondary(file, prev_span, "first defined here"),
             );
         }
         let params = self.resolve_params(m, &e.params, true);
         let mut entry_params = Vec::new();
         let mut invalid_params = Vec::new();
-        for ((name, ty, default, range), p) in params.into_iter().zip(&e.params) {
+        for (ResolvedParam { name, ty, default, range }, p) in params.into_iter().zip(&e.params) {
             let Some(ty) = ty else {
                 invalid_params.push(p.name.clone());
                 continue;
             };
-            let ok = matches!(self.tir.ty(ty), Type::Scalar(_) | Type::Vector { .. } | Type::Matrix { .. } | Type::Texture(_));
+            let ok = matches!(
+                self.tir.ty(ty),
+                Type::Scalar(_) | Type::Vector { .. } | Type::Matrix { .. } | Type::Texture(_)
+            );
             if !ok {
                 let tn = self.type_name(ty);
                 self.error(
-                    Diagnostic::new(Code::InvalidEntryPoint, file, p.ty.span, format!("entry point parameter cannot have type `{tn}`"))
-                        .with_label("not a uniform type")
-                        .with_note("parameters are uniforms: scalars, vectors, matrices or textures"),
+                    Diagnostic::new(
+                        Code::InvalidEntryPoint,
+                        file,
+                        p.ty.span,
+                        format!("entry point parameter cannot have type `{tn}`"),
+                    )
+                    .with_label("not a uniform type")
+                    .with_note("parameters are uniforms: scalars, vectors, matrices or textures"),
                 );
                 invalid_params.push(p.name.clone());
                 continue;
@@ -1221,15 +1429,21 @@ impl Checker {
             entry_params.push(tir::EntryParam { name, ty, default, range, doc: p.doc.clone(), span: p.span });
         }
         let ret = self.resolve_type(m, &e.ret);
-        let is_color = matches!(&e.ret.kind, TypeExprKind::Named(p) if p.segments.len() == 1 && p.segments[0].name == "color");
+        let is_color =
+            matches!(&e.ret.kind, TypeExprKind::Named(p) if p.segments.len() == 1 && p.segments[0].name == "color");
         let ret = ret.filter(|&r| {
             let ok = matches!(self.tir.ty(r), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
             if !ok {
                 let tn = self.type_name(r);
                 self.error(
-                    Diagnostic::new(Code::InvalidEntryPoint, file, e.ret.span, format!("entry point cannot return `{tn}`"))
-                        .with_label("invalid output type")
-                        .with_note("an entry point returns `float`, `vec2`, `vec3`, `vec4` or `color`"),
+                    Diagnostic::new(
+                        Code::InvalidEntryPoint,
+                        file,
+                        e.ret.span,
+                        format!("entry point cannot return `{tn}`"),
+                    )
+                    .with_label("invalid output type")
+                    .with_note("an entry point returns `float`, `vec2`, `vec3`, `vec4` or `color`"),
                 );
             }
             ok
@@ -1295,8 +1509,13 @@ impl Checker {
                 );
             } else if local.kind == tir::LocalKind::Var && state.stores.get(l.index()).copied().unwrap_or(0) == 0 {
                 self.error(
-                    Diagnostic::new(Code::VarNeverAssigned, file, span, format!("`{}` is declared `var` but never assigned", local.name))
-                        .with_label("could be `let`"),
+                    Diagnostic::new(
+                        Code::VarNeverAssigned,
+                        file,
+                        span,
+                        format!("`{}` is declared `var` but never assigned", local.name),
+                    )
+                    .with_label("could be `let`"),
                 );
             }
         }

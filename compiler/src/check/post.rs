@@ -2,9 +2,9 @@
 //! through others, since GPUs have no call stack.
 
 use super::Checker;
+use crate::arena::Handle;
 use crate::diagnostic::{Code, Diagnostic};
 use crate::tir::{Expr, FunctionId};
-use crate::arena::Handle;
 
 /// Every call a function makes, with the span of the call.
 pub(crate) fn calls(func: &crate::tir::Function) -> Vec<(FunctionId, crate::span::Span)> {
@@ -20,7 +20,8 @@ pub(crate) fn calls(func: &crate::tir::Function) -> Vec<(FunctionId, crate::span
 impl Checker {
     pub(crate) fn check_recursion(&mut self) {
         let n = self.tir.functions.len();
-        let graph: Vec<Vec<(FunctionId, crate::span::Span)>> = self.tir.functions.iter().map(|(_, f)| calls(f)).collect();
+        let graph: Vec<Vec<(FunctionId, crate::span::Span)>> =
+            self.tir.functions.iter().map(|(_, f)| calls(f)).collect();
         // Iterative depth-first search; a back edge closes a cycle.
         #[derive(Clone, Copy, PartialEq)]
         enum Mark {
@@ -50,13 +51,20 @@ impl Checker {
                             if !reported[c] {
                                 reported[c] = true;
                                 let pos = stack.iter().position(|(g, _)| *g == c).unwrap_or(0);
-                                let cycle: Vec<String> =
-                                    stack[pos..].iter().map(|(g, _)| self.tir.functions[Handle::from_index(*g)].name.clone()).collect();
+                                let cycle: Vec<String> = stack[pos..]
+                                    .iter()
+                                    .map(|(g, _)| self.tir.functions[Handle::from_index(*g)].name.clone())
+                                    .collect();
                                 let caller = &self.tir.functions[Handle::from_index(f)];
                                 let file = caller.file;
                                 let name = self.tir.functions[callee].name.clone();
-                                let mut d = Diagnostic::new(Code::Recursion, file, span, format!("`{name}` is called recursively"))
-                                    .with_label("this call closes a cycle");
+                                let mut d = Diagnostic::new(
+                                    Code::Recursion,
+                                    file,
+                                    span,
+                                    format!("`{name}` is called recursively"),
+                                )
+                                .with_label("this call closes a cycle");
                                 if cycle.len() > 1 {
                                     d = d.with_note(format!("the cycle is {} -> {}", cycle.join(" -> "), name));
                                 }

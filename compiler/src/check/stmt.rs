@@ -68,9 +68,14 @@ impl Checker {
             let end = Span::new(body.span.end.saturating_sub(1) as usize, body.span.end as usize);
             let rn = self.type_name(ret);
             self.error(
-                Diagnostic::new(Code::MissingReturn, file, end, format!("function may reach its end without returning a `{rn}`"))
-                    .with_label("the body can end here")
-                    .with_note("end the body with an expression, or `return` on every path"),
+                Diagnostic::new(
+                    Code::MissingReturn,
+                    file,
+                    end,
+                    format!("function may reach its end without returning a `{rn}`"),
+                )
+                .with_label("the body can end here")
+                .with_note("end the body with an expression, or `return` on every path"),
             );
         }
     }
@@ -85,7 +90,10 @@ impl Checker {
         let mut warned = false;
         for s in &b.stmts[..n] {
             if let (Some(_), false) = (diverged_at, warned) {
-                self.error(Diagnostic::new(Code::UnreachableCode, self.cur_file(), s.span, "statement is unreachable").with_label("never runs"));
+                self.error(
+                    Diagnostic::new(Code::UnreachableCode, self.cur_file(), s.span, "statement is unreachable")
+                        .with_label("never runs"),
+                );
                 warned = true;
             }
             let before = self.cur.blocks.last().map_or(0, Vec::len);
@@ -96,7 +104,10 @@ impl Checker {
             }
         }
         if let (Some(_), false, Some(t)) = (diverged_at, warned, &b.tail) {
-            self.error(Diagnostic::new(Code::UnreachableCode, self.cur_file(), t.span, "expression is unreachable").with_label("never evaluated"));
+            self.error(
+                Diagnostic::new(Code::UnreachableCode, self.cur_file(), t.span, "expression is unreachable")
+                    .with_label("never evaluated"),
+            );
         }
         let result = if !want_value {
             if let Some(t) = &b.tail {
@@ -168,8 +179,13 @@ impl Checker {
         let c = self.expr(cond)?;
         if c.ty != self.t.bool_ {
             let tn = self.type_name(c.ty);
-            let mut d = Diagnostic::new(Code::ConditionNotBool, self.cur_file(), c.span, format!("condition must be `bool`, found `{tn}`"))
-                .with_label(format!("this is `{tn}`"));
+            let mut d = Diagnostic::new(
+                Code::ConditionNotBool,
+                self.cur_file(),
+                c.span,
+                format!("condition must be `bool`, found `{tn}`"),
+            )
+            .with_label(format!("this is `{tn}`"));
             if matches!(self.tir.ty(c.ty), Type::Vector { scalar: Scalar::Bool, .. }) {
                 d = d.with_note("reduce a bool vector with `any(...)` or `all(...)`");
             }
@@ -180,7 +196,13 @@ impl Checker {
     }
 
     /// `if c { a } else { b }` as a value: both branches store into a temporary.
-    pub(crate) fn if_value(&mut self, cond: &ast::Expr, then: &ast::Block, else_: Option<&ast::Expr>, span: Span) -> Option<Typed> {
+    pub(crate) fn if_value(
+        &mut self,
+        cond: &ast::Expr,
+        then: &ast::Block,
+        else_: Option<&ast::Expr>,
+        span: Span,
+    ) -> Option<Typed> {
         let file = self.cur_file();
         let c = self.condition(cond);
         let Some(else_) = else_ else {
@@ -202,7 +224,10 @@ impl Checker {
             (BlockValue::Diverges, BlockValue::Diverges) => return None,
             (BlockValue::None, _) | (_, BlockValue::None) => {
                 let s = if matches!(a, BlockValue::None) { then.span } else { else_.span };
-                self.error(Diagnostic::new(Code::MissingValue, file, s, "branch has no value").with_label("needs a value here"));
+                self.error(
+                    Diagnostic::new(Code::MissingValue, file, s, "branch has no value")
+                        .with_label("needs a value here"),
+                );
                 return None;
             }
         };
@@ -217,12 +242,18 @@ impl Checker {
         for (val, stmts) in [(a_val, &mut a_stmts), (b_val, &mut b_stmts)] {
             if let Some(v) = val {
                 let id = self.coerce(v, ty, "both branches of an `if` must have the same type")?;
-                stmts.push(tir::Statement { kind: Stmt::Store { place: Place { local: temp, path: Vec::new() }, value: id }, span: v.span });
+                stmts.push(tir::Statement {
+                    kind: Stmt::Store { place: Place { local: temp, path: Vec::new() }, value: id },
+                    span: v.span,
+                });
             }
         }
         let zero = self.push_expr(Expr::ZeroValue(ty), ty, span);
         self.emit(Stmt::Init { local: temp, value: zero }, span);
-        self.emit(Stmt::If { cond: c, accept: tir::Block { stmts: a_stmts }, reject: tir::Block { stmts: b_stmts } }, span);
+        self.emit(
+            Stmt::If { cond: c, accept: tir::Block { stmts: a_stmts }, reject: tir::Block { stmts: b_stmts } },
+            span,
+        );
         Some(self.local_ref_value(LocalRef::Local(temp), span))
     }
 
@@ -238,7 +269,10 @@ impl Checker {
                     None => Vec::new(),
                 };
                 if let Some(c) = c {
-                    self.emit(Stmt::If { cond: c, accept: tir::Block { stmts: a }, reject: tir::Block { stmts: b } }, e.span);
+                    self.emit(
+                        Stmt::If { cond: c, accept: tir::Block { stmts: a }, reject: tir::Block { stmts: b } },
+                        e.span,
+                    );
                 }
             }
             ExprKind::Block(b) => {
@@ -277,13 +311,17 @@ impl Checker {
                     }
                     (Some(t), None) => {
                         if !*mutable {
-                            self.error(Diagnostic::new(Code::MissingValue, file, s.span, "`let` needs a value").with_label("no value"));
+                            self.error(
+                                Diagnostic::new(Code::MissingValue, file, s.span, "`let` needs a value")
+                                    .with_label("no value"),
+                            );
                         }
                         (t, Some(self.push_expr(Expr::ZeroValue(t), t, s.span)))
                     }
                     (None, None) => {
                         self.error(
-                            Diagnostic::new(Code::MissingValue, file, s.span, "`var` needs a type or an initial value").with_label("type unknown"),
+                            Diagnostic::new(Code::MissingValue, file, s.span, "`var` needs a type or an initial value")
+                                .with_label("type unknown"),
                         );
                         return;
                     }
@@ -296,9 +334,14 @@ impl Checker {
                 };
                 if matches!(self.tir.ty(ty), Type::Texture(_)) {
                     self.error(
-                        Diagnostic::new(Code::InvalidTypeUse, file, s.span, "textures cannot be stored in a `let` or `var`")
-                            .with_label("texture value")
-                            .with_note("use the parameter directly, or pass it to a function"),
+                        Diagnostic::new(
+                            Code::InvalidTypeUse,
+                            file,
+                            s.span,
+                            "textures cannot be stored in a `let` or `var`",
+                        )
+                        .with_label("texture value")
+                        .with_note("use the parameter directly, or pass it to a function"),
                     );
                     return;
                 }
@@ -314,7 +357,10 @@ impl Checker {
             StmtKind::Break | StmtKind::Continue => {
                 if self.cur.loop_depth == 0 {
                     let word = if matches!(s.kind, StmtKind::Break) { "break" } else { "continue" };
-                    self.error(Diagnostic::new(Code::BreakOutsideLoop, file, s.span, format!("`{word}` outside a loop")).with_label("not in a loop"));
+                    self.error(
+                        Diagnostic::new(Code::BreakOutsideLoop, file, s.span, format!("`{word}` outside a loop"))
+                            .with_label("not in a loop"),
+                    );
                     return;
                 }
                 self.emit(if matches!(s.kind, StmtKind::Break) { Stmt::Break } else { Stmt::Continue }, s.span);
@@ -324,7 +370,13 @@ impl Checker {
                 let rn = self.type_name(ret);
                 match v {
                     None => self.error(
-                        Diagnostic::new(Code::MissingValue, file, s.span, format!("`return` needs a value of type `{rn}`")).with_label("no value"),
+                        Diagnostic::new(
+                            Code::MissingValue,
+                            file,
+                            s.span,
+                            format!("`return` needs a value of type `{rn}`"),
+                        )
+                        .with_label("no value"),
                     ),
                     Some(v) => {
                         if let Some(t) = self.expr(v) {
@@ -345,7 +397,15 @@ impl Checker {
         self.cur.poisoned.push(l);
     }
 
-    fn for_loop(&mut self, var: &ast::Ident, start: &ast::Expr, end: &ast::Expr, cap: Option<&ast::Expr>, body: &ast::Block, span: Span) {
+    fn for_loop(
+        &mut self,
+        var: &ast::Ident,
+        start: &ast::Expr,
+        end: &ast::Expr,
+        cap: Option<&ast::Expr>,
+        body: &ast::Block,
+        span: Span,
+    ) {
         let file = self.cur_file();
         let m = self.cur.module;
         let s = self.expr(start);
@@ -355,7 +415,10 @@ impl Checker {
         // Both bounds share one integer type: `uint` if either is, else `int`.
         let uint = self.t.uint;
         let ty = if s.ty == uint && s.abs.is_none() || e.ty == uint && e.abs.is_none() { uint } else { self.t.int };
-        let (Some(si), Some(ei)) = (self.coerce(s, ty, "loop bounds are `int` or `uint`"), self.coerce(e, ty, "loop bounds are `int` or `uint`")) else {
+        let (Some(si), Some(ei)) = (
+            self.coerce(s, ty, "loop bounds are `int` or `uint`"),
+            self.coerce(e, ty, "loop bounds are `int` or `uint`"),
+        ) else {
             return;
         };
         let constant = |c: &Checker, id| crate::consteval::eval(&c.tir, &c.cur.func, id).ok().and_then(|v| v.as_f64());
@@ -367,8 +430,13 @@ impl Checker {
             (Some(c), Some(v), _) => {
                 if v == 0 || v > MAX_LOOP_ITERATIONS {
                     self.error(
-                        Diagnostic::new(Code::InvalidLoopBound, file, c.span, format!("loop cap must be between 1 and {MAX_LOOP_ITERATIONS}, found {v}"))
-                            .with_label("invalid cap"),
+                        Diagnostic::new(
+                            Code::InvalidLoopBound,
+                            file,
+                            c.span,
+                            format!("loop cap must be between 1 and {MAX_LOOP_ITERATIONS}, found {v}"),
+                        )
+                        .with_label("invalid cap"),
                     );
                 }
                 Some(v.clamp(1, MAX_LOOP_ITERATIONS))
@@ -377,17 +445,27 @@ impl Checker {
             (None, _, Some(t)) => {
                 if t > f64::from(MAX_LOOP_ITERATIONS) {
                     self.error(
-                        Diagnostic::new(Code::InvalidLoopBound, file, start.span.to(end.span), format!("loop runs {t} times, the limit is {MAX_LOOP_ITERATIONS}"))
-                            .with_label("too many iterations"),
+                        Diagnostic::new(
+                            Code::InvalidLoopBound,
+                            file,
+                            start.span.to(end.span),
+                            format!("loop runs {t} times, the limit is {MAX_LOOP_ITERATIONS}"),
+                        )
+                        .with_label("too many iterations"),
                     );
                 }
                 None
             }
             (None, _, None) => {
                 self.error(
-                    Diagnostic::new(Code::InvalidLoopBound, file, start.span.to(end.span), "loop bound is not a compile-time constant")
-                        .with_label("runtime bound")
-                        .with_note("give a runtime bound a cap, such as `for i in 0..n max 16`"),
+                    Diagnostic::new(
+                        Code::InvalidLoopBound,
+                        file,
+                        start.span.to(end.span),
+                        "loop bound is not a compile-time constant",
+                    )
+                    .with_label("runtime bound")
+                    .with_note("give a runtime bound a cap, such as `for i in 0..n max 16`"),
                 );
                 None
             }
@@ -425,9 +503,14 @@ impl Checker {
                                 LocalKind::LoopIndex => "a loop index",
                                 _ => "a `let`",
                             };
-                            let mut d = Diagnostic::new(Code::AssignToImmutable, file, target.span, format!("cannot assign to `{name}`, which is {what}"))
-                                .with_label("assigned here")
-                                .with_secondary(file, decl_span, "declared here");
+                            let mut d = Diagnostic::new(
+                                Code::AssignToImmutable,
+                                file,
+                                target.span,
+                                format!("cannot assign to `{name}`, which is {what}"),
+                            )
+                            .with_label("assigned here")
+                            .with_secondary(file, decl_span, "declared here");
                             if local.kind == LocalKind::Let {
                                 d = d.with_note(format!("declare it with `var {name}` to make it mutable"));
                             }
@@ -439,24 +522,44 @@ impl Checker {
                     }
                     Some((LocalRef::Uniform(..), decl_span)) => {
                         self.error(
-                            Diagnostic::new(Code::AssignToImmutable, file, target.span, format!("cannot assign to `{name}`, which is a uniform parameter"))
-                                .with_label("assigned here")
-                                .with_secondary(file, decl_span, "declared here")
-                                .with_note(format!("copy it into a `var` first: `var {name}2 = {name};`")),
+                            Diagnostic::new(
+                                Code::AssignToImmutable,
+                                file,
+                                target.span,
+                                format!("cannot assign to `{name}`, which is a uniform parameter"),
+                            )
+                            .with_label("assigned here")
+                            .with_secondary(file, decl_span, "declared here")
+                            .with_note(format!("copy it into a `var` first: `var {name}2 = {name};`")),
                         );
                         None
                     }
-                    None if crate::tir::BuiltinInput::from_name(name).is_some() && !self.modules[self.cur.module].scope.contains_key(name) => {
+                    None if crate::tir::BuiltinInput::from_name(name).is_some()
+                        && !self.modules[self.cur.module].scope.contains_key(name) =>
+                    {
                         self.error(
-                            Diagnostic::new(Code::AssignToImmutable, file, target.span, format!("cannot assign to built-in input `{name}`"))
-                                .with_label("assigned here")
-                                .with_note(format!("copy it into a `var` first: `var p = {name};`")),
+                            Diagnostic::new(
+                                Code::AssignToImmutable,
+                                file,
+                                target.span,
+                                format!("cannot assign to built-in input `{name}`"),
+                            )
+                            .with_label("assigned here")
+                            .with_note(format!("copy it into a `var` first: `var p = {name};`")),
                         );
                         None
                     }
                     None => {
                         if self.modules[self.cur.module].scope.contains_key(name) {
-                            self.error(Diagnostic::new(Code::InvalidAssignTarget, file, target.span, format!("cannot assign to `{name}`")).with_label("not a variable"));
+                            self.error(
+                                Diagnostic::new(
+                                    Code::InvalidAssignTarget,
+                                    file,
+                                    target.span,
+                                    format!("cannot assign to `{name}`"),
+                                )
+                                .with_label("not a variable"),
+                            );
                         } else {
                             let _ = self.expr(target);
                         }
@@ -467,7 +570,15 @@ impl Checker {
             ExprKind::Field(base, field) => {
                 let (mut place, ty, _) = self.place(base)?;
                 if matches!(place.path.last(), Some(Access::Swizzle { .. })) {
-                    self.error(Diagnostic::new(Code::InvalidAssignTarget, file, target.span, "cannot assign through a swizzle of a swizzle").with_label("assign to one swizzle"));
+                    self.error(
+                        Diagnostic::new(
+                            Code::InvalidAssignTarget,
+                            file,
+                            target.span,
+                            "cannot assign through a swizzle of a swizzle",
+                        )
+                        .with_label("assign to one swizzle"),
+                    );
                     return None;
                 }
                 // Reuse expression checking on a stand-in value of the base type to type the field.
@@ -478,8 +589,13 @@ impl Checker {
                         let comps = &pattern[..len as usize];
                         if (1..comps.len()).any(|i| comps[..i].contains(&comps[i])) {
                             self.error(
-                                Diagnostic::new(Code::InvalidAssignTarget, file, field.span, format!("swizzle `{}` names a component twice", field.name))
-                                    .with_label("repeated component"),
+                                Diagnostic::new(
+                                    Code::InvalidAssignTarget,
+                                    file,
+                                    field.span,
+                                    format!("swizzle `{}` names a component twice", field.name),
+                                )
+                                .with_label("repeated component"),
                             );
                             return None;
                         }
@@ -493,7 +609,10 @@ impl Checker {
             ExprKind::Index(base, index) => {
                 let (mut place, ty, _) = self.place(base)?;
                 if matches!(place.path.last(), Some(Access::Swizzle { .. })) {
-                    self.error(Diagnostic::new(Code::InvalidAssignTarget, file, target.span, "cannot index into a swizzle").with_label("not a place"));
+                    self.error(
+                        Diagnostic::new(Code::InvalidAssignTarget, file, target.span, "cannot index into a swizzle")
+                            .with_label("not a place"),
+                    );
                     return None;
                 }
                 let i = self.expr(index)?;
@@ -522,7 +641,9 @@ impl Checker {
             let ty = self.cur.func.expr_type(cur.id);
             let (e, t) = match a {
                 Access::Field(i) => match self.tir.ty(ty) {
-                    Type::Struct(s) => (Expr::Field { base: cur.id, index: *i }, self.tir.structs[s].fields[*i as usize].ty),
+                    Type::Struct(s) => {
+                        (Expr::Field { base: cur.id, index: *i }, self.tir.structs[s].fields[*i as usize].ty)
+                    }
                     _ => (Expr::Field { base: cur.id, index: *i }, ty),
                 },
                 Access::Index(i) => {
@@ -536,7 +657,11 @@ impl Checker {
                 }
                 Access::Swizzle { pattern, len } => {
                     let scalar = self.tir.ty(ty).scalar().unwrap_or(Scalar::Float);
-                    let t = if *len == 1 { self.intern(Type::Scalar(scalar)) } else { self.intern(Type::Vector { size: *len, scalar }) };
+                    let t = if *len == 1 {
+                        self.intern(Type::Scalar(scalar))
+                    } else {
+                        self.intern(Type::Vector { size: *len, scalar })
+                    };
                     (Expr::Swizzle { vector: cur.id, pattern: *pattern, len: *len }, t)
                 }
             };
