@@ -2,7 +2,8 @@
 //!
 //! The pipeline is [`lexer`] -> [`parser`] (AST) -> [`check`] (name resolution
 //! and type checking) -> [`tir`], the typed IR that every backend consumes,
-//! followed by checks over the IR such as [`uniformity`]. This crate does no
+//! followed by checks over the IR such as [`uniformity`], and
+//! [`valid`], which re-verifies the IR's invariants for the backends. This crate does no
 //! IO: user modules arrive through a [`check::ModuleLoader`], and the standard
 //! library is embedded at build time by `patina-stdlib`.
 
@@ -18,6 +19,7 @@ pub mod print;
 pub mod span;
 pub mod tir;
 pub mod uniformity;
+pub mod valid;
 
 pub use check::{check, Compilation, MemoryModules, ModuleLoader, NoModules};
 pub use diagnostic::{Code, Diagnostic, Severity};

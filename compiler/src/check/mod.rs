@@ -405,6 +405,12 @@ impl Checker {
         }
         self.check_recursion();
         crate::uniformity::check(&self.tir, &mut self.diags);
+        // The validator guards the backends against checker bugs; it only runs on
+        // programs the checker accepted, since failed checks leave partial IR.
+        if !self.diags.iter().any(Diagnostic::is_error) {
+            let internal = crate::valid::validate(&self.tir);
+            self.diags.extend(internal);
+        }
         // After a syntax error, names from the lost code look undefined: those reports are follow-on errors.
         let broken_files: Vec<FileId> =
             self.modules.iter().filter(|m| !m.syntax_errors.is_empty()).map(|m| m.file).collect();
