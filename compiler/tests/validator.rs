@@ -1,5 +1,7 @@
 //! The validator accepts what the checker produces and rejects corrupted IR.
 
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
 use patina_compiler::tir::{Expr, Literal, Stmt};
 use patina_compiler::{check, valid, Code, NoModules};
 
