@@ -159,3 +159,29 @@ fn oversized_source() {
     assert_eq!(patina_tests::reported_codes(&c), vec!["E0005".to_string()]);
     assert!(c.render().contains("1048577 bytes"), "{}", c.render());
 }
+
+/// Every snapshot belongs to a case that still exists.
+#[test]
+fn no_orphaned_snapshots() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("snapshots");
+    let mut orphans = Vec::new();
+    for entry in std::fs::read_dir(&dir).expect("snapshots dir").flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(stem) = name.strip_suffix(".snap") else { continue };
+        let Some((kind, case)) = stem.split_once("__") else { continue };
+        if !cases_dir().join(kind).join(format!("{case}.ptn")).exists() {
+            orphans.push(name);
+        }
+    }
+    assert!(orphans.is_empty(), "snapshots without a case: {orphans:?}");
+}
+
+/// Each standard library module checks without any diagnostic, warnings included.
+#[test]
+fn standard_library_is_clean() {
+    for (name, _) in patina_stdlib::MODULES {
+        let src = format!("use std::{name}::*;\n");
+        let c = patina_compiler::check("probe.ptn", &src, &mut patina_compiler::NoModules);
+        assert!(c.diagnostics.is_empty(), "std::{name}:\n{}", c.render());
+    }
+}

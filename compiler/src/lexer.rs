@@ -58,6 +58,11 @@ pub enum Tok<'a> {
     Continue,
     #[token("return")]
     Return,
+    /// Reserved so that `while` and `loop` get a helpful error: Patina has no unbounded loops.
+    #[token("while")]
+    While,
+    #[token("loop")]
+    Loop,
     #[token("texture")]
     Texture,
     #[token("volume")]
@@ -200,6 +205,8 @@ impl Tok<'_> {
             Tok::Break => "break",
             Tok::Continue => "continue",
             Tok::Return => "return",
+            Tok::While => "while",
+            Tok::Loop => "loop",
             Tok::Texture => "texture",
             Tok::Volume => "volume",
             Tok::True => "true",
