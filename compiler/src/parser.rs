@@ -137,7 +137,9 @@ fn syntax_error(file: FileId, e: ParseError<usize, Tok<'_>, ()>) -> Diagnostic {
         ParseError::UnrecognizedToken { token: (lo, tok @ (Tok::While | Tok::Loop), hi), .. } => {
             Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("patina has no `{}` loop", tok.text()))
                 .with_label("unbounded loop")
-                .with_note("every loop is bounded so programs terminate on the GPU: write `for i in 0..n max 64 { ... }`")
+                .with_note(
+                    "every loop is bounded so programs terminate on the GPU: write `for i in 0..n max 64 { ... }`",
+                )
         }
         ParseError::UnrecognizedToken { token: (lo, tok, hi), expected } => {
             let d = Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("unexpected {tok}"));
