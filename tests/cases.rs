@@ -169,7 +169,15 @@ fn no_orphaned_snapshots() {
         let name = entry.file_name().to_string_lossy().into_owned();
         let Some(stem) = name.strip_suffix(".snap") else { continue };
         let Some((kind, case)) = stem.split_once("__") else { continue };
-        if !cases_dir().join(kind).join(format!("{case}.ptn")).exists() {
+        let exists = match kind {
+            // WGSL snapshots belong to a valid case or an example.
+            "wgsl" => {
+                cases_dir().join("ok").join(format!("{case}.ptn")).exists()
+                    || Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(format!("{case}.ptn")).exists()
+            }
+            _ => cases_dir().join(kind).join(format!("{case}.ptn")).exists(),
+        };
+        if !exists {
             orphans.push(name);
         }
     }

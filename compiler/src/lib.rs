@@ -9,6 +9,7 @@
 
 pub mod arena;
 pub mod ast;
+pub mod back;
 pub mod check;
 pub mod consteval;
 pub mod diagnostic;
@@ -23,3 +24,4 @@ pub mod valid;
 
 pub use check::{check, Compilation, MemoryModules, ModuleLoader, NoModules};
 pub use diagnostic::{Code, Diagnostic, Severity};
+pub use naga;

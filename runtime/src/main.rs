@@ -36,6 +36,41 @@ enum Command {
         #[arg(long, value_enum, default_value_t = ColorChoice::Auto)]
         color: ColorChoice,
     },
+    /// Compile a program to shader code or its reflection.
+    Compile {
+        /// Source file (`.ptn`).
+        file: PathBuf,
+        /// The entry point to compile; default: the only one, or all of them.
+        #[arg(long)]
+        entry: Option<String>,
+        /// What to write.
+        #[arg(long, value_enum)]
+        emit: CompileEmit,
+        /// Output file; text goes to stdout without it.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Colour diagnostics: auto, always or never.
+        #[arg(long, value_enum, default_value_t = ColorChoice::Auto)]
+        color: ColorChoice,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum CompileEmit {
+    /// WGSL text.
+    Wgsl,
+    /// SPIR-V binary (needs -o).
+    Spirv,
+    /// GLSL 4.50 core, fragment stage of one entry point.
+    Glsl,
+    /// Metal Shading Language.
+    Msl,
+    /// HLSL (shader model 5.1).
+    Hlsl,
+    /// The naga IR, debug-printed.
+    Naga,
+    /// JSON: entry points, parameter block layout, textures and bindings.
+    Reflect,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
@@ -159,6 +194,101 @@ fn check(files: &[PathBuf], format: Format, emit: Option<Emit>, color: ColorChoi
     }
 }
 
+fn print_diagnostics(c: &Compilation, diags: &[patina_compiler::Diagnostic], color: ColorChoice) {
+    use patina_compiler::diagnostic::termcolor;
+    let choice = match color {
+        ColorChoice::Always => termcolor::ColorChoice::Always,
+        ColorChoice::Never => termcolor::ColorChoice::Never,
+        ColorChoice::Auto if std::io::IsTerminal::is_terminal(&std::io::stderr()) => termcolor::ColorChoice::Auto,
+        ColorChoice::Auto => termcolor::ColorChoice::Never,
+    };
+    let mut stderr = termcolor::StandardStream::stderr(choice);
+    if diagnostic::emit(&mut stderr, &c.sources, diags).is_err() {
+        eprintln!("error: cannot print diagnostics");
+    }
+}
+
+fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&Path>, color: ColorChoice) -> ExitCode {
+    use patina_compiler::back::{self, Output, Target};
+    let compilation = match compile_file(path) {
+        Ok(c) => c,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            return ExitCode::from(2);
+        }
+    };
+    print_diagnostics(&compilation, &compilation.diagnostics, color);
+    if compilation.has_errors() {
+        return ExitCode::from(1);
+    }
+    let entries = match back::select_entries(&compilation.module, entry) {
+        Ok(e) => e,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            return ExitCode::from(2);
+        }
+    };
+    let root = patina_compiler::span::FileId(0);
+    let built = match back::build(&compilation.module, &entries, root) {
+        Ok(b) => b,
+        Err(d) => {
+            print_diagnostics(&compilation, &[d], color);
+            return ExitCode::from(1);
+        }
+    };
+    if emit == CompileEmit::Glsl && entry.is_none() && entries.len() > 1 {
+        eprintln!("error: GLSL holds one entry point per file; choose one with --entry");
+        return ExitCode::from(2);
+    }
+    let target = match emit {
+        CompileEmit::Wgsl => Some(Target::Wgsl),
+        CompileEmit::Spirv => Some(Target::Spirv),
+        CompileEmit::Glsl => Some(Target::Glsl),
+        CompileEmit::Msl => Some(Target::Msl),
+        CompileEmit::Hlsl => Some(Target::Hlsl),
+        CompileEmit::Naga | CompileEmit::Reflect => None,
+    };
+    let out = match target {
+        Some(t) => match back::write(&built, t, entry, root) {
+            Ok(o) => o,
+            Err(d) => {
+                print_diagnostics(&compilation, &[d], color);
+                return ExitCode::from(1);
+            }
+        },
+        None if emit == CompileEmit::Naga => Output::Text(format!("{:#?}\n", built.module)),
+        None => Output::Text(format!(
+            "{}\n",
+            serde_json::to_string_pretty(&back::reflect::reflect(&compilation.module, &built)).unwrap_or_default()
+        )),
+    };
+    let bytes: Vec<u8> = match out {
+        Output::Text(t) => t.into_bytes(),
+        Output::Binary(words) => {
+            if output.is_none() {
+                eprintln!("error: SPIR-V is binary; write it to a file with -o FILE");
+                return ExitCode::from(2);
+            }
+            words.iter().flat_map(|w| w.to_le_bytes()).collect()
+        }
+    };
+    match output {
+        Some(p) => {
+            if let Err(e) = std::fs::write(p, &bytes) {
+                eprintln!("error: cannot write {}: {e}", p.display());
+                return ExitCode::from(2);
+            }
+        }
+        None => {
+            use std::io::Write;
+            if std::io::stdout().write_all(&bytes).is_err() {
+                return ExitCode::from(2);
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
@@ -170,5 +300,8 @@ fn main() -> ExitCode {
     };
     match cli.command {
         Command::Check { files, format, emit, color } => check(&files, format, emit, color),
+        Command::Compile { file, entry, emit, output, color } => {
+            compile(&file, entry.as_deref(), emit, output.as_deref(), color)
+        }
     }
 }

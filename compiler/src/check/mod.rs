@@ -85,6 +85,11 @@ impl Compilation {
         Compilation { sources, module: tir::Module::default(), diagnostics: vec![d] }
     }
 
+    /// One more diagnostic (such as a backend's internal error), rendered against these sources.
+    pub fn render_one(&self, d: &Diagnostic) -> String {
+        crate::diagnostic::render_plain(&self.sources, std::slice::from_ref(d))
+    }
+
     /// The diagnostics as a user sees them in a terminal, without colour.
     pub fn render(&self) -> String {
         crate::diagnostic::render_plain(&self.sources, &self.diagnostics)

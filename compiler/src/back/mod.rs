@@ -1,0 +1,193 @@
+//! Backends: the typed IR lowered to naga, validated, and written out as
+//! WGSL, SPIR-V, GLSL, MSL or HLSL, plus the reflection a host needs to bind
+//! parameters and textures.
+//!
+//! Every module is compacted and validated by `naga::valid::Validator` with
+//! all flags before any writer sees it; a validation failure or a panic inside
+//! a naga writer is a compiler bug and comes back as an internal-error
+//! diagnostic (E9999), never as a crash.
+
+pub mod layout;
+pub mod lower;
+pub mod reflect;
+
+use crate::diagnostic::{Code, Diagnostic};
+use crate::span::{FileId, Span};
+use crate::tir;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+pub use lower::{EntryResources, GLOBALS, GLOBALS_BINDING, GROUP, VERTEX_ENTRY};
+
+/// A lowered, validated naga module and what it binds.
+#[derive(Debug)]
+pub struct Built {
+    pub module: naga::Module,
+    pub info: naga::valid::ModuleInfo,
+    pub resources: Vec<EntryResources>,
+}
+
+/// The output formats of `patina compile --emit`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Target {
+    Wgsl,
+    Spirv,
+    Glsl,
+    Msl,
+    Hlsl,
+}
+
+/// Output of a writer: text, or SPIR-V words.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Output {
+    Text(String),
+    Binary(Vec<u32>),
+}
+
+fn internal(file: FileId, span: Span, message: String) -> Diagnostic {
+    Diagnostic::new(Code::Internal, file, span, format!("internal compiler error: {message}"))
+        .with_label("while compiling this")
+        .with_note("this is a bug in the Patina compiler; please report it with this source")
+}
+
+/// Picks entry points by name; `None` means all of them.
+pub fn select_entries(module: &tir::Module, entry: Option<&str>) -> Result<Vec<usize>, String> {
+    match entry {
+        Some(name) => match module.entry_points.iter().position(|e| e.name == name) {
+            Some(i) => Ok(vec![i]),
+            None => {
+                let names: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
+                Err(if names.is_empty() {
+                    format!("no entry point `{name}`: the file has no entry points")
+                } else {
+                    format!("no entry point `{name}`; the file has: {}", names.join(", "))
+                })
+            }
+        },
+        None if module.entry_points.is_empty() => {
+            Err("the file has no `texture` or `volume` entry point to compile".into())
+        }
+        None => Ok((0..module.entry_points.len()).collect()),
+    }
+}
+
+/// Describes a naga error with its chain of causes.
+fn describe(err: &dyn std::error::Error) -> String {
+    let mut text = err.to_string();
+    let mut source = err.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
+
+/// Lowers, compacts and validates the given entry points. `file` is the root
+/// file, used to place internal errors.
+pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Built, Diagnostic> {
+    let lowered = catch_unwind(AssertUnwindSafe(|| lower::lower(module, entries)))
+        .map_err(|_| internal(file, Span::default(), "the naga lowering panicked".into()))?;
+    let mut naga_module = lowered.module;
+    naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::No);
+    let mut validator =
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
+    let info = match catch_unwind(AssertUnwindSafe(|| validator.validate(&naga_module).map_err(Box::new))) {
+        Ok(Ok(info)) => info,
+        Ok(Err(e)) => {
+            let span =
+                e.spans().next().and_then(|(s, _)| s.to_range()).map_or(Span::default(), |r| Span::new(r.start, r.end));
+            let labels: Vec<String> = e.spans().map(|(_, l)| l.clone()).filter(|l| !l.is_empty()).collect();
+            let mut d = internal(file, span, format!("naga rejected the lowered module: {}", describe(e.as_inner())));
+            for l in labels {
+                d = d.with_note(format!("naga: {l}"));
+            }
+            return Err(d);
+        }
+        Err(_) => return Err(internal(file, Span::default(), "the naga validator panicked".into())),
+    };
+    Ok(Built { module: naga_module, info, resources: lowered.resources })
+}
+
+/// Runs one naga writer, turning its errors and panics into diagnostics.
+pub fn write(built: &Built, target: Target, entry: Option<&str>, file: FileId) -> Result<Output, Diagnostic> {
+    let run = || -> Result<Output, String> {
+        match target {
+            Target::Wgsl => {
+                naga::back::wgsl::write_string(&built.module, &built.info, naga::back::wgsl::WriterFlags::empty())
+                    .map(Output::Text)
+                    .map_err(|e| describe(&e))
+            }
+            Target::Spirv => {
+                let options = naga::back::spv::Options::default();
+                naga::back::spv::write_vec(&built.module, &built.info, &options, None)
+                    .map(Output::Binary)
+                    .map_err(|e| describe(&e))
+            }
+            Target::Glsl => {
+                let fragment = fragment_name(built, entry)?;
+                let options = naga::back::glsl::Options {
+                    version: naga::back::glsl::Version::Desktop(450),
+                    ..Default::default()
+                };
+                let pipeline = naga::back::glsl::PipelineOptions {
+                    shader_stage: naga::ShaderStage::Fragment,
+                    entry_point: fragment,
+                    multiview: None,
+                };
+                let mut text = String::new();
+                let mut writer = naga::back::glsl::Writer::new(
+                    &mut text,
+                    &built.module,
+                    &built.info,
+                    &options,
+                    &pipeline,
+                    naga::proc::BoundsCheckPolicies::default(),
+                )
+                .map_err(|e| describe(&e))?;
+                writer.write().map_err(|e| describe(&e))?;
+                Ok(Output::Text(text))
+            }
+            Target::Msl => {
+                let options = naga::back::msl::Options {
+                    lang_version: (2, 4),
+                    fake_missing_bindings: true,
+                    ..Default::default()
+                };
+                naga::back::msl::write_string(
+                    &built.module,
+                    &built.info,
+                    &options,
+                    &naga::back::msl::PipelineOptions::default(),
+                )
+                .map(|(text, _)| Output::Text(text))
+                .map_err(|e| describe(&e))
+            }
+            Target::Hlsl => {
+                let options = naga::back::hlsl::Options { fake_missing_bindings: true, ..Default::default() };
+                let mut text = String::new();
+                let pipeline = naga::back::hlsl::PipelineOptions::default();
+                let mut writer = naga::back::hlsl::Writer::new(&mut text, &options, &pipeline);
+                writer.write(&built.module, &built.info, None).map_err(|e| describe(&e))?;
+                Ok(Output::Text(text))
+            }
+        }
+    };
+    match catch_unwind(AssertUnwindSafe(run)) {
+        Ok(Ok(out)) => Ok(out),
+        Ok(Err(msg)) => Err(internal(file, Span::default(), format!("the {target:?} writer failed: {msg}"))),
+        Err(_) => Err(internal(file, Span::default(), format!("the {target:?} writer panicked"))),
+    }
+}
+
+/// The fragment entry point for GLSL, which writes one stage of one entry point.
+fn fragment_name(built: &Built, entry: Option<&str>) -> Result<String, String> {
+    match (entry, built.resources.as_slice()) {
+        (_, [one]) => Ok(one.fragment.clone()),
+        (Some(name), all) => all
+            .iter()
+            .find(|r| r.callable == name)
+            .map(|r| r.fragment.clone())
+            .ok_or_else(|| format!("no entry point `{name}`")),
+        (None, _) => Err("GLSL holds one entry point per file: choose one with --entry".into()),
+    }
+}

@@ -1,0 +1,149 @@
+//! Every valid case and every example compiles through naga to each target,
+//! and independent tools accept the output: naga's own WGSL front end and
+//! validator re-read the WGSL, `spirv-val` checks the SPIR-V and
+//! `glslangValidator` checks the GLSL. The WGSL and the reflection of every
+//! case are snapshot-tested so each change to generated code is reviewed.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use patina_compiler::back::{self, Output, Target};
+use patina_compiler::naga;
+use patina_tests::{cases_dir, check_file, ptn_files};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn programs() -> Vec<PathBuf> {
+    let mut files = ptn_files(&cases_dir().join("ok"));
+    files.extend(ptn_files(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples")));
+    files
+}
+
+fn scratch_dir() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("patina-backends-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// Runs an external validator, failing with an install hint when it is missing.
+fn tool(name: &str, args: &[&str], package: &str) -> Result<(), String> {
+    match Command::new(name).args(args).output() {
+        Ok(out) if out.status.success() => Ok(()),
+        Ok(out) => Err(format!(
+            "{name} rejected it:\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )),
+        Err(e) => {
+            panic!("{name} is needed by the test suite ({e}); install the Debian package `{package}` (.ci/run does)")
+        }
+    }
+}
+
+struct Compiled {
+    name: String,
+    wgsl: String,
+    reflect: String,
+    spirv: Vec<u32>,
+    glsl: Vec<(String, String)>,
+}
+
+fn compile(path: &Path) -> Result<Compiled, String> {
+    let (_, c) = check_file(path);
+    if c.has_errors() {
+        return Err(c.render());
+    }
+    let name = path.file_stem().unwrap().to_string_lossy().into_owned();
+    let entries = back::select_entries(&c.module, None).map_err(|e| format!("{name}: {e}"))?;
+    let file = patina_compiler::span::FileId(0);
+    let built = back::build(&c.module, &entries, file).map_err(|d| c.render_one(&d))?;
+    let text = |o: Output| match o {
+        Output::Text(t) => t,
+        Output::Binary(_) => String::new(),
+    };
+    let wgsl = text(back::write(&built, Target::Wgsl, None, file).map_err(|d| c.render_one(&d))?);
+    let spirv = match back::write(&built, Target::Spirv, None, file).map_err(|d| c.render_one(&d))? {
+        Output::Binary(words) => words,
+        Output::Text(_) => Vec::new(),
+    };
+    let mut glsl = Vec::new();
+    for ep in &c.module.entry_points {
+        let g = text(back::write(&built, Target::Glsl, Some(&ep.name), file).map_err(|d| c.render_one(&d))?);
+        glsl.push((ep.name.clone(), g));
+    }
+    for t in [Target::Msl, Target::Hlsl] {
+        back::write(&built, t, None, file).map_err(|d| c.render_one(&d))?;
+    }
+    let reflect = serde_json::to_string_pretty(&back::reflect::reflect(&c.module, &built)).unwrap();
+    Ok(Compiled { name, wgsl, reflect, spirv, glsl })
+}
+
+fn for_each_program(check: impl Fn(&Compiled) -> Result<(), String>) {
+    let files = programs();
+    assert!(files.len() >= 20, "too few programs: {}", files.len());
+    let failures: Vec<String> = files
+        .iter()
+        .filter_map(|f| match compile(f) {
+            Ok(c) => check(&c).err().map(|e| format!("{}: {e}", c.name)),
+            Err(e) => Some(format!("{}: {e}", f.display())),
+        })
+        .collect();
+    assert!(failures.is_empty(), "{} failing:\n{}", failures.len(), failures.join("\n\n"));
+}
+
+#[test]
+fn wgsl_reparses_and_validates_in_naga() {
+    for_each_program(|c| {
+        let module = naga::front::wgsl::parse_str(&c.wgsl).map_err(|e| e.emit_to_string(&c.wgsl))?;
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+            .validate(&module)
+            .map_err(|e| e.emit_to_string(&c.wgsl))?;
+        Ok(())
+    });
+}
+
+#[test]
+fn spirv_passes_spirv_val() {
+    let dir = scratch_dir();
+    for_each_program(|c| {
+        let path = dir.join(format!("{}.spv", c.name));
+        let bytes: Vec<u8> = c.spirv.iter().flat_map(|w| w.to_le_bytes()).collect();
+        std::fs::write(&path, bytes).map_err(|e| e.to_string())?;
+        tool("spirv-val", &["--target-env", "vulkan1.1", &path.display().to_string()], "spirv-tools")
+    });
+}
+
+#[test]
+fn glsl_passes_glslang() {
+    let dir = scratch_dir();
+    for_each_program(|c| {
+        for (entry, text) in &c.glsl {
+            let path = dir.join(format!("{}_{entry}.frag", c.name));
+            std::fs::write(&path, text).map_err(|e| e.to_string())?;
+            tool("glslangValidator", &["-S", "frag", &path.display().to_string()], "glslang-tools")?;
+        }
+        Ok(())
+    });
+}
+
+#[test]
+fn wgsl_and_reflection_snapshots() {
+    let failures: Vec<String> = programs()
+        .iter()
+        .filter_map(|f| {
+            let c = match compile(f) {
+                Ok(c) => c,
+                Err(e) => return Some(e),
+            };
+            let text = format!("REFLECT:\n{}\n\nWGSL:\n{}", c.reflect, c.wgsl);
+            let name = format!("wgsl__{}", c.name);
+            std::panic::catch_unwind(|| {
+                insta::with_settings!({ snapshot_path => "snapshots", prepend_module_to_snapshot => false, omit_expression => true }, {
+                    insta::assert_snapshot!(name, text);
+                });
+            })
+            .err()
+            .map(|_| format!("{}: WGSL snapshot differs", c.name))
+        })
+        .collect();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
