@@ -15,6 +15,8 @@ pub enum ConstError {
     /// The expression reads something only known at run time.
     NotConstant(ExprId),
     DivisionByZero(ExprId),
+    /// A float result that is infinite or NaN, which shaders cannot write as a constant.
+    NotFinite(ExprId),
 }
 
 /// The zero value of a type, or `None` for textures.
@@ -72,10 +74,15 @@ pub fn eval(module: &Module, func: &Function, e: ExprId) -> Result<ConstValue, C
         Expr::Binary { op, left, right } => {
             let l = eval(module, func, *left)?;
             let r = eval(module, func, *right)?;
-            binary_const(module, *op, &l, &r, ty).map_err(|err| match err {
+            let v = binary_const(module, *op, &l, &r, ty).map_err(|err| match err {
                 BinErr::DivZero => ConstError::DivisionByZero(e),
                 BinErr::Unsupported => ConstError::NotConstant(e),
-            })
+            })?;
+            if is_finite(&v) {
+                Ok(v)
+            } else {
+                Err(ConstError::NotFinite(e))
+            }
         }
         Expr::Compose { ty, components } => {
             let mut values = Vec::new();
@@ -139,6 +146,14 @@ pub fn eval(module: &Module, func: &Function, e: ExprId) -> Result<ConstValue, C
             }
         }
         Expr::Local(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::Call { .. } | Expr::Intrinsic { .. } => not_const,
+    }
+}
+
+fn is_finite(v: &ConstValue) -> bool {
+    match v {
+        ConstValue::Float(f) => f.is_finite(),
+        ConstValue::Composite(_, parts) => parts.iter().all(is_finite),
+        _ => true,
     }
 }
 

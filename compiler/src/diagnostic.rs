@@ -54,7 +54,7 @@ codes! {
     SyntaxError = "E0002", Error, "a token where the grammar does not allow it";
     UnexpectedEof = "E0003", Error, "the file ends in the middle of a construct";
     NestingTooDeep = "E0004", Error, "expressions or blocks nest deeper than the limit of 128";
-    SourceTooLarge = "E0005", Error, "a source file is larger than the limit of 4 MiB";
+    SourceTooLarge = "E0005", Error, "a source file is larger than the limit of 1 MiB";
     IdentifierTooLong = "E0006", Error, "an identifier is longer than the limit of 256 bytes";
     InvalidLiteral = "E0007", Error, "a number or colour literal that is malformed or out of range";
     TooManyParameters = "E0008", Error, "a function or entry point has more than 64 parameters";
@@ -95,6 +95,7 @@ codes! {
     RecursiveStruct = "E0225", Error, "a struct that contains itself";
     DefaultOrder = "E0226", Error, "a parameter without a default after one with a default";
     ConstEvalError = "E0227", Error, "a constant expression that cannot be evaluated, such as a division by zero";
+    EmptyStruct = "E0228", Error, "a struct with no fields";
     UnusedVariable = "W0001", Warning, "a local that is never read";
     UnreachableCode = "W0002", Warning, "a statement after `return`, `break` or `continue`";
     VarNeverAssigned = "W0003", Warning, "a `var` that is never assigned after its declaration";
@@ -243,6 +244,8 @@ struct JsonDiagnostic<'a> {
     end: u32,
     line: usize,
     column: usize,
+    /// The text drawn beside the primary caret.
+    label: &'a str,
     labels: Vec<JsonLabel<'a>>,
     notes: &'a [String],
 }
@@ -273,6 +276,7 @@ pub fn render_json(sources: &SourceMap, diagnostics: &[Diagnostic]) -> String {
                 end: d.primary.span.end,
                 line,
                 column,
+                label: &d.primary.message,
                 labels: d
                     .secondary
                     .iter()

@@ -82,6 +82,10 @@ pub enum Tok<'a> {
     Float(&'a str),
     #[regex(r"#[0-9a-zA-Z]+")]
     Color(&'a str),
+    /// Something that starts like a number but is not one, such as `0x`, `1e` or `1.5u`.
+    #[regex(r"[0-9][0-9A-Za-z_]*", priority = 1)]
+    #[regex(r"[0-9]+\.[0-9]+[A-Za-z_][0-9A-Za-z_]*", priority = 1)]
+    BadNumber(&'a str),
 
     #[token("(")]
     LParen,
@@ -179,6 +183,7 @@ impl fmt::Display for Tok<'_> {
             Tok::Ident(s) => write!(f, "identifier `{s}`"),
             Tok::Int(s) | Tok::Float(s) => write!(f, "number `{s}`"),
             Tok::Color(s) => write!(f, "colour `{s}`"),
+            Tok::BadNumber(s) => write!(f, "malformed number `{s}`"),
             Tok::DocComment(_) => write!(f, "doc comment"),
             other => write!(f, "`{}`", other.text()),
         }
@@ -258,6 +263,7 @@ impl Tok<'_> {
             Tok::Ident(_) => "identifier",
             Tok::Int(_) | Tok::Float(_) => "number",
             Tok::Color(_) => "colour",
+            Tok::BadNumber(_) => "number",
             Tok::DocComment(_) => "///",
             Tok::UnclosedComment => "/*",
         }
@@ -293,6 +299,22 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
                     doc.push('\n');
                 }
                 doc.push_str(line.trim_end());
+            }
+            Ok(Tok::BadNumber(text)) => {
+                let note = if text.contains('_') {
+                    "digit separators such as `1_000` are not supported"
+                } else if text.contains('.') {
+                    "a float literal has digits on both sides of the point and no suffix, such as `1.5` or `2.5e-3`"
+                } else {
+                    "write integers as `42`, `0xff` or `7u`, and floats as `1.5` or `1e3`"
+                };
+                diags.push(
+                    Diagnostic::new(Code::InvalidLiteral, file, span, format!("malformed number `{text}`"))
+                        .with_label("not a number")
+                        .with_note(note),
+                );
+                // Stand in a valid number, so the parser does not report the same place again.
+                out.tokens.push((range.start, Tok::Int("0"), range.end));
             }
             Ok(Tok::UnclosedComment) => {
                 diags.push(
@@ -339,7 +361,7 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
             Err(()) => {
                 let text = &source[range.clone()];
                 let c = text.chars().next().unwrap_or('?');
-                let message = format!("unexpected character {c:?}");
+                let message = format!("unexpected character `{}`", c.escape_debug());
                 let d = Diagnostic::new(Code::InvalidToken, file, span, message).with_label("not a token");
                 // Merge runs of adjacent bad characters into one diagnostic.
                 match diags.last_mut() {

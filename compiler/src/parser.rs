@@ -141,6 +141,13 @@ fn syntax_error(file: FileId, e: ParseError<usize, Tok<'_>, ()>) -> Diagnostic {
                     "every loop is bounded so programs terminate on the GPU: write `for i in 0..n max 64 { ... }`",
                 )
         }
+        ParseError::UnrecognizedToken { token: (lo, Tok::Semi, hi), expected }
+            if expected.iter().any(|e| e == "\"}\"") =>
+        {
+            Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), "unexpected `;`".to_string())
+                .with_label("expected `}`")
+                .with_note("an expression followed by `;` does nothing; drop the `;` to make it the block's value")
+        }
         ParseError::UnrecognizedToken { token: (lo, tok, hi), expected } => {
             let d = Diagnostic::new(Code::SyntaxError, file, Span::new(lo, hi), format!("unexpected {tok}"));
             match describe_expected(&expected) {

@@ -5,6 +5,22 @@
 //! error was reported, 2 for usage or IO errors.
 
 use clap::{Parser, Subcommand, ValueEnum};
+
+/// Writes to stderr, ignoring failures such as a closed pipe.
+macro_rules! say_err {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
+/// Writes to stdout, ignoring failures such as a closed pipe.
+macro_rules! say_out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
 use patina_compiler::diagnostic;
 use patina_compiler::parser::MAX_SOURCE_LEN;
 use patina_compiler::{Compilation, ModuleLoader};
@@ -142,13 +158,16 @@ fn compile_file(path: &Path) -> Result<Compilation, String> {
 fn check(files: &[PathBuf], format: Format, emit: Option<Emit>, color: ColorChoice) -> ExitCode {
     use patina_compiler::diagnostic::Severity;
     let mut any_error = false;
+    let mut io_failed = false;
     let mut json_items: Vec<serde_json::Value> = Vec::new();
     for path in files {
         let compilation = match compile_file(path) {
             Ok(c) => c,
             Err(msg) => {
-                eprintln!("error: {msg}");
-                return ExitCode::from(2);
+                // Report the other files too, then exit 2.
+                say_err!("error: {msg}");
+                io_failed = true;
+                continue;
             }
         };
         any_error |= compilation.has_errors();
@@ -170,24 +189,24 @@ fn check(files: &[PathBuf], format: Format, emit: Option<Emit>, color: ColorChoi
                     ColorChoice::Auto => termcolor::ColorChoice::Never,
                 };
                 let mut stderr = termcolor::StandardStream::stderr(choice);
-                if let Err(e) = diagnostic::emit(&mut stderr, &compilation.sources, &compilation.diagnostics) {
-                    eprintln!("error: cannot print diagnostics: {e}");
-                    return ExitCode::from(2);
-                }
+                // A closed stderr is not worth failing over: the exit code still tells.
+                let _ = diagnostic::emit(&mut stderr, &compilation.sources, &compilation.diagnostics);
                 let errors = compilation.diagnostics.iter().filter(|d| d.severity() == Severity::Error).count();
                 let warnings = compilation.diagnostics.len() - errors;
                 if errors > 0 {
-                    eprintln!("{}: {errors} error(s), {warnings} warning(s)", path.display());
+                    say_err!("{}: {errors} error(s), {warnings} warning(s)", path.display());
                 } else if emit == Some(Emit::Tir) {
-                    print!("{}", patina_compiler::print::module_to_string(&compilation.module, Some("main")));
+                    say_out!("{}", patina_compiler::print::module_to_string(&compilation.module, Some("main")));
                 }
             }
         }
     }
     if format == Format::Json {
-        println!("{}", serde_json::Value::Array(json_items));
+        say_out!("{}\n", serde_json::Value::Array(json_items));
     }
-    if any_error {
+    if io_failed {
+        ExitCode::from(2)
+    } else if any_error {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
@@ -203,9 +222,7 @@ fn print_diagnostics(c: &Compilation, diags: &[patina_compiler::Diagnostic], col
         ColorChoice::Auto => termcolor::ColorChoice::Never,
     };
     let mut stderr = termcolor::StandardStream::stderr(choice);
-    if diagnostic::emit(&mut stderr, &c.sources, diags).is_err() {
-        eprintln!("error: cannot print diagnostics");
-    }
+    let _ = diagnostic::emit(&mut stderr, &c.sources, diags);
 }
 
 fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&Path>, color: ColorChoice) -> ExitCode {
@@ -213,7 +230,7 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
     let compilation = match compile_file(path) {
         Ok(c) => c,
         Err(msg) => {
-            eprintln!("error: {msg}");
+            say_err!("error: {msg}");
             return ExitCode::from(2);
         }
     };
@@ -224,7 +241,7 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
     let entries = match back::select_entries(&compilation.module, entry) {
         Ok(e) => e,
         Err(msg) => {
-            eprintln!("error: {msg}");
+            say_err!("error: {msg}");
             return ExitCode::from(2);
         }
     };
@@ -237,7 +254,7 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
         }
     };
     if emit == CompileEmit::Glsl && entry.is_none() && entries.len() > 1 {
-        eprintln!("error: GLSL holds one entry point per file; choose one with --entry");
+        say_err!("error: GLSL holds one entry point per file; choose one with --entry");
         return ExitCode::from(2);
     }
     let target = match emit {
@@ -266,7 +283,7 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
         Output::Text(t) => t.into_bytes(),
         Output::Binary(words) => {
             if output.is_none() {
-                eprintln!("error: SPIR-V is binary; write it to a file with -o FILE");
+                say_err!("error: SPIR-V is binary; write it to a file with -o FILE");
                 return ExitCode::from(2);
             }
             words.iter().flat_map(|w| w.to_le_bytes()).collect()
@@ -275,7 +292,7 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
     match output {
         Some(p) => {
             if let Err(e) = std::fs::write(p, &bytes) {
-                eprintln!("error: cannot write {}: {e}", p.display());
+                say_err!("error: cannot write {}: {e}", p.display());
                 return ExitCode::from(2);
             }
         }

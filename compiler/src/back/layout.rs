@@ -22,23 +22,23 @@ pub fn align_size(module: &Module, ty: TypeId) -> (u32, u32) {
         Type::Vector { size: 3, .. } => (16, 12),
         Type::Vector { .. } => (16, 16),
         Type::Matrix { size } => {
-            let (col_align, col_size) = match size {
+            let (col_align, col_size): (u32, u32) = match size {
                 2 => (8, 8),
                 3 => (16, 16),
                 _ => (16, 16),
             };
-            (col_align, col_size * u32::from(size))
+            (col_align, col_size.saturating_mul(u32::from(size)))
         }
         Type::Array { base, len } => {
             let (a, s) = align_size(module, base);
-            (a, round_up(s, a) * len)
+            (a, round_up(s, a).saturating_mul(len))
         }
         Type::Struct(s) => {
             let mut offset = 0;
             let mut align = 1;
             for f in &module.structs[s].fields {
                 let (a, sz) = align_size(module, f.ty);
-                offset = round_up(offset, a) + sz;
+                offset = round_up(offset, a).saturating_add(sz);
                 align = align.max(a);
             }
             (align, round_up(offset, align))
@@ -54,7 +54,7 @@ pub fn array_stride(module: &Module, base: TypeId) -> u32 {
 }
 
 pub fn round_up(value: u32, align: u32) -> u32 {
-    value.div_ceil(align.max(1)) * align.max(1)
+    value.div_ceil(align.max(1)).saturating_mul(align.max(1))
 }
 
 /// How a uniform parameter is stored in the parameter block.

@@ -358,8 +358,26 @@ impl Checker {
         }
     }
 
+    /// How an array of untyped literals fits an array type, if it does.
+    fn abstract_array_fit(&self, t: &Typed, target: TypeId) -> Option<(u32, Vec<Literal>)> {
+        let values = self.cur.abstract_arrays.get(&t.id)?;
+        let Type::Array { base, len } = self.tir.ty(target) else { return None };
+        if len as usize != values.len() {
+            return None;
+        }
+        let fits: Option<Vec<(u32, Literal)>> = values.iter().map(|v| self.abstract_fit(*v, base)).collect();
+        let fits = fits?;
+        let cost = fits.iter().map(|f| f.0).max().unwrap_or(EXACT);
+        Some((cost, fits.into_iter().map(|f| f.1).collect()))
+    }
+
     /// The cost of passing `t` where `target` is expected, or `None` if it does not fit.
     pub(crate) fn fit_cost(&self, t: &Typed, target: TypeId) -> Option<u32> {
+        if t.ty != target {
+            if let Some((cost, _)) = self.abstract_array_fit(t, target) {
+                return Some(cost);
+            }
+        }
         if let Some(a) = t.abs {
             if let Some((cost, _)) = self.abstract_fit(a, target) {
                 return Some(cost);
@@ -380,6 +398,19 @@ impl Checker {
         if t.ty == target {
             let _ = self.concretize(t);
             return Some(t.id);
+        }
+        if let Some((_, literals)) = self.abstract_array_fit(&t, target) {
+            if let (Expr::Compose { components, .. }, Type::Array { base, .. }) =
+                (self.cur.func.exprs[t.id].clone(), self.tir.ty(target))
+            {
+                for (c, lit) in components.iter().zip(literals) {
+                    self.cur.func.exprs[*c] = Expr::Literal(lit);
+                    self.cur.func.expr_types[c.index()] = base;
+                }
+                self.cur.func.exprs[t.id] = Expr::Compose { ty: target, components };
+                self.cur.func.expr_types[t.id.index()] = target;
+                return Some(t.id);
+            }
         }
         let (want, found) = (self.type_name(target), self.type_name(t.ty));
         let mut d =
@@ -479,14 +510,27 @@ impl Checker {
                     F(f) => f,
                 };
                 let (x, y) = (to_f(a), to_f(b));
-                F(match op {
+                let r = match op {
                     BinaryOp::Add => x + y,
                     BinaryOp::Sub => x - y,
                     BinaryOp::Mul => x * y,
                     BinaryOp::Div => x / y,
                     BinaryOp::Rem => x % y,
                     _ => return None,
-                })
+                };
+                if !r.is_finite() || r.abs() > f64::from(f32::MAX) {
+                    self.error(
+                        Diagnostic::new(
+                            Code::ConstEvalError,
+                            self.cur_file(),
+                            span,
+                            "constant expression is not a finite float",
+                        )
+                        .with_label("gives infinity or NaN"),
+                    );
+                    return Some(None);
+                }
+                F(r)
             }
         };
         Some(Some(self.abstract_literal(r, span)))
@@ -757,6 +801,7 @@ impl Checker {
         let file = self.cur_file();
         let checked: Vec<Option<Typed>> = items.iter().map(|e| self.expr(e)).collect();
         let checked: Vec<Typed> = checked.into_iter().collect::<Option<_>>()?;
+        let abstract_values: Option<Vec<Abstract>> = checked.iter().map(|t| t.abs).collect();
         if checked.is_empty() {
             self.error(
                 Diagnostic::new(Code::InvalidConstructor, file, span, "cannot infer the type of an empty array")
@@ -796,6 +841,9 @@ impl Checker {
         }
         let ty = self.intern(Type::Array { base: elem, len: comps.len() as u32 });
         let id = self.push_expr(Expr::Compose { ty, components: comps }, ty, span);
+        if let Some(values) = abstract_values {
+            self.cur.abstract_arrays.insert(id, values);
+        }
         Some(Typed { id, ty, abs: None, span })
     }
 
@@ -834,7 +882,9 @@ impl Checker {
         let name = callee.last().name.clone();
         let target = if callee.segments.len() == 1 {
             if let Some((r, _)) = self.lookup_local(&name) {
-                let _ = r;
+                if let LocalRef::Local(l) = r {
+                    self.cur.reads[l.index()] += 1;
+                }
                 self.error(
                     Diagnostic::new(
                         Code::NotAValue,
@@ -926,6 +976,16 @@ impl Checker {
                 }
             }
         };
+        if self.cur.is_const && matches!(target, Callee::Functions(_) | Callee::Intrinsic(_)) {
+            self.error(
+                Diagnostic::new(Code::NotConstant, file, span, "calls are not allowed in a constant expression")
+                    .with_label("called at compile time")
+                    .with_note(
+                        "constants may use literals, other constants, operators, constructors, swizzles and indexing",
+                    ),
+            );
+            return None;
+        }
         // Positional arguments come first.
         let mut seen_named: Option<Span> = None;
         for a in args {
@@ -1027,7 +1087,7 @@ impl Checker {
             slots[p] = Some(i);
         }
         for (p, slot) in slots.iter().enumerate() {
-            if slot.is_none() && sig.defaults[p].is_none() {
+            if slot.is_none() && sig.defaults[p].is_none() && !sig.failed_defaults.get(p).copied().unwrap_or(false) {
                 return Err(ArgMismatch::Missing(p));
             }
         }
@@ -1073,7 +1133,9 @@ impl Checker {
             for v in &best {
                 d = d.with_note(format!("candidate: {}", self.signature_text(v.0)));
             }
-            d = d.with_note("give a literal a decimal point or a `u` suffix to choose");
+            if args.iter().any(|(_, t)| t.abs.is_some()) {
+                d = d.with_note("give a literal a decimal point or a `u` suffix to choose");
+            }
             self.error(d);
             return None;
         }
@@ -1097,7 +1159,11 @@ impl Checker {
                         Code::WrongArgumentCount,
                         file,
                         span,
-                        format!("`{name}` takes at most {} arguments, {} given", sig.params.len(), args.len()),
+                        format!(
+                            "`{name}` takes at most {}, {} given",
+                            plural(sig.params.len(), "argument"),
+                            args.len()
+                        ),
                     )
                     .with_label("too many arguments"),
                     ArgMismatch::Missing(p) => Diagnostic::new(
@@ -1267,7 +1333,7 @@ impl Checker {
     }
 
     fn constructor_error(&mut self, ty: TypeId, span: Span, args: &[Typed], note: &str) -> Option<Typed> {
-        let tn = self.type_name(ty);
+        let tn = self.written_name.take().unwrap_or_else(|| self.type_name(ty));
         let arg_types: Vec<String> = args.iter().map(|t| self.type_name(t.ty)).collect();
         self.error(
             Diagnostic::new(
@@ -1284,6 +1350,13 @@ impl Checker {
 
     fn construct(&mut self, ty: TypeId, written: &str, args: Vec<Typed>, span: Span) -> Option<Typed> {
         let t = self.tir.ty(ty);
+        self.written_name = Some(written.to_string());
+        let result = self.construct_inner(ty, t, written, args, span);
+        self.written_name = None;
+        result
+    }
+
+    fn construct_inner(&mut self, ty: TypeId, t: Type, written: &str, args: Vec<Typed>, span: Span) -> Option<Typed> {
         let done = |c: &mut Checker, e: Expr| {
             let id = c.push_expr(e, ty, span);
             Some(Typed { id, ty, abs: None, span })
@@ -1492,6 +1565,15 @@ enum ArgMismatch {
     Type(usize, usize),
 }
 
+/// `1 argument`, `2 arguments`.
+fn plural(n: usize, word: &str) -> String {
+    if n == 1 {
+        format!("1 {word}")
+    } else {
+        format!("{n} {word}s")
+    }
+}
+
 fn pat_name(p: Pat) -> &'static str {
     match p {
         Pat::T => "T",
@@ -1542,5 +1624,8 @@ fn parse_swizzle(name: &str, size: u8) -> Result<Vec<u8>, String> {
             return Ok(idx);
         }
     }
-    Err("use the letters `xyzw` or `rgba`, not a mix".into())
+    match name.chars().find(|c| !"xyzwrgba".contains(*c)) {
+        Some(c) => Err(format!("`{c}` is not a component; use the letters `xyzw` or `rgba`")),
+        None => Err("use the letters `xyzw` or `rgba`, not a mix".into()),
+    }
 }

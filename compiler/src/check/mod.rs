@@ -31,6 +31,10 @@ pub const MAX_PARAMS: usize = 64;
 pub const MAX_LOOP_ITERATIONS: u32 = 1 << 16;
 /// Largest array length.
 pub const MAX_ARRAY_LEN: u32 = 1 << 16;
+/// Largest size of any array type in bytes (arrays of arrays included).
+pub const MAX_TYPE_BYTES: u64 = 1 << 20;
+/// How deeply constants may be defined through other constants.
+pub const MAX_CONST_DEPTH: u32 = 64;
 
 /// Supplies the source of user modules named in `use` declarations.
 pub trait ModuleLoader {
@@ -146,6 +150,8 @@ pub(crate) struct ResolvedParam {
     pub name: String,
     pub ty: Option<TypeId>,
     pub default: Option<ConstValue>,
+    /// A default was written but could not be evaluated (and was reported).
+    pub default_failed: bool,
     pub range: Option<(f64, f64)>,
 }
 
@@ -153,9 +159,10 @@ pub(crate) struct ResolvedParam {
 #[derive(Clone, Debug)]
 pub(crate) struct Sig {
     pub name: String,
-    pub module: ModIdx,
     pub params: Vec<(String, TypeId)>,
     pub defaults: Vec<Option<ConstValue>>,
+    /// Parameters whose default failed to evaluate: calls may leave them out silently.
+    pub failed_defaults: Vec<bool>,
     pub ret: TypeId,
     pub span: Span,
     /// The span of the function's name, for labels that point at a definition.
@@ -206,6 +213,11 @@ pub(crate) struct FnState {
     pub stores: Vec<u32>,
     /// Locals whose declaration failed; errors about them are not repeated.
     pub poisoned: Vec<LocalId>,
+    /// Array literals made only of untyped literals, with their values: like
+    /// a literal, `[1, 2]` becomes a `[float; 2]` where one is needed.
+    pub abstract_arrays: HashMap<tir::ExprId, Vec<Abstract>>,
+    /// Set while checking a constant expression, where calls are not allowed.
+    pub is_const: bool,
 }
 
 pub(crate) struct Checker {
@@ -220,6 +232,12 @@ pub(crate) struct Checker {
     pub t: CommonTypes,
     /// The span of each struct's name, indexed like `tir.structs`.
     pub struct_name_spans: Vec<Span>,
+    /// Functions by module and declaration span, to find an item's function quickly.
+    pub fn_by_span: HashMap<(ModIdx, Span), FunctionId>,
+    /// How deeply constant definitions are being resolved through each other.
+    pub const_depth: u32,
+    /// The type name as the user wrote it in the constructor being checked (`color`, not `vec3`).
+    pub written_name: Option<String>,
 }
 
 /// Handles of the types the checker uses all the time.
@@ -307,6 +325,8 @@ impl FnState {
             reads: Vec::new(),
             stores: Vec::new(),
             poisoned: Vec::new(),
+            abstract_arrays: HashMap::new(),
+            is_const: false,
         }
     }
 }
@@ -337,7 +357,7 @@ pub(crate) fn suggest<'a>(name: &str, candidates: impl Iterator<Item = &'a str>)
         if c == name {
             continue;
         }
-        let d = strsim::levenshtein(name, c);
+        let d = strsim::osa_distance(name, c);
         let limit = (name.chars().count() / 3).max(1);
         if d <= limit && best.is_none_or(|(bd, _)| d < bd) {
             best = Some((d, c));
@@ -369,6 +389,9 @@ impl Checker {
             cur: FnState::empty(&t),
             t,
             struct_name_spans: Vec::new(),
+            fn_by_span: HashMap::new(),
+            const_depth: 0,
+            written_name: None,
         }
     }
 
@@ -426,7 +449,9 @@ impl Checker {
     }
 
     fn add_module(&mut self, name: String, file_name: &str, text: &str) -> ModIdx {
-        let file = self.sources.add(file_name, text);
+        // An oversized file is only reported, so its text is not kept for rendering.
+        let kept = if text.len() > parser::MAX_SOURCE_LEN { "" } else { text };
+        let file = self.sources.add(file_name, kept);
         let before = self.diags.len();
         let ast = parser::parse(file, text, &mut self.diags);
         let syntax_errors = self.diags[before..].iter().filter(|d| d.is_error()).map(|d| d.primary.span).collect();
@@ -541,8 +566,7 @@ impl Checker {
                 let _ = m;
                 true
             }
-            [root, m] if root.name == "std" => patina_stdlib::source(&m.name).is_some(),
-            [root, _] if root.name == "local" => true,
+            [root, _] if root.name == "std" || root.name == "local" => true,
             // `use noise::fbm;` where `noise` is a module: an item import.
             _ => false,
         }
@@ -622,11 +646,12 @@ impl Checker {
                     func.is_pub = f.is_pub;
                     func.doc = f.doc.clone();
                     let id = self.tir.functions.append(func, f.span);
+                    self.fn_by_span.insert((m, f.span), id);
                     self.sigs.push(Sig {
                         name: f.name.name.clone(),
-                        module: m,
                         params: Vec::new(),
                         defaults: Vec::new(),
+                        failed_defaults: Vec::new(),
                         ret: self.t.float,
                         span: f.span,
                         name_span: f.name.span,
@@ -685,7 +710,23 @@ impl Checker {
                         }
                         continue;
                     };
+                    let mut listed: HashMap<String, Span> = HashMap::new();
                     for n in names {
+                        let bound = n.alias.as_ref().unwrap_or(&n.name);
+                        if let Some(prev) = listed.insert(bound.name.clone(), bound.span) {
+                            let file = self.file_of(m);
+                            self.error(
+                                Diagnostic::new(
+                                    Code::DuplicateDefinition,
+                                    file,
+                                    bound.span,
+                                    format!("`{}` is imported twice", bound.name),
+                                )
+                                .with_label("imported again here")
+                                .with_secondary(file, prev, "first imported here"),
+                            );
+                            continue;
+                        }
                         self.import_item(m, target, &n.name, n.alias.as_ref());
                     }
                 }
@@ -827,6 +868,10 @@ impl Checker {
                     .with_label("imported again here")
                     .with_secondary(file, prev_span, "first imported here"),
                 };
+                // Which one was meant is unclear, so uses of the name stay silent.
+                if let Some(b) = self.modules[m].scope.get_mut(&name.name) {
+                    b.def = Def::Unresolved;
+                }
                 self.error(d);
             }
         }
@@ -906,6 +951,21 @@ impl Checker {
                     );
                     return None;
                 }
+                let (_, elem_size) = crate::back::layout::align_size(&self.tir, base_ty);
+                let stride = u64::from(crate::back::layout::round_up(elem_size, 4));
+                let bytes = stride.saturating_mul(u64::from(len));
+                if bytes > MAX_TYPE_BYTES {
+                    self.error(
+                        Diagnostic::new(
+                            Code::InvalidArraySize,
+                            file,
+                            te.span,
+                            format!("array takes {bytes} bytes, the limit is {MAX_TYPE_BYTES}"),
+                        )
+                        .with_label("too large"),
+                    );
+                    return None;
+                }
                 Some(self.intern(Type::Array { base: base_ty, len }))
             }
         }
@@ -947,7 +1007,9 @@ impl Checker {
     ) -> Option<(ConstValue, TypeId)> {
         let file = self.file_of(m);
         let scratch = new_function("<const>", "", self.t.float, file, e.span);
-        let saved = std::mem::replace(&mut self.cur, FnState::new(m, scratch));
+        let mut state = FnState::new(m, scratch);
+        state.is_const = true;
+        let saved = std::mem::replace(&mut self.cur, state);
         let result = (|| {
             let typed = self.expr(e)?;
             let id = match want {
@@ -990,6 +1052,14 @@ impl Checker {
                     let _ = code;
                     None
                 }
+                Err(ConstError::NotFinite(at)) => {
+                    let span = self.cur.func.exprs.span(at);
+                    self.error(
+                        Diagnostic::new(Code::ConstEvalError, file, span, "constant expression is not a finite float")
+                            .with_label("gives infinity or NaN"),
+                    );
+                    None
+                }
                 Err(ConstError::DivisionByZero(at)) => {
                     let span = self.cur.func.exprs.span(at);
                     self.error(
@@ -1027,6 +1097,18 @@ impl Checker {
                 let mut seen: HashMap<String, Span> = HashMap::new();
                 let mut fields = Vec::new();
                 let file = self.file_of(m);
+                if s.fields.is_empty() {
+                    self.error(
+                        Diagnostic::new(
+                            Code::EmptyStruct,
+                            file,
+                            s.name.span,
+                            format!("struct `{}` has no fields", s.name.name),
+                        )
+                        .with_label("empty struct")
+                        .with_note("shader languages need at least one field"),
+                    );
+                }
                 for f in &s.fields {
                     if let Some(prev) = seen.insert(f.name.name.clone(), f.name.span) {
                         self.error(
@@ -1054,43 +1136,65 @@ impl Checker {
                 self.tir.structs[id].fields = fields;
             }
         }
-        // A struct may not contain itself, directly or through arrays and other structs.
+        // A struct may not contain itself, directly or through arrays and other
+        // structs: one depth-first search over the containment graph finds every cycle.
         let n = self.tir.structs.len();
-        for start in 0..n {
-            let start_id: StructId = Handle::from_index(start);
-            let mut stack = vec![start_id];
-            let mut visited = vec![false; n];
-            while let Some(s) = stack.pop() {
-                for f in self.tir.structs[s].fields.clone() {
+        let contained = |tir: &tir::Module, s: StructId| -> Vec<StructId> {
+            tir.structs[s]
+                .fields
+                .iter()
+                .filter_map(|f| {
                     let mut t = f.ty;
-                    while let Type::Array { base, .. } = self.tir.ty(t) {
+                    while let Type::Array { base, .. } = tir.ty(t) {
                         t = base;
                     }
-                    if let Type::Struct(inner) = self.tir.ty(t) {
-                        if inner == start_id {
-                            let def = &self.tir.structs[start_id];
-                            let span = self.struct_name_spans.get(start_id.index()).copied().unwrap_or_default();
-                            let name = def.name.clone();
-                            let file = def.file;
-                            self.error(
-                                Diagnostic::new(
-                                    Code::RecursiveStruct,
-                                    file,
-                                    span,
-                                    format!("struct `{name}` contains itself"),
-                                )
-                                .with_label("recursive struct")
-                                .with_note("a struct's size must be finite; use an array of fixed size instead"),
-                            );
-                            // Break the cycle so later passes terminate.
-                            self.tir.structs[start_id].fields.clear();
-                            stack.clear();
-                            break;
-                        }
-                        if !visited[inner.index()] {
-                            visited[inner.index()] = true;
-                            stack.push(inner);
-                        }
+                    if let Type::Struct(inner) = tir.ty(t) {
+                        Some(inner)
+                    } else {
+                        None
+                    }
+                })
+                .collect()
+        };
+        // 0: not visited, 1: on the current path, 2: finished.
+        let mut state = vec![0u8; n];
+        for root in 0..n {
+            if state[root] != 0 {
+                continue;
+            }
+            let root_id: StructId = Handle::from_index(root);
+            let mut stack = vec![(root_id, contained(&self.tir, root_id))];
+            state[root] = 1;
+            while let Some((s, pending)) = stack.last_mut() {
+                let s = *s;
+                match pending.pop() {
+                    Some(inner) if state[inner.index()] == 1 => {
+                        let def = &self.tir.structs[inner];
+                        let span = self.struct_name_spans.get(inner.index()).copied().unwrap_or_default();
+                        let (name, file) = (def.name.clone(), def.file);
+                        self.error(
+                            Diagnostic::new(
+                                Code::RecursiveStruct,
+                                file,
+                                span,
+                                format!("struct `{name}` contains itself"),
+                            )
+                            .with_label("recursive struct")
+                            .with_note("a struct cannot contain itself, not even through an array or another struct"),
+                        );
+                        // Break the cycle so later passes terminate.
+                        self.tir.structs[inner].fields.clear();
+                        let _ = s;
+                    }
+                    Some(inner) if state[inner.index()] == 0 => {
+                        state[inner.index()] = 1;
+                        let next = contained(&self.tir, inner);
+                        stack.push((inner, next));
+                    }
+                    Some(_) => {}
+                    None => {
+                        state[s.index()] = 2;
+                        stack.pop();
                     }
                 }
             }
@@ -1195,7 +1299,7 @@ impl Checker {
                                         Code::InvalidDefault,
                                         file,
                                         lo.span.to(hi.span),
-                                        format!("range is empty: {l} is above {h}"),
+                                        format!("range is empty: {} is above {}", l as f32, h as f32),
                                     )
                                     .with_label("empty range"),
                                 );
@@ -1209,7 +1313,10 @@ impl Checker {
                                                 Code::InvalidDefault,
                                                 file,
                                                 span,
-                                                format!("default {dv} is outside the range {l}..{h}"),
+                                                format!(
+                                                    "default {} is outside the range {}..{}",
+                                                    dv as f32, l as f32, h as f32
+                                                ),
                                             )
                                             .with_label("outside the range"),
                                         );
@@ -1220,7 +1327,18 @@ impl Checker {
                     }
                 }
             }
-            out.push(ResolvedParam { name: p.name.name.clone(), ty, default, range });
+            // A ranged entry parameter without a default starts at the low end of its range.
+            if is_entry && p.default.is_none() {
+                if let (Some((lo, _)), Some(t)) = (range, ty) {
+                    default = match self.tir.ty(t) {
+                        Type::Scalar(Scalar::Int) => Some(ConstValue::Int(lo as i32)),
+                        Type::Scalar(Scalar::Uint) => Some(ConstValue::Uint(lo as u32)),
+                        _ => Some(ConstValue::Float(lo as f32)),
+                    };
+                }
+            }
+            let default_failed = p.default.is_some() && default.is_none();
+            out.push(ResolvedParam { name: p.name.name.clone(), ty, default, default_failed, range });
         }
         out
     }
@@ -1249,6 +1367,7 @@ impl Checker {
             let sig = &mut self.sigs[id.index()];
             sig.params = params.iter().map(|p| (p.name.clone(), p.ty.unwrap_or(self.t.float))).collect();
             sig.defaults = params.iter().map(|p| p.default.clone()).collect();
+            sig.failed_defaults = params.iter().map(|p| p.default_failed).collect();
             sig.ret = ret.unwrap_or(self.t.float);
             let all_ok = params.iter().all(|p| p.ty.is_some()) && ret.is_some();
             if !all_ok {
@@ -1263,6 +1382,7 @@ impl Checker {
             .iter()
             .filter_map(|(n, (d, _, _))| if let Def::Functions(f) = d { Some((n.clone(), f.clone())) } else { None })
             .collect();
+        let mut dropped: Vec<(String, FunctionId)> = Vec::new();
         for (name, set) in sets {
             for (i, &a) in set.iter().enumerate() {
                 for &b in &set[..i] {
@@ -1286,18 +1406,52 @@ impl Checker {
                             .with_secondary(file, span_b, "first defined here")
                             .with_note("overloads must differ in their parameter types"),
                         );
+                        dropped.push((name.clone(), a));
                     }
                 }
+            }
+        }
+        // Calls see only the first of two conflicting overloads, so they are not also ambiguous.
+        for (name, f) in dropped {
+            if let Some((Def::Functions(set), _, _)) = self.modules[m].items.get_mut(&name) {
+                set.retain(|g| *g != f);
+            }
+            if let Some(Binding { def: Def::Functions(set), .. }) = self.modules[m].scope.get_mut(&name) {
+                set.retain(|g| *g != f);
             }
         }
     }
 
     fn function_by_span(&self, m: ModIdx, span: Span) -> Option<FunctionId> {
-        self.sigs.iter().enumerate().find(|(_, s)| s.module == m && s.span == span).map(|(i, _)| Handle::from_index(i))
+        self.fn_by_span.get(&(m, span)).copied()
     }
 
     /// Evaluates a module constant (once), checking for cycles.
     pub(crate) fn resolve_const(&mut self, idx: usize) {
+        if self.const_depth >= MAX_CONST_DEPTH {
+            if let ConstState::Pending { module, decl } = &self.consts[idx] {
+                let file = self.file_of(*module);
+                let span = decl.name.span;
+                self.error(
+                    Diagnostic::new(
+                        Code::ConstEvalError,
+                        file,
+                        span,
+                        format!("constants refer to each other more than {MAX_CONST_DEPTH} levels deep"),
+                    )
+                    .with_label("too deep")
+                    .with_note("define this constant from a literal, or shorten the chain"),
+                );
+            }
+            self.consts[idx] = ConstState::Done { id: None, value: None, abstract_value: None };
+            return;
+        }
+        self.const_depth += 1;
+        self.resolve_const_inner(idx);
+        self.const_depth -= 1;
+    }
+
+    fn resolve_const_inner(&mut self, idx: usize) {
         let state = std::mem::replace(&mut self.consts[idx], ConstState::InProgress);
         let (m, decl) = match state {
             ConstState::Pending { module, decl } => (module, decl),
@@ -1314,11 +1468,17 @@ impl Checker {
         let want = decl.ty.as_ref().and_then(|t| self.resolve_type(m, t));
         // An untyped constant holding a plain number literal stays abstract, like a literal.
         let scratch = new_function("<const>", "", self.t.float, file, decl.span);
-        let saved = std::mem::replace(&mut self.cur, FnState::new(m, scratch));
+        let mut state = FnState::new(m, scratch);
+        state.is_const = true;
+        let saved = std::mem::replace(&mut self.cur, state);
         let typed = self.expr(&decl.value);
         self.cur = saved;
         let abstract_value = if decl.ty.is_none() { typed.and_then(|t| t.abs) } else { None };
-        let value = if decl.ty.is_some() && want.is_none() {
+        if abstract_value.is_some() {
+            self.consts[idx] = ConstState::Done { id: None, value: None, abstract_value };
+            return;
+        }
+        let value = if decl.ty.is_some() && want.is_none() || typed.is_none() {
             None
         } else {
             self.const_expr(m, &decl.value, want, Code::NotConstant)
@@ -1413,7 +1573,7 @@ impl Checker {
         let params = self.resolve_params(m, &e.params, true);
         let mut entry_params = Vec::new();
         let mut invalid_params = Vec::new();
-        for (ResolvedParam { name, ty, default, range }, p) in params.into_iter().zip(&e.params) {
+        for (ResolvedParam { name, ty, default, range, .. }, p) in params.into_iter().zip(&e.params) {
             let Some(ty) = ty else {
                 invalid_params.push(p.name.clone());
                 continue;
@@ -1480,9 +1640,9 @@ impl Checker {
         let function = self.tir.functions.append(func, e.span);
         self.sigs.push(Sig {
             name: String::new(),
-            module: m,
             params: Vec::new(),
             defaults: Vec::new(),
+            failed_defaults: Vec::new(),
             ret,
             span: e.span,
             name_span: e.name.span,
@@ -1526,7 +1686,8 @@ impl Checker {
                         span,
                         format!("`{}` is declared `var` but never assigned", local.name),
                     )
-                    .with_label("could be `let`"),
+                    .with_label("never assigned after its declaration")
+                    .with_note("declare it with `let` if it keeps its first value"),
                 );
             }
         }

@@ -221,7 +221,12 @@ impl Checker {
             (BlockValue::Value(x), BlockValue::Value(y)) => (Some(*x), Some(*y)),
             (BlockValue::Value(x), BlockValue::Diverges) => (Some(*x), None),
             (BlockValue::Diverges, BlockValue::Value(y)) => (None, Some(*y)),
-            (BlockValue::Diverges, BlockValue::Diverges) => return None,
+            (BlockValue::Diverges, BlockValue::Diverges) => {
+                // Both branches leave (by `return`, say): keep them; the `if` has no value.
+                let (accept, reject) = (tir::Block { stmts: a_stmts }, tir::Block { stmts: b_stmts });
+                self.emit(Stmt::If { cond: c, accept, reject }, span);
+                return None;
+            }
             (BlockValue::None, _) | (_, BlockValue::None) => {
                 let s = if matches!(a, BlockValue::None) { then.span } else { else_.span };
                 self.error(
@@ -234,10 +239,26 @@ impl Checker {
         // The type is the first concrete branch's, so `if c { 1 } else { x }` works for a float `x`.
         let ty = match (a_val, b_val) {
             (Some(x), Some(y)) if x.abs.is_some() && y.abs.is_none() => y.ty,
+            (Some(x), Some(y)) if x.abs.is_some() && y.abs.is_some() => {
+                let is_float = |t: &Typed| matches!(t.abs, Some(super::Abstract::Float(_)));
+                if is_float(&x) || is_float(&y) {
+                    self.t.float
+                } else {
+                    self.concretize(x).ty
+                }
+            }
             (Some(x), _) => self.concretize(x).ty,
             (None, Some(y)) => self.concretize(y).ty,
             (None, None) => return None,
         };
+        if matches!(self.tir.ty(ty), Type::Texture(_)) {
+            self.error(
+                Diagnostic::new(Code::InvalidTypeUse, file, span, "an `if` cannot choose between textures")
+                    .with_label("texture value")
+                    .with_note("branch around the code that uses the texture instead"),
+            );
+            return None;
+        }
         let temp = self.new_local("<if>", ty, LocalKind::Temp, span);
         for (val, stmts) in [(a_val, &mut a_stmts), (b_val, &mut b_stmts)] {
             if let Some(v) = val {
@@ -369,15 +390,20 @@ impl Checker {
                 let ret = self.cur.func.ret;
                 let rn = self.type_name(ret);
                 match v {
-                    None => self.error(
-                        Diagnostic::new(
-                            Code::MissingValue,
-                            file,
-                            s.span,
-                            format!("`return` needs a value of type `{rn}`"),
-                        )
-                        .with_label("no value"),
-                    ),
+                    None => {
+                        self.error(
+                            Diagnostic::new(
+                                Code::MissingValue,
+                                file,
+                                s.span,
+                                format!("`return` needs a value of type `{rn}`"),
+                            )
+                            .with_label("no value"),
+                        );
+                        // Still a return, so the body is not also reported as missing one.
+                        let zero = self.push_expr(Expr::ZeroValue(ret), ret, s.span);
+                        self.emit(Stmt::Return(zero), s.span);
+                    }
                     Some(v) => {
                         if let Some(t) = self.expr(v) {
                             if let Some(id) = self.coerce(t, ret, &format!("the function returns `{rn}`")) {
@@ -410,7 +436,8 @@ impl Checker {
         let m = self.cur.module;
         let s = self.expr(start);
         let e = self.expr(end);
-        let cap_value = cap.and_then(|c| self.const_u32(m, c, Code::InvalidLoopBound, "loop cap"));
+        let _ = m;
+        let cap_value = cap.and_then(|c| self.loop_cap(c));
         let (Some(s), Some(e)) = (s, e) else { return };
         // Both bounds share one integer type: `uint` if either is, else `int`.
         let uint = self.t.uint;
@@ -483,6 +510,26 @@ impl Checker {
         self.cur.loop_depth -= 1;
         self.cur.scopes.pop();
         self.emit(Stmt::For { index, start: si, end: ei, max_iterations, body: tir::Block { stmts } }, span);
+    }
+
+    /// A loop cap: a constant integer, checked where the loop is so that names resolve.
+    fn loop_cap(&mut self, c: &ast::Expr) -> Option<u32> {
+        let file = self.cur_file();
+        let t = self.expr(c)?;
+        let id = if t.abs.is_some() { self.coerce(t, self.t.int, "")? } else { t.id };
+        let problem = match crate::consteval::eval(&self.tir, &self.cur.func, id) {
+            Ok(tir::ConstValue::Int(v)) if v >= 0 => return Some(v as u32),
+            Ok(tir::ConstValue::Uint(v)) => return Some(v),
+            Ok(tir::ConstValue::Int(v)) => format!("loop cap must not be negative, found {v}"),
+            Ok(_) => format!("loop cap must be an integer, found `{}`", self.type_name(t.ty)),
+            Err(_) => "loop cap must be a compile-time constant".to_string(),
+        };
+        self.error(
+            Diagnostic::new(Code::InvalidLoopBound, file, c.span, problem)
+                .with_label("invalid cap")
+                .with_note("the cap bounds the loop on the GPU; write a constant such as `max 16`"),
+        );
+        None
     }
 
     /// Resolves an assignment target to a place and its type.
