@@ -48,6 +48,18 @@ impl ParseCtx {
         self.diags.push(d);
     }
 
+    /// A `while` or `loop` statement: parsed for recovery, reported as an error.
+    pub fn unbounded_loop(&mut self, keyword: Span, word: &str, span: Span) -> Stmt {
+        self.diags.push(
+            Diagnostic::new(Code::SyntaxError, self.file, keyword, format!("patina has no `{word}` loop"))
+                .with_label("unbounded loop")
+                .with_note(
+                    "every loop is bounded so programs terminate on the GPU: write `for i in 0..n max 64 { ... }`",
+                ),
+        );
+        Stmt { kind: StmtKind::Error, span, depth: 1 }
+    }
+
     fn too_deep(&mut self, span: Span) {
         self.diags.push(
             Diagnostic::new(
