@@ -161,3 +161,76 @@ fn every_example_checks_cleanly() {
     }
     assert!(n >= 1);
 }
+
+#[test]
+fn compile_emits_every_text_target() {
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    for (kind, needle) in [
+        ("wgsl", "fn marble(uv: vec2<f32>, position: vec3<f32>, normal: vec3<f32>, time: f32) -> vec3<f32>"),
+        ("glsl", "#version 450 core"),
+        ("msl", "#include <metal_stdlib>"),
+        ("hlsl", "float3 marble("),
+        ("naga", "entry_points: ["),
+    ] {
+        let out = patina(&["compile", &marble, "--emit", kind]);
+        assert_eq!(out.status.code(), Some(0), "{kind}: {}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains(needle), "{kind} output lacks {needle:?}:\n{}", &text[..text.len().min(2000)]);
+    }
+}
+
+#[test]
+fn compile_reflect_describes_the_parameter_block() {
+    let out = patina(&["compile", &repo().join("examples/marble.ptn").display().to_string(), "--emit", "reflect"]);
+    assert_eq!(out.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let ep = &v["entry_points"][0];
+    assert_eq!(ep["name"], "marble");
+    assert_eq!(ep["fragment_entry"], "fs_marble");
+    assert_eq!(ep["output"]["type"], "color");
+    assert_eq!(ep["params"]["binding"], 1);
+    let members = ep["params"]["members"].as_array().expect("members");
+    let names: Vec<&str> = members.iter().map(|m| m["name"].as_str().unwrap_or("")).collect();
+    assert_eq!(names, ["scale", "warp", "octaves", "base", "vein"]);
+    assert_eq!(members[3]["offset"], 16);
+    assert_eq!(members[4]["offset"], 32);
+    assert_eq!(ep["params"]["size"], 48);
+    assert_eq!(members[0]["default"], 4.0);
+    assert_eq!(members[0]["range"][1], 64.0);
+    assert_eq!(members[0]["doc"], "How many stripes fit across the texture.");
+    assert_eq!(v["globals"]["binding"], 0);
+}
+
+#[test]
+fn compile_spirv_needs_an_output_file_and_writes_a_module() {
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let out = patina(&["compile", &marble, "--emit", "spirv"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("-o FILE"));
+    let path = scratch("marble.spv", b"");
+    let out = patina(&["compile", &marble, "--emit", "spirv", "-o", &path.display().to_string()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&path).expect("spv");
+    assert_eq!(&bytes[..4], &0x0723_0203u32.to_le_bytes(), "SPIR-V magic number");
+}
+
+#[test]
+fn compile_reports_entry_and_program_errors() {
+    let multi = case("ok/multi_entry.ptn");
+    let out = patina(&["compile", &multi, "--emit", "glsl"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("choose one with --entry"));
+    let out = patina(&["compile", &multi, "--entry", "bands", "--emit", "glsl"]);
+    assert_eq!(out.status.code(), Some(0));
+    let out = patina(&["compile", &multi, "--entry", "nope", "--emit", "wgsl"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no entry point `nope`; the file has: clouds, bands, fog"));
+    let out = patina(&["compile", &case("err/E0200_type_mismatch.ptn"), "--emit", "wgsl"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("error[E0200]"));
+    let out =
+        patina(&["compile", &repo().join("tests/cases/modules/shapes.ptn").display().to_string(), "--emit", "wgsl"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no `texture` or `volume` entry point"));
+}

@@ -88,11 +88,21 @@ pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Bu
     let lowered = catch_unwind(AssertUnwindSafe(|| lower::lower(module, entries)))
         .map_err(|_| internal(file, Span::default(), "the naga lowering panicked".into()))?;
     let mut naga_module = lowered.module;
-    naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::No);
+    // Validate what the lowering made, compact it (which needs a valid module),
+    // and validate again for the info the writers need.
+    validate(&naga_module, file)?;
+    catch_unwind(AssertUnwindSafe(|| naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::Yes)))
+        .map_err(|_| internal(file, Span::default(), "naga's compaction panicked".into()))?;
+    let info = validate(&naga_module, file)?;
+    Ok(Built { module: naga_module, info, resources: lowered.resources })
+}
+
+/// Runs naga's validator with every check, turning failures into diagnostics.
+fn validate(module: &naga::Module, file: FileId) -> Result<naga::valid::ModuleInfo, Diagnostic> {
     let mut validator =
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
-    let info = match catch_unwind(AssertUnwindSafe(|| validator.validate(&naga_module).map_err(Box::new))) {
-        Ok(Ok(info)) => info,
+    match catch_unwind(AssertUnwindSafe(|| validator.validate(module).map_err(Box::new))) {
+        Ok(Ok(info)) => Ok(info),
         Ok(Err(e)) => {
             let span =
                 e.spans().next().and_then(|(s, _)| s.to_range()).map_or(Span::default(), |r| Span::new(r.start, r.end));
@@ -101,11 +111,10 @@ pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Bu
             for l in labels {
                 d = d.with_note(format!("naga: {l}"));
             }
-            return Err(d);
+            Err(d)
         }
-        Err(_) => return Err(internal(file, Span::default(), "the naga validator panicked".into())),
-    };
-    Ok(Built { module: naga_module, info, resources: lowered.resources })
+        Err(_) => Err(internal(file, Span::default(), "the naga validator panicked".into())),
+    }
 }
 
 /// Runs one naga writer, turning its errors and panics into diagnostics.
