@@ -43,11 +43,11 @@ pub struct SourceFile {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Item {
-    Use(UseDecl),
-    Fn(FnDecl),
-    Struct(StructDecl),
-    Const(ConstDecl),
-    Entry(EntryDecl),
+    Use(Box<UseDecl>),
+    Fn(Box<FnDecl>),
+    Struct(Box<StructDecl>),
+    Const(Box<ConstDecl>),
+    Entry(Box<EntryDecl>),
     /// An item the parser could not make sense of; already reported.
     Error,
 }
@@ -79,8 +79,8 @@ pub struct UseName {
 pub struct Param {
     pub name: Ident,
     pub ty: TypeExpr,
-    pub default: Option<Expr>,
-    pub range: Option<(Expr, Expr)>,
+    pub default: Option<Box<Expr>>,
+    pub range: Option<Box<(Expr, Expr)>>,
     pub doc: Option<String>,
     pub span: Span,
 }
@@ -175,28 +175,28 @@ pub enum StmtKind {
     Let {
         mutable: bool,
         name: Ident,
-        ty: Option<TypeExpr>,
-        value: Option<Expr>,
+        ty: Option<Box<TypeExpr>>,
+        value: Option<Box<Expr>>,
     },
     /// `target = value;` or `target op= value;`
     Assign {
-        target: Expr,
+        target: Box<Expr>,
         op: Option<BinaryOp>,
         op_span: Span,
-        value: Expr,
+        value: Box<Expr>,
     },
     /// An `if` or a block in statement position.
-    Expr(Expr),
+    Expr(Box<Expr>),
     For {
         var: Ident,
-        start: Expr,
-        end: Expr,
-        cap: Option<Expr>,
-        body: Block,
+        start: Box<Expr>,
+        end: Box<Expr>,
+        cap: Option<Box<Expr>>,
+        body: Box<Block>,
     },
     Break,
     Continue,
-    Return(Option<Expr>),
+    Return(Option<Box<Expr>>),
     /// A statement the parser could not make sense of; already reported.
     Error,
 }
@@ -302,10 +302,10 @@ pub enum ExprKind {
     /// `if c { a } else { b }`; `else_` is a block or another `if`.
     If {
         cond: Box<Expr>,
-        then: Block,
+        then: Box<Block>,
         else_: Option<Box<Expr>>,
     },
-    Block(Block),
+    Block(Box<Block>),
     /// An expression the parser could not make sense of, or one nested too deeply; already reported.
     Error,
 }
@@ -341,7 +341,7 @@ impl Expr {
 
 impl Stmt {
     pub fn new(kind: StmtKind, span: Span) -> Stmt {
-        let e = |e: &Expr| e.depth;
+        let e = |e: &Box<Expr>| e.depth;
         let depth = 1 + match &kind {
             StmtKind::Let { value, .. } => value.as_ref().map_or(0, e),
             StmtKind::Assign { target, value, .. } => target.depth.max(value.depth),

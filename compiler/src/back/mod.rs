@@ -88,11 +88,14 @@ pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Bu
     let lowered = catch_unwind(AssertUnwindSafe(|| lower::lower(module, entries)))
         .map_err(|_| internal(file, Span::default(), "the naga lowering panicked".into()))?;
     let mut naga_module = lowered.module;
-    // Validate what the lowering made, compact it (which needs a valid module),
-    // and validate again for the info the writers need.
-    validate(&naga_module, file)?;
-    catch_unwind(AssertUnwindSafe(|| naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::Yes)))
-        .map_err(|_| internal(file, Span::default(), "naga's compaction panicked".into()))?;
+    // Compaction expects a valid module; if it panics on what the lowering
+    // made, validating a fresh lowering says what is wrong with it.
+    let compacted = catch_unwind(AssertUnwindSafe(|| naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::Yes)));
+    if compacted.is_err() {
+        let fresh = lower::lower(module, entries).module;
+        validate(&fresh, file)?;
+        return Err(internal(file, Span::default(), "naga's compaction panicked on a valid module".into()));
+    }
     let info = validate(&naga_module, file)?;
     Ok(Built { module: naga_module, info, resources: lowered.resources })
 }

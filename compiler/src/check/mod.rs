@@ -512,7 +512,7 @@ impl Checker {
                 .ast
                 .items
                 .iter()
-                .filter_map(|i| if let Item::Use(u) = i { Some(u.clone()) } else { None })
+                .filter_map(|i| if let Item::Use(u) = i { Some((**u).clone()) } else { None })
                 .collect();
             let file = self.modules[next].file;
             for u in uses {
@@ -661,7 +661,7 @@ impl Checker {
                     self.define(m, &f.name, Def::Functions(vec![id]), f.is_pub);
                 }
                 Item::Const(c) => {
-                    self.consts.push(ConstState::Pending { module: m, decl: c.clone() });
+                    self.consts.push(ConstState::Pending { module: m, decl: (**c).clone() });
                     let idx = self.consts.len() - 1;
                     self.define(m, &c.name, Def::Const(idx), c.is_pub);
                 }
@@ -677,7 +677,7 @@ impl Checker {
             .ast
             .items
             .iter()
-            .filter_map(|i| if let Item::Use(u) = i { Some(u.clone()) } else { None })
+            .filter_map(|i| if let Item::Use(u) = i { Some((**u).clone()) } else { None })
             .collect();
         for u in uses {
             let segs = &u.path.segments;
@@ -1081,7 +1081,7 @@ impl Checker {
                 .ast
                 .items
                 .iter()
-                .filter_map(|i| if let Item::Struct(s) = i { Some(s.clone()) } else { None })
+                .filter_map(|i| if let Item::Struct(s) = i { Some((**s).clone()) } else { None })
                 .collect();
             for s in structs {
                 let Some(Binding { def: Def::Struct(id), .. }) = self.modules[m]
@@ -1266,7 +1266,7 @@ impl Checker {
                 }
             }
             let mut range = None;
-            if let Some((lo, hi)) = &p.range {
+            if let Some((lo, hi)) = p.range.as_deref() {
                 if !is_entry {
                     self.error(
                         Diagnostic::new(
@@ -1348,7 +1348,7 @@ impl Checker {
             .ast
             .items
             .iter()
-            .filter_map(|i| if let Item::Fn(f) = i { Some(f.clone()) } else { None })
+            .filter_map(|i| if let Item::Fn(f) = i { Some((**f).clone()) } else { None })
             .collect();
         let file = self.file_of(m);
         // Functions were appended to the arena in item order; find each by its span.

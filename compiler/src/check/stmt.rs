@@ -213,7 +213,7 @@ impl Checker {
             );
             return None;
         };
-        let then_expr = ast::Expr::new(ExprKind::Block(then.clone()), then.span);
+        let then_expr = ast::Expr::new(ExprKind::Block(Box::new(then.clone())), then.span);
         let (mut a_stmts, a) = self.branch(&then_expr, true);
         let (mut b_stmts, b) = self.branch(else_, true);
         let c = c?;
@@ -374,7 +374,7 @@ impl Checker {
                 self.bind_local(&name.name, LocalRef::Local(l), name.span);
             }
             StmtKind::Assign { target, op, op_span, value } => self.assign(target, *op, *op_span, value, s.span),
-            StmtKind::For { var, start, end, cap, body } => self.for_loop(var, start, end, cap.as_ref(), body, s.span),
+            StmtKind::For { var, start, end, cap, body } => self.for_loop(var, start, end, cap.as_deref(), body, s.span),
             StmtKind::Break | StmtKind::Continue => {
                 if self.cur.loop_depth == 0 {
                     let word = if matches!(s.kind, StmtKind::Break) { "break" } else { "continue" };
