@@ -65,10 +65,16 @@ fn phases(c: &mut Criterion) {
     g.bench_function("build (lower, validate, compact, validate)", |b| {
         b.iter(|| black_box(back::build(&compilation.module, &entries, FileId(0)).unwrap()))
     });
-    g.bench_function("emit WGSL", |b| b.iter(|| black_box(back::write(&built, Target::Wgsl, None, FileId(0)).unwrap())));
-    g.bench_function("emit SPIR-V", |b| b.iter(|| black_box(back::write(&built, Target::Spirv, None, FileId(0)).unwrap())));
+    g.bench_function("emit WGSL", |b| {
+        b.iter(|| black_box(back::write(&built, Target::Wgsl, None, FileId(0)).unwrap()))
+    });
+    g.bench_function("emit SPIR-V", |b| {
+        b.iter(|| black_box(back::write(&built, Target::Spirv, None, FileId(0)).unwrap()))
+    });
     g.bench_function("patina: source to validated WGSL + SPIR-V", |b| b.iter(|| black_box(full_path())));
-    g.bench_function("naga: parse + validate our WGSL", |b| b.iter(|| black_box(naga_parse_validate(black_box(&wgsl)))));
+    g.bench_function("naga: parse + validate our WGSL", |b| {
+        b.iter(|| black_box(naga_parse_validate(black_box(&wgsl))))
+    });
     g.finish();
 }
 

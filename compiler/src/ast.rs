@@ -341,7 +341,8 @@ impl Expr {
 
 impl Stmt {
     pub fn new(kind: StmtKind, span: Span) -> Stmt {
-        let e = |e: &Box<Expr>| e.depth;
+        #[allow(clippy::borrowed_box)]
+        let e = |e: &Box<Expr>| -> u32 { e.depth };
         let depth = 1 + match &kind {
             StmtKind::Let { value, .. } => value.as_ref().map_or(0, e),
             StmtKind::Assign { target, value, .. } => target.depth.max(value.depth),

@@ -90,7 +90,8 @@ pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Bu
     let mut naga_module = lowered.module;
     // Compaction expects a valid module; if it panics on what the lowering
     // made, validating a fresh lowering says what is wrong with it.
-    let compacted = catch_unwind(AssertUnwindSafe(|| naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::Yes)));
+    let compacted =
+        catch_unwind(AssertUnwindSafe(|| naga::compact::compact(&mut naga_module, naga::compact::KeepUnused::Yes)));
     if compacted.is_err() {
         let fresh = lower::lower(module, entries).module;
         validate(&fresh, file)?;

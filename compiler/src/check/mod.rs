@@ -136,7 +136,8 @@ pub(crate) struct Binding {
 pub(crate) struct ModuleInfo {
     pub name: String,
     pub file: FileId,
-    pub ast: ast::SourceFile,
+    /// Shared: the standard library's trees are parsed once per process.
+    pub ast: std::sync::Arc<ast::SourceFile>,
     /// Names defined in this module (what other modules can import).
     pub items: IndexMap<String, (Def, Span, bool)>,
     /// Names visible inside this module: its items and its imports.
@@ -350,6 +351,27 @@ pub(crate) fn new_function(name: &str, module: &str, ret: TypeId, file: FileId, 
     }
 }
 
+/// The parsed tree of a standard-library module, parsed once per process.
+/// The library parses cleanly (a test checks it), so no diagnostics are kept;
+/// if it ever did not, it is parsed afresh so the diagnostics are reported.
+fn std_ast(name: &str, text: &str, file: FileId, diags: &mut Vec<Diagnostic>) -> std::sync::Arc<ast::SourceFile> {
+    use std::sync::{Arc, Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<String, Arc<ast::SourceFile>>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(ast) = cache.lock().ok().and_then(|c| c.get(name).cloned()) {
+        return ast;
+    }
+    let mut own = Vec::new();
+    let ast = Arc::new(parser::parse(file, text, &mut own));
+    if own.is_empty() {
+        if let Ok(mut c) = cache.lock() {
+            c.insert(name.to_string(), Arc::clone(&ast));
+        }
+    }
+    diags.extend(own);
+    ast
+}
+
 /// Levenshtein suggestions for a misspelt name.
 pub(crate) fn suggest<'a>(name: &str, candidates: impl Iterator<Item = &'a str>) -> Option<String> {
     let mut best: Option<(usize, &str)> = None;
@@ -412,7 +434,7 @@ impl Checker {
     }
 
     fn run(&mut self, root_name: &str, root_text: &str, loader: &mut dyn ModuleLoader) {
-        let root = self.add_module("main".to_string(), root_name, root_text);
+        let root = self.add_module("main".to_string(), root_name, root_text, false);
         self.module_keys.insert("local::main".to_string(), root);
         self.load_imports(loader);
         for m in 0..self.modules.len() {
@@ -448,12 +470,16 @@ impl Checker {
         });
     }
 
-    fn add_module(&mut self, name: String, file_name: &str, text: &str) -> ModIdx {
+    fn add_module(&mut self, name: String, file_name: &str, text: &str, is_std: bool) -> ModIdx {
         // An oversized file is only reported, so its text is not kept for rendering.
         let kept = if text.len() > parser::MAX_SOURCE_LEN { "" } else { text };
         let file = self.sources.add(file_name, kept);
         let before = self.diags.len();
-        let ast = parser::parse(file, text, &mut self.diags);
+        let ast = if is_std {
+            std_ast(&name, text, file, &mut self.diags)
+        } else {
+            std::sync::Arc::new(parser::parse(file, text, &mut self.diags))
+        };
         let syntax_errors = self.diags[before..].iter().filter(|d| d.is_error()).map(|d| d.primary.span).collect();
         self.modules.push(ModuleInfo {
             name,
@@ -499,7 +525,7 @@ impl Checker {
         };
         let (file_name, text) = loaded?;
         let display = if root == "std" { key.clone() } else { name.clone() };
-        let m = self.add_module(display, &file_name, &text);
+        let m = self.add_module(display, &file_name, &text, root == "std");
         self.module_keys.insert(key, m);
         Some(Ok(m))
     }
@@ -622,10 +648,11 @@ impl Checker {
     }
 
     fn declare_items(&mut self, m: ModIdx) {
-        let items = std::mem::take(&mut self.modules[m].ast.items);
+        let ast = std::sync::Arc::clone(&self.modules[m].ast);
+        let items = &ast.items;
         let file = self.file_of(m);
         let module_name = self.modules[m].name.clone();
-        for item in &items {
+        for item in items {
             match item {
                 Item::Struct(s) => {
                     let id = self.tir.structs.append(
@@ -668,7 +695,6 @@ impl Checker {
                 Item::Entry(_) | Item::Use(_) | Item::Error => {}
             }
         }
-        self.modules[m].ast.items = items;
     }
 
     fn resolve_imports(&mut self, m: ModIdx) {
@@ -1344,12 +1370,9 @@ impl Checker {
     }
 
     fn resolve_signatures(&mut self, m: ModIdx) {
-        let fns: Vec<ast::FnDecl> = self.modules[m]
-            .ast
-            .items
-            .iter()
-            .filter_map(|i| if let Item::Fn(f) = i { Some((**f).clone()) } else { None })
-            .collect();
+        let ast = std::sync::Arc::clone(&self.modules[m].ast);
+        let fns: Vec<&ast::FnDecl> =
+            ast.items.iter().filter_map(|i| if let Item::Fn(f) = i { Some(&**f) } else { None }).collect();
         let file = self.file_of(m);
         // Functions were appended to the arena in item order; find each by its span.
         for f in fns {
@@ -1504,11 +1527,12 @@ impl Checker {
     }
 
     fn check_bodies(&mut self, m: ModIdx, is_root: bool) {
-        let items = std::mem::take(&mut self.modules[m].ast.items);
+        let ast = std::sync::Arc::clone(&self.modules[m].ast);
+        let items = &ast.items;
         let errors = self.modules[m].syntax_errors.clone();
         // A body with a syntax error in it would only produce follow-on errors.
         let broken = |span: Span| errors.iter().any(|e| span.start <= e.start && e.start <= span.end);
-        for item in &items {
+        for item in items {
             match item {
                 Item::Fn(f) if broken(f.span) => {}
                 Item::Entry(e) if broken(e.span) => {}
@@ -1523,7 +1547,6 @@ impl Checker {
                 _ => {}
             }
         }
-        self.modules[m].ast.items = items;
     }
 
     fn check_function(&mut self, m: ModIdx, id: FunctionId, f: &ast::FnDecl) {

@@ -156,20 +156,31 @@ impl Checker {
 
     /// Checks a branch into its own statement list.
     fn branch(&mut self, e: &ast::Expr, want_value: bool) -> (Vec<tir::Statement>, BlockValue) {
+        match &e.kind {
+            ExprKind::Block(b) => self.block_branch(b, want_value),
+            _ => self.expr_branch(e, want_value),
+        }
+    }
+
+    /// Checks a block branch into its own statement list.
+    fn block_branch(&mut self, b: &ast::Block, want_value: bool) -> (Vec<tir::Statement>, BlockValue) {
         self.cur.blocks.push(Vec::new());
-        let v = match &e.kind {
-            ExprKind::Block(b) => self.block_inner(b, want_value),
-            _ => {
-                if want_value {
-                    match self.expr(e) {
-                        Some(v) => BlockValue::Value(v),
-                        None => BlockValue::Diverges,
-                    }
-                } else {
-                    self.if_stmt(e);
-                    BlockValue::None
-                }
+        let v = self.block_inner(b, want_value);
+        let stmts = self.cur.blocks.pop().unwrap_or_default();
+        (stmts, v)
+    }
+
+    /// Checks an `else if` branch into its own statement list.
+    fn expr_branch(&mut self, e: &ast::Expr, want_value: bool) -> (Vec<tir::Statement>, BlockValue) {
+        self.cur.blocks.push(Vec::new());
+        let v = if want_value {
+            match self.expr(e) {
+                Some(v) => BlockValue::Value(v),
+                None => BlockValue::Diverges,
             }
+        } else {
+            self.if_stmt(e);
+            BlockValue::None
         };
         let stmts = self.cur.blocks.pop().unwrap_or_default();
         (stmts, v)
@@ -213,8 +224,7 @@ impl Checker {
             );
             return None;
         };
-        let then_expr = ast::Expr::new(ExprKind::Block(Box::new(then.clone())), then.span);
-        let (mut a_stmts, a) = self.branch(&then_expr, true);
+        let (mut a_stmts, a) = self.block_branch(then, true);
         let (mut b_stmts, b) = self.branch(else_, true);
         let c = c?;
         let (a_val, b_val) = match (&a, &b) {
@@ -283,8 +293,7 @@ impl Checker {
         match &e.kind {
             ExprKind::If { cond, then, else_ } => {
                 let c = self.condition(cond);
-                let then_expr = ast::Expr::new(ExprKind::Block(then.clone()), then.span);
-                let (a, _) = self.branch(&then_expr, false);
+                let (a, _) = self.block_branch(then, false);
                 let b = match else_ {
                     Some(e) => self.branch(e, false).0,
                     None => Vec::new(),
@@ -374,7 +383,9 @@ impl Checker {
                 self.bind_local(&name.name, LocalRef::Local(l), name.span);
             }
             StmtKind::Assign { target, op, op_span, value } => self.assign(target, *op, *op_span, value, s.span),
-            StmtKind::For { var, start, end, cap, body } => self.for_loop(var, start, end, cap.as_deref(), body, s.span),
+            StmtKind::For { var, start, end, cap, body } => {
+                self.for_loop(var, start, end, cap.as_deref(), body, s.span)
+            }
             StmtKind::Break | StmtKind::Continue => {
                 if self.cur.loop_depth == 0 {
                     let word = if matches!(s.kind, StmtKind::Break) { "break" } else { "continue" };
