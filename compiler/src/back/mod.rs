@@ -102,7 +102,7 @@ pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Bu
 }
 
 /// Runs naga's validator with every check, turning failures into diagnostics.
-fn validate(module: &naga::Module, file: FileId) -> Result<naga::valid::ModuleInfo, Diagnostic> {
+pub fn validate(module: &naga::Module, file: FileId) -> Result<naga::valid::ModuleInfo, Diagnostic> {
     let mut validator =
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all());
     match catch_unwind(AssertUnwindSafe(|| validator.validate(module).map_err(Box::new))) {
