@@ -299,6 +299,29 @@ pub enum Expr {
     },
 }
 
+impl Expr {
+    /// The expressions this one reads, in order. Every variant is listed, so a
+    /// new kind of expression cannot be added without saying what it reads.
+    pub fn operands(&self) -> Vec<ExprId> {
+        match self {
+            Expr::Literal(_)
+            | Expr::Const(_)
+            | Expr::ZeroValue(_)
+            | Expr::Local(_)
+            | Expr::Uniform(_)
+            | Expr::Builtin(_) => Vec::new(),
+            Expr::Unary { arg, .. } => vec![*arg],
+            Expr::Binary { left, right, .. } => vec![*left, *right],
+            Expr::Call { args, .. } | Expr::Intrinsic { args, .. } => args.clone(),
+            Expr::Compose { components, .. } => components.clone(),
+            Expr::Splat { value, .. } | Expr::Convert { value, .. } => vec![*value],
+            Expr::Swizzle { vector, .. } => vec![*vector],
+            Expr::Field { base, .. } => vec![*base],
+            Expr::Index { base, index } => vec![*base, *index],
+        }
+    }
+}
+
 /// One step of a path into a local: `v.field`, `v[i]` or a swizzle `v.xy`.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Access {

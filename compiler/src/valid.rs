@@ -39,17 +39,7 @@ impl Validator<'_> {
         let f = self.func;
         let ty = f.expr_type(e);
         let result = self.module.ty(ty);
-        let children: Vec<ExprId> = match &f.exprs[e] {
-            Expr::Unary { arg, .. } => vec![*arg],
-            Expr::Binary { left, right, .. } => vec![*left, *right],
-            Expr::Call { args, .. } | Expr::Intrinsic { args, .. } => args.clone(),
-            Expr::Compose { components, .. } => components.clone(),
-            Expr::Splat { value, .. } | Expr::Convert { value, .. } => vec![*value],
-            Expr::Swizzle { vector, .. } => vec![*vector],
-            Expr::Field { base, .. } => vec![*base],
-            Expr::Index { base, index } => vec![*base, *index],
-            _ => Vec::new(),
-        };
+        let children = f.exprs[e].operands();
         if let Some(bad) = children.iter().find(|c| c.index() >= e.index()) {
             self.fail(Some(e), format!("operand #{} does not precede its user", bad.index()));
             return;

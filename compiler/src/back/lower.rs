@@ -145,6 +145,18 @@ impl FnBuilder<'_> {
         }
     }
 
+    /// Two components of a vector.
+    fn swizzle2(
+        &mut self,
+        v: Handle<naga::Expression>,
+        x: naga::SwizzleComponent,
+        y: naga::SwizzleComponent,
+        sp: Span,
+    ) -> Handle<naga::Expression> {
+        let pattern = [x, y, naga::SwizzleComponent::X, naga::SwizzleComponent::X];
+        self.append(naga::Expression::Swizzle { size: naga::VectorSize::Bi, vector: v, pattern }, sp)
+    }
+
     fn literal(&mut self, l: naga::Literal) -> Handle<naga::Expression> {
         self.append(naga::Expression::Literal(l), Span::UNDEFINED)
     }
@@ -723,32 +735,8 @@ impl<'a> Lowerer<'a> {
                 b.append(naga::Expression::Binary { op: naga::BinaryOperator::NotEqual, left: raw, right: zero }, sp)
             }
             Stored::Mat2AsVec4 => {
-                let c0 = b.append(
-                    naga::Expression::Swizzle {
-                        size: naga::VectorSize::Bi,
-                        vector: raw,
-                        pattern: [
-                            naga::SwizzleComponent::X,
-                            naga::SwizzleComponent::Y,
-                            naga::SwizzleComponent::X,
-                            naga::SwizzleComponent::X,
-                        ],
-                    },
-                    sp,
-                );
-                let c1 = b.append(
-                    naga::Expression::Swizzle {
-                        size: naga::VectorSize::Bi,
-                        vector: raw,
-                        pattern: [
-                            naga::SwizzleComponent::Z,
-                            naga::SwizzleComponent::W,
-                            naga::SwizzleComponent::X,
-                            naga::SwizzleComponent::X,
-                        ],
-                    },
-                    sp,
-                );
+                let c0 = b.swizzle2(raw, naga::SwizzleComponent::X, naga::SwizzleComponent::Y, sp);
+                let c1 = b.swizzle2(raw, naga::SwizzleComponent::Z, naga::SwizzleComponent::W, sp);
                 let t = self.inner_ty(naga::TypeInner::Matrix {
                     columns: naga::VectorSize::Bi,
                     rows: naga::VectorSize::Bi,
@@ -986,21 +974,10 @@ fn reachable(tir: &tir::Module, entries: &[usize]) -> Vec<tir::FunctionId> {
     let mut seen = vec![false; tir.functions.len()];
     fn calls_in(f: &tir::Function, blk: &tir::Block, out: &mut Vec<tir::FunctionId>) {
         fn walk(f: &tir::Function, e: ExprId, out: &mut Vec<tir::FunctionId>) {
-            let kids: Vec<ExprId> = match &f.exprs[e] {
-                Expr::Call { function, args } => {
-                    out.push(*function);
-                    args.clone()
-                }
-                Expr::Unary { arg, .. } => vec![*arg],
-                Expr::Binary { left, right, .. } => vec![*left, *right],
-                Expr::Intrinsic { args, .. } => args.clone(),
-                Expr::Compose { components, .. } => components.clone(),
-                Expr::Splat { value, .. } | Expr::Convert { value, .. } => vec![*value],
-                Expr::Swizzle { vector, .. } => vec![*vector],
-                Expr::Field { base, .. } => vec![*base],
-                Expr::Index { base, index } => vec![*base, *index],
-                _ => Vec::new(),
-            };
+            if let Expr::Call { function, .. } = &f.exprs[e] {
+                out.push(*function);
+            }
+            let kids = f.exprs[e].operands();
             for k in kids {
                 walk(f, k, out);
             }
