@@ -16,7 +16,6 @@
 //!   uniform control flow.
 
 use crate::diagnostic::{Code, Diagnostic};
-use crate::intrinsics::Intrinsic;
 use crate::span::Span;
 use crate::tir::{Block, Expr, ExprId, Function, LocalKind, Module, Stmt};
 
@@ -256,5 +255,4 @@ pub fn check(module: &Module, diags: &mut Vec<Diagnostic>) {
         w.block(&func.body, None);
         diags.extend(w.errors);
     }
-    let _ = Intrinsic::Dx;
 }

@@ -774,7 +774,6 @@ impl<'a> Lowerer<'a> {
         let l = self.expr(b, env, left);
         let r = self.expr(b, env, right);
         let scalar = self.tir.ty(lt).scalar();
-        let is_bool = scalar == Some(Scalar::Bool);
         let nop = match op {
             BinaryOp::Add => B::Add,
             BinaryOp::Sub => B::Subtract,
@@ -795,7 +794,6 @@ impl<'a> Lowerer<'a> {
             BinaryOp::Shl => B::ShiftLeft,
             BinaryOp::Shr => B::ShiftRight,
         };
-        let _ = is_bool;
         match op {
             BinaryOp::Shl | BinaryOp::Shr => {
                 // The shift amount is a uint taken modulo 32; constant amounts are reduced here.
@@ -1260,7 +1258,7 @@ fn fragment_entry(
     name: &str,
     t: BasicTypes,
 ) -> naga::EntryPoint {
-    let (_f32_ty, vec2_ty, vec3_ty, vec4_ty) = t;
+    let (_, _, vec3_ty, vec4_ty) = t;
     let mut func = naga::Function { name: Some(name.to_string()), ..Default::default() };
     func.arguments.push(naga::FunctionArgument {
         name: Some("frag_coord".into()),
@@ -1353,7 +1351,6 @@ fn fragment_entry(
         emit(&mut exprs, &mut body, start);
     }
     body.push(naga::Statement::Return { value: Some(out) }, sp);
-    let _ = vec2_ty;
     func.expressions = exprs;
     func.body = body;
     func.named_expressions = named;
@@ -1372,7 +1369,7 @@ fn fragment_entry(
 
 /// `vs_fullscreen`: one triangle that covers the viewport, from the vertex index alone.
 fn vertex_entry(l: &mut Lowerer<'_>, t: (Handle<naga::Type>, Handle<naga::Type>)) -> naga::EntryPoint {
-    let (f32_ty, vec4_ty) = t;
+    let (_, vec4_ty) = t;
     let u32_ty = l.inner_ty(naga::TypeInner::Scalar(naga::Scalar::U32));
     let mut func = naga::Function { name: Some(VERTEX_ENTRY.into()), ..Default::default() };
     func.arguments.push(naga::FunctionArgument {
@@ -1407,7 +1404,6 @@ fn vertex_entry(l: &mut Lowerer<'_>, t: (Handle<naga::Type>, Handle<naga::Type>)
     let mut body = naga::Block::new();
     body.push(naga::Statement::Emit(e.range_from(start)), sp);
     body.push(naga::Statement::Return { value: Some(pos) }, sp);
-    let _ = f32_ty;
     func.expressions = e;
     func.body = body;
     naga::EntryPoint {

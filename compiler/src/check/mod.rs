@@ -587,11 +587,8 @@ impl Checker {
     /// Whether `segs` as a whole names a module that exists or can be loaded.
     fn peek_module(&self, segs: &[ast::Ident]) -> bool {
         match segs {
-            [m] => {
-                // A one-segment `use x;` always names a module.
-                let _ = m;
-                true
-            }
+            // A one-segment `use x;` always names a module.
+            [_] => true,
             [root, _] if root.name == "std" || root.name == "local" => true,
             // `use noise::fbm;` where `noise` is a module: an item import.
             _ => false,
@@ -698,7 +695,6 @@ impl Checker {
     }
 
     fn resolve_imports(&mut self, m: ModIdx) {
-        let file = self.file_of(m);
         let uses: Vec<ast::UseDecl> = self.modules[m]
             .ast
             .items
@@ -772,7 +768,6 @@ impl Checker {
                 }
             }
         }
-        let _ = file;
     }
 
     fn import_item(&mut self, m: ModIdx, target: ModIdx, item: &ast::Ident, alias: Option<&ast::Ident>) {
@@ -1075,7 +1070,6 @@ impl Checker {
                             .with_label("only known at run time")
                             .with_note("constants may use literals, other constants, operators, constructors, swizzles and indexing"),
                     );
-                    let _ = code;
                     None
                 }
                 Err(ConstError::NotFinite(at)) => {
@@ -1210,7 +1204,6 @@ impl Checker {
                         );
                         // Break the cycle so later passes terminate.
                         self.tir.structs[inner].fields.clear();
-                        let _ = s;
                     }
                     Some(inner) if state[inner.index()] == 0 => {
                         state[inner.index()] = 1;

@@ -444,10 +444,8 @@ impl Checker {
         span: Span,
     ) {
         let file = self.cur_file();
-        let m = self.cur.module;
         let s = self.expr(start);
         let e = self.expr(end);
-        let _ = m;
         let cap_value = cap.and_then(|c| self.loop_cap(c));
         let (Some(s), Some(e)) = (s, e) else { return };
         // Both bounds share one integer type: `uint` if either is, else `int`.
