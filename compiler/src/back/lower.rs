@@ -22,7 +22,8 @@ use crate::tir::{
     UnaryOp,
 };
 use naga::{Handle, Span};
-use std::collections::{BTreeSet, HashMap};
+use rustc_hash::FxHashMap as HashMap;
+use std::collections::BTreeSet;
 
 /// Names and bindings of one entry point's resources.
 #[derive(Clone, Debug)]
@@ -283,9 +284,9 @@ impl<'a> Lowerer<'a> {
             func,
             src: f,
             emit_start: None,
-            values: HashMap::new(),
-            vars: HashMap::new(),
-            memo: HashMap::new(),
+            values: HashMap::default(),
+            vars: HashMap::default(),
+            memo: HashMap::default(),
             blocks: vec![naga::Block::new()],
         };
         for (i, &p) in f.params.iter().enumerate() {
@@ -970,40 +971,13 @@ impl<'a> Lowerer<'a> {
 fn reachable(tir: &tir::Module, entries: &[usize]) -> Vec<tir::FunctionId> {
     let mut order = Vec::new();
     let mut seen = vec![false; tir.functions.len()];
-    fn calls_in(f: &tir::Function, blk: &tir::Block, out: &mut Vec<tir::FunctionId>) {
-        fn walk(f: &tir::Function, e: ExprId, out: &mut Vec<tir::FunctionId>) {
-            if let Expr::Call { function, .. } = &f.exprs[e] {
-                out.push(*function);
-            }
-            let kids = f.exprs[e].operands();
-            for k in kids {
-                walk(f, k, out);
-            }
-        }
-        for s in &blk.stmts {
-            match &s.kind {
-                Stmt::Init { value, .. } | Stmt::Return(value) => walk(f, *value, out),
-                Stmt::Store { place, value } => {
-                    walk(f, *value, out);
-                    for a in &place.path {
-                        if let Access::Index(i) = a {
-                            walk(f, *i, out);
-                        }
-                    }
-                }
-                Stmt::If { cond, accept, reject } => {
-                    walk(f, *cond, out);
-                    calls_in(f, accept, out);
-                    calls_in(f, reject, out);
-                }
-                Stmt::For { start, end, body, .. } => {
-                    walk(f, *start, out);
-                    walk(f, *end, out);
-                    calls_in(f, body, out);
-                }
-                Stmt::Break | Stmt::Continue => {}
-            }
-        }
+    // In a checked program every call in a function's arena is reachable from its body.
+    fn calls_in(f: &tir::Function, _body: &tir::Block, out: &mut Vec<tir::FunctionId>) {
+        out.extend(
+            f.exprs
+                .iter()
+                .filter_map(|(_, e)| if let Expr::Call { function, .. } = e { Some(*function) } else { None }),
+        );
     }
     // Iterative post-order over the (acyclic) call graph.
     for &ep in entries {
@@ -1073,9 +1047,9 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
     let mut l = Lowerer {
         tir,
         out: naga::Module::default(),
-        types: Types { cache: HashMap::new() },
-        consts: HashMap::new(),
-        functions: HashMap::new(),
+        types: Types { cache: HashMap::default() },
+        consts: HashMap::default(),
+        functions: HashMap::default(),
         builtins: builtin_uses(tir),
     };
     let f32_ty = l.inner_ty(naga::TypeInner::Scalar(naga::Scalar::F32));
@@ -1113,7 +1087,7 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
     );
 
     // Overload sets decide whether names need a numeric suffix.
-    let mut name_count: HashMap<(String, String), usize> = HashMap::new();
+    let mut name_count: HashMap<(String, String), usize> = HashMap::default();
     for (_, f) in tir.functions.iter() {
         *name_count.entry((f.module.clone(), f.name.clone())).or_default() += 1;
     }
@@ -1185,7 +1159,7 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
                 binding,
             ))
         };
-        let mut textures = HashMap::new();
+        let mut textures = HashMap::default();
         let mut texture_bindings = Vec::new();
         for (i, p) in ep.params.iter().enumerate() {
             if !matches!(tir.ty(p.ty), Type::Texture(_)) {

@@ -23,7 +23,7 @@ use crate::parser;
 use crate::span::{FileId, SourceMap, Span};
 use crate::tir::{self, BuiltinInput, ConstValue, FunctionId, LocalId, Scalar, StructId, TextureKind, Type, TypeId};
 use indexmap::IndexMap;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 /// Most parameters a function or entry point may have.
 pub const MAX_PARAMS: usize = 64;
@@ -326,7 +326,7 @@ impl FnState {
             reads: Vec::new(),
             stores: Vec::new(),
             poisoned: Vec::new(),
-            abstract_arrays: HashMap::new(),
+            abstract_arrays: HashMap::default(),
             is_const: false,
         }
     }
@@ -357,7 +357,7 @@ pub(crate) fn new_function(name: &str, module: &str, ret: TypeId, file: FileId, 
 fn std_ast(name: &str, text: &str, file: FileId, diags: &mut Vec<Diagnostic>) -> std::sync::Arc<ast::SourceFile> {
     use std::sync::{Arc, Mutex, OnceLock};
     static CACHE: OnceLock<Mutex<HashMap<String, Arc<ast::SourceFile>>>> = OnceLock::new();
-    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::default()));
     if let Some(ast) = cache.lock().ok().and_then(|c| c.get(name).cloned()) {
         return ast;
     }
@@ -405,13 +405,13 @@ impl Checker {
             tir,
             diags: Vec::new(),
             modules: Vec::new(),
-            module_keys: HashMap::new(),
+            module_keys: HashMap::default(),
             sigs: Vec::new(),
             consts: Vec::new(),
             cur: FnState::empty(&t),
             t,
             struct_name_spans: Vec::new(),
-            fn_by_span: HashMap::new(),
+            fn_by_span: HashMap::default(),
             const_depth: 0,
             written_name: None,
         }
@@ -732,7 +732,7 @@ impl Checker {
                         }
                         continue;
                     };
-                    let mut listed: HashMap<String, Span> = HashMap::new();
+                    let mut listed: HashMap<String, Span> = HashMap::default();
                     for n in names {
                         let bound = n.alias.as_ref().unwrap_or(&n.name);
                         if let Some(prev) = listed.insert(bound.name.clone(), bound.span) {
@@ -1114,7 +1114,7 @@ impl Checker {
                 if self.tir.structs.span(id) != s.span {
                     continue;
                 }
-                let mut seen: HashMap<String, Span> = HashMap::new();
+                let mut seen: HashMap<String, Span> = HashMap::default();
                 let mut fields = Vec::new();
                 let file = self.file_of(m);
                 if s.fields.is_empty() {
@@ -1236,7 +1236,7 @@ impl Checker {
             );
         }
         let mut out = Vec::new();
-        let mut seen: HashMap<String, Span> = HashMap::new();
+        let mut seen: HashMap<String, Span> = HashMap::default();
         let mut first_default: Option<Span> = None;
         for p in params {
             if let Some(prev) = seen.insert(p.name.name.clone(), p.name.span) {
