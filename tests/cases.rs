@@ -193,3 +193,29 @@ fn standard_library_is_clean() {
         assert!(c.diagnostics.is_empty(), "std::{name}:\n{}", c.render());
     }
 }
+
+/// Value expectations in valid cases (`// expect: at(0.25, 0.5) = 0.137 +- 1e-6`)
+/// hold on the CPU interpreter.
+#[test]
+fn value_expectations_hold() {
+    let mut checked = 0;
+    let mut failures = Vec::new();
+    for f in ptn_files(&cases_dir().join("ok")) {
+        let (source, c) = check_file(&f);
+        let exps = patina_tests::expectations(&source).expect("well-formed expectations");
+        if exps.is_empty() {
+            continue;
+        }
+        let points: Vec<[f32; 3]> = exps.iter().map(|e| e.at).collect();
+        let values = patina_runtime::render::eval_points(&c.module, 0, &points, &[]).expect("evaluates");
+        for (e, got) in exps.iter().zip(values) {
+            checked += 1;
+            let ok = got.len() == e.value.len() && got.iter().zip(&e.value).all(|(g, w)| (g - w).abs() <= e.tolerance);
+            if !ok {
+                failures.push(format!("{}: {} gave {got:?}", f.display(), e.line));
+            }
+        }
+    }
+    assert!(checked >= 10, "too few value expectations: {checked}");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -53,6 +53,7 @@ pub fn expected_codes(source: &str) -> Vec<String> {
     let mut codes: Vec<String> = source
         .lines()
         .filter_map(|l| l.trim().strip_prefix("// expect:"))
+        .filter(|rest| !rest.trim_start().starts_with("at("))
         .flat_map(|rest| rest.split_whitespace().map(str::to_string))
         .collect();
     codes.sort();
@@ -134,4 +135,40 @@ pub fn parenthesise(src: &str) -> String {
         }
     }
     "error".to_string()
+}
+
+/// A value expectation: `// expect: at(U, V) = A, B, C +- TOL`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expectation {
+    pub at: [f32; 3],
+    pub value: Vec<f32>,
+    pub tolerance: f32,
+    pub line: String,
+}
+
+/// The value expectations a case states.
+pub fn expectations(source: &str) -> Result<Vec<Expectation>, String> {
+    let mut out = Vec::new();
+    for line in source.lines() {
+        let Some(rest) = line.trim().strip_prefix("// expect:").map(str::trim) else { continue };
+        let Some(rest) = rest.strip_prefix("at(") else { continue };
+        let bad = || format!("malformed expectation: {line}");
+        let (coords, rest) = rest.split_once(')').ok_or_else(bad)?;
+        let at: Vec<f32> =
+            coords.split(',').map(|c| c.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+        let rest = rest.trim().strip_prefix('=').ok_or_else(bad)?;
+        let (value, tolerance) = match rest.split_once("+-") {
+            Some((v, t)) => (v, t.trim().parse::<f32>().map_err(|_| bad())?),
+            None => (rest, 0.0),
+        };
+        let value: Vec<f32> =
+            value.split(',').map(|c| c.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+        let at = match at.as_slice() {
+            [u, v] => [*u, *v, 0.0],
+            [u, v, w] => [*u, *v, *w],
+            _ => return Err(bad()),
+        };
+        out.push(Expectation { at, value, tolerance, line: line.trim().to_string() });
+    }
+    Ok(out)
 }

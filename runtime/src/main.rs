@@ -69,6 +69,73 @@ enum Command {
         #[arg(long, value_enum, default_value_t = ColorChoice::Auto)]
         color: ColorChoice,
     },
+    /// Render an entry point to an image.
+    Render {
+        /// Source file (`.ptn`).
+        file: PathBuf,
+        /// The entry point; default: the only one.
+        #[arg(long)]
+        entry: Option<String>,
+        /// N, WxH, or WxHxD for a volume.
+        #[arg(long, default_value = "512")]
+        size: String,
+        /// Where to run.
+        #[arg(long, value_enum, default_value_t = RenderBackend::Cpu)]
+        backend: RenderBackend,
+        /// Set a parameter: NAME=VALUE (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Seconds, for the built-in input `time`.
+        #[arg(long, default_value_t = 0.0)]
+        time: f32,
+        /// Image format; default: from the output's extension.
+        #[arg(long, value_enum)]
+        format: Option<ImageFormat>,
+        /// Output image.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Say which backend ran.
+        #[arg(long)]
+        verbose: bool,
+    },
+    /// Evaluate an entry point at points, or an expression.
+    Eval {
+        /// Source file (`.ptn`); not needed with -e.
+        file: Option<PathBuf>,
+        /// The entry point; default: the only one.
+        #[arg(long)]
+        entry: Option<String>,
+        /// Points: U,V for a texture, U,V,W for a volume (repeatable).
+        #[arg(long = "at", value_name = "U,V[,W]")]
+        at: Vec<String>,
+        /// Set a parameter: NAME=VALUE (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Evaluate this expression, with the standard library in scope.
+        #[arg(short = 'e', long = "expr")]
+        expr: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum RenderBackend {
+    /// The CPU interpreter, the reference.
+    Cpu,
+    /// The GPU through wgpu.
+    Gpu,
+    /// The GPU when an adapter exists, else the CPU.
+    Auto,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum ImageFormat {
+    /// 8-bit PNG; colour output is sRGB-encoded.
+    Png,
+    /// 16-bit PNG; colour output is sRGB-encoded.
+    Png16,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -306,6 +373,293 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
     ExitCode::SUCCESS
 }
 
+/// Checks a file and picks one entry point, printing diagnostics on failure.
+fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), ExitCode> {
+    let compilation = match compile_file(path) {
+        Ok(c) => c,
+        Err(msg) => {
+            say_err!("error: {msg}");
+            return Err(ExitCode::from(2));
+        }
+    };
+    print_diagnostics(&compilation, &compilation.diagnostics, ColorChoice::Auto);
+    if compilation.has_errors() {
+        return Err(ExitCode::from(1));
+    }
+    let eps = &compilation.module.entry_points;
+    let index = match entry {
+        Some(name) => eps.iter().position(|e| e.name == name),
+        None if eps.len() == 1 => Some(0),
+        None => None,
+    };
+    match index {
+        Some(i) => Ok((compilation, i)),
+        None => {
+            let names: Vec<&str> = eps.iter().map(|e| e.name.as_str()).collect();
+            match entry {
+                Some(name) => say_err!("error: no entry point `{name}`; the file has: {}", names.join(", ")),
+                None if names.is_empty() => say_err!("error: the file has no `texture` or `volume` entry point"),
+                None => {
+                    say_err!("error: the file has several entry points ({}); choose one with --entry", names.join(", "))
+                }
+            }
+            Err(ExitCode::from(2))
+        }
+    }
+}
+
+/// Parses `--set NAME=VALUE` against the entry point's parameters.
+fn parse_sets(
+    module: &patina_compiler::tir::Module,
+    entry: usize,
+    sets: &[String],
+) -> Result<Vec<(usize, patina_compiler::tir::ConstValue)>, String> {
+    let ep = &module.entry_points[entry];
+    let mut out = Vec::new();
+    for s in sets {
+        let Some((name, value)) = s.split_once('=') else {
+            return Err(format!("--set takes NAME=VALUE, got `{s}`"));
+        };
+        let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
+            let names: Vec<&str> = ep.params.iter().map(|p| p.name.as_str()).collect();
+            return Err(format!("`{}` has no parameter `{name}`; its parameters are: {}", ep.name, names.join(", ")));
+        };
+        let p = &ep.params[i];
+        let v = patina_runtime::render::parse_value(module, p.ty, value).map_err(|e| format!("--set {name}: {e}"))?;
+        if let (Some((lo, hi)), Some(x)) = (p.range, v.as_f64()) {
+            if x < lo || x > hi {
+                return Err(format!("--set {name}: {x} is outside the parameter's range {}..{}", lo as f32, hi as f32));
+            }
+        }
+        out.push((i, v));
+    }
+    Ok(out)
+}
+
+fn parse_size(text: &str, volume: bool) -> Result<(u32, u32, u32), String> {
+    let parts: Vec<&str> = text.split('x').collect();
+    let num = |t: &str| t.trim().parse::<u32>().map_err(|_| format!("`{text}` is not a size: write N, WxH or WxHxD"));
+    let (w, h, d) = match parts.as_slice() {
+        [n] => {
+            let n = num(n)?;
+            (n, n, if volume { n } else { 1 })
+        }
+        [w, h] => (num(w)?, num(h)?, if volume { num(h)? } else { 1 }),
+        [w, h, d] => (num(w)?, num(h)?, num(d)?),
+        _ => return Err(format!("`{text}` is not a size: write N, WxH or WxHxD")),
+    };
+    if !volume && d != 1 {
+        return Err("a texture has no depth; give WxH".into());
+    }
+    let max = patina_runtime::render::MAX_SIDE;
+    if [w, h, d].iter().any(|&v| v == 0 || v > max) {
+        return Err(format!("each side must be between 1 and {max} pixels, got {text}"));
+    }
+    Ok((w, h, d))
+}
+
+fn linear_to_srgb(v: f32) -> f32 {
+    let v = v.clamp(0.0, 1.0);
+    if v <= 0.003_130_8 {
+        v * 12.92
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn render(
+    path: &Path,
+    entry: Option<&str>,
+    size: &str,
+    backend: RenderBackend,
+    sets: &[String],
+    time: f32,
+    format: Option<ImageFormat>,
+    output: &Path,
+    verbose: bool,
+) -> ExitCode {
+    if backend == RenderBackend::Gpu {
+        say_err!("error: the GPU backend is not built yet; use --backend cpu (or auto, which falls back to the CPU)");
+        return ExitCode::from(2);
+    }
+    let (compilation, index) = match load_entry(path, entry) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let module = &compilation.module;
+    let volume = module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
+    let (width, height, depth) = match parse_size(size, volume) {
+        Ok(s) => s,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let overrides = match parse_sets(module, index, sets) {
+        Ok(o) => o,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let format = match format {
+        Some(f) => f,
+        None => match output.extension().and_then(|e| e.to_str()) {
+            Some("png") => ImageFormat::Png,
+            _ => {
+                say_err!("error: cannot tell the image format from {}; use a .png name or --format", output.display());
+                return ExitCode::from(2);
+            }
+        },
+    };
+    if backend == RenderBackend::Auto && verbose {
+        say_err!("note: no GPU backend yet; rendering on the CPU");
+    }
+    let request = patina_runtime::render::Request {
+        depth,
+        time,
+        overrides,
+        ..patina_runtime::render::Request::new(index, width, height)
+    };
+    let started = std::time::Instant::now();
+    let image = match patina_runtime::render::render_cpu(module, &request) {
+        Ok(i) => i,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if verbose {
+        say_err!("rendered {width}x{height}x{depth} on the CPU in {:.1} ms", started.elapsed().as_secs_f64() * 1e3);
+    }
+    // A volume is written as a grid of slices, row by row from the top-left.
+    let cols = (depth as f64).sqrt().ceil() as u32;
+    let rows = depth.div_ceil(cols);
+    let (iw, ih) = (width * cols, height * rows);
+    let encode = |v: f32, is_alpha: bool| -> f32 {
+        if image.is_color && !is_alpha {
+            linear_to_srgb(v)
+        } else {
+            v.clamp(0.0, 1.0)
+        }
+    };
+    let pixel = |x: u32, y: u32| -> Option<[f32; 4]> {
+        let (cx, cy) = (x / width, y / height);
+        let slice = cy * cols + cx;
+        if slice >= depth {
+            return None;
+        }
+        let (px, py) = (x % width, y % height);
+        image.pixels.get(((slice * height + py) * width + px) as usize).copied()
+    };
+    let result = match format {
+        ImageFormat::Png => {
+            let img = image::RgbaImage::from_fn(iw, ih, |x, y| {
+                let p = pixel(x, y).unwrap_or([0.0; 4]);
+                image::Rgba([0, 1, 2, 3].map(|k| (encode(p[k], k == 3) * 255.0).round() as u8))
+            });
+            img.save_with_format(output, image::ImageFormat::Png)
+        }
+        ImageFormat::Png16 => {
+            let img = image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_fn(iw, ih, |x, y| {
+                let p = pixel(x, y).unwrap_or([0.0; 4]);
+                image::Rgba([0, 1, 2, 3].map(|k| (encode(p[k], k == 3) * 65535.0).round() as u16))
+            });
+            img.save_with_format(output, image::ImageFormat::Png)
+        }
+    };
+    if let Err(e) = result {
+        say_err!("error: cannot write {}: {e}", output.display());
+        return ExitCode::from(2);
+    }
+    ExitCode::SUCCESS
+}
+
+fn eval(
+    path: Option<&Path>,
+    entry: Option<&str>,
+    at: &[String],
+    sets: &[String],
+    expr: Option<&str>,
+    json: bool,
+) -> ExitCode {
+    use patina_runtime::interp;
+    if let Some(expr) = expr {
+        return eval_expression(expr, json);
+    }
+    let Some(path) = path else {
+        say_err!("error: give a FILE to evaluate, or an expression with -e");
+        return ExitCode::from(2);
+    };
+    let (compilation, index) = match load_entry(path, entry) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let module = &compilation.module;
+    let overrides = match parse_sets(module, index, sets) {
+        Ok(o) => o,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if at.is_empty() {
+        say_err!("error: give at least one point with --at U,V (or U,V,W for a volume)");
+        return ExitCode::from(2);
+    }
+    let mut points = Vec::new();
+    for a in at {
+        let parts: Result<Vec<f32>, _> = a.split(',').map(|p| p.trim().parse::<f32>()).collect();
+        match parts.as_deref() {
+            Ok([u, v]) => points.push([*u, *v, 0.0]),
+            Ok([u, v, w]) => points.push([*u, *v, *w]),
+            _ => {
+                say_err!("error: `{a}` is not a point: write U,V or U,V,W");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let results = match patina_runtime::render::eval_points(module, index, &points, &overrides) {
+        Ok(r) => r,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let out_ty = module.entry_points[index].output;
+    for (p, r) in points.iter().zip(&results) {
+        let mut words = vec![0u32; r.len() * interp::LANES];
+        for (k, v) in r.iter().enumerate() {
+            words[k * interp::LANES] = v.to_bits();
+        }
+        if json {
+            say_out!("{}\n", serde_json::json!({ "at": p, "value": r }));
+        } else {
+            say_out!("at({}, {}, {}) = {}\n", p[0], p[1], p[2], interp::format_value(module, out_ty, &words, 0));
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+/// `patina eval -e EXPR`.
+fn eval_expression(expr: &str, json: bool) -> ExitCode {
+    match patina_runtime::render::eval_expression(expr) {
+        Ok((ty, text)) => {
+            if json {
+                say_out!("{}\n", serde_json::json!({ "type": ty, "value": text }));
+            } else {
+                say_out!("{text}\n");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(rendered) => {
+            say_err!("{rendered}");
+            ExitCode::from(1)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
@@ -319,6 +673,12 @@ fn main() -> ExitCode {
         Command::Check { files, format, emit, color } => check(&files, format, emit, color),
         Command::Compile { file, entry, emit, output, color } => {
             compile(&file, entry.as_deref(), emit, output.as_deref(), color)
+        }
+        Command::Render { file, entry, size, backend, set, time, format, output, verbose } => {
+            render(&file, entry.as_deref(), &size, backend, &set, time, format, &output, verbose)
+        }
+        Command::Eval { file, entry, at, set, expr, json } => {
+            eval(file.as_deref(), entry.as_deref(), &at, &set, expr.as_deref(), json)
         }
     }
 }

@@ -234,3 +234,77 @@ fn compile_reports_entry_and_program_errors() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no `texture` or `volume` entry point"));
 }
+
+#[test]
+fn render_writes_a_png_of_the_requested_size() {
+    let out_path = scratch("marble.png", b"");
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let out = patina(&[
+        "render",
+        &marble,
+        "--size",
+        "48x32",
+        "--set",
+        "scale=8",
+        "--set",
+        "base=#ffffff",
+        "-o",
+        &out_path.display().to_string(),
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&out_path).expect("a PNG").to_rgba8();
+    assert_eq!(img.dimensions(), (48, 32));
+    // Colour output is sRGB-encoded: the white base stays 255.
+    assert!(img.pixels().any(|p| p.0[0] == 255 && p.0[1] == 255 && p.0[2] == 255));
+}
+
+#[test]
+fn render_volumes_as_a_grid_of_slices() {
+    let out_path = scratch("smoke.png", b"");
+    let out = patina(&["render", &case("ok/volume.ptn"), "--size", "16x16x4", "-o", &out_path.display().to_string()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&out_path).expect("a PNG");
+    assert_eq!((img.width(), img.height()), (32, 32), "4 slices in a 2x2 grid");
+}
+
+#[test]
+fn render_rejects_bad_requests_with_clear_errors() {
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let o = scratch("bad.png", b"").display().to_string();
+    let cases: &[(&[&str], &str)] = &[
+        (&["--set", "nope=1"], "has no parameter `nope`"),
+        (&["--set", "scale=abc"], "`abc` is not a float"),
+        (&["--set", "scale=1000"], "outside the parameter's range 0.1..64"),
+        (&["--set", "base=1,2"], "expected 3 comma-separated components"),
+        (&["--size", "99999"], "between 1 and 16384"),
+        (&["--size", "12x"], "is not a size"),
+        (&["--backend", "gpu"], "GPU backend is not built yet"),
+    ];
+    for (extra, needle) in cases {
+        let mut args = vec!["render", marble.as_str(), "-o", o.as_str()];
+        args.extend_from_slice(extra);
+        let out = patina(&args);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(needle),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+#[test]
+fn eval_prints_values_at_points_and_of_expressions() {
+    let out = patina(&["eval", &case("ok/control_flow.ptn"), "--at", "0.25,0.25", "--at", "0.75,0.75"]);
+    assert_eq!(out.status.code(), Some(0));
+    assert_eq!(String::from_utf8_lossy(&out.stdout), "at(0.25, 0.25, 0) = 1.5625\nat(0.75, 0.75, 0) = 9.25\n");
+    let out = patina(&["eval", "-e", "fract(3.75)"]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout), "0.75\n");
+    let out = patina(&["eval", "-e", "vec2(1.0, 2.0).yx", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["type"], "vec2");
+    assert_eq!(v["value"], "vec2(2.0, 1.0)");
+    let out = patina(&["eval", "-e", "sin(true)"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("E0201"));
+}

@@ -1,0 +1,1119 @@
+//! The CPU interpreter: the reference semantics of Patina.
+//!
+//! It runs the typed IR directly, independently of the naga lowering, so that
+//! comparing its results with the GPU's checks the lowering, naga and the
+//! driver at once.
+//!
+//! **Batches.** Every operation runs over a batch of [`LANES`] pixels at once.
+//! Values are flattened into 32-bit words (floats as their bits, booleans as 0
+//! or 1; a `vec3` is 3 words, a `mat3` 9, an array or struct the sum of its
+//! parts) and stored structure-of-arrays: word `w` of a value holds one entry
+//! per lane, contiguously, so each operation is a tight loop the compiler
+//! vectorizes. Each function is compiled once into a register program: every
+//! expression of the typed IR is a register, and every statement carries the
+//! list of registers it must compute, in dependency order.
+//!
+//! **Control flow** uses lane masks (a `u64`, one bit per lane): `if` runs both
+//! branches under complementary masks, loops run while any lane is still in
+//! them, and `break`, `continue` and `return` retire lanes. Only stores and
+//! returns look at masks; expressions have no side effects, so they are
+//! evaluated for every lane.
+//!
+//! **Derivatives.** Lanes form 2x2 quads (lanes 4k..4k+3 are the pixels (x, y),
+//! (x+1, y), (x, y+1), (x+1, y+1)), and `dx`/`dy` are fine derivatives within a
+//! quad, as a GPU computes them for a full-screen pass. In a volume each slice is
+//! rendered as a 2D image, so derivatives are taken along the slice's x and y.
+//!
+//! **Semantics** follow `docs/LANGUAGE.md`: IEEE single-precision floats,
+//! wrapping integers, WGSL's integer division rules, shift amounts modulo 32,
+//! clamped indices, saturating float-to-integer conversion. Transcendental
+//! functions use `libm`, so results are bit-identical on every platform.
+
+// Lane loops index several structure-of-arrays buffers by the same lane.
+#![allow(clippy::needless_range_loop)]
+
+use patina_compiler::intrinsics::Intrinsic;
+use patina_compiler::tir::{
+    self, Access, BinaryOp, BuiltinInput, ConstValue, Expr, ExprId, FunctionId, Literal, LocalId, Module, Scalar, Stmt,
+    Type, TypeId, UnaryOp,
+};
+
+/// Pixels evaluated together.
+pub const LANES: usize = 64;
+/// Most expression evaluations one batch may perform before it is stopped.
+pub const STEP_BUDGET: u64 = 2_000_000;
+
+/// Why an evaluation stopped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EvalError {
+    /// The program ran longer than its step budget (by default [`STEP_BUDGET`]) for one batch.
+    StepBudget(u64),
+    /// The module has no entry point of that name.
+    NoEntry(String),
+}
+
+impl std::fmt::Display for EvalError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EvalError::StepBudget(n) => write!(
+                f,
+                "evaluation stopped after {n} steps for one batch of {LANES} pixels; the program's loops run too long"
+            ),
+            EvalError::NoEntry(n) => write!(f, "no entry point `{n}`"),
+        }
+    }
+}
+
+impl std::error::Error for EvalError {}
+
+/// A statement with the registers it needs.
+#[derive(Debug)]
+enum Code {
+    Init { local: LocalId, value: ExprId, code: Vec<ExprId> },
+    Store { place: tir::Place, value: ExprId, code: Vec<ExprId> },
+    If { cond: ExprId, code: Vec<ExprId>, accept: Vec<Code>, reject: Vec<Code> },
+    For { index: LocalId, start: ExprId, end: ExprId, cap: Option<u32>, code: Vec<ExprId>, body: Vec<Code> },
+    Break,
+    Continue,
+    Return { value: ExprId, code: Vec<ExprId> },
+}
+
+/// One function compiled for the interpreter.
+#[derive(Debug)]
+struct Compiled {
+    /// Word offset and size of each expression's register.
+    expr_slot: Vec<(u32, u32)>,
+    /// Word offset and size of each local.
+    local_slot: Vec<(u32, u32)>,
+    total_words: usize,
+    body: Vec<Code>,
+}
+
+/// A module ready to evaluate.
+#[derive(Debug)]
+pub struct Program<'m> {
+    module: &'m Module,
+    functions: Vec<Compiled>,
+}
+
+/// Number of 32-bit words a value of `ty` flattens to.
+pub fn words(module: &Module, ty: TypeId) -> u32 {
+    match module.ty(ty) {
+        Type::Scalar(_) => 1,
+        Type::Vector { size, .. } => u32::from(size),
+        Type::Matrix { size } => u32::from(size) * u32::from(size),
+        Type::Array { base, len } => words(module, base) * len,
+        Type::Struct(s) => module.structs[s].fields.iter().map(|f| words(module, f.ty)).sum(),
+        Type::Texture(_) => 0,
+    }
+}
+
+/// Flattens a constant into words.
+pub fn const_words(v: &ConstValue, out: &mut Vec<u32>) {
+    match v {
+        ConstValue::Bool(b) => out.push(u32::from(*b)),
+        ConstValue::Int(i) => out.push(*i as u32),
+        ConstValue::Uint(u) => out.push(*u),
+        ConstValue::Float(f) => out.push(f.to_bits()),
+        ConstValue::Composite(_, parts) => parts.iter().for_each(|p| const_words(p, out)),
+    }
+}
+
+/// The registers a statement needs, operands before users, each once.
+fn schedule(f: &tir::Function, roots: &[ExprId], out: &mut Vec<ExprId>, seen: &mut [bool]) {
+    for &r in roots {
+        if seen[r.index()] {
+            continue;
+        }
+        // Iterative post-order.
+        let mut stack = vec![(r, false)];
+        while let Some((e, expanded)) = stack.pop() {
+            if seen[e.index()] {
+                continue;
+            }
+            if expanded {
+                seen[e.index()] = true;
+                out.push(e);
+            } else {
+                stack.push((e, true));
+                for op in f.exprs[e].operands().into_iter().rev() {
+                    if !seen[op.index()] {
+                        stack.push((op, false));
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn compile_block(f: &tir::Function, b: &tir::Block) -> Vec<Code> {
+    let sched = |roots: &[ExprId]| {
+        let mut out = Vec::new();
+        let mut seen = vec![false; f.exprs.len()];
+        schedule(f, roots, &mut out, &mut seen);
+        out
+    };
+    b.stmts
+        .iter()
+        .map(|s| match &s.kind {
+            Stmt::Init { local, value } => Code::Init { local: *local, value: *value, code: sched(&[*value]) },
+            Stmt::Store { place, value } => {
+                let mut roots = vec![*value];
+                roots.extend(place.path.iter().filter_map(|a| if let Access::Index(i) = a { Some(*i) } else { None }));
+                Code::Store { place: place.clone(), value: *value, code: sched(&roots) }
+            }
+            Stmt::If { cond, accept, reject } => Code::If {
+                cond: *cond,
+                code: sched(&[*cond]),
+                accept: compile_block(f, accept),
+                reject: compile_block(f, reject),
+            },
+            Stmt::For { index, start, end, max_iterations, body } => Code::For {
+                index: *index,
+                start: *start,
+                end: *end,
+                cap: *max_iterations,
+                code: sched(&[*start, *end]),
+                body: compile_block(f, body),
+            },
+            Stmt::Break => Code::Break,
+            Stmt::Continue => Code::Continue,
+            Stmt::Return(v) => Code::Return { value: *v, code: sched(&[*v]) },
+        })
+        .collect()
+}
+
+impl<'m> Program<'m> {
+    /// Compiles every function of a checked module.
+    pub fn new(module: &'m Module) -> Program<'m> {
+        let functions = module
+            .functions
+            .iter()
+            .map(|(_, f)| {
+                let mut offset = 0u32;
+                let mut slot = |w: u32| {
+                    let s = (offset, w);
+                    offset += w;
+                    s
+                };
+                let expr_slot = f.expr_types.iter().map(|t| slot(words(module, *t))).collect();
+                let local_slot = f.locals.iter().map(|(_, l)| slot(words(module, l.ty))).collect();
+                Compiled { expr_slot, local_slot, total_words: offset as usize, body: compile_block(f, &f.body) }
+            })
+            .collect();
+        Program { module, functions }
+    }
+
+    pub fn module(&self) -> &'m Module {
+        self.module
+    }
+}
+
+/// Per-batch inputs: the built-in inputs of each lane and the uniforms.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    /// `uv`, `position`, `normal` per lane: 2 + 3 + 3 words of [`LANES`] each.
+    pub uv: [[f32; LANES]; 2],
+    pub position: [[f32; LANES]; 3],
+    pub normal: [[f32; LANES]; 3],
+    pub time: f32,
+}
+
+impl Default for Inputs {
+    fn default() -> Inputs {
+        Inputs { uv: [[0.0; LANES]; 2], position: [[0.0; LANES]; 3], normal: [[0.0; LANES]; 3], time: 0.0 }
+    }
+}
+
+/// Interpreter state for one batch.
+struct Machine<'p, 'm> {
+    program: &'p Program<'m>,
+    inputs: &'p Inputs,
+    /// Flattened words of each entry point parameter.
+    uniforms: &'p [Vec<u32>],
+    steps: u64,
+    budget: u64,
+}
+
+/// One call's registers and locals.
+struct Frame {
+    words: Vec<u32>,
+    returned: u64,
+    ret_slot: (u32, u32),
+    loop_breaks: Vec<u64>,
+}
+
+impl Frame {
+    fn slice(&self, (off, n): (u32, u32)) -> &[u32] {
+        &self.words[off as usize * LANES..(off + n) as usize * LANES]
+    }
+    fn slice_mut(&mut self, (off, n): (u32, u32)) -> &mut [u32] {
+        &mut self.words[off as usize * LANES..(off + n) as usize * LANES]
+    }
+}
+
+#[inline]
+fn f(x: u32) -> f32 {
+    f32::from_bits(x)
+}
+#[inline]
+fn b(x: f32) -> u32 {
+    x.to_bits()
+}
+
+fn scalar_of(module: &Module, t: TypeId) -> Scalar {
+    module.ty(t).scalar().unwrap_or(Scalar::Float)
+}
+
+impl Machine<'_, '_> {
+    fn call(&mut self, fid: FunctionId, args: &[&[u32]], mask: u64) -> Result<Vec<u32>, EvalError> {
+        let module = self.program.module;
+        let func = &module.functions[fid];
+        let comp = &self.program.functions[fid.index()];
+        let ret_words = words(module, func.ret);
+        let mut frame = Frame {
+            words: vec![0; (comp.total_words + ret_words as usize) * LANES],
+            returned: 0,
+            ret_slot: (comp.total_words as u32, ret_words),
+            loop_breaks: Vec::new(),
+        };
+        for (p, a) in func.params.iter().zip(args) {
+            let slot = comp.local_slot[p.index()];
+            frame.slice_mut(slot).copy_from_slice(a);
+        }
+        self.block(fid, &comp.body, &mut frame, mask)?;
+        Ok(frame.slice(frame.ret_slot).to_vec())
+    }
+
+    fn run(&mut self, fid: FunctionId, frame: &mut Frame, code: &[ExprId]) -> Result<(), EvalError> {
+        self.steps += code.len() as u64;
+        if self.steps > self.budget {
+            return Err(EvalError::StepBudget(self.budget));
+        }
+        for &e in code {
+            self.eval(fid, frame, e)?;
+        }
+        Ok(())
+    }
+
+    /// Runs a block for the lanes in `mask`; returns the lanes that reach its end.
+    fn block(&mut self, fid: FunctionId, code: &[Code], frame: &mut Frame, mut mask: u64) -> Result<u64, EvalError> {
+        for c in code {
+            if mask == 0 {
+                break;
+            }
+            mask = self.stmt(fid, c, frame, mask)?;
+        }
+        Ok(mask)
+    }
+
+    fn masked_copy(dst: &mut [u32], src: &[u32], mask: u64) {
+        if mask == u64::MAX {
+            dst.copy_from_slice(src);
+            return;
+        }
+        for (d, s) in dst.chunks_mut(LANES).zip(src.chunks(LANES)) {
+            for l in 0..LANES {
+                if mask >> l & 1 == 1 {
+                    d[l] = s[l];
+                }
+            }
+        }
+    }
+
+    fn cond_mask(words: &[u32]) -> u64 {
+        let mut m = 0u64;
+        for (l, w) in words.iter().take(LANES).enumerate() {
+            m |= u64::from(*w != 0) << l;
+        }
+        m
+    }
+
+    fn stmt(&mut self, fid: FunctionId, c: &Code, frame: &mut Frame, mask: u64) -> Result<u64, EvalError> {
+        let comp = &self.program.functions[fid.index()];
+        let module = self.program.module;
+        let func = &module.functions[fid];
+        match c {
+            Code::Init { local, value, code } => {
+                self.run(fid, frame, code)?;
+                let src = frame.slice(comp.expr_slot[value.index()]).to_vec();
+                Self::masked_copy(frame.slice_mut(comp.local_slot[local.index()]), &src, mask);
+                Ok(mask)
+            }
+            Code::Store { place, value, code } => {
+                self.run(fid, frame, code)?;
+                let src = frame.slice(comp.expr_slot[value.index()]).to_vec();
+                let (base_off, _) = comp.local_slot[place.local.index()];
+                let mut ty = func.locals[place.local].ty;
+                // Word offset within the local, per lane when an index is dynamic.
+                let mut lane_off = vec![0u32; LANES];
+                for a in &place.path {
+                    match a {
+                        Access::Field(k) => {
+                            let Type::Struct(s) = module.ty(ty) else { break };
+                            let fields = &module.structs[s].fields;
+                            let skip: u32 = fields[..*k as usize].iter().map(|fd| words(module, fd.ty)).sum();
+                            lane_off.iter_mut().for_each(|o| *o += skip);
+                            ty = fields[*k as usize].ty;
+                        }
+                        Access::Index(i) => {
+                            let (len, elem) = index_info(module, ty);
+                            let ew = words(module, elem);
+                            let idx = frame.slice(comp.expr_slot[i.index()]);
+                            let signed = scalar_of(module, func.expr_type(*i)) == Scalar::Int;
+                            for l in 0..LANES {
+                                lane_off[l] += clamp_index(idx[l], signed, len) * ew;
+                            }
+                            ty = elem;
+                        }
+                        Access::Swizzle { pattern, len } => {
+                            for (k, &c) in pattern[..*len as usize].iter().enumerate() {
+                                for l in 0..LANES {
+                                    if mask >> l & 1 == 1 {
+                                        let w = (base_off + lane_off[l] + u32::from(c)) as usize;
+                                        frame.words[w * LANES + l] = src[k * LANES + l];
+                                    }
+                                }
+                            }
+                            return Ok(mask);
+                        }
+                    }
+                }
+                let n = words(module, ty) as usize;
+                for w in 0..n {
+                    for l in 0..LANES {
+                        if mask >> l & 1 == 1 {
+                            let dst = (base_off + lane_off[l]) as usize + w;
+                            frame.words[dst * LANES + l] = src[w * LANES + l];
+                        }
+                    }
+                }
+                Ok(mask)
+            }
+            Code::If { cond, code, accept, reject } => {
+                self.run(fid, frame, code)?;
+                let cm = Self::cond_mask(frame.slice(comp.expr_slot[cond.index()]));
+                let a = self.block(fid, accept, frame, mask & cm)?;
+                let r = self.block(fid, reject, frame, mask & !cm)?;
+                Ok(a | r)
+            }
+            Code::For { index, start, end, cap, code, body } => {
+                self.run(fid, frame, code)?;
+                let uint = scalar_of(module, func.locals[*index].ty) == Scalar::Uint;
+                let islot = comp.local_slot[index.index()];
+                let start_w = frame.slice(comp.expr_slot[start.index()]).to_vec();
+                let end_w = frame.slice(comp.expr_slot[end.index()]).to_vec();
+                Self::masked_copy(frame.slice_mut(islot), &start_w, mask);
+                let mut live = mask;
+                let mut count = 0u32;
+                frame.loop_breaks.push(0);
+                loop {
+                    let cap_ok = cap.is_none_or(|c| count < c);
+                    let mut run = 0u64;
+                    if cap_ok {
+                        let iw = frame.slice(islot);
+                        for l in 0..LANES {
+                            let go = if uint { iw[l] < end_w[l] } else { (iw[l] as i32) < (end_w[l] as i32) };
+                            run |= u64::from(go) << l;
+                        }
+                    }
+                    run &= live & !frame.returned;
+                    if run == 0 {
+                        break;
+                    }
+                    self.steps += 1;
+                    self.block(fid, body, frame, run)?;
+                    let broke = frame.loop_breaks.last().copied().unwrap_or(0);
+                    live = run & !broke & !frame.returned;
+                    let iw = frame.slice_mut(islot);
+                    for l in 0..LANES {
+                        if live >> l & 1 == 1 {
+                            iw[l] = iw[l].wrapping_add(1);
+                        }
+                    }
+                    count += 1;
+                }
+                frame.loop_breaks.pop();
+                Ok(mask & !frame.returned)
+            }
+            Code::Break => {
+                if let Some(b) = frame.loop_breaks.last_mut() {
+                    *b |= mask;
+                }
+                Ok(0)
+            }
+            Code::Continue => Ok(0),
+            Code::Return { value, code } => {
+                self.run(fid, frame, code)?;
+                let live = mask & !frame.returned;
+                let src = frame.slice(comp.expr_slot[value.index()]).to_vec();
+                let slot = frame.ret_slot;
+                Self::masked_copy(frame.slice_mut(slot), &src, live);
+                frame.returned |= live;
+                Ok(0)
+            }
+        }
+    }
+
+    /// Computes one register from its operands.
+    fn eval(&mut self, fid: FunctionId, frame: &mut Frame, e: ExprId) -> Result<(), EvalError> {
+        let module = self.program.module;
+        let func = &module.functions[fid];
+        let comp = &self.program.functions[fid.index()];
+        let dst_slot = comp.expr_slot[e.index()];
+        let ty = func.expr_type(e);
+        let reg = |x: ExprId| comp.expr_slot[x.index()];
+        let mut out = vec![0u32; dst_slot.1 as usize * LANES];
+        match &func.exprs[e] {
+            Expr::Literal(lit) => {
+                let w = match *lit {
+                    Literal::Bool(v) => u32::from(v),
+                    Literal::Int(v) => v as u32,
+                    Literal::Uint(v) => v,
+                    Literal::Float(v) => v.to_bits(),
+                };
+                out.fill(w);
+            }
+            Expr::Const(c) => {
+                let mut ws = Vec::new();
+                const_words(&module.consts[*c].value, &mut ws);
+                broadcast(&ws, &mut out);
+            }
+            Expr::ZeroValue(_) => {}
+            Expr::Local(l) => out.copy_from_slice(frame.slice(comp.local_slot[l.index()])),
+            Expr::Uniform(i) => {
+                if let Some(ws) = self.uniforms.get(*i as usize) {
+                    broadcast(ws, &mut out);
+                }
+            }
+            Expr::Builtin(bi) => {
+                let parts: &[[f32; LANES]] = match bi {
+                    BuiltinInput::Uv => &self.inputs.uv,
+                    BuiltinInput::Position => &self.inputs.position,
+                    BuiltinInput::Normal => &self.inputs.normal,
+                    BuiltinInput::Time => &[],
+                };
+                if *bi == BuiltinInput::Time {
+                    out.fill(self.inputs.time.to_bits());
+                } else {
+                    for (w, part) in parts.iter().enumerate() {
+                        for l in 0..LANES {
+                            out[w * LANES + l] = part[l].to_bits();
+                        }
+                    }
+                }
+            }
+            Expr::Unary { op, arg } => {
+                let a = frame.slice(reg(*arg));
+                let s = scalar_of(module, ty);
+                for (o, &x) in out.iter_mut().zip(a) {
+                    *o = match (op, s) {
+                        (UnaryOp::Neg, Scalar::Float) => b(-f(x)),
+                        (UnaryOp::Neg, _) => (x as i32).wrapping_neg() as u32,
+                        (UnaryOp::Not, _) => u32::from(x == 0),
+                        (UnaryOp::BitNot, _) => !x,
+                    };
+                }
+            }
+            Expr::Binary { op, left, right } => {
+                let lt = func.expr_type(*left);
+                let rt = func.expr_type(*right);
+                binary(module, *op, lt, rt, frame.slice(reg(*left)), frame.slice(reg(*right)), &mut out);
+            }
+            Expr::Call { function, args } => {
+                let arg_words: Vec<Vec<u32>> = args.iter().map(|a| frame.slice(reg(*a)).to_vec()).collect();
+                let refs: Vec<&[u32]> = arg_words.iter().map(Vec::as_slice).collect();
+                let r = self.call(*function, &refs, u64::MAX)?;
+                out.copy_from_slice(&r);
+            }
+            Expr::Intrinsic { fun, args } => {
+                let arg_words: Vec<&[u32]> = args.iter().map(|a| frame.slice(reg(*a))).collect();
+                let arg_types: Vec<TypeId> = args.iter().map(|a| func.expr_type(*a)).collect();
+                intrinsic(module, *fun, &arg_types, &arg_words, ty, &mut out);
+            }
+            Expr::Compose { components, .. } => {
+                let mut at = 0;
+                for c in components {
+                    let src = frame.slice(reg(*c));
+                    out[at..at + src.len()].copy_from_slice(src);
+                    at += src.len();
+                }
+            }
+            Expr::Splat { value, .. } => {
+                let src = frame.slice(reg(*value));
+                for chunk in out.chunks_mut(LANES) {
+                    chunk.copy_from_slice(src);
+                }
+            }
+            Expr::Convert { value, to } => {
+                let from = scalar_of(module, func.expr_type(*value));
+                for (o, &x) in out.iter_mut().zip(frame.slice(reg(*value))) {
+                    *o = convert(x, from, *to);
+                }
+            }
+            Expr::Swizzle { vector, pattern, len } => {
+                let src = frame.slice(reg(*vector));
+                for (k, &c) in pattern[..*len as usize].iter().enumerate() {
+                    let c = c as usize;
+                    out[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
+                }
+            }
+            Expr::Field { base, index } => {
+                let bt = func.expr_type(*base);
+                if let Type::Struct(s) = module.ty(bt) {
+                    let skip: u32 =
+                        module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
+                    let src = frame.slice(reg(*base));
+                    let n = out.len();
+                    out.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
+                }
+            }
+            Expr::Index { base, index } => {
+                let bt = func.expr_type(*base);
+                let (len, elem) = index_info(module, bt);
+                let ew = words(module, elem) as usize;
+                let src = frame.slice(reg(*base));
+                let idx = frame.slice(reg(*index));
+                let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
+                for l in 0..LANES {
+                    let k = clamp_index(idx[l], signed, len) as usize;
+                    for w in 0..ew {
+                        out[w * LANES + l] = src[(k * ew + w) * LANES + l];
+                    }
+                }
+            }
+        }
+        frame.slice_mut(dst_slot).copy_from_slice(&out);
+        Ok(())
+    }
+}
+
+fn broadcast(ws: &[u32], out: &mut [u32]) {
+    for (chunk, w) in out.chunks_mut(LANES).zip(ws) {
+        chunk.fill(*w);
+    }
+}
+
+fn index_info(module: &Module, ty: TypeId) -> (u32, TypeId) {
+    let find = |t: Type| module.types.iter().find(|(_, x)| **x == t).map_or(ty, |(h, _)| h);
+    match module.ty(ty) {
+        Type::Array { base, len } => (len, base),
+        Type::Vector { size, scalar } => (u32::from(size), find(Type::Scalar(scalar))),
+        Type::Matrix { size } => (u32::from(size), find(Type::Vector { size, scalar: Scalar::Float })),
+        _ => (1, ty),
+    }
+}
+
+/// Clamps an index into `0..len`, as every backend does.
+fn clamp_index(raw: u32, signed: bool, len: u32) -> u32 {
+    let hi = len.saturating_sub(1);
+    if signed {
+        (raw as i32).clamp(0, hi as i32) as u32
+    } else {
+        raw.min(hi)
+    }
+}
+
+/// Converts one word between scalar types; float to integer saturates and NaN becomes 0.
+pub fn convert(x: u32, from: Scalar, to: Scalar) -> u32 {
+    match (from, to) {
+        (a, b) if a == b => x,
+        (Scalar::Bool, Scalar::Float) => b(if x != 0 { 1.0 } else { 0.0 }),
+        (Scalar::Bool, _) => u32::from(x != 0),
+        (_, Scalar::Bool) => u32::from(if from == Scalar::Float { f(x) != 0.0 } else { x != 0 }),
+        (Scalar::Int, Scalar::Float) => b(x as i32 as f32),
+        (Scalar::Uint, Scalar::Float) => b(x as f32),
+        (Scalar::Float, Scalar::Int) => f(x) as i32 as u32,
+        (Scalar::Float, Scalar::Uint) => f(x) as u32,
+        // int <-> uint keeps the bits.
+        _ => x,
+    }
+}
+
+fn int_div(a: u32, d: u32, signed: bool) -> u32 {
+    if signed {
+        let (a, d) = (a as i32, d as i32);
+        if d == 0 || (a == i32::MIN && d == -1) {
+            a as u32
+        } else {
+            (a / d) as u32
+        }
+    } else {
+        a.checked_div(d).unwrap_or(a)
+    }
+}
+
+fn int_rem(a: u32, d: u32, signed: bool) -> u32 {
+    if signed {
+        let (a, d) = (a as i32, d as i32);
+        if d == 0 || (a == i32::MIN && d == -1) {
+            0
+        } else {
+            (a % d) as u32
+        }
+    } else if d == 0 {
+        0
+    } else {
+        a % d
+    }
+}
+
+fn binary(module: &Module, op: BinaryOp, lt: TypeId, rt: TypeId, l: &[u32], r: &[u32], out: &mut [u32]) {
+    let (ltype, rtype) = (module.ty(lt), module.ty(rt));
+    // Matrix products.
+    match (op, ltype, rtype) {
+        (BinaryOp::Mul, Type::Matrix { size }, Type::Matrix { .. }) => {
+            let n = size as usize;
+            for c in 0..n {
+                for row in 0..n {
+                    for lane in 0..LANES {
+                        let mut acc = 0.0f32;
+                        for k in 0..n {
+                            acc += f(l[(k * n + row) * LANES + lane]) * f(r[(c * n + k) * LANES + lane]);
+                        }
+                        out[(c * n + row) * LANES + lane] = b(acc);
+                    }
+                }
+            }
+            return;
+        }
+        (BinaryOp::Mul, Type::Matrix { size }, Type::Vector { .. }) => {
+            let n = size as usize;
+            for row in 0..n {
+                for lane in 0..LANES {
+                    let mut acc = 0.0f32;
+                    for k in 0..n {
+                        acc += f(l[(k * n + row) * LANES + lane]) * f(r[k * LANES + lane]);
+                    }
+                    out[row * LANES + lane] = b(acc);
+                }
+            }
+            return;
+        }
+        (BinaryOp::Mul, Type::Vector { .. }, Type::Matrix { size }) => {
+            let n = size as usize;
+            for c in 0..n {
+                for lane in 0..LANES {
+                    let mut acc = 0.0f32;
+                    for k in 0..n {
+                        acc += f(l[k * LANES + lane]) * f(r[(c * n + k) * LANES + lane]);
+                    }
+                    out[c * LANES + lane] = b(acc);
+                }
+            }
+            return;
+        }
+        (BinaryOp::Mul, Type::Matrix { .. }, Type::Scalar(_)) => {
+            for (w, o) in out.chunks_mut(LANES).enumerate() {
+                for lane in 0..LANES {
+                    o[lane] = b(f(l[w * LANES + lane]) * f(r[lane]));
+                }
+            }
+            return;
+        }
+        (BinaryOp::Mul, Type::Scalar(_), Type::Matrix { .. }) => {
+            for (w, o) in out.chunks_mut(LANES).enumerate() {
+                for lane in 0..LANES {
+                    o[lane] = b(f(l[lane]) * f(r[w * LANES + lane]));
+                }
+            }
+            return;
+        }
+        _ => {}
+    }
+    let s = ltype.scalar().unwrap_or(Scalar::Float);
+    macro_rules! each {
+        ($x:ident, $y:ident => $e:expr) => {
+            for ((o, &$x), &$y) in out.iter_mut().zip(l).zip(r) {
+                *o = $e;
+            }
+        };
+    }
+    use BinaryOp as B;
+    match (op, s) {
+        (B::Add, Scalar::Float) => each!(x, y => b(f(x) + f(y))),
+        (B::Sub, Scalar::Float) => each!(x, y => b(f(x) - f(y))),
+        (B::Mul, Scalar::Float) => each!(x, y => b(f(x) * f(y))),
+        (B::Div, Scalar::Float) => each!(x, y => b(f(x) / f(y))),
+        (B::Rem, Scalar::Float) => each!(x, y => b(f(x) % f(y))),
+        (B::Add, _) => each!(x, y => x.wrapping_add(y)),
+        (B::Sub, _) => each!(x, y => x.wrapping_sub(y)),
+        (B::Mul, _) => each!(x, y => x.wrapping_mul(y)),
+        (B::Div, Scalar::Int) => each!(x, y => int_div(x, y, true)),
+        (B::Div, _) => each!(x, y => int_div(x, y, false)),
+        (B::Rem, Scalar::Int) => each!(x, y => int_rem(x, y, true)),
+        (B::Rem, _) => each!(x, y => int_rem(x, y, false)),
+        (B::Eq, Scalar::Float) => each!(x, y => u32::from(f(x) == f(y))),
+        (B::Ne, Scalar::Float) => each!(x, y => u32::from(f(x) != f(y))),
+        (B::Lt, Scalar::Float) => each!(x, y => u32::from(f(x) < f(y))),
+        (B::Le, Scalar::Float) => each!(x, y => u32::from(f(x) <= f(y))),
+        (B::Gt, Scalar::Float) => each!(x, y => u32::from(f(x) > f(y))),
+        (B::Ge, Scalar::Float) => each!(x, y => u32::from(f(x) >= f(y))),
+        (B::Eq, _) => each!(x, y => u32::from(x == y)),
+        (B::Ne, _) => each!(x, y => u32::from(x != y)),
+        (B::Lt, Scalar::Int) => each!(x, y => u32::from((x as i32) < (y as i32))),
+        (B::Le, Scalar::Int) => each!(x, y => u32::from((x as i32) <= (y as i32))),
+        (B::Gt, Scalar::Int) => each!(x, y => u32::from((x as i32) > (y as i32))),
+        (B::Ge, Scalar::Int) => each!(x, y => u32::from((x as i32) >= (y as i32))),
+        (B::Lt, _) => each!(x, y => u32::from(x < y)),
+        (B::Le, _) => each!(x, y => u32::from(x <= y)),
+        (B::Gt, _) => each!(x, y => u32::from(x > y)),
+        (B::Ge, _) => each!(x, y => u32::from(x >= y)),
+        (B::And | B::BitAnd, _) => each!(x, y => x & y),
+        (B::Or | B::BitOr, _) => each!(x, y => x | y),
+        (B::BitXor, _) => each!(x, y => x ^ y),
+        (B::Shl, _) => each!(x, y => x.wrapping_shl(y & 31)),
+        (B::Shr, Scalar::Int) => each!(x, y => ((x as i32) >> (y & 31)) as u32),
+        (B::Shr, _) => each!(x, y => x >> (y & 31)),
+    }
+}
+
+fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], ret: TypeId, out: &mut [u32]) {
+    // Scalar arguments of component-wise overloads (`mix(v, w, t)`, `clamp(v, lo, hi)`,
+    // `step(edge, v)`) apply to every component: repeat them to the result's size.
+    let componentwise = matches!(
+        fun,
+        Intrinsic::Min | Intrinsic::Max | Intrinsic::Clamp | Intrinsic::Mix | Intrinsic::Step | Intrinsic::Smoothstep
+    );
+    let expanded: Vec<Vec<u32>>;
+    let a: Vec<&[u32]> = if componentwise && a.iter().any(|x| x.len() < out.len()) {
+        expanded = a.iter().map(|x| x.iter().copied().cycle().take(out.len()).collect()).collect();
+        expanded.iter().map(Vec::as_slice).collect()
+    } else {
+        a.to_vec()
+    };
+    let a = a.as_slice();
+    let s0 = types.first().map_or(Scalar::Float, |t| scalar_of(module, *t));
+    let comps = |t: TypeId| module.ty(t).components().unwrap_or(1) as usize;
+    macro_rules! map1 {
+        ($x:ident => $e:expr) => {
+            for (o, &w) in out.iter_mut().zip(a[0]) {
+                let $x = f(w);
+                *o = b($e);
+            }
+        };
+    }
+    macro_rules! map2 {
+        ($x:ident, $y:ident => $e:expr) => {
+            for ((o, &w), &v) in out.iter_mut().zip(a[0]).zip(a[1]) {
+                let ($x, $y) = (f(w), f(v));
+                *o = b($e);
+            }
+        };
+    }
+    macro_rules! map3 {
+        ($x:ident, $y:ident, $z:ident => $e:expr) => {
+            for (((o, &w), &v), &u) in out.iter_mut().zip(a[0]).zip(a[1]).zip(a[2]) {
+                let ($x, $y, $z) = (f(w), f(v), f(u));
+                *o = b($e);
+            }
+        };
+    }
+    // Reductions over the components of vector arguments.
+    let dot_lane = |x: &[u32], y: &[u32], n: usize, lane: usize| -> f32 {
+        (0..n).map(|k| f(x[k * LANES + lane]) * f(y[k * LANES + lane])).sum()
+    };
+    match fun {
+        Intrinsic::Sin => map1!(x => libm::sinf(x)),
+        Intrinsic::Cos => map1!(x => libm::cosf(x)),
+        Intrinsic::Tan => map1!(x => libm::tanf(x)),
+        Intrinsic::Asin => map1!(x => libm::asinf(x)),
+        Intrinsic::Acos => map1!(x => libm::acosf(x)),
+        Intrinsic::Atan => map1!(x => libm::atanf(x)),
+        Intrinsic::Atan2 => map2!(y, x => libm::atan2f(y, x)),
+        Intrinsic::Sinh => map1!(x => libm::sinhf(x)),
+        Intrinsic::Cosh => map1!(x => libm::coshf(x)),
+        Intrinsic::Tanh => map1!(x => libm::tanhf(x)),
+        Intrinsic::Pow => map2!(x, y => libm::powf(x, y)),
+        Intrinsic::Exp => map1!(x => libm::expf(x)),
+        Intrinsic::Exp2 => map1!(x => libm::exp2f(x)),
+        Intrinsic::Log => map1!(x => libm::logf(x)),
+        Intrinsic::Log2 => map1!(x => libm::log2f(x)),
+        Intrinsic::Sqrt => map1!(x => libm::sqrtf(x)),
+        Intrinsic::InverseSqrt => map1!(x => 1.0 / libm::sqrtf(x)),
+        Intrinsic::Floor => map1!(x => libm::floorf(x)),
+        Intrinsic::Ceil => map1!(x => libm::ceilf(x)),
+        Intrinsic::Round => map1!(x => x.round_ties_even()),
+        Intrinsic::Fract => map1!(x => x - libm::floorf(x)),
+        Intrinsic::Trunc => map1!(x => libm::truncf(x)),
+        Intrinsic::Saturate => map1!(x => x.clamp(0.0, 1.0)),
+        Intrinsic::Radians => map1!(x => x * (std::f32::consts::PI / 180.0)),
+        Intrinsic::Degrees => map1!(x => x * (180.0 / std::f32::consts::PI)),
+        Intrinsic::Mix => map3!(x, y, t => x * (1.0 - t) + y * t),
+        Intrinsic::Step => map2!(edge, x => if edge <= x { 1.0 } else { 0.0 }),
+        Intrinsic::Smoothstep => map3!(lo, hi, x => {
+            let t = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+            t * t * (3.0 - 2.0 * t)
+        }),
+        Intrinsic::Fma => map3!(x, y, z => libm::fmaf(x, y, z)),
+        Intrinsic::Abs => match s0 {
+            Scalar::Float => map1!(x => x.abs()),
+            Scalar::Int => out.iter_mut().zip(a[0]).for_each(|(o, &w)| *o = (w as i32).wrapping_abs() as u32),
+            _ => out.copy_from_slice(a[0]),
+        },
+        Intrinsic::Sign => match s0 {
+            Scalar::Float => map1!(x => if x > 0.0 { 1.0 } else if x < 0.0 { -1.0 } else { 0.0 }),
+            _ => out.iter_mut().zip(a[0]).for_each(|(o, &w)| *o = (w as i32).signum() as u32),
+        },
+        Intrinsic::Min | Intrinsic::Max | Intrinsic::Clamp => {
+            let is_min = fun == Intrinsic::Min;
+            for (i, o) in out.iter_mut().enumerate() {
+                let x = a[0][i];
+                let pick = |p: u32, q: u32, want_min: bool| -> u32 {
+                    let less = match s0 {
+                        Scalar::Float => f(p) < f(q),
+                        Scalar::Int => (p as i32) < (q as i32),
+                        _ => p < q,
+                    };
+                    if less == want_min {
+                        p
+                    } else {
+                        q
+                    }
+                };
+                *o = match fun {
+                    Intrinsic::Clamp => pick(pick(x, a[1][i], false), a[2][i], true),
+                    _ => pick(x, a[1][i], is_min),
+                };
+            }
+            if s0 == Scalar::Float && fun != Intrinsic::Clamp {
+                // IEEE minNum/maxNum: a NaN operand yields the other operand.
+                for (i, o) in out.iter_mut().enumerate() {
+                    let (x, y) = (f(a[0][i]), f(a[1][i]));
+                    *o = b(if is_min { x.min(y) } else { x.max(y) });
+                }
+            }
+        }
+        Intrinsic::Length | Intrinsic::Distance | Intrinsic::Dot => {
+            let n = comps(types[0]);
+            for lane in 0..LANES {
+                let v = match fun {
+                    Intrinsic::Dot if s0 != Scalar::Float => {
+                        let mut acc = 0u32;
+                        for k in 0..n {
+                            acc = acc.wrapping_add(a[0][k * LANES + lane].wrapping_mul(a[1][k * LANES + lane]));
+                        }
+                        out[lane] = acc;
+                        continue;
+                    }
+                    Intrinsic::Dot => dot_lane(a[0], a[1], n, lane),
+                    Intrinsic::Length => libm::sqrtf(dot_lane(a[0], a[0], n, lane)),
+                    _ => {
+                        let d: f32 = (0..n)
+                            .map(|k| {
+                                let t = f(a[0][k * LANES + lane]) - f(a[1][k * LANES + lane]);
+                                t * t
+                            })
+                            .sum();
+                        libm::sqrtf(d)
+                    }
+                };
+                out[lane] = b(v);
+            }
+        }
+        Intrinsic::Normalize => {
+            let n = comps(types[0]);
+            for lane in 0..LANES {
+                let len = libm::sqrtf(dot_lane(a[0], a[0], n, lane));
+                for k in 0..n {
+                    out[k * LANES + lane] = b(f(a[0][k * LANES + lane]) / len);
+                }
+            }
+        }
+        Intrinsic::Cross => {
+            for lane in 0..LANES {
+                let g = |v: &[u32], k: usize| f(v[k * LANES + lane]);
+                let (x, y) = (a[0], a[1]);
+                out[lane] = b(g(x, 1) * g(y, 2) - g(x, 2) * g(y, 1));
+                out[LANES + lane] = b(g(x, 2) * g(y, 0) - g(x, 0) * g(y, 2));
+                out[2 * LANES + lane] = b(g(x, 0) * g(y, 1) - g(x, 1) * g(y, 0));
+            }
+        }
+        Intrinsic::Reflect => {
+            let n = comps(types[0]);
+            for lane in 0..LANES {
+                let d = dot_lane(a[1], a[0], n, lane);
+                for k in 0..n {
+                    out[k * LANES + lane] = b(f(a[0][k * LANES + lane]) - 2.0 * d * f(a[1][k * LANES + lane]));
+                }
+            }
+        }
+        Intrinsic::Refract => {
+            let n = comps(types[0]);
+            for lane in 0..LANES {
+                let eta = f(a[2][lane]);
+                let d = dot_lane(a[1], a[0], n, lane);
+                let k = 1.0 - eta * eta * (1.0 - d * d);
+                for c in 0..n {
+                    let v = if k < 0.0 {
+                        0.0
+                    } else {
+                        eta * f(a[0][c * LANES + lane]) - (eta * d + libm::sqrtf(k)) * f(a[1][c * LANES + lane])
+                    };
+                    out[c * LANES + lane] = b(v);
+                }
+            }
+        }
+        Intrinsic::FaceForward => {
+            let n = comps(types[0]);
+            for lane in 0..LANES {
+                let flip = dot_lane(a[2], a[1], n, lane) < 0.0;
+                for c in 0..n {
+                    let v = f(a[0][c * LANES + lane]);
+                    out[c * LANES + lane] = b(if flip { v } else { -v });
+                }
+            }
+        }
+        Intrinsic::Determinant | Intrinsic::Transpose => {
+            let size = match module.ty(types[0]) {
+                Type::Matrix { size } => size as usize,
+                _ => 2,
+            };
+            for lane in 0..LANES {
+                let m = |c: usize, r: usize| f(a[0][(c * size + r) * LANES + lane]);
+                if fun == Intrinsic::Transpose {
+                    for c in 0..size {
+                        for r in 0..size {
+                            out[(c * size + r) * LANES + lane] = b(m(r, c));
+                        }
+                    }
+                    continue;
+                }
+                let det = match size {
+                    2 => m(0, 0) * m(1, 1) - m(1, 0) * m(0, 1),
+                    3 => {
+                        m(0, 0) * (m(1, 1) * m(2, 2) - m(2, 1) * m(1, 2))
+                            - m(1, 0) * (m(0, 1) * m(2, 2) - m(2, 1) * m(0, 2))
+                            + m(2, 0) * (m(0, 1) * m(1, 2) - m(1, 1) * m(0, 2))
+                    }
+                    _ => det4(&m),
+                };
+                out[lane] = b(det);
+            }
+        }
+        Intrinsic::Any | Intrinsic::All => {
+            let n = comps(types[0]);
+            for lane in 0..LANES {
+                let mut acc = fun == Intrinsic::All;
+                for k in 0..n {
+                    let v = a[0][k * LANES + lane] != 0;
+                    acc = if fun == Intrinsic::All { acc && v } else { acc || v };
+                }
+                out[lane] = u32::from(acc);
+            }
+        }
+        Intrinsic::Select => {
+            let scalar_cond = comps(types[2]) == 1 && comps(ret) > 1;
+            for (i, o) in out.iter_mut().enumerate() {
+                let c = if scalar_cond { a[2][i % LANES] } else { a[2][i] };
+                *o = if c != 0 { a[1][i] } else { a[0][i] };
+            }
+        }
+        Intrinsic::CountOneBits => out.iter_mut().zip(a[0]).for_each(|(o, &w)| *o = w.count_ones()),
+        Intrinsic::ReverseBits => out.iter_mut().zip(a[0]).for_each(|(o, &w)| *o = w.reverse_bits()),
+        Intrinsic::BitcastFloat | Intrinsic::BitcastInt | Intrinsic::BitcastUint => out.copy_from_slice(a[0]),
+        Intrinsic::Dx | Intrinsic::Dy | Intrinsic::Fwidth => {
+            // Fine derivatives within each 2x2 quad: lanes 4k, 4k+1 are the top row, 4k+2, 4k+3 the bottom.
+            for (o_word, a_word) in out.chunks_mut(LANES).zip(a[0].chunks(LANES)) {
+                for q in (0..LANES).step_by(4) {
+                    let v = |i: usize| f(a_word[q + i]);
+                    let dx_top = v(1) - v(0);
+                    let dx_bottom = v(3) - v(2);
+                    let dy_left = v(2) - v(0);
+                    let dy_right = v(3) - v(1);
+                    let dxs = [dx_top, dx_top, dx_bottom, dx_bottom];
+                    let dys = [dy_left, dy_right, dy_left, dy_right];
+                    for i in 0..4 {
+                        o_word[q + i] = b(match fun {
+                            Intrinsic::Dx => dxs[i],
+                            Intrinsic::Dy => dys[i],
+                            _ => dxs[i].abs() + dys[i].abs(),
+                        });
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn det4(m: &dyn Fn(usize, usize) -> f32) -> f32 {
+    let mut det = 0.0;
+    for c in 0..4 {
+        let minor = |i: usize, j: usize| {
+            let cols: Vec<usize> = (0..4).filter(|&x| x != c).collect();
+            m(cols[i], j + 1)
+        };
+        let d3 = minor(0, 0) * (minor(1, 1) * minor(2, 2) - minor(2, 1) * minor(1, 2))
+            - minor(1, 0) * (minor(0, 1) * minor(2, 2) - minor(2, 1) * minor(0, 2))
+            + minor(2, 0) * (minor(0, 1) * minor(1, 2) - minor(1, 1) * minor(0, 2));
+        let sign = if c % 2 == 0 { 1.0 } else { -1.0 };
+        det += sign * m(c, 0) * d3;
+    }
+    det
+}
+
+/// Flattened words of every parameter of an entry point: its default, or the
+/// value given in `overrides`.
+pub fn uniform_words(module: &Module, entry: usize, overrides: &[(usize, ConstValue)]) -> Vec<Vec<u32>> {
+    let ep = &module.entry_points[entry];
+    ep.params
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut ws = Vec::new();
+            match overrides.iter().find(|(k, _)| *k == i) {
+                Some((_, v)) => const_words(v, &mut ws),
+                None => match &p.default {
+                    Some(v) => const_words(v, &mut ws),
+                    None => ws.resize(words(module, p.ty) as usize, 0),
+                },
+            }
+            ws
+        })
+        .collect()
+}
+
+/// Evaluates entry point `entry` for one batch: returns `words(output) * LANES` words.
+pub fn eval_batch(
+    program: &Program<'_>,
+    entry: usize,
+    uniforms: &[Vec<u32>],
+    inputs: &Inputs,
+    budget: u64,
+) -> Result<Vec<u32>, EvalError> {
+    let module = program.module;
+    let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
+    let mut m = Machine { program, inputs, uniforms, steps: 0, budget };
+    m.call(ep.function, &[], u64::MAX)
+}
+
+/// Evaluates a function without parameters for one batch (used by `patina eval -e`).
+pub fn eval_function(program: &Program<'_>, function: FunctionId, inputs: &Inputs) -> Result<Vec<u32>, EvalError> {
+    let mut m = Machine { program, inputs, uniforms: &[], steps: 0, budget: STEP_BUDGET };
+    m.call(function, &[], u64::MAX)
+}
+
+/// Formats lane `lane` of a value of type `ty` the way Patina source writes it.
+pub fn format_value(module: &Module, ty: TypeId, words_: &[u32], lane: usize) -> String {
+    let word = |k: usize| words_[k * LANES + lane];
+    let scalar_text = |s: Scalar, w: u32| -> String {
+        match s {
+            Scalar::Float => format!("{:?}", f32::from_bits(w)),
+            Scalar::Int => (w as i32).to_string(),
+            Scalar::Uint => format!("{w}u"),
+            Scalar::Bool => (w != 0).to_string(),
+        }
+    };
+    match module.ty(ty) {
+        Type::Scalar(s) => scalar_text(s, word(0)),
+        Type::Vector { size, scalar } => {
+            let parts: Vec<String> = (0..size as usize).map(|k| scalar_text(scalar, word(k))).collect();
+            format!("{}({})", module.type_name(ty), parts.join(", "))
+        }
+        _ => {
+            let n = words(module, ty) as usize;
+            let parts: Vec<String> = (0..n).map(|k| format!("{:?}", f32::from_bits(word(k)))).collect();
+            format!("{}[{}]", module.type_name(ty), parts.join(", "))
+        }
+    }
+}

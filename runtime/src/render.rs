@@ -1,0 +1,252 @@
+//! Rendering an entry point over an image with the CPU interpreter, and the
+//! parsing of parameter values given on the command line.
+//!
+//! A batch covers a strip of 32 x 2 pixels: 16 quads of 2 x 2, the layout the
+//! interpreter's derivatives expect. Strips are spread over threads with rayon.
+//! Pixel (x, y) has `uv = ((x + 0.5) / width, (y + 0.5) / height)`, row 0 at the
+//! top, exactly as the fragment entry point of the GPU path computes it.
+
+#![allow(clippy::needless_range_loop)]
+
+use crate::interp::{self, EvalError, Inputs, Program, LANES};
+use patina_compiler::ast::EntryKind;
+use patina_compiler::tir::{ConstValue, Module, Scalar, Type};
+use rayon::prelude::*;
+
+/// Largest image side accepted, in pixels (and slices for volumes).
+pub const MAX_SIDE: u32 = 16384;
+/// Largest number of pixels in one render (all slices of a volume together).
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// What to render.
+#[derive(Debug, Clone)]
+pub struct Request {
+    pub entry: usize,
+    pub width: u32,
+    pub height: u32,
+    /// Slices of a volume; 1 for a texture.
+    pub depth: u32,
+    pub time: f32,
+    /// Parameter values that replace the defaults, by parameter index.
+    pub overrides: Vec<(usize, ConstValue)>,
+    /// Most steps one batch of pixels may take; see [`interp::STEP_BUDGET`].
+    pub step_budget: u64,
+}
+
+impl Request {
+    /// A request for entry point `entry` at `width` x `height` with default parameters.
+    pub fn new(entry: usize, width: u32, height: u32) -> Request {
+        Request { entry, width, height, depth: 1, time: 0.0, overrides: Vec::new(), step_budget: interp::STEP_BUDGET }
+    }
+}
+
+/// A rendered image: linear RGBA floats, row-major from the top-left; a
+/// volume's slices follow one another.
+#[derive(Debug, Clone)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub depth: u32,
+    pub pixels: Vec<[f32; 4]>,
+    /// The output is colour (linear RGB) rather than data.
+    pub is_color: bool,
+}
+
+fn check_size(r: &Request) -> Result<(), String> {
+    for (what, v) in [("width", r.width), ("height", r.height), ("depth", r.depth)] {
+        if v == 0 || v > MAX_SIDE {
+            return Err(format!("{what} must be between 1 and {MAX_SIDE}, got {v}"));
+        }
+    }
+    let total = u64::from(r.width) * u64::from(r.height) * u64::from(r.depth);
+    if total > MAX_PIXELS {
+        return Err(format!("{total} pixels is more than the limit of {MAX_PIXELS}"));
+    }
+    Ok(())
+}
+
+/// Renders on the CPU.
+pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
+    check_size(r)?;
+    let ep = module.entry_points.get(r.entry).ok_or("no such entry point")?;
+    let program = Program::new(module);
+    let uniforms = interp::uniform_words(module, r.entry, &r.overrides);
+    let out_words = interp::words(module, ep.output) as usize;
+    let (w, h, d) = (r.width, r.height, r.depth);
+    let strips: Vec<(u32, u32)> = (0..d).flat_map(|z| (0..h.div_ceil(2)).map(move |s| (z, s * 2))).collect();
+    let rows: Result<Vec<Vec<[f32; 4]>>, EvalError> = strips
+        .par_iter()
+        .map(|&(z, y0)| {
+            let mut row = vec![[0.0f32; 4]; w as usize * 2];
+            let mut inputs = Inputs { time: r.time, ..Inputs::default() };
+            for x0 in (0..w).step_by(32) {
+                for lane in 0..LANES {
+                    let (q, i) = (lane / 4, lane % 4);
+                    let px = x0 + 2 * q as u32 + (i as u32 & 1);
+                    let py = y0 + (i as u32 >> 1);
+                    let u = (px as f32 + 0.5) / w as f32;
+                    let v = (py as f32 + 0.5) / h as f32;
+                    let wz = if ep.kind == EntryKind::Volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
+                    inputs.uv[0][lane] = u;
+                    inputs.uv[1][lane] = v;
+                    inputs.position[0][lane] = u;
+                    inputs.position[1][lane] = v;
+                    inputs.position[2][lane] = wz;
+                    inputs.normal[2][lane] = 1.0;
+                }
+                let out = interp::eval_batch(&program, r.entry, &uniforms, &inputs, r.step_budget)?;
+                for lane in 0..LANES {
+                    let (q, i) = (lane / 4, lane % 4);
+                    let px = x0 + 2 * q as u32 + (i as u32 & 1);
+                    let py = y0 + (i as u32 >> 1);
+                    if px >= w || py >= h {
+                        continue;
+                    }
+                    let c = |k: usize| f32::from_bits(out[k * LANES + lane]);
+                    // Widen to RGBA as the fragment entry point does.
+                    let rgba = match out_words {
+                        1 => [c(0), c(0), c(0), 1.0],
+                        2 => [c(0), c(1), 0.0, 1.0],
+                        3 => [c(0), c(1), c(2), 1.0],
+                        _ => [c(0), c(1), c(2), c(3)],
+                    };
+                    row[((py - y0) * w + px) as usize] = rgba;
+                }
+            }
+            let rows_here = (h - y0).min(2) as usize;
+            row.truncate(rows_here * w as usize);
+            Ok(row)
+        })
+        .collect();
+    let rows = rows.map_err(|e| e.to_string())?;
+    Ok(Image {
+        width: w,
+        height: h,
+        depth: d,
+        pixels: rows.into_iter().flatten().collect(),
+        is_color: ep.output_is_color,
+    })
+}
+
+/// Evaluates an entry point at given points: `uv` for a texture, `(u, v, w)`
+/// positions for a volume. Each point fills a quad of its own, so derivatives
+/// at an isolated point are zero; render an image to see them.
+pub fn eval_points(
+    module: &Module,
+    entry: usize,
+    points: &[[f32; 3]],
+    overrides: &[(usize, ConstValue)],
+) -> Result<Vec<Vec<f32>>, String> {
+    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
+    let program = Program::new(module);
+    let uniforms = interp::uniform_words(module, entry, overrides);
+    let n = interp::words(module, ep.output) as usize;
+    let mut results = Vec::new();
+    for chunk in points.chunks(LANES / 4) {
+        let mut inputs = Inputs::default();
+        for (q, p) in chunk.iter().enumerate() {
+            for i in 0..4 {
+                let lane = q * 4 + i;
+                inputs.uv[0][lane] = p[0];
+                inputs.uv[1][lane] = p[1];
+                inputs.position[0][lane] = p[0];
+                inputs.position[1][lane] = p[1];
+                inputs.position[2][lane] = p[2];
+                inputs.normal[2][lane] = 1.0;
+            }
+        }
+        let out =
+            interp::eval_batch(&program, entry, &uniforms, &inputs, interp::STEP_BUDGET).map_err(|e| e.to_string())?;
+        for q in 0..chunk.len() {
+            results.push((0..n).map(|k| f32::from_bits(out[k * LANES + q * 4])).collect());
+        }
+    }
+    Ok(results)
+}
+
+/// Parses a parameter value written on the command line for a parameter of
+/// type `ty`: `8`, `0.5`, `true`, `#e8e0d0`, `0.1,0.2`.
+pub fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, text: &str) -> Result<ConstValue, String> {
+    let scalar = |s: Scalar, t: &str| -> Result<ConstValue, String> {
+        let t = t.trim();
+        match s {
+            Scalar::Float => t
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .map(ConstValue::Float)
+                .ok_or_else(|| format!("`{t}` is not a float")),
+            Scalar::Int => t.parse::<i32>().map(ConstValue::Int).map_err(|_| format!("`{t}` is not an int")),
+            Scalar::Uint => {
+                t.trim_end_matches('u').parse::<u32>().map(ConstValue::Uint).map_err(|_| format!("`{t}` is not a uint"))
+            }
+            Scalar::Bool => match t {
+                "true" | "1" => Ok(ConstValue::Bool(true)),
+                "false" | "0" => Ok(ConstValue::Bool(false)),
+                _ => Err(format!("`{t}` is not a bool (true or false)")),
+            },
+        }
+    };
+    match module.ty(ty) {
+        Type::Scalar(s) => scalar(s, text),
+        Type::Vector { size, scalar: s } => {
+            if let Some(hex) = text.strip_prefix('#') {
+                let digits = hex.len() / 2;
+                if s == Scalar::Float
+                    && (hex.len() == 6 || hex.len() == 8)
+                    && usize::from(size) == digits
+                    && hex.chars().all(|c| c.is_ascii_hexdigit())
+                {
+                    let parts = (0..digits)
+                        .map(|i| {
+                            let v = f32::from(u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0)) / 255.0;
+                            ConstValue::Float(if i < 3 { patina_compiler::check::srgb_to_linear(v) } else { v })
+                        })
+                        .collect();
+                    return Ok(ConstValue::Composite(ty, parts));
+                }
+                return Err(format!("`{text}` is not a colour for a {size}-component vector"));
+            }
+            let parts: Vec<&str> = text.split(',').collect();
+            if parts.len() != usize::from(size) {
+                return Err(format!("expected {size} comma-separated components, got {}", parts.len()));
+            }
+            Ok(ConstValue::Composite(ty, parts.into_iter().map(|p| scalar(s, p)).collect::<Result<_, _>>()?))
+        }
+        _ => Err(format!("parameters of type `{}` cannot be set from the command line", module.type_name(ty))),
+    }
+}
+
+/// The value of an expression with the standard library in scope, as
+/// `(type, text)`; `Err` holds the rendered diagnostics. The expression's type
+/// is found by trying each value type in turn.
+pub fn eval_expression(expr: &str) -> Result<(String, String), String> {
+    const TYPES: &[&str] = &[
+        "float", "int", "uint", "bool", "vec2", "vec3", "vec4", "ivec2", "ivec3", "ivec4", "uvec2", "uvec3", "uvec4",
+        "bvec2", "bvec3", "bvec4", "mat2", "mat3", "mat4",
+    ];
+    let prelude = "use std::math::*;\nuse std::noise::*;\nuse std::hash::*;\n";
+    let mut first: Option<String> = None;
+    for ty in TYPES {
+        let src = format!("{prelude}fn eval_expression() -> {ty} {{\n    {expr}\n}}\n");
+        let c = patina_compiler::check("<expr>", &src, &mut patina_compiler::NoModules);
+        if !c.has_errors() {
+            let (fid, f) = c
+                .module
+                .functions
+                .iter()
+                .find(|(_, f)| f.name == "eval_expression" && f.module == "main")
+                .ok_or("internal error: the probe function is missing")?;
+            let program = Program::new(&c.module);
+            let words = interp::eval_function(&program, fid, &Inputs::default()).map_err(|e| e.to_string())?;
+            return Ok((c.module.type_name(f.ret), interp::format_value(&c.module, f.ret, &words, 0)));
+        }
+        let only_type_mismatch =
+            c.diagnostics.iter().filter(|d| d.is_error()).all(|d| d.code == patina_compiler::Code::TypeMismatch);
+        first.get_or_insert_with(|| c.render());
+        if !only_type_mismatch {
+            break;
+        }
+    }
+    Err(first.unwrap_or_default())
+}
