@@ -94,6 +94,8 @@ struct Compiled {
 pub struct Program<'m> {
     module: &'m Module,
     functions: Vec<Compiled>,
+    /// Flattened words of each module constant.
+    consts: Vec<Vec<u32>>,
 }
 
 /// Number of 32-bit words a value of `ty` flattens to.
@@ -201,7 +203,16 @@ impl<'m> Program<'m> {
                 Compiled { expr_slot, local_slot, total_words: offset as usize, body: compile_block(f, &f.body) }
             })
             .collect();
-        Program { module, functions }
+        let consts = module
+            .consts
+            .iter()
+            .map(|(_, c)| {
+                let mut ws = Vec::new();
+                const_words(&c.value, &mut ws);
+                ws
+            })
+            .collect();
+        Program { module, functions, consts }
     }
 
     pub fn module(&self) -> &'m Module {
@@ -233,6 +244,10 @@ struct Machine<'p, 'm> {
     uniforms: &'p [Vec<u32>],
     steps: u64,
     budget: u64,
+    /// Frame buffers of finished calls, reused to avoid allocating per call.
+    pool: Vec<Vec<u32>>,
+    /// A reusable buffer for computing one register.
+    scratch: Vec<u32>,
 }
 
 /// One call's registers and locals.
@@ -266,23 +281,37 @@ fn scalar_of(module: &Module, t: TypeId) -> Scalar {
 }
 
 impl Machine<'_, '_> {
-    fn call(&mut self, fid: FunctionId, args: &[&[u32]], mask: u64) -> Result<Vec<u32>, EvalError> {
+    /// Calls `fid` with arguments taken from `caller`'s registers; the result
+    /// is written to `out` (whose length is the result's words times lanes).
+    fn call(
+        &mut self,
+        fid: FunctionId,
+        caller: Option<(&Frame, &[(u32, u32)])>,
+        out: &mut [u32],
+        mask: u64,
+    ) -> Result<(), EvalError> {
         let module = self.program.module;
         let func = &module.functions[fid];
         let comp = &self.program.functions[fid.index()];
         let ret_words = words(module, func.ret);
-        let mut frame = Frame {
-            words: vec![0; (comp.total_words + ret_words as usize) * LANES],
-            returned: 0,
-            ret_slot: (comp.total_words as u32, ret_words),
-            loop_breaks: Vec::new(),
-        };
-        for (p, a) in func.params.iter().zip(args) {
-            let slot = comp.local_slot[p.index()];
-            frame.slice_mut(slot).copy_from_slice(a);
+        // Registers are always written before they are read, so a reused buffer needs no clearing.
+        let mut buf = self.pool.pop().unwrap_or_default();
+        let need = (comp.total_words + ret_words as usize) * LANES;
+        if buf.len() < need {
+            buf.resize(need, 0);
         }
-        self.block(fid, &comp.body, &mut frame, mask)?;
-        Ok(frame.slice(frame.ret_slot).to_vec())
+        let mut frame =
+            Frame { words: buf, returned: 0, ret_slot: (comp.total_words as u32, ret_words), loop_breaks: Vec::new() };
+        if let Some((caller, slots)) = caller {
+            for (p, slot) in func.params.iter().zip(slots) {
+                let dst = comp.local_slot[p.index()];
+                frame.slice_mut(dst).copy_from_slice(caller.slice(*slot));
+            }
+        }
+        let result = self.block(fid, &comp.body, &mut frame, mask);
+        out.copy_from_slice(frame.slice(frame.ret_slot));
+        self.pool.push(frame.words);
+        result.map(|_| ())
     }
 
     fn run(&mut self, fid: FunctionId, frame: &mut Frame, code: &[ExprId]) -> Result<(), EvalError> {
@@ -463,7 +492,29 @@ impl Machine<'_, '_> {
         let dst_slot = comp.expr_slot[e.index()];
         let ty = func.expr_type(e);
         let reg = |x: ExprId| comp.expr_slot[x.index()];
-        let mut out = vec![0u32; dst_slot.1 as usize * LANES];
+        // A call needs the whole caller frame for its arguments: it goes through a scratch buffer.
+        if let Expr::Call { function, args } = &func.exprs[e] {
+            let mut out = std::mem::take(&mut self.scratch);
+            out.resize(dst_slot.1 as usize * LANES, 0);
+            let slots: Vec<(u32, u32)> = args.iter().map(|a| reg(*a)).collect();
+            let r = self.call(*function, Some((frame, &slots)), &mut out[..dst_slot.1 as usize * LANES], u64::MAX);
+            frame.slice_mut(dst_slot).copy_from_slice(&out[..dst_slot.1 as usize * LANES]);
+            self.scratch = out;
+            return r;
+        }
+        // Operands precede their user, so their registers lie below the result's;
+        // locals lie above all registers. Split the frame to write the result in place.
+        let (dst_off, dst_n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+        let (lo, rest) = frame.words.split_at_mut(dst_off);
+        let (out, hi) = rest.split_at_mut(dst_n);
+        let get = |(off, n): (u32, u32)| -> &[u32] {
+            let (off, n) = (off as usize * LANES, n as usize * LANES);
+            if off < dst_off {
+                &lo[off..off + n]
+            } else {
+                &hi[off - dst_off - dst_n..off - dst_off - dst_n + n]
+            }
+        };
         match &func.exprs[e] {
             Expr::Literal(lit) => {
                 let w = match *lit {
@@ -474,16 +525,12 @@ impl Machine<'_, '_> {
                 };
                 out.fill(w);
             }
-            Expr::Const(c) => {
-                let mut ws = Vec::new();
-                const_words(&module.consts[*c].value, &mut ws);
-                broadcast(&ws, &mut out);
-            }
-            Expr::ZeroValue(_) => {}
-            Expr::Local(l) => out.copy_from_slice(frame.slice(comp.local_slot[l.index()])),
+            Expr::Const(c) => broadcast(&self.program.consts[c.index()], out),
+            Expr::ZeroValue(_) => out.fill(0),
+            Expr::Local(l) => out.copy_from_slice(get(comp.local_slot[l.index()])),
             Expr::Uniform(i) => {
                 if let Some(ws) = self.uniforms.get(*i as usize) {
-                    broadcast(ws, &mut out);
+                    broadcast(ws, out);
                 }
             }
             Expr::Builtin(bi) => {
@@ -504,7 +551,7 @@ impl Machine<'_, '_> {
                 }
             }
             Expr::Unary { op, arg } => {
-                let a = frame.slice(reg(*arg));
+                let a = get(reg(*arg));
                 let s = scalar_of(module, ty);
                 for (o, &x) in out.iter_mut().zip(a) {
                     *o = match (op, s) {
@@ -518,41 +565,36 @@ impl Machine<'_, '_> {
             Expr::Binary { op, left, right } => {
                 let lt = func.expr_type(*left);
                 let rt = func.expr_type(*right);
-                binary(module, *op, lt, rt, frame.slice(reg(*left)), frame.slice(reg(*right)), &mut out);
+                binary(module, *op, lt, rt, get(reg(*left)), get(reg(*right)), out);
             }
-            Expr::Call { function, args } => {
-                let arg_words: Vec<Vec<u32>> = args.iter().map(|a| frame.slice(reg(*a)).to_vec()).collect();
-                let refs: Vec<&[u32]> = arg_words.iter().map(Vec::as_slice).collect();
-                let r = self.call(*function, &refs, u64::MAX)?;
-                out.copy_from_slice(&r);
-            }
+            Expr::Call { .. } => {}
             Expr::Intrinsic { fun, args } => {
-                let arg_words: Vec<&[u32]> = args.iter().map(|a| frame.slice(reg(*a))).collect();
+                let arg_words: Vec<&[u32]> = args.iter().map(|a| get(reg(*a))).collect();
                 let arg_types: Vec<TypeId> = args.iter().map(|a| func.expr_type(*a)).collect();
-                intrinsic(module, *fun, &arg_types, &arg_words, ty, &mut out);
+                intrinsic(module, *fun, &arg_types, &arg_words, ty, out);
             }
             Expr::Compose { components, .. } => {
                 let mut at = 0;
                 for c in components {
-                    let src = frame.slice(reg(*c));
+                    let src = get(reg(*c));
                     out[at..at + src.len()].copy_from_slice(src);
                     at += src.len();
                 }
             }
             Expr::Splat { value, .. } => {
-                let src = frame.slice(reg(*value));
+                let src = get(reg(*value));
                 for chunk in out.chunks_mut(LANES) {
                     chunk.copy_from_slice(src);
                 }
             }
             Expr::Convert { value, to } => {
                 let from = scalar_of(module, func.expr_type(*value));
-                for (o, &x) in out.iter_mut().zip(frame.slice(reg(*value))) {
+                for (o, &x) in out.iter_mut().zip(get(reg(*value))) {
                     *o = convert(x, from, *to);
                 }
             }
             Expr::Swizzle { vector, pattern, len } => {
-                let src = frame.slice(reg(*vector));
+                let src = get(reg(*vector));
                 for (k, &c) in pattern[..*len as usize].iter().enumerate() {
                     let c = c as usize;
                     out[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
@@ -563,7 +605,7 @@ impl Machine<'_, '_> {
                 if let Type::Struct(s) = module.ty(bt) {
                     let skip: u32 =
                         module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
-                    let src = frame.slice(reg(*base));
+                    let src = get(reg(*base));
                     let n = out.len();
                     out.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
                 }
@@ -572,8 +614,8 @@ impl Machine<'_, '_> {
                 let bt = func.expr_type(*base);
                 let (len, elem) = index_info(module, bt);
                 let ew = words(module, elem) as usize;
-                let src = frame.slice(reg(*base));
-                let idx = frame.slice(reg(*index));
+                let src = get(reg(*base));
+                let idx = get(reg(*index));
                 let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
                 for l in 0..LANES {
                     let k = clamp_index(idx[l], signed, len) as usize;
@@ -583,7 +625,6 @@ impl Machine<'_, '_> {
                 }
             }
         }
-        frame.slice_mut(dst_slot).copy_from_slice(&out);
         Ok(())
     }
 }
@@ -1083,14 +1124,27 @@ pub fn eval_batch(
 ) -> Result<Vec<u32>, EvalError> {
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
-    let mut m = Machine { program, inputs, uniforms, steps: 0, budget };
-    m.call(ep.function, &[], u64::MAX)
+    let mut m = Machine { program, inputs, uniforms, steps: 0, budget, pool: Vec::new(), scratch: Vec::new() };
+    let mut out = vec![0u32; words(module, module.functions[ep.function].ret) as usize * LANES];
+    m.call(ep.function, None, &mut out, u64::MAX)?;
+    Ok(out)
 }
 
 /// Evaluates a function without parameters for one batch (used by `patina eval -e`).
 pub fn eval_function(program: &Program<'_>, function: FunctionId, inputs: &Inputs) -> Result<Vec<u32>, EvalError> {
-    let mut m = Machine { program, inputs, uniforms: &[], steps: 0, budget: STEP_BUDGET };
-    m.call(function, &[], u64::MAX)
+    let mut m = Machine {
+        program,
+        inputs,
+        uniforms: &[],
+        steps: 0,
+        budget: STEP_BUDGET,
+        pool: Vec::new(),
+        scratch: Vec::new(),
+    };
+    let module = program.module;
+    let mut out = vec![0u32; words(module, module.functions[function].ret) as usize * LANES];
+    m.call(function, None, &mut out, u64::MAX)?;
+    Ok(out)
 }
 
 /// Formats lane `lane` of a value of type `ty` the way Patina source writes it.
