@@ -1,0 +1,189 @@
+//! The CPU interpreter against peers, side by side in one run, on a 1024 x 1024
+//! grid: fbm of 6 octaves of Perlin noise (ours, the `noise` crate's
+//! `Fbm<Perlin>`, fastnoise-lite's FBm, and a hand-written Rust loop of our
+//! algorithm), single 3D Perlin, and the marble example end to end; ours on 1
+//! and 2 threads. Prints Msamples/s and the ratios the goals are stated in.
+//!
+//! Run with `cargo bench -p patina-runtime --bench noise`.
+
+#![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
+
+use criterion::{black_box, Criterion};
+use noise::{MultiFractal, NoiseFn};
+use patina_runtime::render::{render_cpu, Request};
+use std::time::Instant;
+
+const N: u32 = 1024;
+/// Lattice cells across the grid, the same for every implementation.
+const SCALE: f32 = 16.0;
+
+fn coord(i: u32) -> f32 {
+    (i as f32 + 0.5) / N as f32 * SCALE
+}
+
+fn ours(src: &str, threads: usize) -> f32 {
+    let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
+    assert!(!c.has_errors(), "{}", c.render());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let img = pool.install(|| render_cpu(&c.module, &Request::new(0, N, N)).unwrap());
+    img.pixels.iter().map(|p| p[0]).sum()
+}
+
+const OUR_FBM: &str = "use noise::{fbm};\ntexture b() -> float { fbm(uv * 16.0, octaves = 6) }";
+const OUR_PERLIN3: &str = "use noise::{perlin};\ntexture b() -> float { perlin(vec3(uv * 16.0, 0.5)) }";
+
+/// Perlin's improved noise and fbm written directly in Rust, the algorithm of `stdlib/noise.ptn`.
+mod hand {
+    const P: [u8; 256] = [
+        151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225, 140, 36, 103, 30, 69, 142, 8, 99, 37,
+        240, 21, 10, 23, 190, 6, 148, 247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32, 57, 177,
+        33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175, 74, 165, 71, 134, 139, 48, 27, 166, 77, 146,
+        158, 231, 83, 111, 229, 122, 60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54, 65, 25,
+        63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169, 200, 196, 135, 130, 116, 188, 159, 86, 164, 100,
+        109, 198, 173, 186, 3, 64, 52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212, 207, 206,
+        59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213, 119, 248, 152, 2, 44, 154, 163, 70, 221, 153,
+        101, 155, 167, 43, 172, 9, 129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104, 218, 246,
+        97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241, 81, 51, 145, 235, 249, 14, 239, 107, 49,
+        192, 214, 31, 181, 199, 106, 157, 184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
+        222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180,
+    ];
+    fn p(i: i32) -> i32 {
+        i32::from(P[(i & 255) as usize])
+    }
+    fn grad(h: i32, x: f32, y: f32, z: f32) -> f32 {
+        let h = h & 15;
+        let u = if h < 8 { x } else { y };
+        let v = if h < 4 {
+            y
+        } else if h == 12 || h == 14 {
+            x
+        } else {
+            z
+        };
+        (if h & 1 == 0 { u } else { -u }) + (if h & 2 == 0 { v } else { -v })
+    }
+    pub fn perlin(x: f32, y: f32, z: f32) -> f32 {
+        let fade = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+        let mix = |a: f32, b: f32, t: f32| a * (1.0 - t) + b * t;
+        let (fx, fy, fz) = (x.floor(), y.floor(), z.floor());
+        let (xi, yi, zi) = ((fx as i32) & 255, (fy as i32) & 255, (fz as i32) & 255);
+        let (x, y, z) = (x - fx, y - fy, z - fz);
+        let (u, v, w) = (fade(x), fade(y), fade(z));
+        let a = p(xi) + yi;
+        let (aa, ab) = (p(a) + zi, p(a + 1) + zi);
+        let b = p(xi + 1) + yi;
+        let (ba, bb) = (p(b) + zi, p(b + 1) + zi);
+        mix(
+            mix(
+                mix(grad(p(aa), x, y, z), grad(p(ba), x - 1.0, y, z), u),
+                mix(grad(p(ab), x, y - 1.0, z), grad(p(bb), x - 1.0, y - 1.0, z), u),
+                v,
+            ),
+            mix(
+                mix(grad(p(aa + 1), x, y, z - 1.0), grad(p(ba + 1), x - 1.0, y, z - 1.0), u),
+                mix(grad(p(ab + 1), x, y - 1.0, z - 1.0), grad(p(bb + 1), x - 1.0, y - 1.0, z - 1.0), u),
+                v,
+            ),
+            w,
+        )
+    }
+    pub fn fbm(x: f32, y: f32) -> f32 {
+        let (mut sum, mut amp, mut q) = (0.0, 1.0, (x, y));
+        for _ in 0..6 {
+            sum += amp * perlin(q.0, q.1, 0.0);
+            q = (q.0 * 2.0, q.1 * 2.0);
+            amp *= 0.5;
+        }
+        sum
+    }
+}
+
+fn grid(f: impl Fn(f32, f32) -> f32) -> f32 {
+    let mut acc = 0.0;
+    for j in 0..N {
+        for i in 0..N {
+            acc += f(coord(i), coord(j));
+        }
+    }
+    acc
+}
+
+fn noise_rs_fbm() -> f32 {
+    let fbm = noise::Fbm::<noise::Perlin>::new(0).set_octaves(6);
+    grid(|x, y| fbm.get([f64::from(x), f64::from(y)]) as f32)
+}
+
+fn fastnoise(fractal: bool, three_d: bool) -> f32 {
+    let mut n = fastnoise_lite::FastNoiseLite::new();
+    n.set_noise_type(Some(fastnoise_lite::NoiseType::Perlin));
+    n.set_frequency(Some(1.0));
+    if fractal {
+        n.set_fractal_type(Some(fastnoise_lite::FractalType::FBm));
+        n.set_fractal_octaves(Some(6));
+    }
+    if three_d {
+        grid(|x, y| n.get_noise_3d(x, y, 0.5))
+    } else {
+        grid(|x, y| n.get_noise_2d(x, y))
+    }
+}
+
+fn noise_rs_perlin3() -> f32 {
+    let p = noise::Perlin::new(0);
+    grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
+}
+
+/// Median seconds of `runs` runs.
+fn time(runs: usize, mut f: impl FnMut() -> f32) -> f64 {
+    let mut t: Vec<f64> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            black_box(f());
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[runs / 2]
+}
+
+fn main() {
+    let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
+    let mut c = Criterion::default().sample_size(10).configure_from_args();
+    {
+        let mut g = c.benchmark_group("noise 1024x1024");
+        g.bench_function("patina fbm6, 1 thread", |b| b.iter(|| ours(OUR_FBM, 1)));
+        g.bench_function("patina fbm6, 2 threads", |b| b.iter(|| ours(OUR_FBM, 2)));
+        g.bench_function("noise-rs Fbm<Perlin> 6", |b| b.iter(noise_rs_fbm));
+        g.bench_function("fastnoise-lite FBm Perlin 6", |b| b.iter(|| fastnoise(true, false)));
+        g.bench_function("hand-written Rust fbm6", |b| b.iter(|| grid(hand::fbm)));
+        g.bench_function("patina perlin3, 1 thread", |b| b.iter(|| ours(OUR_PERLIN3, 1)));
+        g.bench_function("noise-rs Perlin 3D", |b| b.iter(noise_rs_perlin3));
+        g.bench_function("fastnoise-lite Perlin 3D", |b| b.iter(|| fastnoise(false, true)));
+        g.bench_function("patina marble, 1 thread", |b| b.iter(|| ours(&marble, 1)));
+        g.finish();
+    }
+    c.final_summary();
+
+    let ms = |secs: f64| f64::from(N * N) / secs / 1e6;
+    let fbm1 = time(3, || ours(OUR_FBM, 1));
+    let fbm2 = time(3, || ours(OUR_FBM, 2));
+    let nrs = time(3, noise_rs_fbm);
+    let fnl = time(3, || fastnoise(true, false));
+    let hand = time(3, || grid(hand::fbm));
+    let p3 = time(3, || ours(OUR_PERLIN3, 1));
+    let nrs3 = time(3, noise_rs_perlin3);
+    let fnl3 = time(3, || fastnoise(false, true));
+    let marble1 = time(3, || ours(&marble, 1));
+    println!("\nMsamples/s on a {N}x{N} grid (medians of 3):");
+    println!("  patina fbm6:          {:7.2} (1 thread)  {:7.2} (2 threads)", ms(fbm1), ms(fbm2));
+    println!("  noise-rs Fbm<Perlin>: {:7.2}", ms(nrs));
+    println!("  fastnoise-lite FBm:   {:7.2}", ms(fnl));
+    println!("  hand-written Rust:    {:7.2}", ms(hand));
+    println!("  patina perlin3:       {:7.2}   noise-rs {:7.2}   fastnoise-lite {:7.2}", ms(p3), ms(nrs3), ms(fnl3));
+    println!("  patina marble:        {:7.2}", ms(marble1));
+    println!("ratios (goal):");
+    println!("  fbm vs noise-rs:        {:.2}x (>= 2)", nrs / fbm1);
+    println!("  fbm vs fastnoise-lite:  {:.2}x (>= 1.5)", fnl / fbm1);
+    println!("  fbm vs hand-written:    {:.0}% (>= 60%)", hand / fbm1 * 100.0);
+    println!("  2-thread speed-up:      {:.2}x (>= 1.9)", fbm1 / fbm2);
+}
