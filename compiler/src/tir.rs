@@ -11,7 +11,8 @@
 //! the statement that owns it runs, and reads locals as they are at that
 //! moment. Constructs that are expressions in the source but need control flow
 //! (`if` and block expressions) are already rewritten into statements that
-//! store into a temporary local. The type of every expression and the span of
+//! store into a temporary local; an `if` whose branches are plain scalar or
+//! vector expressions becomes a `select` instead. The type of every expression and the span of
 //! every expression and statement are kept in side tables.
 //!
 //! What the checker guarantees to backends (the invariants they may assume):

@@ -121,6 +121,51 @@ pub fn const_words(v: &ConstValue, out: &mut Vec<u32>) {
     }
 }
 
+/// Constants that are only ever indexed (`PERM[i]`): their registers are never
+/// filled, and indexing reads the constant's words directly, so a table is not
+/// copied to every lane at every use.
+fn indexed_constants(f: &tir::Function) -> Vec<bool> {
+    let mut only_indexed: Vec<bool> = f.exprs.iter().map(|(_, e)| matches!(e, Expr::Const(_))).collect();
+    for (_, e) in f.exprs.iter() {
+        for op in e.operands() {
+            let as_base = matches!(e, Expr::Index { base, index } if *base == op && *index != op);
+            if !as_base {
+                only_indexed[op.index()] = false;
+            }
+        }
+    }
+    // A constant a statement uses directly (a loop bound, a stored value) is needed whole.
+    fn roots(b: &tir::Block, out: &mut Vec<ExprId>) {
+        for s in &b.stmts {
+            match &s.kind {
+                Stmt::Init { value, .. } | Stmt::Return(value) => out.push(*value),
+                Stmt::Store { place, value } => {
+                    out.push(*value);
+                    out.extend(
+                        place.path.iter().filter_map(|a| if let Access::Index(i) = a { Some(*i) } else { None }),
+                    );
+                }
+                Stmt::If { cond, accept, reject } => {
+                    out.push(*cond);
+                    roots(accept, out);
+                    roots(reject, out);
+                }
+                Stmt::For { start, end, body, .. } => {
+                    out.extend([*start, *end]);
+                    roots(body, out);
+                }
+                Stmt::Break | Stmt::Continue => {}
+            }
+        }
+    }
+    let mut direct = Vec::new();
+    roots(&f.body, &mut direct);
+    for r in direct {
+        only_indexed[r.index()] = false;
+    }
+    only_indexed
+}
+
 /// The registers a statement needs, operands before users, each once.
 fn schedule(f: &tir::Function, roots: &[ExprId], out: &mut Vec<ExprId>, seen: &mut [bool]) {
     for &r in roots {
@@ -148,11 +193,12 @@ fn schedule(f: &tir::Function, roots: &[ExprId], out: &mut Vec<ExprId>, seen: &m
     }
 }
 
-fn compile_block(f: &tir::Function, b: &tir::Block) -> Vec<Code> {
+fn compile_block(f: &tir::Function, b: &tir::Block, skip: &[bool]) -> Vec<Code> {
     let sched = |roots: &[ExprId]| {
         let mut out = Vec::new();
         let mut seen = vec![false; f.exprs.len()];
         schedule(f, roots, &mut out, &mut seen);
+        out.retain(|e| !skip[e.index()]);
         out
     };
     b.stmts
@@ -167,8 +213,8 @@ fn compile_block(f: &tir::Function, b: &tir::Block) -> Vec<Code> {
             Stmt::If { cond, accept, reject } => Code::If {
                 cond: *cond,
                 code: sched(&[*cond]),
-                accept: compile_block(f, accept),
-                reject: compile_block(f, reject),
+                accept: compile_block(f, accept, skip),
+                reject: compile_block(f, reject, skip),
             },
             Stmt::For { index, start, end, max_iterations, body } => Code::For {
                 index: *index,
@@ -176,7 +222,7 @@ fn compile_block(f: &tir::Function, b: &tir::Block) -> Vec<Code> {
                 end: *end,
                 cap: *max_iterations,
                 code: sched(&[*start, *end]),
-                body: compile_block(f, body),
+                body: compile_block(f, body, skip),
             },
             Stmt::Break => Code::Break,
             Stmt::Continue => Code::Continue,
@@ -200,7 +246,8 @@ impl<'m> Program<'m> {
                 };
                 let expr_slot = f.expr_types.iter().map(|t| slot(words(module, *t))).collect();
                 let local_slot = f.locals.iter().map(|(_, l)| slot(words(module, l.ty))).collect();
-                Compiled { expr_slot, local_slot, total_words: offset as usize, body: compile_block(f, &f.body) }
+                let skip = indexed_constants(f);
+                Compiled { expr_slot, local_slot, total_words: offset as usize, body: compile_block(f, &f.body, &skip) }
             })
             .collect();
         let consts = module
@@ -614,6 +661,19 @@ impl Machine<'_, '_> {
                 let bt = func.expr_type(*base);
                 let (len, elem) = index_info(module, bt);
                 let ew = words(module, elem) as usize;
+                if let Expr::Const(c) = &func.exprs[*base] {
+                    // An indexed table is read from the constant itself.
+                    let table = &self.program.consts[c.index()];
+                    let idx = get(reg(*index));
+                    let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
+                    for l in 0..LANES {
+                        let k = clamp_index(idx[l], signed, len) as usize;
+                        for w in 0..ew {
+                            out[w * LANES + l] = table[k * ew + w];
+                        }
+                    }
+                    return Ok(());
+                }
                 let src = get(reg(*base));
                 let idx = get(reg(*index));
                 let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
@@ -1045,9 +1105,18 @@ fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], re
         }
         Intrinsic::Select => {
             let scalar_cond = comps(types[2]) == 1 && comps(ret) > 1;
-            for (i, o) in out.iter_mut().enumerate() {
-                let c = if scalar_cond { a[2][i % LANES] } else { a[2][i] };
-                *o = if c != 0 { a[1][i] } else { a[0][i] };
+            for (w, o) in out.chunks_mut(LANES).enumerate() {
+                let cw = if scalar_cond { 0 } else { w };
+                let (c, t, e) = (
+                    &a[2][cw * LANES..(cw + 1) * LANES],
+                    &a[1][w * LANES..(w + 1) * LANES],
+                    &a[0][w * LANES..(w + 1) * LANES],
+                );
+                for l in 0..LANES {
+                    // Branch-free: all ones where the condition holds.
+                    let m = 0u32.wrapping_sub(u32::from(c[l] != 0));
+                    o[l] = (t[l] & m) | (e[l] & !m);
+                }
             }
         }
         Intrinsic::CountOneBits => out.iter_mut().zip(a[0]).for_each(|(o, &w)| *o = w.count_ones()),

@@ -269,6 +269,17 @@ impl Checker {
             );
             return None;
         }
+        // Branches that are plain expressions need no control flow: both are
+        // evaluated (they cannot have effects) and `select` picks one.
+        let selectable = matches!(self.tir.ty(ty), Type::Scalar(_) | Type::Vector { .. });
+        if let (true, true, true, Some(x), Some(y)) = (selectable, a_stmts.is_empty(), b_stmts.is_empty(), a_val, b_val)
+        {
+            let accept = self.coerce(x, ty, "both branches of an `if` must have the same type")?;
+            let reject = self.coerce(y, ty, "both branches of an `if` must have the same type")?;
+            let fun = crate::intrinsics::Intrinsic::Select;
+            let id = self.push_expr(Expr::Intrinsic { fun, args: vec![reject, accept, c] }, ty, span);
+            return Some(Typed { id, ty, abs: None, span });
+        }
         let temp = self.new_local("<if>", ty, LocalKind::Temp, span);
         for (val, stmts) in [(a_val, &mut a_stmts), (b_val, &mut b_stmts)] {
             if let Some(v) = val {
