@@ -93,6 +93,8 @@ struct Compiled {
 #[derive(Debug)]
 pub struct Program<'m> {
     module: &'m Module,
+    /// The module's functions with straight-line callees inlined (see [`crate::inline`]).
+    ir: Vec<tir::Function>,
     functions: Vec<Compiled>,
     /// Flattened words of each module constant.
     consts: Vec<Vec<u32>>,
@@ -234,10 +236,10 @@ fn compile_block(f: &tir::Function, b: &tir::Block, skip: &[bool]) -> Vec<Code> 
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
-        let functions = module
-            .functions
+        let ir = crate::inline::inline_module(module);
+        let functions = ir
             .iter()
-            .map(|(_, f)| {
+            .map(|f| {
                 let mut offset = 0u32;
                 let mut slot = |w: u32| {
                     let s = (offset, w);
@@ -259,7 +261,7 @@ impl<'m> Program<'m> {
                 ws
             })
             .collect();
-        Program { module, functions, consts }
+        Program { module, ir, functions, consts }
     }
 
     pub fn module(&self) -> &'m Module {
@@ -338,7 +340,7 @@ impl Machine<'_, '_> {
         mask: u64,
     ) -> Result<(), EvalError> {
         let module = self.program.module;
-        let func = &module.functions[fid];
+        let func = &self.program.ir[fid.index()];
         let comp = &self.program.functions[fid.index()];
         let ret_words = words(module, func.ret);
         // Registers are always written before they are read, so a reused buffer needs no clearing.
@@ -408,7 +410,7 @@ impl Machine<'_, '_> {
     fn stmt(&mut self, fid: FunctionId, c: &Code, frame: &mut Frame, mask: u64) -> Result<u64, EvalError> {
         let comp = &self.program.functions[fid.index()];
         let module = self.program.module;
-        let func = &module.functions[fid];
+        let func = &self.program.ir[fid.index()];
         match c {
             Code::Init { local, value, code } => {
                 self.run(fid, frame, code)?;
@@ -534,7 +536,7 @@ impl Machine<'_, '_> {
     /// Computes one register from its operands.
     fn eval(&mut self, fid: FunctionId, frame: &mut Frame, e: ExprId) -> Result<(), EvalError> {
         let module = self.program.module;
-        let func = &module.functions[fid];
+        let func = &self.program.ir[fid.index()];
         let comp = &self.program.functions[fid.index()];
         let dst_slot = comp.expr_slot[e.index()];
         let ty = func.expr_type(e);
@@ -1194,7 +1196,7 @@ pub fn eval_batch(
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
     let mut m = Machine { program, inputs, uniforms, steps: 0, budget, pool: Vec::new(), scratch: Vec::new() };
-    let mut out = vec![0u32; words(module, module.functions[ep.function].ret) as usize * LANES];
+    let mut out = vec![0u32; words(module, program.ir[ep.function.index()].ret) as usize * LANES];
     m.call(ep.function, None, &mut out, u64::MAX)?;
     Ok(out)
 }
@@ -1211,7 +1213,7 @@ pub fn eval_function(program: &Program<'_>, function: FunctionId, inputs: &Input
         scratch: Vec::new(),
     };
     let module = program.module;
-    let mut out = vec![0u32; words(module, module.functions[function].ret) as usize * LANES];
+    let mut out = vec![0u32; words(module, program.ir[function.index()].ret) as usize * LANES];
     m.call(function, None, &mut out, u64::MAX)?;
     Ok(out)
 }
