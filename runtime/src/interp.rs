@@ -618,9 +618,15 @@ impl Machine<'_, '_> {
             }
             Expr::Call { .. } => {}
             Expr::Intrinsic { fun, args } => {
-                let arg_words: Vec<&[u32]> = args.iter().map(|a| get(reg(*a))).collect();
-                let arg_types: Vec<TypeId> = args.iter().map(|a| func.expr_type(*a)).collect();
-                intrinsic(module, *fun, &arg_types, &arg_words, ty, out);
+                // Intrinsics take at most three arguments: no allocation per evaluation.
+                let n = args.len().min(3);
+                let mut arg_words: [&[u32]; 3] = [&[]; 3];
+                let mut arg_types = [ty; 3];
+                for (k, a) in args.iter().take(3).enumerate() {
+                    arg_words[k] = get(reg(*a));
+                    arg_types[k] = func.expr_type(*a);
+                }
+                intrinsic(module, *fun, &arg_types[..n], &arg_words[..n], ty, out);
             }
             Expr::Compose { components, .. } => {
                 let mut at = 0;
@@ -879,13 +885,14 @@ fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], re
         Intrinsic::Min | Intrinsic::Max | Intrinsic::Clamp | Intrinsic::Mix | Intrinsic::Step | Intrinsic::Smoothstep
     );
     let expanded: Vec<Vec<u32>>;
-    let a: Vec<&[u32]> = if componentwise && a.iter().any(|x| x.len() < out.len()) {
+    let expanded_refs: Vec<&[u32]>;
+    let a: &[&[u32]] = if componentwise && a.iter().any(|x| x.len() < out.len()) {
         expanded = a.iter().map(|x| x.iter().copied().cycle().take(out.len()).collect()).collect();
-        expanded.iter().map(Vec::as_slice).collect()
+        expanded_refs = expanded.iter().map(Vec::as_slice).collect();
+        &expanded_refs
     } else {
-        a.to_vec()
+        a
     };
-    let a = a.as_slice();
     let s0 = types.first().map_or(Scalar::Float, |t| scalar_of(module, *t));
     let comps = |t: TypeId| module.ty(t).components().unwrap_or(1) as usize;
     macro_rules! map1 {
@@ -1185,6 +1192,14 @@ pub fn uniform_words(module: &Module, entry: usize, overrides: &[(usize, ConstVa
         .collect()
 }
 
+/// Buffers kept from one batch to the next, so frames are not allocated (and
+/// cleared) for every batch. Keep one per thread.
+#[derive(Debug, Default)]
+pub struct Workspace {
+    pool: Vec<Vec<u32>>,
+    scratch: Vec<u32>,
+}
+
 /// Evaluates entry point `entry` for one batch: returns `words(output) * LANES` words.
 pub fn eval_batch(
     program: &Program<'_>,
@@ -1192,13 +1207,17 @@ pub fn eval_batch(
     uniforms: &[Vec<u32>],
     inputs: &Inputs,
     budget: u64,
+    ws: &mut Workspace,
 ) -> Result<Vec<u32>, EvalError> {
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
-    let mut m = Machine { program, inputs, uniforms, steps: 0, budget, pool: Vec::new(), scratch: Vec::new() };
+    let (pool, scratch) = (std::mem::take(&mut ws.pool), std::mem::take(&mut ws.scratch));
+    let mut m = Machine { program, inputs, uniforms, steps: 0, budget, pool, scratch };
     let mut out = vec![0u32; words(module, program.ir[ep.function.index()].ret) as usize * LANES];
-    m.call(ep.function, None, &mut out, u64::MAX)?;
-    Ok(out)
+    let r = m.call(ep.function, None, &mut out, u64::MAX);
+    ws.pool = m.pool;
+    ws.scratch = m.scratch;
+    r.map(|()| out)
 }
 
 /// Evaluates a function without parameters for one batch (used by `patina eval -e`).

@@ -76,7 +76,7 @@ pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
     let strips: Vec<(u32, u32)> = (0..d).flat_map(|z| (0..h.div_ceil(2)).map(move |s| (z, s * 2))).collect();
     let rows: Result<Vec<Vec<[f32; 4]>>, EvalError> = strips
         .par_iter()
-        .map(|&(z, y0)| {
+        .map_init(interp::Workspace::default, |ws, &(z, y0)| {
             let mut row = vec![[0.0f32; 4]; w as usize * 2];
             let mut inputs = Inputs { time: r.time, ..Inputs::default() };
             for x0 in (0..w).step_by(32) {
@@ -94,7 +94,7 @@ pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
                     inputs.position[2][lane] = wz;
                     inputs.normal[2][lane] = 1.0;
                 }
-                let out = interp::eval_batch(&program, r.entry, &uniforms, &inputs, r.step_budget)?;
+                let out = interp::eval_batch(&program, r.entry, &uniforms, &inputs, r.step_budget, ws)?;
                 for lane in 0..LANES {
                     let (q, i) = (lane / 4, lane % 4);
                     let px = x0 + 2 * q as u32 + (i as u32 & 1);
@@ -142,6 +142,7 @@ pub fn eval_points(
     let uniforms = interp::uniform_words(module, entry, overrides);
     let n = interp::words(module, ep.output) as usize;
     let mut results = Vec::new();
+    let mut ws = interp::Workspace::default();
     for chunk in points.chunks(LANES / 4) {
         let mut inputs = Inputs::default();
         for (q, p) in chunk.iter().enumerate() {
@@ -155,8 +156,8 @@ pub fn eval_points(
                 inputs.normal[2][lane] = 1.0;
             }
         }
-        let out =
-            interp::eval_batch(&program, entry, &uniforms, &inputs, interp::STEP_BUDGET).map_err(|e| e.to_string())?;
+        let out = interp::eval_batch(&program, entry, &uniforms, &inputs, interp::STEP_BUDGET, &mut ws)
+            .map_err(|e| e.to_string())?;
         for q in 0..chunk.len() {
             results.push((0..n).map(|k| f32::from_bits(out[k * LANES + q * 4])).collect());
         }
