@@ -83,10 +83,54 @@ enum Code {
 struct Compiled {
     /// Word offset and size of each expression's register.
     expr_slot: Vec<(u32, u32)>,
+    /// Pre-decoded forms of the most common operations, by expression.
+    fast: Vec<Fast>,
     /// Word offset and size of each local.
     local_slot: Vec<(u32, u32)>,
     total_words: usize,
     body: Vec<Code>,
+}
+
+/// An operation decoded once, so evaluating it needs no type lookups.
+#[derive(Debug, Clone, Copy)]
+enum Fast {
+    /// Evaluated by the general path.
+    General,
+    /// Component-wise float arithmetic of two registers of the same size.
+    Float(FloatOp, u32, u32),
+    /// Reading a local: a copy from its slot.
+    Copy(u32),
+}
+
+#[derive(Debug, Clone, Copy)]
+enum FloatOp {
+    Add,
+    Sub,
+    Mul,
+    Div,
+}
+
+fn decode(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], local_slot: &[(u32, u32)], e: ExprId) -> Fast {
+    match &f.exprs[e] {
+        Expr::Binary { op, left, right } => {
+            let (lt, rt) = (f.expr_type(*left), f.expr_type(*right));
+            let same_shape = lt == rt
+                && matches!(module.ty(lt), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
+            let fop = match op {
+                BinaryOp::Add => Some(FloatOp::Add),
+                BinaryOp::Sub => Some(FloatOp::Sub),
+                BinaryOp::Mul => Some(FloatOp::Mul),
+                BinaryOp::Div => Some(FloatOp::Div),
+                _ => None,
+            };
+            match (same_shape, fop) {
+                (true, Some(fop)) => Fast::Float(fop, expr_slot[left.index()].0, expr_slot[right.index()].0),
+                _ => Fast::General,
+            }
+        }
+        Expr::Local(l) => Fast::Copy(local_slot[l.index()].0),
+        _ => Fast::General,
+    }
 }
 
 /// A module ready to evaluate.
@@ -249,7 +293,16 @@ impl<'m> Program<'m> {
                 let expr_slot = f.expr_types.iter().map(|t| slot(words(module, *t))).collect();
                 let local_slot = f.locals.iter().map(|(_, l)| slot(words(module, l.ty))).collect();
                 let skip = indexed_constants(f);
-                Compiled { expr_slot, local_slot, total_words: offset as usize, body: compile_block(f, &f.body, &skip) }
+                let expr_slot: Vec<(u32, u32)> = expr_slot;
+                let local_slot: Vec<(u32, u32)> = local_slot;
+                let fast = f.exprs.handles().map(|e| decode(module, f, &expr_slot, &local_slot, e)).collect();
+                Compiled {
+                    expr_slot,
+                    fast,
+                    local_slot,
+                    total_words: offset as usize,
+                    body: compile_block(f, &f.body, &skip),
+                }
             })
             .collect();
         let consts = module
@@ -541,6 +594,30 @@ impl Machine<'_, '_> {
         let dst_slot = comp.expr_slot[e.index()];
         let ty = func.expr_type(e);
         let reg = |x: ExprId| comp.expr_slot[x.index()];
+        match comp.fast[e.index()] {
+            Fast::Float(op, left, right) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let out = &mut rest[..n];
+                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
+                let (xs, ys) = (&lo[l0..l0 + n], &lo[r0..r0 + n]);
+                let pairs = out.iter_mut().zip(xs.iter().zip(ys));
+                match op {
+                    FloatOp::Add => pairs.for_each(|(o, (x, y))| *o = b(f(*x) + f(*y))),
+                    FloatOp::Sub => pairs.for_each(|(o, (x, y))| *o = b(f(*x) - f(*y))),
+                    FloatOp::Mul => pairs.for_each(|(o, (x, y))| *o = b(f(*x) * f(*y))),
+                    FloatOp::Div => pairs.for_each(|(o, (x, y))| *o = b(f(*x) / f(*y))),
+                }
+                return Ok(());
+            }
+            Fast::Copy(from) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let from = from as usize * LANES;
+                frame.words.copy_within(from..from + n, dst);
+                return Ok(());
+            }
+            Fast::General => {}
+        }
         // A call needs the whole caller frame for its arguments: it goes through a scratch buffer.
         if let Expr::Call { function, args } = &func.exprs[e] {
             let mut out = std::mem::take(&mut self.scratch);
