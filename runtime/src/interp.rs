@@ -100,6 +100,34 @@ enum Fast {
     Float(FloatOp, u32, u32),
     /// Reading a local: a copy from its slot.
     Copy(u32),
+    /// Wrapping integer arithmetic or bitwise logic on `int`/`uint` registers of one shape.
+    Int(IntOp, u32, u32),
+    /// A float comparison of registers of one shape.
+    FloatCmp(CmpOp, u32, u32),
+    /// A literal: every lane gets the word.
+    Broadcast(u32),
+    /// A swizzle of a register: component indices.
+    Swizzle(u32, [u8; 4], u8),
+    /// A scalar register repeated `n` times.
+    Splat(u32, u8),
+}
+
+#[derive(Debug, Clone, Copy)]
+enum IntOp {
+    Add,
+    Sub,
+    Mul,
+    And,
+    Or,
+    Xor,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum CmpOp {
+    Lt,
+    Le,
+    Gt,
+    Ge,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -129,6 +157,49 @@ fn decode(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], local_sl
             }
         }
         Expr::Local(l) => Fast::Copy(local_slot[l.index()].0),
+        Expr::Literal(lit) => Fast::Broadcast(match *lit {
+            Literal::Bool(v) => u32::from(v),
+            Literal::Int(v) => v as u32,
+            Literal::Uint(v) => v,
+            Literal::Float(v) => v.to_bits(),
+        }),
+        Expr::Swizzle { vector, pattern, len } => Fast::Swizzle(expr_slot[vector.index()].0, *pattern, *len),
+        Expr::Splat { size, value } => Fast::Splat(expr_slot[value.index()].0, *size),
+        _ => Fast::General,
+    }
+}
+
+/// Integer and comparison forms of a binary operation, when its operands share one shape.
+fn decode_binary(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], e: ExprId) -> Fast {
+    let Expr::Binary { op, left, right } = &f.exprs[e] else { return Fast::General };
+    let (lt, rt) = (f.expr_type(*left), f.expr_type(*right));
+    if lt != rt {
+        return Fast::General;
+    }
+    let (l, r) = (expr_slot[left.index()].0, expr_slot[right.index()].0);
+    match (module.ty(lt).scalar(), matches!(module.ty(lt), Type::Scalar(_) | Type::Vector { .. })) {
+        (Some(Scalar::Int | Scalar::Uint), true) => {
+            let iop = match op {
+                BinaryOp::Add => IntOp::Add,
+                BinaryOp::Sub => IntOp::Sub,
+                BinaryOp::Mul => IntOp::Mul,
+                BinaryOp::BitAnd => IntOp::And,
+                BinaryOp::BitOr => IntOp::Or,
+                BinaryOp::BitXor => IntOp::Xor,
+                _ => return Fast::General,
+            };
+            Fast::Int(iop, l, r)
+        }
+        (Some(Scalar::Float), true) => {
+            let cop = match op {
+                BinaryOp::Lt => CmpOp::Lt,
+                BinaryOp::Le => CmpOp::Le,
+                BinaryOp::Gt => CmpOp::Gt,
+                BinaryOp::Ge => CmpOp::Ge,
+                _ => return Fast::General,
+            };
+            Fast::FloatCmp(cop, l, r)
+        }
         _ => Fast::General,
     }
 }
@@ -295,7 +366,14 @@ impl<'m> Program<'m> {
                 let skip = indexed_constants(f);
                 let expr_slot: Vec<(u32, u32)> = expr_slot;
                 let local_slot: Vec<(u32, u32)> = local_slot;
-                let fast = f.exprs.handles().map(|e| decode(module, f, &expr_slot, &local_slot, e)).collect();
+                let fast = f
+                    .exprs
+                    .handles()
+                    .map(|e| match decode(module, f, &expr_slot, &local_slot, e) {
+                        Fast::General => decode_binary(module, f, &expr_slot, e),
+                        fast => fast,
+                    })
+                    .collect();
                 Compiled {
                     expr_slot,
                     fast,
@@ -607,6 +685,57 @@ impl Machine<'_, '_> {
                     FloatOp::Sub => pairs.for_each(|(o, (x, y))| *o = b(f(*x) - f(*y))),
                     FloatOp::Mul => pairs.for_each(|(o, (x, y))| *o = b(f(*x) * f(*y))),
                     FloatOp::Div => pairs.for_each(|(o, (x, y))| *o = b(f(*x) / f(*y))),
+                }
+                return Ok(());
+            }
+            Fast::Int(op, left, right) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let out = &mut rest[..n];
+                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
+                let pairs = out.iter_mut().zip(lo[l0..l0 + n].iter().zip(&lo[r0..r0 + n]));
+                match op {
+                    IntOp::Add => pairs.for_each(|(o, (x, y))| *o = x.wrapping_add(*y)),
+                    IntOp::Sub => pairs.for_each(|(o, (x, y))| *o = x.wrapping_sub(*y)),
+                    IntOp::Mul => pairs.for_each(|(o, (x, y))| *o = x.wrapping_mul(*y)),
+                    IntOp::And => pairs.for_each(|(o, (x, y))| *o = x & y),
+                    IntOp::Or => pairs.for_each(|(o, (x, y))| *o = x | y),
+                    IntOp::Xor => pairs.for_each(|(o, (x, y))| *o = x ^ y),
+                }
+                return Ok(());
+            }
+            Fast::FloatCmp(op, left, right) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let out = &mut rest[..n];
+                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
+                let pairs = out.iter_mut().zip(lo[l0..l0 + n].iter().zip(&lo[r0..r0 + n]));
+                match op {
+                    CmpOp::Lt => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) < f(*y))),
+                    CmpOp::Le => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) <= f(*y))),
+                    CmpOp::Gt => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) > f(*y))),
+                    CmpOp::Ge => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) >= f(*y))),
+                }
+                return Ok(());
+            }
+            Fast::Broadcast(w) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                frame.words[dst..dst + n].fill(w);
+                return Ok(());
+            }
+            Fast::Swizzle(src, pattern, len) => {
+                let dst = dst_slot.0 as usize * LANES;
+                for (k, &c) in pattern[..len as usize].iter().enumerate() {
+                    let from = (src as usize + c as usize) * LANES;
+                    frame.words.copy_within(from..from + LANES, dst + k * LANES);
+                }
+                return Ok(());
+            }
+            Fast::Splat(src, size) => {
+                let dst = dst_slot.0 as usize * LANES;
+                let from = src as usize * LANES;
+                for k in 0..size as usize {
+                    frame.words.copy_within(from..from + LANES, dst + k * LANES);
                 }
                 return Ok(());
             }
