@@ -110,6 +110,26 @@ enum Fast {
     Swizzle(u32, [u8; 4], u8),
     /// A scalar register repeated `n` times.
     Splat(u32, u8),
+    /// A comparison of `int` (signed) or `uint`/`bool` registers of one shape.
+    IntCmp(IntCmp, bool, u32, u32),
+    /// `mix(a, b, t)` with all three of one shape.
+    Mix(u32, u32, u32),
+    /// `select(f, t, c)` with a condition of the same shape.
+    Select(u32, u32, u32),
+    /// `floor(x)`.
+    Floor(u32),
+    /// A conversion between `float` and `int`/`uint` of one shape.
+    Convert(Scalar, Scalar, u32),
+}
+
+#[derive(Debug, Clone, Copy)]
+enum IntCmp {
+    Eq,
+    Ne,
+    Lt,
+    Le,
+    Gt,
+    Ge,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -165,6 +185,26 @@ fn decode(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], local_sl
         }),
         Expr::Swizzle { vector, pattern, len } => Fast::Swizzle(expr_slot[vector.index()].0, *pattern, *len),
         Expr::Splat { size, value } => Fast::Splat(expr_slot[value.index()].0, *size),
+        Expr::Intrinsic { fun, args } => {
+            let slot = |k: usize| expr_slot[args[k].index()];
+            let same = args.iter().all(|a| expr_slot[a.index()].1 == expr_slot[e.index()].1);
+            match fun {
+                Intrinsic::Mix if same && args.len() == 3 => Fast::Mix(slot(0).0, slot(1).0, slot(2).0),
+                Intrinsic::Select if same && args.len() == 3 => Fast::Select(slot(0).0, slot(1).0, slot(2).0),
+                Intrinsic::Floor => Fast::Floor(slot(0).0),
+                _ => Fast::General,
+            }
+        }
+        Expr::Convert { value, to } => {
+            let from = f.expr_type(*value);
+            let from = module.ty(from).scalar().unwrap_or(Scalar::Float);
+            match (from, *to) {
+                (Scalar::Float, Scalar::Int | Scalar::Uint) | (Scalar::Int | Scalar::Uint, Scalar::Float) => {
+                    Fast::Convert(from, *to, expr_slot[value.index()].0)
+                }
+                _ => Fast::General,
+            }
+        }
         _ => Fast::General,
     }
 }
@@ -178,6 +218,22 @@ fn decode_binary(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], e
     }
     let (l, r) = (expr_slot[left.index()].0, expr_slot[right.index()].0);
     match (module.ty(lt).scalar(), matches!(module.ty(lt), Type::Scalar(_) | Type::Vector { .. })) {
+        (Some(s @ (Scalar::Int | Scalar::Uint | Scalar::Bool)), true)
+            if matches!(
+                op,
+                BinaryOp::Eq | BinaryOp::Ne | BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge
+            ) =>
+        {
+            let c = match op {
+                BinaryOp::Eq => IntCmp::Eq,
+                BinaryOp::Ne => IntCmp::Ne,
+                BinaryOp::Lt => IntCmp::Lt,
+                BinaryOp::Le => IntCmp::Le,
+                BinaryOp::Gt => IntCmp::Gt,
+                _ => IntCmp::Ge,
+            };
+            Fast::IntCmp(c, s == Scalar::Int, l, r)
+        }
         (Some(Scalar::Int | Scalar::Uint), true) => {
             let iop = match op {
                 BinaryOp::Add => IntOp::Add,
@@ -715,6 +771,64 @@ impl Machine<'_, '_> {
                     CmpOp::Le => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) <= f(*y))),
                     CmpOp::Gt => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) > f(*y))),
                     CmpOp::Ge => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) >= f(*y))),
+                }
+                return Ok(());
+            }
+            Fast::IntCmp(op, signed, left, right) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let out = &mut rest[..n];
+                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
+                let pairs = out.iter_mut().zip(lo[l0..l0 + n].iter().zip(&lo[r0..r0 + n]));
+                match (op, signed) {
+                    (IntCmp::Eq, _) => pairs.for_each(|(o, (x, y))| *o = u32::from(x == y)),
+                    (IntCmp::Ne, _) => pairs.for_each(|(o, (x, y))| *o = u32::from(x != y)),
+                    (IntCmp::Lt, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) < (*y as i32))),
+                    (IntCmp::Le, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) <= (*y as i32))),
+                    (IntCmp::Gt, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) > (*y as i32))),
+                    (IntCmp::Ge, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) >= (*y as i32))),
+                    (IntCmp::Lt, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x < y)),
+                    (IntCmp::Le, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x <= y)),
+                    (IntCmp::Gt, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x > y)),
+                    (IntCmp::Ge, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x >= y)),
+                }
+                return Ok(());
+            }
+            Fast::Mix(x0, y0, t0) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let (x0, y0, t0) = (x0 as usize * LANES, y0 as usize * LANES, t0 as usize * LANES);
+                for (i, o) in rest[..n].iter_mut().enumerate() {
+                    let (x, y, t) = (f(lo[x0 + i]), f(lo[y0 + i]), f(lo[t0 + i]));
+                    *o = b(x * (1.0 - t) + y * t);
+                }
+                return Ok(());
+            }
+            Fast::Select(f0, t0, c0) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let (f0, t0, c0) = (f0 as usize * LANES, t0 as usize * LANES, c0 as usize * LANES);
+                for (i, o) in rest[..n].iter_mut().enumerate() {
+                    let m = 0u32.wrapping_sub(u32::from(lo[c0 + i] != 0));
+                    *o = (lo[t0 + i] & m) | (lo[f0 + i] & !m);
+                }
+                return Ok(());
+            }
+            Fast::Floor(x0) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let x0 = x0 as usize * LANES;
+                for (o, x) in rest[..n].iter_mut().zip(&lo[x0..x0 + n]) {
+                    *o = b(libm::floorf(f(*x)));
+                }
+                return Ok(());
+            }
+            Fast::Convert(from, to, x0) => {
+                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
+                let (lo, rest) = frame.words.split_at_mut(dst);
+                let x0 = x0 as usize * LANES;
+                for (o, x) in rest[..n].iter_mut().zip(&lo[x0..x0 + n]) {
+                    *o = convert(*x, from, to);
                 }
                 return Ok(());
             }
