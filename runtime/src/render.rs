@@ -1,7 +1,7 @@
 //! Rendering an entry point over an image with the CPU interpreter, and the
 //! parsing of parameter values given on the command line.
 //!
-//! A batch covers a strip of 32 x 2 pixels: 16 quads of 2 x 2, the layout the
+//! A batch covers a strip of `LANES / 2` x 2 pixels (32 x 2): quads of 2 x 2, the layout the
 //! interpreter's derivatives expect. Strips are spread over threads with rayon.
 //! Pixel (x, y) has `uv = ((x + 0.5) / width, (y + 0.5) / height)`, row 0 at the
 //! top, exactly as the fragment entry point of the GPU path computes it.
@@ -79,7 +79,7 @@ pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
         .map_init(interp::Workspace::default, |ws, &(z, y0)| {
             let mut row = vec![[0.0f32; 4]; w as usize * 2];
             let mut inputs = Inputs { time: r.time, ..Inputs::default() };
-            for x0 in (0..w).step_by(32) {
+            for x0 in (0..w).step_by(LANES / 2) {
                 for lane in 0..LANES {
                     let (q, i) = (lane / 4, lane % 4);
                     let px = x0 + 2 * q as u32 + (i as u32 & 1);
