@@ -1328,13 +1328,18 @@ fn fragment_entry(
     func.expressions = exprs;
     func.body = body;
     func.named_expressions = named;
+    entry_point(name, naga::ShaderStage::Fragment, func)
+}
+
+/// A render-stage entry point around `function`.
+fn entry_point(name: &str, stage: naga::ShaderStage, function: naga::Function) -> naga::EntryPoint {
     naga::EntryPoint {
         name: name.to_string(),
-        stage: naga::ShaderStage::Fragment,
+        stage,
         early_depth_test: None,
         workgroup_size: [0; 3],
         workgroup_size_overrides: None,
-        function: func,
+        function,
         mesh_info: None,
         task_payload: None,
         incoming_ray_payload: None,
@@ -1380,15 +1385,5 @@ fn vertex_entry(l: &mut Lowerer<'_>, t: (Handle<naga::Type>, Handle<naga::Type>)
     body.push(naga::Statement::Return { value: Some(pos) }, sp);
     func.expressions = e;
     func.body = body;
-    naga::EntryPoint {
-        name: VERTEX_ENTRY.into(),
-        stage: naga::ShaderStage::Vertex,
-        early_depth_test: None,
-        workgroup_size: [0; 3],
-        workgroup_size_overrides: None,
-        function: func,
-        mesh_info: None,
-        task_payload: None,
-        incoming_ray_payload: None,
-    }
+    entry_point(VERTEX_ENTRY, naga::ShaderStage::Vertex, func)
 }
