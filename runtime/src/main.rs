@@ -24,7 +24,7 @@ macro_rules! say_out {
 use patina_compiler::diagnostic;
 use patina_compiler::parser::MAX_SOURCE_LEN;
 use patina_compiler::{Compilation, ModuleLoader};
-use std::io::Read;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -523,7 +523,25 @@ fn render(
         ..patina_runtime::render::Request::new(index, width, height)
     };
     let started = std::time::Instant::now();
-    let image = match patina_runtime::render::render_cpu(module, &request) {
+    // A progress line on a terminal, once a render has taken more than half a second.
+    let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let last = std::sync::Mutex::new(std::time::Instant::now());
+    let progress = |done: usize, total: usize| {
+        if !show || started.elapsed().as_millis() < 500 {
+            return;
+        }
+        if let Ok(mut t) = last.lock() {
+            if t.elapsed().as_millis() >= 100 || done == total {
+                *t = std::time::Instant::now();
+                let _ = write!(std::io::stderr(), "\rrendering {:3}%", done * 100 / total.max(1));
+            }
+        }
+    };
+    let result = patina_runtime::render::render_cpu_with_progress(module, &request, &progress);
+    if show && started.elapsed().as_millis() >= 500 {
+        say_err!("");
+    }
+    let image = match result {
         Ok(i) => i,
         Err(e) => {
             say_err!("error: {e}");

@@ -67,6 +67,16 @@ fn check_size(r: &Request) -> Result<(), String> {
 
 /// Renders on the CPU.
 pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
+    render_cpu_with_progress(module, r, &|_, _| {})
+}
+
+/// Renders on the CPU, calling `progress(done, total)` as strips of pixels finish
+/// (from worker threads, in no particular order).
+pub fn render_cpu_with_progress(
+    module: &Module,
+    r: &Request,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Image, String> {
     check_size(r)?;
     let ep = module.entry_points.get(r.entry).ok_or("no such entry point")?;
     let program = Program::new(module);
@@ -74,6 +84,8 @@ pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
     let out_words = interp::words(module, ep.output) as usize;
     let (w, h, d) = (r.width, r.height, r.depth);
     let strips: Vec<(u32, u32)> = (0..d).flat_map(|z| (0..h.div_ceil(2)).map(move |s| (z, s * 2))).collect();
+    let total = strips.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
     let rows: Result<Vec<Vec<[f32; 4]>>, EvalError> = strips
         .par_iter()
         .map_init(interp::Workspace::default, |ws, &(z, y0)| {
@@ -115,6 +127,8 @@ pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
             }
             let rows_here = (h - y0).min(2) as usize;
             row.truncate(rows_here * w as usize);
+            let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(finished, total);
             Ok(row)
         })
         .collect();

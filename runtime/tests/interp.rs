@@ -275,3 +275,21 @@ fn perlin_matches_the_2002_reference() {
     }
     assert!(worst < 2e-6, "largest difference from the reference: {worst}");
 }
+
+#[test]
+fn progress_reaches_the_total() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let c = check("t.ptn", "texture t() -> float { uv.x }", &mut NoModules);
+    let (calls, last_total, max_done) = (AtomicUsize::new(0), AtomicUsize::new(0), AtomicUsize::new(0));
+    let img = patina_runtime::render::render_cpu_with_progress(&c.module, &Request::new(0, 40, 9), &|done, total| {
+        calls.fetch_add(1, Ordering::Relaxed);
+        last_total.store(total, Ordering::Relaxed);
+        max_done.fetch_max(done, Ordering::Relaxed);
+    })
+    .expect("renders");
+    assert_eq!(img.pixels.len(), 40 * 9);
+    // Nine rows are five strips of two rows; each reports once.
+    assert_eq!(calls.load(Ordering::Relaxed), 5);
+    assert_eq!(last_total.load(Ordering::Relaxed), 5);
+    assert_eq!(max_done.load(Ordering::Relaxed), 5);
+}
