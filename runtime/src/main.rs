@@ -136,6 +136,8 @@ enum ImageFormat {
     Png,
     /// 16-bit PNG; colour output is sRGB-encoded.
     Png16,
+    /// OpenEXR, 32-bit float, linear: values are written as computed, unclamped.
+    Exr,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -507,8 +509,12 @@ fn render(
         Some(f) => f,
         None => match output.extension().and_then(|e| e.to_str()) {
             Some("png") => ImageFormat::Png,
+            Some("exr") => ImageFormat::Exr,
             _ => {
-                say_err!("error: cannot tell the image format from {}; use a .png name or --format", output.display());
+                say_err!(
+                    "error: cannot tell the image format from {}; use a .png or .exr name, or --format",
+                    output.display()
+                );
                 return ExitCode::from(2);
             }
         },
@@ -578,6 +584,10 @@ fn render(
                 image::Rgba([0, 1, 2, 3].map(|k| (encode(p[k], k == 3) * 255.0).round() as u8))
             });
             img.save_with_format(output, image::ImageFormat::Png)
+        }
+        ImageFormat::Exr => {
+            let img = image::Rgba32FImage::from_fn(iw, ih, |x, y| image::Rgba(pixel(x, y).unwrap_or([0.0; 4])));
+            img.save_with_format(output, image::ImageFormat::OpenExr)
         }
         ImageFormat::Png16 => {
             let img = image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_fn(iw, ih, |x, y| {

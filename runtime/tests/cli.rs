@@ -308,3 +308,15 @@ fn eval_prints_values_at_points_and_of_expressions() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("E0201"));
 }
+
+#[test]
+fn render_writes_linear_float_exr() {
+    let out_path = scratch("ramp.exr", b"");
+    let src = scratch("ramp.ptn", b"texture ramp() -> float { uv.x * 4.0 }");
+    let out = patina(&["render", &src.display().to_string(), "--size", "8x2", "-o", &out_path.display().to_string()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&out_path).expect("an EXR").to_rgba32f();
+    assert_eq!(img.dimensions(), (8, 2));
+    // Unclamped and linear: the last pixel centre is at u = 7.5 / 8.
+    assert!((img.get_pixel(7, 0).0[0] - 7.5 / 8.0 * 4.0).abs() < 1e-6);
+}
