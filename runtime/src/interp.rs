@@ -729,68 +729,52 @@ impl Machine<'_, '_> {
         let ty = func.expr_type(e);
         let reg = |x: ExprId| comp.expr_slot[x.index()];
         match comp.fast[e.index()] {
-            Fast::Float(op, left, right) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let out = &mut rest[..n];
-                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
-                let (xs, ys) = (&lo[l0..l0 + n], &lo[r0..r0 + n]);
-                let pairs = out.iter_mut().zip(xs.iter().zip(ys));
+            Fast::Float(op, l, r) => {
+                let w = &mut frame.words;
                 match op {
-                    FloatOp::Add => pairs.for_each(|(o, (x, y))| *o = b(f(*x) + f(*y))),
-                    FloatOp::Sub => pairs.for_each(|(o, (x, y))| *o = b(f(*x) - f(*y))),
-                    FloatOp::Mul => pairs.for_each(|(o, (x, y))| *o = b(f(*x) * f(*y))),
-                    FloatOp::Div => pairs.for_each(|(o, (x, y))| *o = b(f(*x) / f(*y))),
+                    FloatOp::Add => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) + f(y))),
+                    FloatOp::Sub => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) - f(y))),
+                    FloatOp::Mul => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) * f(y))),
+                    FloatOp::Div => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) / f(y))),
                 }
                 return Ok(());
             }
-            Fast::Int(op, left, right) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let out = &mut rest[..n];
-                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
-                let pairs = out.iter_mut().zip(lo[l0..l0 + n].iter().zip(&lo[r0..r0 + n]));
+            Fast::Int(op, l, r) => {
+                let w = &mut frame.words;
                 match op {
-                    IntOp::Add => pairs.for_each(|(o, (x, y))| *o = x.wrapping_add(*y)),
-                    IntOp::Sub => pairs.for_each(|(o, (x, y))| *o = x.wrapping_sub(*y)),
-                    IntOp::Mul => pairs.for_each(|(o, (x, y))| *o = x.wrapping_mul(*y)),
-                    IntOp::And => pairs.for_each(|(o, (x, y))| *o = x & y),
-                    IntOp::Or => pairs.for_each(|(o, (x, y))| *o = x | y),
-                    IntOp::Xor => pairs.for_each(|(o, (x, y))| *o = x ^ y),
+                    IntOp::Add => lanewise2(w, dst_slot, l, r, u32::wrapping_add),
+                    IntOp::Sub => lanewise2(w, dst_slot, l, r, u32::wrapping_sub),
+                    IntOp::Mul => lanewise2(w, dst_slot, l, r, u32::wrapping_mul),
+                    IntOp::And => lanewise2(w, dst_slot, l, r, |x, y| x & y),
+                    IntOp::Or => lanewise2(w, dst_slot, l, r, |x, y| x | y),
+                    IntOp::Xor => lanewise2(w, dst_slot, l, r, |x, y| x ^ y),
                 }
                 return Ok(());
             }
-            Fast::FloatCmp(op, left, right) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let out = &mut rest[..n];
-                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
-                let pairs = out.iter_mut().zip(lo[l0..l0 + n].iter().zip(&lo[r0..r0 + n]));
+            Fast::FloatCmp(op, l, r) => {
+                let w = &mut frame.words;
                 match op {
-                    CmpOp::Lt => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) < f(*y))),
-                    CmpOp::Le => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) <= f(*y))),
-                    CmpOp::Gt => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) > f(*y))),
-                    CmpOp::Ge => pairs.for_each(|(o, (x, y))| *o = u32::from(f(*x) >= f(*y))),
+                    CmpOp::Lt => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) < f(y))),
+                    CmpOp::Le => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) <= f(y))),
+                    CmpOp::Gt => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) > f(y))),
+                    CmpOp::Ge => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) >= f(y))),
                 }
                 return Ok(());
             }
-            Fast::IntCmp(op, signed, left, right) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let out = &mut rest[..n];
-                let (l0, r0) = (left as usize * LANES, right as usize * LANES);
-                let pairs = out.iter_mut().zip(lo[l0..l0 + n].iter().zip(&lo[r0..r0 + n]));
+            Fast::IntCmp(op, signed, l, r) => {
+                let w = &mut frame.words;
+                let s = |x: u32| x as i32;
                 match (op, signed) {
-                    (IntCmp::Eq, _) => pairs.for_each(|(o, (x, y))| *o = u32::from(x == y)),
-                    (IntCmp::Ne, _) => pairs.for_each(|(o, (x, y))| *o = u32::from(x != y)),
-                    (IntCmp::Lt, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) < (*y as i32))),
-                    (IntCmp::Le, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) <= (*y as i32))),
-                    (IntCmp::Gt, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) > (*y as i32))),
-                    (IntCmp::Ge, true) => pairs.for_each(|(o, (x, y))| *o = u32::from((*x as i32) >= (*y as i32))),
-                    (IntCmp::Lt, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x < y)),
-                    (IntCmp::Le, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x <= y)),
-                    (IntCmp::Gt, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x > y)),
-                    (IntCmp::Ge, false) => pairs.for_each(|(o, (x, y))| *o = u32::from(x >= y)),
+                    (IntCmp::Eq, _) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x == y)),
+                    (IntCmp::Ne, _) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x != y)),
+                    (IntCmp::Lt, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) < s(y))),
+                    (IntCmp::Le, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) <= s(y))),
+                    (IntCmp::Gt, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) > s(y))),
+                    (IntCmp::Ge, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) >= s(y))),
+                    (IntCmp::Lt, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x < y)),
+                    (IntCmp::Le, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x <= y)),
+                    (IntCmp::Gt, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x > y)),
+                    (IntCmp::Ge, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x >= y)),
                 }
                 return Ok(());
             }
@@ -1014,6 +998,18 @@ impl Machine<'_, '_> {
             }
         }
         Ok(())
+    }
+}
+
+/// Applies `op` lane by lane to two registers of the result's size, writing the
+/// result's register in place. Operands lie below the result (see `eval`).
+#[inline(always)]
+fn lanewise2(words: &mut [u32], dst: (u32, u32), left: u32, right: u32, op: impl Fn(u32, u32) -> u32) {
+    let (d, n) = (dst.0 as usize * LANES, dst.1 as usize * LANES);
+    let (lo, rest) = words.split_at_mut(d);
+    let (l0, r0) = (left as usize * LANES, right as usize * LANES);
+    for ((o, x), y) in rest[..n].iter_mut().zip(&lo[l0..l0 + n]).zip(&lo[r0..r0 + n]) {
+        *o = op(*x, *y);
     }
 }
 
