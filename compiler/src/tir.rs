@@ -409,6 +409,14 @@ impl Function {
     pub fn expr_type(&self, e: ExprId) -> TypeId {
         self.expr_types[e.index()]
     }
+
+    /// Every call this function makes: the callee and the call expression.
+    /// In a checked program each one is reachable from the body.
+    pub fn calls(&self) -> impl Iterator<Item = (FunctionId, ExprId)> + '_ {
+        self.exprs
+            .iter()
+            .filter_map(|(h, e)| if let Expr::Call { function, .. } = e { Some((*function, h)) } else { None })
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]

@@ -43,17 +43,15 @@ fn facts(module: &Module) -> Facts {
     loop {
         let mut changed = false;
         for (h, f) in module.functions.iter() {
-            for (_, e) in f.exprs.iter() {
-                if let Expr::Call { function, .. } = e {
-                    let (c, i) = (function.index(), h.index());
-                    if needs[c] && !needs[i] {
-                        needs[i] = true;
-                        changed = true;
-                    }
-                    if varying[c] && !varying[i] {
-                        varying[i] = true;
-                        changed = true;
-                    }
+            for (callee, _) in f.calls() {
+                let (c, i) = (callee.index(), h.index());
+                if needs[c] && !needs[i] {
+                    needs[i] = true;
+                    changed = true;
+                }
+                if varying[c] && !varying[i] {
+                    varying[i] = true;
+                    changed = true;
                 }
             }
         }
@@ -229,7 +227,7 @@ impl Walker<'_> {
 pub fn check(module: &Module, diags: &mut Vec<Diagnostic>) {
     let facts = facts(module);
     for (h, func) in module.functions.iter() {
-        if !facts.needs_uniform[h.index()] && !func.exprs.iter().any(|(_, e)| matches!(e, Expr::Call { .. })) {
+        if !facts.needs_uniform[h.index()] && func.calls().next().is_none() {
             continue;
         }
         let uniform_local = func.locals.iter().map(|(_, l)| l.kind != LocalKind::Param).collect();

@@ -188,11 +188,9 @@ pub fn inline_module(module: &Module) -> Vec<Function> {
             }
             state[f] = 1;
             stack.push((f, true));
-            for (_, e) in module.functions[FunctionId::from_index(f)].exprs.iter() {
-                if let Expr::Call { function, .. } = e {
-                    if state[function.index()] == 0 {
-                        stack.push((function.index(), false));
-                    }
+            for (callee, _) in module.functions[FunctionId::from_index(f)].calls() {
+                if state[callee.index()] == 0 {
+                    stack.push((callee.index(), false));
                 }
             }
         }

@@ -971,29 +971,18 @@ impl<'a> Lowerer<'a> {
 fn reachable(tir: &tir::Module, entries: &[usize]) -> Vec<tir::FunctionId> {
     let mut order = Vec::new();
     let mut seen = vec![false; tir.functions.len()];
-    // In a checked program every call in a function's arena is reachable from its body.
-    fn calls_in(f: &tir::Function, _body: &tir::Block, out: &mut Vec<tir::FunctionId>) {
-        out.extend(
-            f.exprs
-                .iter()
-                .filter_map(|(_, e)| if let Expr::Call { function, .. } = e { Some(*function) } else { None }),
-        );
-    }
+    let calls_in = |f: &tir::Function| -> Vec<tir::FunctionId> { f.calls().map(|(c, _)| c).collect() };
     // Iterative post-order over the (acyclic) call graph.
     for &ep in entries {
         let root = tir.entry_points[ep].function;
         let mut stack: Vec<(tir::FunctionId, Vec<tir::FunctionId>)> = Vec::new();
-        let mut callees = Vec::new();
-        calls_in(&tir.functions[root], &tir.functions[root].body, &mut callees);
-        stack.push((root, callees));
+        stack.push((root, calls_in(&tir.functions[root])));
         seen[root.index()] = true;
         while let Some((f, pending)) = stack.last_mut() {
             if let Some(c) = pending.pop() {
                 if !seen[c.index()] {
                     seen[c.index()] = true;
-                    let mut cc = Vec::new();
-                    calls_in(&tir.functions[c], &tir.functions[c].body, &mut cc);
-                    stack.push((c, cc));
+                    stack.push((c, calls_in(&tir.functions[c])));
                 }
             } else {
                 order.push(*f);
@@ -1016,12 +1005,10 @@ fn builtin_uses(tir: &tir::Module) -> Vec<BTreeSet<BuiltinInput>> {
     loop {
         let mut changed = false;
         for (h, f) in tir.functions.iter() {
-            for (_, e) in f.exprs.iter() {
-                if let Expr::Call { function, .. } = e {
-                    let add: Vec<BuiltinInput> = uses[function.index()].iter().copied().collect();
-                    for b in add {
-                        changed |= uses[h.index()].insert(b);
-                    }
+            for (callee, _) in f.calls() {
+                let add: Vec<BuiltinInput> = uses[callee.index()].iter().copied().collect();
+                for b in add {
+                    changed |= uses[h.index()].insert(b);
                 }
             }
         }

@@ -4,17 +4,11 @@
 use super::Checker;
 use crate::arena::Handle;
 use crate::diagnostic::{Code, Diagnostic};
-use crate::tir::{Expr, FunctionId};
+use crate::tir::FunctionId;
 
 /// Every call a function makes, with the span of the call.
 pub(crate) fn calls(func: &crate::tir::Function) -> Vec<(FunctionId, crate::span::Span)> {
-    let mut out = Vec::new();
-    for (h, e) in func.exprs.iter() {
-        if let Expr::Call { function, .. } = e {
-            out.push((*function, func.exprs.span(h)));
-        }
-    }
-    out
+    func.calls().map(|(f, at)| (f, func.exprs.span(at))).collect()
 }
 
 impl Checker {
