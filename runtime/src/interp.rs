@@ -37,6 +37,7 @@ use patina_compiler::tir::{
     self, Access, BinaryOp, BuiltinInput, ConstValue, Expr, ExprId, FunctionId, Literal, LocalId, Module, Scalar, Stmt,
     Type, TypeId, UnaryOp,
 };
+use std::collections::HashMap;
 
 /// Pixels evaluated together.
 pub const LANES: usize = 64;
@@ -66,41 +67,59 @@ impl std::fmt::Display for EvalError {
 
 impl std::error::Error for EvalError {}
 
-/// A statement with the registers it needs.
+/// A statement with the instructions it runs first and the registers (word
+/// offset and size) it then reads.
 #[derive(Debug)]
 enum Code {
-    Init { local: LocalId, value: ExprId, code: Vec<ExprId> },
-    Store { place: tir::Place, value: ExprId, code: Vec<ExprId> },
-    If { cond: ExprId, code: Vec<ExprId>, accept: Vec<Code>, reject: Vec<Code> },
-    For { index: LocalId, start: ExprId, end: ExprId, cap: Option<u32>, code: Vec<ExprId>, body: Vec<Code> },
+    Init { local: LocalId, value: (u32, u32), code: Vec<Inst> },
+    Store { place: tir::Place, value: (u32, u32), indices: Vec<(u32, u32)>, code: Vec<Inst> },
+    If { cond: (u32, u32), code: Vec<Inst>, accept: Vec<Code>, reject: Vec<Code> },
+    For { index: LocalId, start: (u32, u32), end: (u32, u32), cap: Option<u32>, code: Vec<Inst>, body: Vec<Code> },
     Break,
     Continue,
-    Return { value: ExprId, code: Vec<ExprId> },
+    Return { value: (u32, u32), code: Vec<Inst> },
+}
+
+/// One instruction: computes expression `expr` into the register at word
+/// offset `dst`, `words` words long, from its operands' registers.
+#[derive(Debug, Clone, Copy)]
+struct Inst {
+    fast: Fast,
+    expr: ExprId,
+    dst: u32,
+    words: u32,
+    /// This instruction's operand registers in [`Compiled::operands`], in the order of `Expr::operands`.
+    ops: (u32, u32),
 }
 
 /// One function compiled for the interpreter.
+///
+/// The frame holds the locals, then the registers of invariant expressions
+/// (those that depend only on literals, constants, parameters of the entry
+/// point and built-in inputs, computed once per call by `prologue`), then the
+/// temporary registers, then the return value. Temporaries are allocated per
+/// statement with reuse after an operand's last use, so the working set of a
+/// long straight-line computation stays small enough for the L1 cache.
 #[derive(Debug)]
 struct Compiled {
-    /// Word offset and size of each expression's register.
-    expr_slot: Vec<(u32, u32)>,
-    /// Pre-decoded forms of the most common operations, by expression.
-    fast: Vec<Fast>,
     /// Word offset and size of each local.
     local_slot: Vec<(u32, u32)>,
+    /// Operand registers (word offset and size) of all instructions.
+    operands: Vec<(u32, u32)>,
+    prologue: Vec<Inst>,
     total_words: usize,
     body: Vec<Code>,
 }
 
-/// An operation decoded once, so evaluating it needs no type lookups.
+/// An operation decoded once, so evaluating it needs no type lookups. Fields are
+/// the word offsets of operand registers.
 #[derive(Debug, Clone, Copy)]
 enum Fast {
     /// Evaluated by the general path.
     General,
     /// Component-wise float arithmetic of two registers of the same size.
     Float(FloatOp, u32, u32),
-    /// Reading a local: a copy from its slot.
-    Copy(u32),
-    /// Wrapping integer arithmetic or bitwise logic on `int`/`uint` registers of one shape.
+    /// Wrapping integer arithmetic or bitwise logic on `int`/`uint` (or `bool`) registers of one shape.
     Int(IntOp, u32, u32),
     /// A float comparison of registers of one shape.
     FloatCmp(CmpOp, u32, u32),
@@ -109,7 +128,7 @@ enum Fast {
     /// A swizzle of a register: component indices.
     Swizzle(u32, [u8; 4], u8),
     /// A scalar register repeated `n` times.
-    Splat(u32, u8),
+    Splat(u32),
     /// A comparison of `int` (signed) or `uint`/`bool` registers of one shape.
     IntCmp(IntCmp, bool, u32, u32),
     /// `mix(a, b, t)` with all three of one shape.
@@ -118,8 +137,19 @@ enum Fast {
     Select(u32, u32, u32),
     /// `floor(x)`.
     Floor(u32),
+    /// Float negation.
+    Neg(u32),
+    /// Float `abs(x)`.
+    Abs(u32),
     /// A conversion between `float` and `int`/`uint` of one shape.
     Convert(Scalar, Scalar, u32),
+    /// Indexing a table of scalars (a module constant) by a scalar index: the
+    /// constant's number, the index register, the table length, whether the index is signed.
+    Table(u32, u32, u32, bool),
+    /// Gathering components into a vector from scalar registers.
+    Compose2(u32, u32),
+    Compose3(u32, u32, u32),
+    Compose4(u32, u32, u32, u32),
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -140,6 +170,11 @@ enum IntOp {
     And,
     Or,
     Xor,
+    Shl,
+    /// Logical shift right (`uint`).
+    Shr,
+    /// Arithmetic shift right (`int`).
+    Sar,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -158,105 +193,116 @@ enum FloatOp {
     Div,
 }
 
-fn decode(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], local_slot: &[(u32, u32)], e: ExprId) -> Fast {
+/// Decodes expression `e` into a fast form where one applies; `slot` gives its operands' registers.
+fn decode(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32), e: ExprId) -> Fast {
+    let is_float =
+        |t: TypeId| matches!(module.ty(t), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
+    let ty = f.expr_type(e);
     match &f.exprs[e] {
-        Expr::Binary { op, left, right } => {
-            let (lt, rt) = (f.expr_type(*left), f.expr_type(*right));
-            let same_shape = lt == rt
-                && matches!(module.ty(lt), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
-            let fop = match op {
-                BinaryOp::Add => Some(FloatOp::Add),
-                BinaryOp::Sub => Some(FloatOp::Sub),
-                BinaryOp::Mul => Some(FloatOp::Mul),
-                BinaryOp::Div => Some(FloatOp::Div),
-                _ => None,
-            };
-            match (same_shape, fop) {
-                (true, Some(fop)) => Fast::Float(fop, expr_slot[left.index()].0, expr_slot[right.index()].0),
-                _ => Fast::General,
-            }
-        }
-        Expr::Local(l) => Fast::Copy(local_slot[l.index()].0),
+        Expr::Binary { .. } => decode_binary(module, f, slot, e),
         Expr::Literal(lit) => Fast::Broadcast(match *lit {
             Literal::Bool(v) => u32::from(v),
             Literal::Int(v) => v as u32,
             Literal::Uint(v) => v,
             Literal::Float(v) => v.to_bits(),
         }),
-        Expr::Swizzle { vector, pattern, len } => Fast::Swizzle(expr_slot[vector.index()].0, *pattern, *len),
-        Expr::Splat { size, value } => Fast::Splat(expr_slot[value.index()].0, *size),
+        Expr::Swizzle { vector, pattern, len } => Fast::Swizzle(slot(*vector).0, *pattern, *len),
+        Expr::Splat { value, .. } => Fast::Splat(slot(*value).0),
+        Expr::Unary { op: UnaryOp::Neg, arg } if is_float(ty) => Fast::Neg(slot(*arg).0),
         Expr::Intrinsic { fun, args } => {
-            let slot = |k: usize| expr_slot[args[k].index()];
-            let same = args.iter().all(|a| expr_slot[a.index()].1 == expr_slot[e.index()].1);
+            let at = |k: usize| slot(args[k]).0;
+            let same = args.iter().all(|a| f.expr_type(*a) == ty);
             match fun {
-                Intrinsic::Mix if same && args.len() == 3 => Fast::Mix(slot(0).0, slot(1).0, slot(2).0),
-                Intrinsic::Select if same && args.len() == 3 => Fast::Select(slot(0).0, slot(1).0, slot(2).0),
-                Intrinsic::Floor => Fast::Floor(slot(0).0),
+                Intrinsic::Mix if same && args.len() == 3 => Fast::Mix(at(0), at(1), at(2)),
+                Intrinsic::Select if args.len() == 3 && slot(args[2]).1 == slot(e).1 => {
+                    Fast::Select(at(0), at(1), at(2))
+                }
+                Intrinsic::Floor => Fast::Floor(at(0)),
+                Intrinsic::Abs if is_float(ty) => Fast::Abs(at(0)),
                 _ => Fast::General,
             }
         }
         Expr::Convert { value, to } => {
-            let from = f.expr_type(*value);
-            let from = module.ty(from).scalar().unwrap_or(Scalar::Float);
+            let from = module.ty(f.expr_type(*value)).scalar().unwrap_or(Scalar::Float);
             match (from, *to) {
                 (Scalar::Float, Scalar::Int | Scalar::Uint) | (Scalar::Int | Scalar::Uint, Scalar::Float) => {
-                    Fast::Convert(from, *to, expr_slot[value.index()].0)
+                    Fast::Convert(from, *to, slot(*value).0)
                 }
                 _ => Fast::General,
             }
         }
+        Expr::Index { base, index } => {
+            let (len, elem) = index_info(module, f.expr_type(*base));
+            match &f.exprs[*base] {
+                Expr::Const(c) if words(module, elem) == 1 => Fast::Table(
+                    c.index() as u32,
+                    slot(*index).0,
+                    len,
+                    scalar_of(module, f.expr_type(*index)) == Scalar::Int,
+                ),
+                _ => Fast::General,
+            }
+        }
+        Expr::Compose { components, .. } if components.iter().all(|c| slot(*c).1 == 1) => match components[..] {
+            [a, b] => Fast::Compose2(slot(a).0, slot(b).0),
+            [a, b, c] => Fast::Compose3(slot(a).0, slot(b).0, slot(c).0),
+            [a, b, c, d] => Fast::Compose4(slot(a).0, slot(b).0, slot(c).0, slot(d).0),
+            _ => Fast::General,
+        },
         _ => Fast::General,
     }
 }
 
-/// Integer and comparison forms of a binary operation, when its operands share one shape.
-fn decode_binary(module: &Module, f: &tir::Function, expr_slot: &[(u32, u32)], e: ExprId) -> Fast {
+/// Fast forms of a binary operation, when its operands share one shape.
+fn decode_binary(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32), e: ExprId) -> Fast {
     let Expr::Binary { op, left, right } = &f.exprs[e] else { return Fast::General };
     let (lt, rt) = (f.expr_type(*left), f.expr_type(*right));
-    if lt != rt {
+    if lt != rt || !matches!(module.ty(lt), Type::Scalar(_) | Type::Vector { .. }) {
         return Fast::General;
     }
-    let (l, r) = (expr_slot[left.index()].0, expr_slot[right.index()].0);
-    match (module.ty(lt).scalar(), matches!(module.ty(lt), Type::Scalar(_) | Type::Vector { .. })) {
-        (Some(s @ (Scalar::Int | Scalar::Uint | Scalar::Bool)), true)
-            if matches!(
-                op,
-                BinaryOp::Eq | BinaryOp::Ne | BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge
-            ) =>
-        {
-            let c = match op {
-                BinaryOp::Eq => IntCmp::Eq,
-                BinaryOp::Ne => IntCmp::Ne,
-                BinaryOp::Lt => IntCmp::Lt,
-                BinaryOp::Le => IntCmp::Le,
-                BinaryOp::Gt => IntCmp::Gt,
-                _ => IntCmp::Ge,
-            };
-            Fast::IntCmp(c, s == Scalar::Int, l, r)
-        }
-        (Some(Scalar::Int | Scalar::Uint), true) => {
+    let (l, r) = (slot(*left).0, slot(*right).0);
+    let Some(s) = module.ty(lt).scalar() else { return Fast::General };
+    let cmp = match op {
+        BinaryOp::Eq => Some(IntCmp::Eq),
+        BinaryOp::Ne => Some(IntCmp::Ne),
+        BinaryOp::Lt => Some(IntCmp::Lt),
+        BinaryOp::Le => Some(IntCmp::Le),
+        BinaryOp::Gt => Some(IntCmp::Gt),
+        BinaryOp::Ge => Some(IntCmp::Ge),
+        _ => None,
+    };
+    match s {
+        Scalar::Float => match op {
+            BinaryOp::Add => Fast::Float(FloatOp::Add, l, r),
+            BinaryOp::Sub => Fast::Float(FloatOp::Sub, l, r),
+            BinaryOp::Mul => Fast::Float(FloatOp::Mul, l, r),
+            BinaryOp::Div => Fast::Float(FloatOp::Div, l, r),
+            BinaryOp::Lt => Fast::FloatCmp(CmpOp::Lt, l, r),
+            BinaryOp::Le => Fast::FloatCmp(CmpOp::Le, l, r),
+            BinaryOp::Gt => Fast::FloatCmp(CmpOp::Gt, l, r),
+            BinaryOp::Ge => Fast::FloatCmp(CmpOp::Ge, l, r),
+            _ => Fast::General,
+        },
+        Scalar::Int | Scalar::Uint | Scalar::Bool => {
+            if let Some(c) = cmp {
+                return Fast::IntCmp(c, s == Scalar::Int, l, r);
+            }
+            let int = s != Scalar::Bool;
             let iop = match op {
-                BinaryOp::Add => IntOp::Add,
-                BinaryOp::Sub => IntOp::Sub,
-                BinaryOp::Mul => IntOp::Mul,
-                BinaryOp::BitAnd => IntOp::And,
-                BinaryOp::BitOr => IntOp::Or,
+                BinaryOp::Add if int => IntOp::Add,
+                BinaryOp::Sub if int => IntOp::Sub,
+                BinaryOp::Mul if int => IntOp::Mul,
+                BinaryOp::Shl if int => IntOp::Shl,
+                BinaryOp::Shr if s == Scalar::Uint => IntOp::Shr,
+                BinaryOp::Shr if s == Scalar::Int => IntOp::Sar,
+                // Booleans are the words 0 and 1, so the bitwise forms are the logical ones.
+                BinaryOp::BitAnd | BinaryOp::And => IntOp::And,
+                BinaryOp::BitOr | BinaryOp::Or => IntOp::Or,
                 BinaryOp::BitXor => IntOp::Xor,
                 _ => return Fast::General,
             };
             Fast::Int(iop, l, r)
         }
-        (Some(Scalar::Float), true) => {
-            let cop = match op {
-                BinaryOp::Lt => CmpOp::Lt,
-                BinaryOp::Le => CmpOp::Le,
-                BinaryOp::Gt => CmpOp::Gt,
-                BinaryOp::Ge => CmpOp::Ge,
-                _ => return Fast::General,
-            };
-            Fast::FloatCmp(cop, l, r)
-        }
-        _ => Fast::General,
     }
 }
 
@@ -294,6 +340,33 @@ pub fn const_words(v: &ConstValue, out: &mut Vec<u32>) {
     }
 }
 
+/// The expressions statements use directly: values, conditions, loop bounds, store indices.
+fn statement_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
+    for s in &b.stmts {
+        match &s.kind {
+            Stmt::Init { value, .. } | Stmt::Return(value) => out.push(*value),
+            Stmt::Store { place, value } => {
+                out.push(*value);
+                out.extend(store_indices(place));
+            }
+            Stmt::If { cond, accept, reject } => {
+                out.push(*cond);
+                statement_roots(accept, out);
+                statement_roots(reject, out);
+            }
+            Stmt::For { start, end, body, .. } => {
+                out.extend([*start, *end]);
+                statement_roots(body, out);
+            }
+            Stmt::Break | Stmt::Continue => {}
+        }
+    }
+}
+
+fn store_indices(place: &tir::Place) -> impl Iterator<Item = ExprId> + '_ {
+    place.path.iter().filter_map(|a| if let Access::Index(i) = a { Some(*i) } else { None })
+}
+
 /// Constants that are only ever indexed (`PERM[i]`): their registers are never
 /// filled, and indexing reads the constant's words directly, so a table is not
 /// copied to every lane at every use.
@@ -308,47 +381,24 @@ fn indexed_constants(f: &tir::Function) -> Vec<bool> {
         }
     }
     // A constant a statement uses directly (a loop bound, a stored value) is needed whole.
-    fn roots(b: &tir::Block, out: &mut Vec<ExprId>) {
-        for s in &b.stmts {
-            match &s.kind {
-                Stmt::Init { value, .. } | Stmt::Return(value) => out.push(*value),
-                Stmt::Store { place, value } => {
-                    out.push(*value);
-                    out.extend(
-                        place.path.iter().filter_map(|a| if let Access::Index(i) = a { Some(*i) } else { None }),
-                    );
-                }
-                Stmt::If { cond, accept, reject } => {
-                    out.push(*cond);
-                    roots(accept, out);
-                    roots(reject, out);
-                }
-                Stmt::For { start, end, body, .. } => {
-                    out.extend([*start, *end]);
-                    roots(body, out);
-                }
-                Stmt::Break | Stmt::Continue => {}
-            }
-        }
-    }
     let mut direct = Vec::new();
-    roots(&f.body, &mut direct);
+    statement_roots(&f.body, &mut direct);
     for r in direct {
         only_indexed[r.index()] = false;
     }
     only_indexed
 }
 
-/// The registers a statement needs, operands before users, each once.
-fn schedule(f: &tir::Function, roots: &[ExprId], out: &mut Vec<ExprId>, seen: &mut [bool]) {
+/// The expressions `roots` need, operands before users, each once, not
+/// descending into expressions for which `external` holds (they have registers already).
+fn schedule(f: &tir::Function, roots: &[ExprId], external: &dyn Fn(ExprId) -> bool) -> Vec<ExprId> {
+    let mut out = Vec::new();
+    let mut seen = vec![false; f.exprs.len()];
     for &r in roots {
-        if seen[r.index()] {
-            continue;
-        }
         // Iterative post-order.
         let mut stack = vec![(r, false)];
         while let Some((e, expanded)) = stack.pop() {
-            if seen[e.index()] {
+            if seen[e.index()] || external(e) {
                 continue;
             }
             if expanded {
@@ -364,81 +414,182 @@ fn schedule(f: &tir::Function, roots: &[ExprId], out: &mut Vec<ExprId>, seen: &m
             }
         }
     }
+    out
 }
 
-fn compile_block(f: &tir::Function, b: &tir::Block, skip: &[bool]) -> Vec<Code> {
-    let sched = |roots: &[ExprId]| {
-        let mut out = Vec::new();
-        let mut seen = vec![false; f.exprs.len()];
-        schedule(f, roots, &mut out, &mut seen);
-        out.retain(|e| !skip[e.index()]);
-        out
-    };
-    b.stmts
-        .iter()
-        .map(|s| match &s.kind {
-            Stmt::Init { local, value } => Code::Init { local: *local, value: *value, code: sched(&[*value]) },
-            Stmt::Store { place, value } => {
-                let mut roots = vec![*value];
-                roots.extend(place.path.iter().filter_map(|a| if let Access::Index(i) = a { Some(*i) } else { None }));
-                Code::Store { place: place.clone(), value: *value, code: sched(&roots) }
+/// Compiles the statements of one function: schedules each statement's
+/// expressions and allocates their registers.
+struct FunctionCompiler<'a> {
+    module: &'a Module,
+    f: &'a tir::Function,
+    /// Registers that outlive statements: locals (read in place), invariant
+    /// expressions, and indexed-only constants (which have none: `(u32::MAX, 0)`).
+    fixed: Vec<Option<(u32, u32)>>,
+    /// Where temporaries start, and the most words any statement needs above it.
+    base: u32,
+    peak: u32,
+    operands: Vec<(u32, u32)>,
+}
+
+impl FunctionCompiler<'_> {
+    fn inst(&mut self, e: ExprId, dst: (u32, u32), slot: &dyn Fn(ExprId) -> (u32, u32)) -> Inst {
+        let start = self.operands.len() as u32;
+        let ops = self.f.exprs[e].operands();
+        self.operands.extend(ops.iter().map(|o| slot(*o)));
+        let fast = decode(self.module, self.f, slot, e);
+        Inst { fast, expr: e, dst: dst.0, words: dst.1, ops: (start, ops.len() as u32) }
+    }
+
+    /// The instructions computing `roots`, and the registers holding them.
+    fn list(&mut self, roots: &[ExprId]) -> (Vec<Inst>, Vec<(u32, u32)>) {
+        let (f, module) = (self.f, self.module);
+        let fixed = std::mem::take(&mut self.fixed);
+        let order = schedule(f, roots, &|e| fixed[e.index()].is_some());
+        let mut last_use: HashMap<ExprId, usize> = HashMap::new();
+        for (i, e) in order.iter().enumerate() {
+            for op in f.exprs[*e].operands() {
+                last_use.insert(op, i);
             }
-            Stmt::If { cond, accept, reject } => Code::If {
-                cond: *cond,
-                code: sched(&[*cond]),
-                accept: compile_block(f, accept, skip),
-                reject: compile_block(f, reject, skip),
-            },
-            Stmt::For { index, start, end, max_iterations, body } => Code::For {
-                index: *index,
-                start: *start,
-                end: *end,
-                cap: *max_iterations,
-                code: sched(&[*start, *end]),
-                body: compile_block(f, body, skip),
-            },
-            Stmt::Break => Code::Break,
-            Stmt::Continue => Code::Continue,
-            Stmt::Return(v) => Code::Return { value: *v, code: sched(&[*v]) },
+        }
+        for r in roots {
+            last_use.insert(*r, usize::MAX);
+        }
+        let mut slots: HashMap<ExprId, (u32, u32)> = HashMap::new();
+        let mut free: HashMap<u32, Vec<u32>> = HashMap::new();
+        let mut top = self.base;
+        let mut code = Vec::with_capacity(order.len());
+        for (i, &e) in order.iter().enumerate() {
+            let w = words(module, f.expr_type(e));
+            let off = free.get_mut(&w).and_then(Vec::pop).unwrap_or_else(|| {
+                top += w;
+                top - w
+            });
+            // The result is allocated before the operands it consumes are freed, so it never overlaps them.
+            slots.insert(e, (off, w));
+            let slot = |x: ExprId| fixed[x.index()].unwrap_or_else(|| slots[&x]);
+            let inst = self.inst(e, (off, w), &slot);
+            code.push(inst);
+            let mut ops = f.exprs[e].operands();
+            ops.sort_unstable_by_key(|x| x.index());
+            ops.dedup();
+            for op in ops {
+                if fixed[op.index()].is_none() && last_use.get(&op) == Some(&i) {
+                    let (o, ow) = slots[&op];
+                    free.entry(ow).or_default().push(o);
+                }
+            }
+        }
+        self.peak = self.peak.max(top - self.base);
+        let root_slots = roots.iter().map(|r| fixed[r.index()].unwrap_or_else(|| slots[r])).collect();
+        self.fixed = fixed;
+        (code, root_slots)
+    }
+
+    fn block(&mut self, b: &tir::Block) -> Vec<Code> {
+        b.stmts
+            .iter()
+            .map(|s| match &s.kind {
+                Stmt::Init { local, value } => {
+                    let (code, r) = self.list(&[*value]);
+                    Code::Init { local: *local, value: r[0], code }
+                }
+                Stmt::Store { place, value } => {
+                    let mut roots = vec![*value];
+                    roots.extend(store_indices(place));
+                    let (code, r) = self.list(&roots);
+                    Code::Store { place: place.clone(), value: r[0], indices: r[1..].to_vec(), code }
+                }
+                Stmt::If { cond, accept, reject } => {
+                    let (code, r) = self.list(&[*cond]);
+                    Code::If { cond: r[0], code, accept: self.block(accept), reject: self.block(reject) }
+                }
+                Stmt::For { index, start, end, max_iterations, body } => {
+                    let (code, r) = self.list(&[*start, *end]);
+                    Code::For {
+                        index: *index,
+                        start: r[0],
+                        end: r[1],
+                        cap: *max_iterations,
+                        code,
+                        body: self.block(body),
+                    }
+                }
+                Stmt::Break => Code::Break,
+                Stmt::Continue => Code::Continue,
+                Stmt::Return(v) => {
+                    let (code, r) = self.list(&[*v]);
+                    Code::Return { value: r[0], code }
+                }
+            })
+            .collect()
+    }
+}
+
+fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
+    let n = f.exprs.len();
+    let skip = indexed_constants(f);
+    // Invariant expressions: operands precede users, so one pass in arena order decides them.
+    let mut invariant = vec![false; n];
+    for (e, x) in f.exprs.iter() {
+        invariant[e.index()] = match x {
+            Expr::Literal(_) | Expr::Const(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::ZeroValue(_) => true,
+            Expr::Local(_) | Expr::Call { .. } => false,
+            other => other.operands().iter().all(|o| invariant[o.index()]),
+        };
+    }
+    let mut top = 0u32;
+    let local_slot: Vec<(u32, u32)> = f
+        .locals
+        .iter()
+        .map(|(_, l)| {
+            let w = words(module, l.ty);
+            top += w;
+            (top - w, w)
         })
-        .collect()
+        .collect();
+    let mut fixed: Vec<Option<(u32, u32)>> = vec![None; n];
+    for (e, x) in f.exprs.iter() {
+        if skip[e.index()] {
+            fixed[e.index()] = Some((u32::MAX, 0));
+        } else if let Expr::Local(l) = x {
+            fixed[e.index()] = Some(local_slot[l.index()]);
+        }
+    }
+    // The invariant expressions statements reach, outermost first.
+    let mut roots = Vec::new();
+    statement_roots(&f.body, &mut roots);
+    let mut hoisted = Vec::new();
+    let mut visited = vec![false; n];
+    while let Some(e) = roots.pop() {
+        if std::mem::replace(&mut visited[e.index()], true) || fixed[e.index()].is_some() {
+            continue;
+        }
+        if invariant[e.index()] {
+            hoisted.push(e);
+        } else {
+            roots.extend(f.exprs[e].operands());
+        }
+    }
+    hoisted.sort_unstable_by_key(|e| e.index());
+    let prologue_order = schedule(f, &hoisted, &|e| fixed[e.index()].is_some());
+    for e in &prologue_order {
+        let w = words(module, f.expr_type(*e));
+        fixed[e.index()] = Some((top, w));
+        top += w;
+    }
+    let mut c = FunctionCompiler { module, f, fixed, base: top, peak: 0, operands: Vec::new() };
+    let fixed = c.fixed.clone();
+    let slot = |x: ExprId| fixed[x.index()].unwrap_or((u32::MAX, 0));
+    let prologue = prologue_order.iter().map(|e| c.inst(*e, slot(*e), &slot)).collect();
+    let body = c.block(&f.body);
+    Compiled { local_slot, operands: c.operands, prologue, total_words: (c.base + c.peak) as usize, body }
 }
 
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
         let ir = crate::inline::inline_module(module);
-        let functions = ir
-            .iter()
-            .map(|f| {
-                let mut offset = 0u32;
-                let mut slot = |w: u32| {
-                    let s = (offset, w);
-                    offset += w;
-                    s
-                };
-                let expr_slot = f.expr_types.iter().map(|t| slot(words(module, *t))).collect();
-                let local_slot = f.locals.iter().map(|(_, l)| slot(words(module, l.ty))).collect();
-                let skip = indexed_constants(f);
-                let expr_slot: Vec<(u32, u32)> = expr_slot;
-                let local_slot: Vec<(u32, u32)> = local_slot;
-                let fast = f
-                    .exprs
-                    .handles()
-                    .map(|e| match decode(module, f, &expr_slot, &local_slot, e) {
-                        Fast::General => decode_binary(module, f, &expr_slot, e),
-                        fast => fast,
-                    })
-                    .collect();
-                Compiled {
-                    expr_slot,
-                    fast,
-                    local_slot,
-                    total_words: offset as usize,
-                    body: compile_block(f, &f.body, &skip),
-                }
-            })
-            .collect();
+        let functions = ir.iter().map(|f| compile_function(module, f)).collect();
         let consts = module
             .consts
             .iter()
@@ -455,7 +606,6 @@ impl<'m> Program<'m> {
         self.module
     }
 }
-
 /// Per-batch inputs: the built-in inputs of each lane and the uniforms.
 #[derive(Debug, Clone)]
 pub struct Inputs {
@@ -503,6 +653,38 @@ impl Frame {
     }
 }
 
+/// The registers of a frame around one destination register, which is
+/// borrowed mutably while the others are read.
+struct Regs<'a> {
+    lo: &'a [u32],
+    hi: &'a [u32],
+    /// Start and end of the destination, in frame words times lanes.
+    at: usize,
+    end: usize,
+}
+
+impl<'a> Regs<'a> {
+    /// Splits `words` at the destination register `dst` of `n` words.
+    #[inline(always)]
+    fn split(words: &'a mut [u32], dst: u32, n: u32) -> (&'a mut [u32], Regs<'a>) {
+        let (at, len) = (dst as usize * LANES, n as usize * LANES);
+        let (lo, rest) = words.split_at_mut(at);
+        let (out, hi) = rest.split_at_mut(len);
+        (out, Regs { lo, hi, at, end: at + len })
+    }
+
+    /// The register at word offset `off`, `len` frame words long (a multiple of the lanes).
+    #[inline(always)]
+    fn get(&self, off: u32, len: usize) -> &'a [u32] {
+        let off = off as usize * LANES;
+        if off < self.at {
+            &self.lo[off..off + len]
+        } else {
+            &self.hi[off - self.end..off - self.end + len]
+        }
+    }
+}
+
 #[inline]
 fn f(x: u32) -> f32 {
     f32::from_bits(x)
@@ -514,6 +696,27 @@ fn b(x: f32) -> u32 {
 
 fn scalar_of(module: &Module, t: TypeId) -> Scalar {
     module.ty(t).scalar().unwrap_or(Scalar::Float)
+}
+
+#[inline(always)]
+fn map1(out: &mut [u32], x: &[u32], op: impl Fn(u32) -> u32) {
+    for (o, x) in out.iter_mut().zip(x) {
+        *o = op(*x);
+    }
+}
+
+#[inline(always)]
+fn map2(out: &mut [u32], x: &[u32], y: &[u32], op: impl Fn(u32, u32) -> u32) {
+    for ((o, x), y) in out.iter_mut().zip(x).zip(y) {
+        *o = op(*x, *y);
+    }
+}
+
+#[inline(always)]
+fn map3(out: &mut [u32], x: &[u32], y: &[u32], z: &[u32], op: impl Fn(u32, u32, u32) -> u32) {
+    for (((o, x), y), z) in out.iter_mut().zip(x).zip(y).zip(z) {
+        *o = op(*x, *y, *z);
+    }
 }
 
 impl Machine<'_, '_> {
@@ -544,19 +747,24 @@ impl Machine<'_, '_> {
                 frame.slice_mut(dst).copy_from_slice(caller.slice(*slot));
             }
         }
-        let result = self.block(fid, &comp.body, &mut frame, mask);
+        let result =
+            self.run(fid, &mut frame, &comp.prologue).and_then(|()| self.block(fid, &comp.body, &mut frame, mask));
         out.copy_from_slice(frame.slice(frame.ret_slot));
         self.pool.push(frame.words);
         result.map(|_| ())
     }
 
-    fn run(&mut self, fid: FunctionId, frame: &mut Frame, code: &[ExprId]) -> Result<(), EvalError> {
+    fn run(&mut self, fid: FunctionId, frame: &mut Frame, code: &[Inst]) -> Result<(), EvalError> {
         self.steps += code.len() as u64;
         if self.steps > self.budget {
             return Err(EvalError::StepBudget(self.budget));
         }
-        for &e in code {
-            self.eval(fid, frame, e)?;
+        for inst in code {
+            if let Fast::General = inst.fast {
+                self.general(fid, frame, inst)?;
+            } else {
+                self.fast(&mut frame.words, inst);
+            }
         }
         Ok(())
     }
@@ -601,17 +809,24 @@ impl Machine<'_, '_> {
         match c {
             Code::Init { local, value, code } => {
                 self.run(fid, frame, code)?;
-                let src = frame.slice(comp.expr_slot[value.index()]).to_vec();
-                Self::masked_copy(frame.slice_mut(comp.local_slot[local.index()]), &src, mask);
+                let dst = comp.local_slot[local.index()];
+                if mask == u64::MAX {
+                    let (src, dst) = ((value.0 as usize * LANES), dst.0 as usize * LANES);
+                    frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
+                } else {
+                    let src = frame.slice(*value).to_vec();
+                    Self::masked_copy(frame.slice_mut(dst), &src, mask);
+                }
                 Ok(mask)
             }
-            Code::Store { place, value, code } => {
+            Code::Store { place, value, indices, code } => {
                 self.run(fid, frame, code)?;
-                let src = frame.slice(comp.expr_slot[value.index()]).to_vec();
+                let src = frame.slice(*value).to_vec();
                 let (base_off, _) = comp.local_slot[place.local.index()];
                 let mut ty = func.locals[place.local].ty;
                 // Word offset within the local, per lane when an index is dynamic.
-                let mut lane_off = vec![0u32; LANES];
+                let mut lane_off = [0u32; LANES];
+                let mut indices = indices.iter();
                 for a in &place.path {
                     match a {
                         Access::Field(k) => {
@@ -624,7 +839,8 @@ impl Machine<'_, '_> {
                         Access::Index(i) => {
                             let (len, elem) = index_info(module, ty);
                             let ew = words(module, elem);
-                            let idx = frame.slice(comp.expr_slot[i.index()]);
+                            let Some(slot) = indices.next() else { break };
+                            let idx = frame.slice(*slot);
                             let signed = scalar_of(module, func.expr_type(*i)) == Scalar::Int;
                             for l in 0..LANES {
                                 lane_off[l] += clamp_index(idx[l], signed, len) * ew;
@@ -657,7 +873,7 @@ impl Machine<'_, '_> {
             }
             Code::If { cond, code, accept, reject } => {
                 self.run(fid, frame, code)?;
-                let cm = Self::cond_mask(frame.slice(comp.expr_slot[cond.index()]));
+                let cm = Self::cond_mask(frame.slice(*cond));
                 let a = self.block(fid, accept, frame, mask & cm)?;
                 let r = self.block(fid, reject, frame, mask & !cm)?;
                 Ok(a | r)
@@ -666,8 +882,8 @@ impl Machine<'_, '_> {
                 self.run(fid, frame, code)?;
                 let uint = scalar_of(module, func.locals[*index].ty) == Scalar::Uint;
                 let islot = comp.local_slot[index.index()];
-                let start_w = frame.slice(comp.expr_slot[start.index()]).to_vec();
-                let end_w = frame.slice(comp.expr_slot[end.index()]).to_vec();
+                let start_w = frame.slice(*start).to_vec();
+                let end_w = frame.slice(*end).to_vec();
                 Self::masked_copy(frame.slice_mut(islot), &start_w, mask);
                 let mut live = mask;
                 let mut count = 0u32;
@@ -711,7 +927,7 @@ impl Machine<'_, '_> {
             Code::Return { value, code } => {
                 self.run(fid, frame, code)?;
                 let live = mask & !frame.returned;
-                let src = frame.slice(comp.expr_slot[value.index()]).to_vec();
+                let src = frame.slice(*value).to_vec();
                 let slot = frame.ret_slot;
                 Self::masked_copy(frame.slice_mut(slot), &src, live);
                 frame.returned |= live;
@@ -720,154 +936,128 @@ impl Machine<'_, '_> {
         }
     }
 
-    /// Computes one register from its operands.
-    fn eval(&mut self, fid: FunctionId, frame: &mut Frame, e: ExprId) -> Result<(), EvalError> {
+    /// Runs an instruction with a fast form.
+    #[inline(always)]
+    fn fast(&self, words: &mut [u32], inst: &Inst) {
+        let n = inst.words as usize * LANES;
+        let (out, regs) = Regs::split(words, inst.dst, inst.words);
+        let g = |off: u32| regs.get(off, n);
+        let g1 = |off: u32| regs.get(off, LANES);
+        match inst.fast {
+            Fast::General => {}
+            Fast::Float(op, l, r) => match op {
+                FloatOp::Add => map2(out, g(l), g(r), |x, y| b(f(x) + f(y))),
+                FloatOp::Sub => map2(out, g(l), g(r), |x, y| b(f(x) - f(y))),
+                FloatOp::Mul => map2(out, g(l), g(r), |x, y| b(f(x) * f(y))),
+                FloatOp::Div => map2(out, g(l), g(r), |x, y| b(f(x) / f(y))),
+            },
+            Fast::Int(op, l, r) => match op {
+                IntOp::Add => map2(out, g(l), g(r), u32::wrapping_add),
+                IntOp::Sub => map2(out, g(l), g(r), u32::wrapping_sub),
+                IntOp::Mul => map2(out, g(l), g(r), u32::wrapping_mul),
+                IntOp::And => map2(out, g(l), g(r), |x, y| x & y),
+                IntOp::Or => map2(out, g(l), g(r), |x, y| x | y),
+                IntOp::Xor => map2(out, g(l), g(r), |x, y| x ^ y),
+                IntOp::Shl => map2(out, g(l), g(r), |x, y| x << (y & 31)),
+                IntOp::Shr => map2(out, g(l), g(r), |x, y| x >> (y & 31)),
+                IntOp::Sar => map2(out, g(l), g(r), |x, y| ((x as i32) >> (y & 31)) as u32),
+            },
+            Fast::FloatCmp(op, l, r) => match op {
+                CmpOp::Lt => map2(out, g(l), g(r), |x, y| u32::from(f(x) < f(y))),
+                CmpOp::Le => map2(out, g(l), g(r), |x, y| u32::from(f(x) <= f(y))),
+                CmpOp::Gt => map2(out, g(l), g(r), |x, y| u32::from(f(x) > f(y))),
+                CmpOp::Ge => map2(out, g(l), g(r), |x, y| u32::from(f(x) >= f(y))),
+            },
+            Fast::IntCmp(op, signed, l, r) => {
+                let s = |x: u32| x as i32;
+                let (x, y) = (g(l), g(r));
+                match (op, signed) {
+                    (IntCmp::Eq, _) => map2(out, x, y, |x, y| u32::from(x == y)),
+                    (IntCmp::Ne, _) => map2(out, x, y, |x, y| u32::from(x != y)),
+                    (IntCmp::Lt, true) => map2(out, x, y, |x, y| u32::from(s(x) < s(y))),
+                    (IntCmp::Le, true) => map2(out, x, y, |x, y| u32::from(s(x) <= s(y))),
+                    (IntCmp::Gt, true) => map2(out, x, y, |x, y| u32::from(s(x) > s(y))),
+                    (IntCmp::Ge, true) => map2(out, x, y, |x, y| u32::from(s(x) >= s(y))),
+                    (IntCmp::Lt, false) => map2(out, x, y, |x, y| u32::from(x < y)),
+                    (IntCmp::Le, false) => map2(out, x, y, |x, y| u32::from(x <= y)),
+                    (IntCmp::Gt, false) => map2(out, x, y, |x, y| u32::from(x > y)),
+                    (IntCmp::Ge, false) => map2(out, x, y, |x, y| u32::from(x >= y)),
+                }
+            }
+            Fast::Mix(x, y, t) => map3(out, g(x), g(y), g(t), |x, y, t| b(f(x) * (1.0 - f(t)) + f(y) * f(t))),
+            Fast::Select(fl, tr, c) => map3(out, g(fl), g(tr), g(c), |fl, tr, c| {
+                let m = 0u32.wrapping_sub(u32::from(c != 0));
+                (tr & m) | (fl & !m)
+            }),
+            // `floor` is exact, so the standard library's (a single instruction where the CPU has one) matches `libm`.
+            Fast::Floor(x) => map1(out, g(x), |x| b(f(x).floor())),
+            Fast::Neg(x) => map1(out, g(x), |x| x ^ 0x8000_0000),
+            Fast::Abs(x) => map1(out, g(x), |x| x & 0x7fff_ffff),
+            Fast::Convert(from, to, x) => match (from, to) {
+                (Scalar::Int, _) => map1(out, g(x), |x| b(x as i32 as f32)),
+                (Scalar::Uint, _) => map1(out, g(x), |x| b(x as f32)),
+                (_, Scalar::Int) => map1(out, g(x), |x| f(x) as i32 as u32),
+                _ => map1(out, g(x), |x| f(x) as u32),
+            },
+            Fast::Broadcast(w) => out.fill(w),
+            Fast::Swizzle(src, pattern, len) => {
+                for (k, &c) in pattern[..len as usize].iter().enumerate() {
+                    out[k * LANES..(k + 1) * LANES].copy_from_slice(g1(src + u32::from(c)));
+                }
+            }
+            Fast::Splat(src) => {
+                let s = g1(src);
+                for chunk in out.chunks_exact_mut(LANES) {
+                    chunk.copy_from_slice(s);
+                }
+            }
+            Fast::Table(c, idx, len, signed) => {
+                let table = &self.program.consts[c as usize];
+                let hi = len.saturating_sub(1);
+                if signed {
+                    map1(out, g1(idx), |i| table[(i as i32).clamp(0, hi as i32) as usize]);
+                } else {
+                    map1(out, g1(idx), |i| table[i.min(hi) as usize]);
+                }
+            }
+            Fast::Compose2(a, c) => {
+                out[..LANES].copy_from_slice(g1(a));
+                out[LANES..].copy_from_slice(g1(c));
+            }
+            Fast::Compose3(a, c, d) => {
+                out[..LANES].copy_from_slice(g1(a));
+                out[LANES..2 * LANES].copy_from_slice(g1(c));
+                out[2 * LANES..].copy_from_slice(g1(d));
+            }
+            Fast::Compose4(a, c, d, e) => {
+                out[..LANES].copy_from_slice(g1(a));
+                out[LANES..2 * LANES].copy_from_slice(g1(c));
+                out[2 * LANES..3 * LANES].copy_from_slice(g1(d));
+                out[3 * LANES..].copy_from_slice(g1(e));
+            }
+        }
+    }
+
+    /// Runs an instruction by looking at its expression and types.
+    fn general(&mut self, fid: FunctionId, frame: &mut Frame, inst: &Inst) -> Result<(), EvalError> {
         let module = self.program.module;
         let func = &self.program.ir[fid.index()];
         let comp = &self.program.functions[fid.index()];
-        let dst_slot = comp.expr_slot[e.index()];
+        let e = inst.expr;
         let ty = func.expr_type(e);
-        let reg = |x: ExprId| comp.expr_slot[x.index()];
-        match comp.fast[e.index()] {
-            Fast::Float(op, l, r) => {
-                let w = &mut frame.words;
-                match op {
-                    FloatOp::Add => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) + f(y))),
-                    FloatOp::Sub => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) - f(y))),
-                    FloatOp::Mul => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) * f(y))),
-                    FloatOp::Div => lanewise2(w, dst_slot, l, r, |x, y| b(f(x) / f(y))),
-                }
-                return Ok(());
-            }
-            Fast::Int(op, l, r) => {
-                let w = &mut frame.words;
-                match op {
-                    IntOp::Add => lanewise2(w, dst_slot, l, r, u32::wrapping_add),
-                    IntOp::Sub => lanewise2(w, dst_slot, l, r, u32::wrapping_sub),
-                    IntOp::Mul => lanewise2(w, dst_slot, l, r, u32::wrapping_mul),
-                    IntOp::And => lanewise2(w, dst_slot, l, r, |x, y| x & y),
-                    IntOp::Or => lanewise2(w, dst_slot, l, r, |x, y| x | y),
-                    IntOp::Xor => lanewise2(w, dst_slot, l, r, |x, y| x ^ y),
-                }
-                return Ok(());
-            }
-            Fast::FloatCmp(op, l, r) => {
-                let w = &mut frame.words;
-                match op {
-                    CmpOp::Lt => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) < f(y))),
-                    CmpOp::Le => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) <= f(y))),
-                    CmpOp::Gt => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) > f(y))),
-                    CmpOp::Ge => lanewise2(w, dst_slot, l, r, |x, y| u32::from(f(x) >= f(y))),
-                }
-                return Ok(());
-            }
-            Fast::IntCmp(op, signed, l, r) => {
-                let w = &mut frame.words;
-                let s = |x: u32| x as i32;
-                match (op, signed) {
-                    (IntCmp::Eq, _) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x == y)),
-                    (IntCmp::Ne, _) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x != y)),
-                    (IntCmp::Lt, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) < s(y))),
-                    (IntCmp::Le, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) <= s(y))),
-                    (IntCmp::Gt, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) > s(y))),
-                    (IntCmp::Ge, true) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(s(x) >= s(y))),
-                    (IntCmp::Lt, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x < y)),
-                    (IntCmp::Le, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x <= y)),
-                    (IntCmp::Gt, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x > y)),
-                    (IntCmp::Ge, false) => lanewise2(w, dst_slot, l, r, |x, y| u32::from(x >= y)),
-                }
-                return Ok(());
-            }
-            Fast::Mix(x0, y0, t0) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let (x0, y0, t0) = (x0 as usize * LANES, y0 as usize * LANES, t0 as usize * LANES);
-                for (i, o) in rest[..n].iter_mut().enumerate() {
-                    let (x, y, t) = (f(lo[x0 + i]), f(lo[y0 + i]), f(lo[t0 + i]));
-                    *o = b(x * (1.0 - t) + y * t);
-                }
-                return Ok(());
-            }
-            Fast::Select(f0, t0, c0) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let (f0, t0, c0) = (f0 as usize * LANES, t0 as usize * LANES, c0 as usize * LANES);
-                for (i, o) in rest[..n].iter_mut().enumerate() {
-                    let m = 0u32.wrapping_sub(u32::from(lo[c0 + i] != 0));
-                    *o = (lo[t0 + i] & m) | (lo[f0 + i] & !m);
-                }
-                return Ok(());
-            }
-            Fast::Floor(x0) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let x0 = x0 as usize * LANES;
-                for (o, x) in rest[..n].iter_mut().zip(&lo[x0..x0 + n]) {
-                    *o = b(libm::floorf(f(*x)));
-                }
-                return Ok(());
-            }
-            Fast::Convert(from, to, x0) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let (lo, rest) = frame.words.split_at_mut(dst);
-                let x0 = x0 as usize * LANES;
-                for (o, x) in rest[..n].iter_mut().zip(&lo[x0..x0 + n]) {
-                    *o = convert(*x, from, to);
-                }
-                return Ok(());
-            }
-            Fast::Broadcast(w) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                frame.words[dst..dst + n].fill(w);
-                return Ok(());
-            }
-            Fast::Swizzle(src, pattern, len) => {
-                let dst = dst_slot.0 as usize * LANES;
-                for (k, &c) in pattern[..len as usize].iter().enumerate() {
-                    let from = (src as usize + c as usize) * LANES;
-                    frame.words.copy_within(from..from + LANES, dst + k * LANES);
-                }
-                return Ok(());
-            }
-            Fast::Splat(src, size) => {
-                let dst = dst_slot.0 as usize * LANES;
-                let from = src as usize * LANES;
-                for k in 0..size as usize {
-                    frame.words.copy_within(from..from + LANES, dst + k * LANES);
-                }
-                return Ok(());
-            }
-            Fast::Copy(from) => {
-                let (dst, n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-                let from = from as usize * LANES;
-                frame.words.copy_within(from..from + n, dst);
-                return Ok(());
-            }
-            Fast::General => {}
-        }
+        let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         // A call needs the whole caller frame for its arguments: it goes through a scratch buffer.
-        if let Expr::Call { function, args } = &func.exprs[e] {
+        if let Expr::Call { function, .. } = &func.exprs[e] {
+            let n = inst.words as usize * LANES;
             let mut out = std::mem::take(&mut self.scratch);
-            out.resize(dst_slot.1 as usize * LANES, 0);
-            let slots: Vec<(u32, u32)> = args.iter().map(|a| reg(*a)).collect();
-            let r = self.call(*function, Some((frame, &slots)), &mut out[..dst_slot.1 as usize * LANES], u64::MAX);
-            frame.slice_mut(dst_slot).copy_from_slice(&out[..dst_slot.1 as usize * LANES]);
+            out.resize(n, 0);
+            let r = self.call(*function, Some((frame, ops)), &mut out[..n], u64::MAX);
+            frame.slice_mut((inst.dst, inst.words)).copy_from_slice(&out[..n]);
             self.scratch = out;
             return r;
         }
-        // Operands precede their user, so their registers lie below the result's;
-        // locals lie above all registers. Split the frame to write the result in place.
-        let (dst_off, dst_n) = (dst_slot.0 as usize * LANES, dst_slot.1 as usize * LANES);
-        let (lo, rest) = frame.words.split_at_mut(dst_off);
-        let (out, hi) = rest.split_at_mut(dst_n);
-        let get = |(off, n): (u32, u32)| -> &[u32] {
-            let (off, n) = (off as usize * LANES, n as usize * LANES);
-            if off < dst_off {
-                &lo[off..off + n]
-            } else {
-                &hi[off - dst_off - dst_n..off - dst_off - dst_n + n]
-            }
-        };
+        let (out, regs) = Regs::split(&mut frame.words, inst.dst, inst.words);
+        let op = |k: usize| regs.get(ops[k].0, ops[k].1 as usize * LANES);
         match &func.exprs[e] {
             Expr::Literal(lit) => {
                 let w = match *lit {
@@ -880,7 +1070,7 @@ impl Machine<'_, '_> {
             }
             Expr::Const(c) => broadcast(&self.program.consts[c.index()], out),
             Expr::ZeroValue(_) => out.fill(0),
-            Expr::Local(l) => out.copy_from_slice(get(comp.local_slot[l.index()])),
+            Expr::Local(l) => out.copy_from_slice(regs.get(comp.local_slot[l.index()].0, out.len())),
             Expr::Uniform(i) => {
                 if let Some(ws) = self.uniforms.get(*i as usize) {
                     broadcast(ws, out);
@@ -903,11 +1093,11 @@ impl Machine<'_, '_> {
                     }
                 }
             }
-            Expr::Unary { op, arg } => {
-                let a = get(reg(*arg));
+            Expr::Unary { op: uop, .. } => {
+                let a = op(0);
                 let s = scalar_of(module, ty);
                 for (o, &x) in out.iter_mut().zip(a) {
-                    *o = match (op, s) {
+                    *o = match (uop, s) {
                         (UnaryOp::Neg, Scalar::Float) => b(-f(x)),
                         (UnaryOp::Neg, _) => (x as i32).wrapping_neg() as u32,
                         (UnaryOp::Not, _) => u32::from(x == 0),
@@ -915,10 +1105,10 @@ impl Machine<'_, '_> {
                     };
                 }
             }
-            Expr::Binary { op, left, right } => {
+            Expr::Binary { op: bop, left, right } => {
                 let lt = func.expr_type(*left);
                 let rt = func.expr_type(*right);
-                binary(module, *op, lt, rt, get(reg(*left)), get(reg(*right)), out);
+                binary(module, *bop, lt, rt, op(0), op(1), out);
             }
             Expr::Call { .. } => {}
             Expr::Intrinsic { fun, args } => {
@@ -927,33 +1117,33 @@ impl Machine<'_, '_> {
                 let mut arg_words: [&[u32]; 3] = [&[]; 3];
                 let mut arg_types = [ty; 3];
                 for (k, a) in args.iter().take(3).enumerate() {
-                    arg_words[k] = get(reg(*a));
+                    arg_words[k] = op(k);
                     arg_types[k] = func.expr_type(*a);
                 }
                 intrinsic(module, *fun, &arg_types[..n], &arg_words[..n], ty, out);
             }
             Expr::Compose { components, .. } => {
                 let mut at = 0;
-                for c in components {
-                    let src = get(reg(*c));
+                for k in 0..components.len() {
+                    let src = op(k);
                     out[at..at + src.len()].copy_from_slice(src);
                     at += src.len();
                 }
             }
-            Expr::Splat { value, .. } => {
-                let src = get(reg(*value));
+            Expr::Splat { .. } => {
+                let src = op(0);
                 for chunk in out.chunks_mut(LANES) {
                     chunk.copy_from_slice(src);
                 }
             }
             Expr::Convert { value, to } => {
                 let from = scalar_of(module, func.expr_type(*value));
-                for (o, &x) in out.iter_mut().zip(get(reg(*value))) {
+                for (o, &x) in out.iter_mut().zip(op(0)) {
                     *o = convert(x, from, *to);
                 }
             }
-            Expr::Swizzle { vector, pattern, len } => {
-                let src = get(reg(*vector));
+            Expr::Swizzle { pattern, len, .. } => {
+                let src = op(0);
                 for (k, &c) in pattern[..*len as usize].iter().enumerate() {
                     let c = c as usize;
                     out[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
@@ -964,7 +1154,7 @@ impl Machine<'_, '_> {
                 if let Type::Struct(s) = module.ty(bt) {
                     let skip: u32 =
                         module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
-                    let src = get(reg(*base));
+                    let src = op(0);
                     let n = out.len();
                     out.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
                 }
@@ -973,11 +1163,11 @@ impl Machine<'_, '_> {
                 let bt = func.expr_type(*base);
                 let (len, elem) = index_info(module, bt);
                 let ew = words(module, elem) as usize;
+                let idx = op(1);
+                let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
                 if let Expr::Const(c) = &func.exprs[*base] {
                     // An indexed table is read from the constant itself.
                     let table = &self.program.consts[c.index()];
-                    let idx = get(reg(*index));
-                    let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
                     for l in 0..LANES {
                         let k = clamp_index(idx[l], signed, len) as usize;
                         for w in 0..ew {
@@ -986,9 +1176,7 @@ impl Machine<'_, '_> {
                     }
                     return Ok(());
                 }
-                let src = get(reg(*base));
-                let idx = get(reg(*index));
-                let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
+                let src = op(0);
                 for l in 0..LANES {
                     let k = clamp_index(idx[l], signed, len) as usize;
                     for w in 0..ew {
@@ -1000,19 +1188,6 @@ impl Machine<'_, '_> {
         Ok(())
     }
 }
-
-/// Applies `op` lane by lane to two registers of the result's size, writing the
-/// result's register in place. Operands lie below the result (see `eval`).
-#[inline(always)]
-fn lanewise2(words: &mut [u32], dst: (u32, u32), left: u32, right: u32, op: impl Fn(u32, u32) -> u32) {
-    let (d, n) = (dst.0 as usize * LANES, dst.1 as usize * LANES);
-    let (lo, rest) = words.split_at_mut(d);
-    let (l0, r0) = (left as usize * LANES, right as usize * LANES);
-    for ((o, x), y) in rest[..n].iter_mut().zip(&lo[l0..l0 + n]).zip(&lo[r0..r0 + n]) {
-        *o = op(*x, *y);
-    }
-}
-
 fn broadcast(ws: &[u32], out: &mut [u32]) {
     for (chunk, w) in out.chunks_mut(LANES).zip(ws) {
         chunk.fill(*w);
