@@ -1,7 +1,7 @@
 //! The CPU interpreter against peers, side by side in one run, on a 1024 x 1024
 //! grid: fbm of 6 octaves of Perlin noise (ours, the `noise` crate's
 //! `Fbm<Perlin>`, fastnoise-lite's FBm, and a hand-written Rust loop of our
-//! algorithm), single 3D Perlin, and the marble example end to end; ours on 1
+//! algorithm; all four are 2D Perlin noise), single 3D Perlin, and the marble example end to end; ours on 1
 //! and 2 threads. Prints Msamples/s and the ratios the goals are stated in.
 //!
 //! Run with `cargo bench -p patina-runtime --bench noise`.
@@ -24,63 +24,55 @@ fn coord(i: u32) -> f32 {
     (i as f32 + 0.5) / N as f32 * SCALE
 }
 
-fn ours(src: &str, threads: usize) -> f32 {
+/// A checked program; checking is outside the timed region, as building a peer's noise object is.
+fn checked(src: &str) -> patina_compiler::tir::Module {
     let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
     assert!(!c.has_errors(), "{}", c.render());
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    let img = pool.install(|| render_cpu(&c.module, &Request::new(0, N, N)).unwrap());
+    c.module
+}
+
+/// Renders a checked program on a pool of 1 or 2 threads (compiling it for the interpreter included).
+fn ours(module: &patina_compiler::tir::Module, threads: usize) -> f32 {
+    static POOLS: std::sync::OnceLock<[rayon::ThreadPool; 2]> = std::sync::OnceLock::new();
+    let pools = POOLS.get_or_init(|| [1, 2].map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()));
+    let img = pools[threads - 1].install(|| render_cpu(module, &Request::new(0, N, N)).unwrap());
     img.pixels.iter().map(|p| p[0]).sum()
 }
 
 const OUR_FBM: &str = "use noise::{fbm};\ntexture b() -> float { fbm(uv * 16.0, octaves = 6) }";
 const OUR_PERLIN3: &str = "use noise::{perlin};\ntexture b() -> float { perlin(vec3(uv * 16.0, 0.5)) }";
 
-/// Perlin's improved noise and fbm written directly in Rust, the algorithm of `stdlib/noise.ptn`.
+/// Perlin's improved noise in 2D and fbm written directly in Rust, the algorithm of `stdlib/noise.ptn`.
 mod hand {
     fn p(i: i32) -> i32 {
         i32::from(super::perlin_table::PERM[(i & 255) as usize])
     }
-    fn grad(h: i32, x: f32, y: f32, z: f32) -> f32 {
-        let h = h & 15;
-        let u = if h < 8 { x } else { y };
-        let v = if h < 4 {
-            y
-        } else if h == 12 || h == 14 {
-            x
-        } else {
-            z
-        };
-        (if h & 1 == 0 { u } else { -u }) + (if h & 2 == 0 { v } else { -v })
+    /// The gradient as the standard library computes it: a table of 16 directions.
+    const GX: [f32; 16] = [1., -1., 1., -1., 1., -1., 1., -1., 0., 0., 0., 0., 1., 0., -1., 0.];
+    const GY: [f32; 16] = [1., 1., -1., -1., 0., 0., 0., 0., 1., -1., 1., -1., 1., -1., 1., -1.];
+    fn grad2(h: i32, x: f32, y: f32) -> f32 {
+        let h = (h & 15) as usize;
+        GX[h] * x + GY[h] * y
     }
-    pub fn perlin(x: f32, y: f32, z: f32) -> f32 {
+    /// The `z = 0` slice from its four corners, as `perlin(vec2)` in the standard library.
+    pub fn perlin2(x: f32, y: f32) -> f32 {
         let fade = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
         let mix = |a: f32, b: f32, t: f32| a * (1.0 - t) + b * t;
-        let (fx, fy, fz) = (x.floor(), y.floor(), z.floor());
-        let (xi, yi, zi) = ((fx as i32) & 255, (fy as i32) & 255, (fz as i32) & 255);
-        let (x, y, z) = (x - fx, y - fy, z - fz);
-        let (u, v, w) = (fade(x), fade(y), fade(z));
-        let a = p(xi) + yi;
-        let (aa, ab) = (p(a) + zi, p(a + 1) + zi);
-        let b = p(xi + 1) + yi;
-        let (ba, bb) = (p(b) + zi, p(b + 1) + zi);
+        let (fx, fy) = (x.floor(), y.floor());
+        let (xi, yi) = ((fx as i32) & 255, (fy as i32) & 255);
+        let (x, y) = (x - fx, y - fy);
+        let (u, v) = (fade(x), fade(y));
+        let (a, b) = (p(xi) + yi, p(xi + 1) + yi);
         mix(
-            mix(
-                mix(grad(p(aa), x, y, z), grad(p(ba), x - 1.0, y, z), u),
-                mix(grad(p(ab), x, y - 1.0, z), grad(p(bb), x - 1.0, y - 1.0, z), u),
-                v,
-            ),
-            mix(
-                mix(grad(p(aa + 1), x, y, z - 1.0), grad(p(ba + 1), x - 1.0, y, z - 1.0), u),
-                mix(grad(p(ab + 1), x, y - 1.0, z - 1.0), grad(p(bb + 1), x - 1.0, y - 1.0, z - 1.0), u),
-                v,
-            ),
-            w,
+            mix(grad2(p(p(a)), x, y), grad2(p(p(b)), x - 1.0, y), u),
+            mix(grad2(p(p(a + 1)), x, y - 1.0), grad2(p(p(b + 1)), x - 1.0, y - 1.0), u),
+            v,
         )
     }
     pub fn fbm(x: f32, y: f32) -> f32 {
         let (mut sum, mut amp, mut q) = (0.0, 1.0, (x, y));
         for _ in 0..6 {
-            sum += amp * perlin(q.0, q.1, 0.0);
+            sum += amp * perlin2(q.0, q.1);
             q = (q.0 * 2.0, q.1 * 2.0);
             amp *= 0.5;
         }
@@ -138,15 +130,16 @@ fn time(runs: usize, mut f: impl FnMut() -> f32) -> f64 {
 
 fn main() {
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
+    let (fbm, perlin3, marble) = (checked(OUR_FBM), checked(OUR_PERLIN3), checked(&marble));
     let mut c = Criterion::default().sample_size(10).configure_from_args();
     {
         let mut g = c.benchmark_group("noise 1024x1024");
-        g.bench_function("patina fbm6, 1 thread", |b| b.iter(|| ours(OUR_FBM, 1)));
-        g.bench_function("patina fbm6, 2 threads", |b| b.iter(|| ours(OUR_FBM, 2)));
+        g.bench_function("patina fbm6, 1 thread", |b| b.iter(|| ours(&fbm, 1)));
+        g.bench_function("patina fbm6, 2 threads", |b| b.iter(|| ours(&fbm, 2)));
         g.bench_function("noise-rs Fbm<Perlin> 6", |b| b.iter(noise_rs_fbm));
         g.bench_function("fastnoise-lite FBm Perlin 6", |b| b.iter(|| fastnoise(true, false)));
         g.bench_function("hand-written Rust fbm6", |b| b.iter(|| grid(hand::fbm)));
-        g.bench_function("patina perlin3, 1 thread", |b| b.iter(|| ours(OUR_PERLIN3, 1)));
+        g.bench_function("patina perlin3, 1 thread", |b| b.iter(|| ours(&perlin3, 1)));
         g.bench_function("noise-rs Perlin 3D", |b| b.iter(noise_rs_perlin3));
         g.bench_function("fastnoise-lite Perlin 3D", |b| b.iter(|| fastnoise(false, true)));
         g.bench_function("patina marble, 1 thread", |b| b.iter(|| ours(&marble, 1)));
@@ -155,16 +148,16 @@ fn main() {
     c.final_summary();
 
     let ms = |secs: f64| f64::from(N * N) / secs / 1e6;
-    let fbm1 = time(3, || ours(OUR_FBM, 1));
-    let fbm2 = time(3, || ours(OUR_FBM, 2));
-    let nrs = time(3, noise_rs_fbm);
-    let fnl = time(3, || fastnoise(true, false));
-    let hand = time(3, || grid(hand::fbm));
-    let p3 = time(3, || ours(OUR_PERLIN3, 1));
+    let fbm1 = time(5, || ours(&fbm, 1));
+    let fbm2 = time(5, || ours(&fbm, 2));
+    let nrs = time(5, noise_rs_fbm);
+    let fnl = time(5, || fastnoise(true, false));
+    let hand = time(5, || grid(hand::fbm));
+    let p3 = time(3, || ours(&perlin3, 1));
     let nrs3 = time(3, noise_rs_perlin3);
     let fnl3 = time(3, || fastnoise(false, true));
     let marble1 = time(3, || ours(&marble, 1));
-    println!("\nMsamples/s on a {N}x{N} grid (medians of 3):");
+    println!("\nMsamples/s on a {N}x{N} grid (medians of 5 for fbm, 3 otherwise):");
     println!("  patina fbm6:          {:7.2} (1 thread)  {:7.2} (2 threads)", ms(fbm1), ms(fbm2));
     println!("  noise-rs Fbm<Perlin>: {:7.2}", ms(nrs));
     println!("  fastnoise-lite FBm:   {:7.2}", ms(fnl));

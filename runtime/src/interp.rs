@@ -117,20 +117,44 @@ struct Compiled {
 enum Fast {
     /// Evaluated by the general path.
     General,
-    /// Component-wise float arithmetic of two registers of the same size.
-    Float(FloatOp, u32, u32),
-    /// Wrapping integer arithmetic or bitwise logic on `int`/`uint` (or `bool`) registers of one shape.
-    Int(IntOp, u32, u32),
-    /// A float comparison of registers of one shape.
-    FloatCmp(CmpOp, u32, u32),
+    /// Component-wise float arithmetic and comparisons of two registers of one shape.
+    FAdd(u32, u32),
+    FSub(u32, u32),
+    FMul(u32, u32),
+    FDiv(u32, u32),
+    FLt(u32, u32),
+    FLe(u32, u32),
+    FGt(u32, u32),
+    FGe(u32, u32),
+    /// Wrapping integer arithmetic and bitwise logic on `int`/`uint` (or `bool`) registers of one shape.
+    IAdd(u32, u32),
+    ISub(u32, u32),
+    IMul(u32, u32),
+    And(u32, u32),
+    Or(u32, u32),
+    Xor(u32, u32),
+    Shl(u32, u32),
+    /// Logical shift right (`uint`).
+    Shr(u32, u32),
+    /// Arithmetic shift right (`int`).
+    Sar(u32, u32),
+    /// Comparisons of words: equality for any scalar but float, order signed (`S`) or unsigned (`U`).
+    Eq(u32, u32),
+    Ne(u32, u32),
+    SLt(u32, u32),
+    SLe(u32, u32),
+    SGt(u32, u32),
+    SGe(u32, u32),
+    ULt(u32, u32),
+    ULe(u32, u32),
+    UGt(u32, u32),
+    UGe(u32, u32),
     /// A literal: every lane gets the word.
     Broadcast(u32),
     /// A swizzle of a register: component indices.
     Swizzle(u32, [u8; 4], u8),
-    /// A scalar register repeated `n` times.
+    /// A scalar register repeated for each component.
     Splat(u32),
-    /// A comparison of `int` (signed) or `uint`/`bool` registers of one shape.
-    IntCmp(IntCmp, bool, u32, u32),
     /// `mix(a, b, t)` with all three of one shape.
     Mix(u32, u32, u32),
     /// `select(f, t, c)` with a condition of the same shape.
@@ -141,8 +165,11 @@ enum Fast {
     Neg(u32),
     /// Float `abs(x)`.
     Abs(u32),
-    /// A conversion between `float` and `int`/`uint` of one shape.
-    Convert(Scalar, Scalar, u32),
+    /// Conversions between `float` and `int`/`uint` of one shape.
+    IntToFloat(u32),
+    UintToFloat(u32),
+    FloatToInt(u32),
+    FloatToUint(u32),
     /// Indexing a table of scalars (a module constant) by a scalar index: the
     /// constant's number, the index register, the table length, whether the index is signed.
     Table(u32, u32, u32, bool),
@@ -150,47 +177,6 @@ enum Fast {
     Compose2(u32, u32),
     Compose3(u32, u32, u32),
     Compose4(u32, u32, u32, u32),
-}
-
-#[derive(Debug, Clone, Copy)]
-enum IntCmp {
-    Eq,
-    Ne,
-    Lt,
-    Le,
-    Gt,
-    Ge,
-}
-
-#[derive(Debug, Clone, Copy)]
-enum IntOp {
-    Add,
-    Sub,
-    Mul,
-    And,
-    Or,
-    Xor,
-    Shl,
-    /// Logical shift right (`uint`).
-    Shr,
-    /// Arithmetic shift right (`int`).
-    Sar,
-}
-
-#[derive(Debug, Clone, Copy)]
-enum CmpOp {
-    Lt,
-    Le,
-    Gt,
-    Ge,
-}
-
-#[derive(Debug, Clone, Copy)]
-enum FloatOp {
-    Add,
-    Sub,
-    Mul,
-    Div,
 }
 
 /// Decodes expression `e` into a fast form where one applies; `slot` gives its operands' registers.
@@ -224,17 +210,19 @@ fn decode(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32
         }
         Expr::Convert { value, to } => {
             let from = module.ty(f.expr_type(*value)).scalar().unwrap_or(Scalar::Float);
+            let x = slot(*value).0;
             match (from, *to) {
-                (Scalar::Float, Scalar::Int | Scalar::Uint) | (Scalar::Int | Scalar::Uint, Scalar::Float) => {
-                    Fast::Convert(from, *to, slot(*value).0)
-                }
+                (Scalar::Int, Scalar::Float) => Fast::IntToFloat(x),
+                (Scalar::Uint, Scalar::Float) => Fast::UintToFloat(x),
+                (Scalar::Float, Scalar::Int) => Fast::FloatToInt(x),
+                (Scalar::Float, Scalar::Uint) => Fast::FloatToUint(x),
                 _ => Fast::General,
             }
         }
         Expr::Index { base, index } => {
             let (len, elem) = index_info(module, f.expr_type(*base));
             match &f.exprs[*base] {
-                Expr::Const(c) if words(module, elem) == 1 => Fast::Table(
+                Expr::Const(c) if words(module, elem) == 1 && len > 0 => Fast::Table(
                     c.index() as u32,
                     slot(*index).0,
                     len,
@@ -262,48 +250,40 @@ fn decode_binary(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u
     }
     let (l, r) = (slot(*left).0, slot(*right).0);
     let Some(s) = module.ty(lt).scalar() else { return Fast::General };
-    let cmp = match op {
-        BinaryOp::Eq => Some(IntCmp::Eq),
-        BinaryOp::Ne => Some(IntCmp::Ne),
-        BinaryOp::Lt => Some(IntCmp::Lt),
-        BinaryOp::Le => Some(IntCmp::Le),
-        BinaryOp::Gt => Some(IntCmp::Gt),
-        BinaryOp::Ge => Some(IntCmp::Ge),
-        _ => None,
+    let (int, signed) = (s != Scalar::Bool, s == Scalar::Int);
+    let make: fn(u32, u32) -> Fast = match (s, op) {
+        (Scalar::Float, BinaryOp::Add) => Fast::FAdd,
+        (Scalar::Float, BinaryOp::Sub) => Fast::FSub,
+        (Scalar::Float, BinaryOp::Mul) => Fast::FMul,
+        (Scalar::Float, BinaryOp::Div) => Fast::FDiv,
+        (Scalar::Float, BinaryOp::Lt) => Fast::FLt,
+        (Scalar::Float, BinaryOp::Le) => Fast::FLe,
+        (Scalar::Float, BinaryOp::Gt) => Fast::FGt,
+        (Scalar::Float, BinaryOp::Ge) => Fast::FGe,
+        (Scalar::Float, _) => return Fast::General,
+        (_, BinaryOp::Eq) => Fast::Eq,
+        (_, BinaryOp::Ne) => Fast::Ne,
+        (_, BinaryOp::Lt) if signed => Fast::SLt,
+        (_, BinaryOp::Le) if signed => Fast::SLe,
+        (_, BinaryOp::Gt) if signed => Fast::SGt,
+        (_, BinaryOp::Ge) if signed => Fast::SGe,
+        (_, BinaryOp::Lt) => Fast::ULt,
+        (_, BinaryOp::Le) => Fast::ULe,
+        (_, BinaryOp::Gt) => Fast::UGt,
+        (_, BinaryOp::Ge) => Fast::UGe,
+        (_, BinaryOp::Add) if int => Fast::IAdd,
+        (_, BinaryOp::Sub) if int => Fast::ISub,
+        (_, BinaryOp::Mul) if int => Fast::IMul,
+        (_, BinaryOp::Shl) if int => Fast::Shl,
+        (_, BinaryOp::Shr) if signed => Fast::Sar,
+        (_, BinaryOp::Shr) if int => Fast::Shr,
+        // Booleans are the words 0 and 1, so the bitwise forms are the logical ones.
+        (_, BinaryOp::BitAnd | BinaryOp::And) => Fast::And,
+        (_, BinaryOp::BitOr | BinaryOp::Or) => Fast::Or,
+        (_, BinaryOp::BitXor) => Fast::Xor,
+        _ => return Fast::General,
     };
-    match s {
-        Scalar::Float => match op {
-            BinaryOp::Add => Fast::Float(FloatOp::Add, l, r),
-            BinaryOp::Sub => Fast::Float(FloatOp::Sub, l, r),
-            BinaryOp::Mul => Fast::Float(FloatOp::Mul, l, r),
-            BinaryOp::Div => Fast::Float(FloatOp::Div, l, r),
-            BinaryOp::Lt => Fast::FloatCmp(CmpOp::Lt, l, r),
-            BinaryOp::Le => Fast::FloatCmp(CmpOp::Le, l, r),
-            BinaryOp::Gt => Fast::FloatCmp(CmpOp::Gt, l, r),
-            BinaryOp::Ge => Fast::FloatCmp(CmpOp::Ge, l, r),
-            _ => Fast::General,
-        },
-        Scalar::Int | Scalar::Uint | Scalar::Bool => {
-            if let Some(c) = cmp {
-                return Fast::IntCmp(c, s == Scalar::Int, l, r);
-            }
-            let int = s != Scalar::Bool;
-            let iop = match op {
-                BinaryOp::Add if int => IntOp::Add,
-                BinaryOp::Sub if int => IntOp::Sub,
-                BinaryOp::Mul if int => IntOp::Mul,
-                BinaryOp::Shl if int => IntOp::Shl,
-                BinaryOp::Shr if s == Scalar::Uint => IntOp::Shr,
-                BinaryOp::Shr if s == Scalar::Int => IntOp::Sar,
-                // Booleans are the words 0 and 1, so the bitwise forms are the logical ones.
-                BinaryOp::BitAnd | BinaryOp::And => IntOp::And,
-                BinaryOp::BitOr | BinaryOp::Or => IntOp::Or,
-                BinaryOp::BitXor => IntOp::Xor,
-                _ => return Fast::General,
-            };
-            Fast::Int(iop, l, r)
-        }
-    }
+    make(l, r)
 }
 
 /// A module ready to evaluate.
@@ -580,7 +560,7 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
     let mut c = FunctionCompiler { module, f, fixed, base: top, peak: 0, operands: Vec::new() };
     let fixed = c.fixed.clone();
     let slot = |x: ExprId| fixed[x.index()].unwrap_or((u32::MAX, 0));
-    let prologue = prologue_order.iter().map(|e| c.inst(*e, slot(*e), &slot)).collect();
+    let prologue: Vec<Inst> = prologue_order.iter().map(|e| c.inst(*e, slot(*e), &slot)).collect();
     let body = c.block(&f.body);
     Compiled { local_slot, operands: c.operands, prologue, total_words: (c.base + c.peak) as usize, body }
 }
@@ -759,12 +739,14 @@ impl Machine<'_, '_> {
         if self.steps > self.budget {
             return Err(EvalError::StepBudget(self.budget));
         }
-        for inst in code {
-            if let Fast::General = inst.fast {
-                self.general(fid, frame, inst)?;
-            } else {
-                self.fast(&mut frame.words, inst);
-            }
+        let mut rest = code;
+        while !rest.is_empty() {
+            // Runs of fast instructions go to one loop compiled for the CPU's vector width.
+            let k = rest.iter().position(|i| matches!(i.fast, Fast::General)).unwrap_or(rest.len());
+            run_fast(&self.program.consts, &mut frame.words, &rest[..k]);
+            let Some(general) = rest.get(k) else { break };
+            self.general(fid, frame, general)?;
+            rest = &rest[k + 1..];
         }
         Ok(())
     }
@@ -821,8 +803,13 @@ impl Machine<'_, '_> {
             }
             Code::Store { place, value, indices, code } => {
                 self.run(fid, frame, code)?;
-                let src = frame.slice(*value).to_vec();
                 let (base_off, _) = comp.local_slot[place.local.index()];
+                if place.path.is_empty() && mask == u64::MAX {
+                    let (src, dst) = ((value.0 as usize * LANES), base_off as usize * LANES);
+                    frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
+                    return Ok(mask);
+                }
+                let src = frame.slice(*value).to_vec();
                 let mut ty = func.locals[place.local].ty;
                 // Word offset within the local, per lane when an index is dynamic.
                 let mut lane_off = [0u32; LANES];
@@ -932,108 +919,6 @@ impl Machine<'_, '_> {
                 Self::masked_copy(frame.slice_mut(slot), &src, live);
                 frame.returned |= live;
                 Ok(0)
-            }
-        }
-    }
-
-    /// Runs an instruction with a fast form.
-    #[inline(always)]
-    fn fast(&self, words: &mut [u32], inst: &Inst) {
-        let n = inst.words as usize * LANES;
-        let (out, regs) = Regs::split(words, inst.dst, inst.words);
-        let g = |off: u32| regs.get(off, n);
-        let g1 = |off: u32| regs.get(off, LANES);
-        match inst.fast {
-            Fast::General => {}
-            Fast::Float(op, l, r) => match op {
-                FloatOp::Add => map2(out, g(l), g(r), |x, y| b(f(x) + f(y))),
-                FloatOp::Sub => map2(out, g(l), g(r), |x, y| b(f(x) - f(y))),
-                FloatOp::Mul => map2(out, g(l), g(r), |x, y| b(f(x) * f(y))),
-                FloatOp::Div => map2(out, g(l), g(r), |x, y| b(f(x) / f(y))),
-            },
-            Fast::Int(op, l, r) => match op {
-                IntOp::Add => map2(out, g(l), g(r), u32::wrapping_add),
-                IntOp::Sub => map2(out, g(l), g(r), u32::wrapping_sub),
-                IntOp::Mul => map2(out, g(l), g(r), u32::wrapping_mul),
-                IntOp::And => map2(out, g(l), g(r), |x, y| x & y),
-                IntOp::Or => map2(out, g(l), g(r), |x, y| x | y),
-                IntOp::Xor => map2(out, g(l), g(r), |x, y| x ^ y),
-                IntOp::Shl => map2(out, g(l), g(r), |x, y| x << (y & 31)),
-                IntOp::Shr => map2(out, g(l), g(r), |x, y| x >> (y & 31)),
-                IntOp::Sar => map2(out, g(l), g(r), |x, y| ((x as i32) >> (y & 31)) as u32),
-            },
-            Fast::FloatCmp(op, l, r) => match op {
-                CmpOp::Lt => map2(out, g(l), g(r), |x, y| u32::from(f(x) < f(y))),
-                CmpOp::Le => map2(out, g(l), g(r), |x, y| u32::from(f(x) <= f(y))),
-                CmpOp::Gt => map2(out, g(l), g(r), |x, y| u32::from(f(x) > f(y))),
-                CmpOp::Ge => map2(out, g(l), g(r), |x, y| u32::from(f(x) >= f(y))),
-            },
-            Fast::IntCmp(op, signed, l, r) => {
-                let s = |x: u32| x as i32;
-                let (x, y) = (g(l), g(r));
-                match (op, signed) {
-                    (IntCmp::Eq, _) => map2(out, x, y, |x, y| u32::from(x == y)),
-                    (IntCmp::Ne, _) => map2(out, x, y, |x, y| u32::from(x != y)),
-                    (IntCmp::Lt, true) => map2(out, x, y, |x, y| u32::from(s(x) < s(y))),
-                    (IntCmp::Le, true) => map2(out, x, y, |x, y| u32::from(s(x) <= s(y))),
-                    (IntCmp::Gt, true) => map2(out, x, y, |x, y| u32::from(s(x) > s(y))),
-                    (IntCmp::Ge, true) => map2(out, x, y, |x, y| u32::from(s(x) >= s(y))),
-                    (IntCmp::Lt, false) => map2(out, x, y, |x, y| u32::from(x < y)),
-                    (IntCmp::Le, false) => map2(out, x, y, |x, y| u32::from(x <= y)),
-                    (IntCmp::Gt, false) => map2(out, x, y, |x, y| u32::from(x > y)),
-                    (IntCmp::Ge, false) => map2(out, x, y, |x, y| u32::from(x >= y)),
-                }
-            }
-            Fast::Mix(x, y, t) => map3(out, g(x), g(y), g(t), |x, y, t| b(f(x) * (1.0 - f(t)) + f(y) * f(t))),
-            Fast::Select(fl, tr, c) => map3(out, g(fl), g(tr), g(c), |fl, tr, c| {
-                let m = 0u32.wrapping_sub(u32::from(c != 0));
-                (tr & m) | (fl & !m)
-            }),
-            // `floor` is exact, so the standard library's (a single instruction where the CPU has one) matches `libm`.
-            Fast::Floor(x) => map1(out, g(x), |x| b(f(x).floor())),
-            Fast::Neg(x) => map1(out, g(x), |x| x ^ 0x8000_0000),
-            Fast::Abs(x) => map1(out, g(x), |x| x & 0x7fff_ffff),
-            Fast::Convert(from, to, x) => match (from, to) {
-                (Scalar::Int, _) => map1(out, g(x), |x| b(x as i32 as f32)),
-                (Scalar::Uint, _) => map1(out, g(x), |x| b(x as f32)),
-                (_, Scalar::Int) => map1(out, g(x), |x| f(x) as i32 as u32),
-                _ => map1(out, g(x), |x| f(x) as u32),
-            },
-            Fast::Broadcast(w) => out.fill(w),
-            Fast::Swizzle(src, pattern, len) => {
-                for (k, &c) in pattern[..len as usize].iter().enumerate() {
-                    out[k * LANES..(k + 1) * LANES].copy_from_slice(g1(src + u32::from(c)));
-                }
-            }
-            Fast::Splat(src) => {
-                let s = g1(src);
-                for chunk in out.chunks_exact_mut(LANES) {
-                    chunk.copy_from_slice(s);
-                }
-            }
-            Fast::Table(c, idx, len, signed) => {
-                let table = &self.program.consts[c as usize];
-                let hi = len.saturating_sub(1);
-                if signed {
-                    map1(out, g1(idx), |i| table[(i as i32).clamp(0, hi as i32) as usize]);
-                } else {
-                    map1(out, g1(idx), |i| table[i.min(hi) as usize]);
-                }
-            }
-            Fast::Compose2(a, c) => {
-                out[..LANES].copy_from_slice(g1(a));
-                out[LANES..].copy_from_slice(g1(c));
-            }
-            Fast::Compose3(a, c, d) => {
-                out[..LANES].copy_from_slice(g1(a));
-                out[LANES..2 * LANES].copy_from_slice(g1(c));
-                out[2 * LANES..].copy_from_slice(g1(d));
-            }
-            Fast::Compose4(a, c, d, e) => {
-                out[..LANES].copy_from_slice(g1(a));
-                out[LANES..2 * LANES].copy_from_slice(g1(c));
-                out[2 * LANES..3 * LANES].copy_from_slice(g1(d));
-                out[3 * LANES..].copy_from_slice(g1(e));
             }
         }
     }
@@ -1188,6 +1073,163 @@ impl Machine<'_, '_> {
         Ok(())
     }
 }
+
+/// Runs instructions that all have fast forms, on the widest vectors the CPU has.
+fn run_fast(consts: &[Vec<u32>], words: &mut [u32], code: &[Inst]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, as just checked.
+        #[allow(unsafe_code)]
+        unsafe {
+            run_fast_avx2(consts, words, code);
+        }
+        return;
+    }
+    run_fast_portable(consts, words, code);
+}
+
+/// [`run_fast`] compiled for AVX2: the lane loops become 8-wide. Rust never
+/// contracts `a * b + c` into a fused multiply-add, so results are
+/// bit-identical to the portable build.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn run_fast_avx2(consts: &[Vec<u32>], words: &mut [u32], code: &[Inst]) {
+    for inst in code {
+        fast::<true>(consts, words, inst);
+    }
+}
+
+fn run_fast_portable(consts: &[Vec<u32>], words: &mut [u32], code: &[Inst]) {
+    for inst in code {
+        fast::<false>(consts, words, inst);
+    }
+}
+
+/// Table lookups with AVX2 gathers, eight lanes at a time. `table` is not empty.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gather_avx2(out: &mut [u32], idx: &[u32], table: &[u32], signed: bool) {
+    use std::arch::x86_64::{
+        __m256i, _mm256_i32gather_epi32, _mm256_loadu_si256, _mm256_max_epi32, _mm256_min_epi32, _mm256_min_epu32,
+        _mm256_set1_epi32, _mm256_setzero_si256, _mm256_storeu_si256,
+    };
+    let hi = _mm256_set1_epi32((table.len() - 1) as i32);
+    for (o, i) in out.chunks_exact_mut(8).zip(idx.chunks_exact(8)) {
+        // SAFETY: `i` and `o` hold eight words each, and the clamped indices lie within `table`.
+        #[allow(unsafe_code)]
+        unsafe {
+            let v = _mm256_loadu_si256(i.as_ptr().cast::<__m256i>());
+            let k = if signed {
+                _mm256_min_epi32(_mm256_max_epi32(v, _mm256_setzero_si256()), hi)
+            } else {
+                _mm256_min_epu32(v, hi)
+            };
+            let g = _mm256_i32gather_epi32::<4>(table.as_ptr().cast::<i32>(), k);
+            _mm256_storeu_si256(o.as_mut_ptr().cast::<__m256i>(), g);
+        }
+    }
+}
+
+/// Runs an instruction with a fast form; `AVX2` when called from code compiled for it.
+#[inline(always)]
+fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
+    let n = inst.words as usize * LANES;
+    let (out, regs) = Regs::split(words, inst.dst, inst.words);
+    let g = |off: u32| regs.get(off, n);
+    let g1 = |off: u32| regs.get(off, LANES);
+    match inst.fast {
+        Fast::General => {}
+        Fast::FAdd(l, r) => map2(out, g(l), g(r), |x, y| b(f(x) + f(y))),
+        Fast::FSub(l, r) => map2(out, g(l), g(r), |x, y| b(f(x) - f(y))),
+        Fast::FMul(l, r) => map2(out, g(l), g(r), |x, y| b(f(x) * f(y))),
+        Fast::FDiv(l, r) => map2(out, g(l), g(r), |x, y| b(f(x) / f(y))),
+        Fast::FLt(l, r) => map2(out, g(l), g(r), |x, y| u32::from(f(x) < f(y))),
+        Fast::FLe(l, r) => map2(out, g(l), g(r), |x, y| u32::from(f(x) <= f(y))),
+        Fast::FGt(l, r) => map2(out, g(l), g(r), |x, y| u32::from(f(x) > f(y))),
+        Fast::FGe(l, r) => map2(out, g(l), g(r), |x, y| u32::from(f(x) >= f(y))),
+        Fast::IAdd(l, r) => map2(out, g(l), g(r), u32::wrapping_add),
+        Fast::ISub(l, r) => map2(out, g(l), g(r), u32::wrapping_sub),
+        Fast::IMul(l, r) => map2(out, g(l), g(r), u32::wrapping_mul),
+        Fast::And(l, r) => map2(out, g(l), g(r), |x, y| x & y),
+        Fast::Or(l, r) => map2(out, g(l), g(r), |x, y| x | y),
+        Fast::Xor(l, r) => map2(out, g(l), g(r), |x, y| x ^ y),
+        Fast::Shl(l, r) => map2(out, g(l), g(r), |x, y| x << (y & 31)),
+        Fast::Shr(l, r) => map2(out, g(l), g(r), |x, y| x >> (y & 31)),
+        Fast::Sar(l, r) => map2(out, g(l), g(r), |x, y| ((x as i32) >> (y & 31)) as u32),
+        Fast::Eq(l, r) => map2(out, g(l), g(r), |x, y| u32::from(x == y)),
+        Fast::Ne(l, r) => map2(out, g(l), g(r), |x, y| u32::from(x != y)),
+        Fast::SLt(l, r) => map2(out, g(l), g(r), |x, y| u32::from((x as i32) < (y as i32))),
+        Fast::SLe(l, r) => map2(out, g(l), g(r), |x, y| u32::from((x as i32) <= (y as i32))),
+        Fast::SGt(l, r) => map2(out, g(l), g(r), |x, y| u32::from((x as i32) > (y as i32))),
+        Fast::SGe(l, r) => map2(out, g(l), g(r), |x, y| u32::from((x as i32) >= (y as i32))),
+        Fast::ULt(l, r) => map2(out, g(l), g(r), |x, y| u32::from(x < y)),
+        Fast::ULe(l, r) => map2(out, g(l), g(r), |x, y| u32::from(x <= y)),
+        Fast::UGt(l, r) => map2(out, g(l), g(r), |x, y| u32::from(x > y)),
+        Fast::UGe(l, r) => map2(out, g(l), g(r), |x, y| u32::from(x >= y)),
+        Fast::Mix(x, y, t) => map3(out, g(x), g(y), g(t), |x, y, t| b(f(x) * (1.0 - f(t)) + f(y) * f(t))),
+        Fast::Select(fl, tr, c) => map3(out, g(fl), g(tr), g(c), |fl, tr, c| {
+            let m = 0u32.wrapping_sub(u32::from(c != 0));
+            (tr & m) | (fl & !m)
+        }),
+        // `floor` is exact, so the standard library's (a single instruction where the CPU has one) matches `libm`.
+        Fast::Floor(x) => map1(out, g(x), |x| b(f(x).floor())),
+        Fast::Neg(x) => map1(out, g(x), |x| x ^ 0x8000_0000),
+        Fast::Abs(x) => map1(out, g(x), |x| x & 0x7fff_ffff),
+        Fast::IntToFloat(x) => map1(out, g(x), |x| b(x as i32 as f32)),
+        Fast::UintToFloat(x) => map1(out, g(x), |x| b(x as f32)),
+        // Rust's float-to-integer casts saturate and send NaN to 0, as the language defines.
+        Fast::FloatToInt(x) => map1(out, g(x), |x| f(x) as i32 as u32),
+        Fast::FloatToUint(x) => map1(out, g(x), |x| f(x) as u32),
+        Fast::Broadcast(w) => out.fill(w),
+        Fast::Swizzle(src, pattern, len) => {
+            for (k, &c) in pattern[..len as usize].iter().enumerate() {
+                out[k * LANES..(k + 1) * LANES].copy_from_slice(g1(src + u32::from(c)));
+            }
+        }
+        Fast::Splat(src) => {
+            let s = g1(src);
+            for chunk in out.chunks_exact_mut(LANES) {
+                chunk.copy_from_slice(s);
+            }
+        }
+        Fast::Table(c, idx, len, signed) => {
+            // Slicing the table to the clamp's range lets the compiler drop the
+            // per-lane bounds checks and vectorize the loop into gathers.
+            let hi = len.saturating_sub(1);
+            let table = &consts[c as usize][..=hi as usize];
+            #[cfg(target_arch = "x86_64")]
+            if AVX2 {
+                // SAFETY: `AVX2` is set only in `run_fast_avx2`, which runs where the CPU has AVX2.
+                #[allow(unsafe_code)]
+                unsafe {
+                    gather_avx2(out, g1(idx), table, signed);
+                }
+                return;
+            }
+            if signed {
+                map1(out, g1(idx), |i| table[(i as i32).clamp(0, hi as i32) as usize]);
+            } else {
+                map1(out, g1(idx), |i| table[i.min(hi) as usize]);
+            }
+        }
+        Fast::Compose2(a, c) => {
+            out[..LANES].copy_from_slice(g1(a));
+            out[LANES..].copy_from_slice(g1(c));
+        }
+        Fast::Compose3(a, c, d) => {
+            out[..LANES].copy_from_slice(g1(a));
+            out[LANES..2 * LANES].copy_from_slice(g1(c));
+            out[2 * LANES..].copy_from_slice(g1(d));
+        }
+        Fast::Compose4(a, c, d, e) => {
+            out[..LANES].copy_from_slice(g1(a));
+            out[LANES..2 * LANES].copy_from_slice(g1(c));
+            out[2 * LANES..3 * LANES].copy_from_slice(g1(d));
+            out[3 * LANES..].copy_from_slice(g1(e));
+        }
+    }
+}
+
 fn broadcast(ws: &[u32], out: &mut [u32]) {
     for (chunk, w) in out.chunks_mut(LANES).zip(ws) {
         chunk.fill(*w);

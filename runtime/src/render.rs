@@ -83,13 +83,18 @@ pub fn render_cpu_with_progress(
     let uniforms = interp::uniform_words(module, r.entry, &r.overrides);
     let out_words = interp::words(module, ep.output) as usize;
     let (w, h, d) = (r.width, r.height, r.depth);
-    let strips: Vec<(u32, u32)> = (0..d).flat_map(|z| (0..h.div_ceil(2)).map(move |s| (z, s * 2))).collect();
+    // The image, cut into strips of two rows (one quad high) that threads fill in place.
+    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * d as usize];
+    let mut strips: Vec<(u32, u32, &mut [[f32; 4]])> = Vec::new();
+    for (z, slice) in pixels.chunks_mut(w as usize * h as usize).enumerate() {
+        for (s, rows) in slice.chunks_mut(2 * w as usize).enumerate() {
+            strips.push((z as u32, 2 * s as u32, rows));
+        }
+    }
     let total = strips.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let rows: Result<Vec<Vec<[f32; 4]>>, EvalError> = strips
-        .par_iter()
-        .map_init(interp::Workspace::default, |ws, &(z, y0)| {
-            let mut row = vec![[0.0f32; 4]; w as usize * 2];
+    let result: Result<(), EvalError> =
+        strips.into_par_iter().try_for_each_init(interp::Workspace::default, |ws, (z, y0, row)| {
             let mut inputs = Inputs { time: r.time, ..Inputs::default() };
             for x0 in (0..w).step_by(LANES / 2) {
                 for lane in 0..LANES {
@@ -125,21 +130,12 @@ pub fn render_cpu_with_progress(
                     row[((py - y0) * w + px) as usize] = rgba;
                 }
             }
-            let rows_here = (h - y0).min(2) as usize;
-            row.truncate(rows_here * w as usize);
             let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(finished, total);
-            Ok(row)
-        })
-        .collect();
-    let rows = rows.map_err(|e| e.to_string())?;
-    Ok(Image {
-        width: w,
-        height: h,
-        depth: d,
-        pixels: rows.into_iter().flatten().collect(),
-        is_color: ep.output_is_color,
-    })
+            Ok(())
+        });
+    result.map_err(|e| e.to_string())?;
+    Ok(Image { width: w, height: h, depth: d, pixels, is_color: ep.output_is_color })
 }
 
 /// Evaluates an entry point at given points: `uv` for a texture, `(u, v, w)`

@@ -277,6 +277,14 @@ fn perlin_matches_the_2002_reference() {
 }
 
 #[test]
+fn perlin_2d_is_the_z0_slice_of_perlin_3d() {
+    let src = "use noise::{perlin};\ntexture t() -> vec2 { let q = (uv - 0.5) * 300.0; vec2(perlin(q), perlin(vec3(q, 0.0))) }";
+    for px in render(src, 96, 80) {
+        assert_eq!(px[0], px[1]);
+    }
+}
+
+#[test]
 fn progress_reaches_the_total() {
     use std::sync::atomic::{AtomicUsize, Ordering};
     let c = check("t.ptn", "texture t() -> float { uv.x }", &mut NoModules);
