@@ -84,6 +84,8 @@ struct Lowerer<'a> {
     out: naga::Module,
     types: Types,
     consts: HashMap<tir::ConstId, Handle<naga::Constant>>,
+    /// Private copies of constant arrays that are indexed dynamically (see [`Lowerer::const_table`]).
+    const_tables: HashMap<tir::ConstId, Handle<naga::GlobalVariable>>,
     functions: HashMap<tir::FunctionId, Handle<naga::Function>>,
     /// Built-in inputs each function needs, directly or through callees.
     builtins: Vec<BTreeSet<BuiltinInput>>,
@@ -258,6 +260,32 @@ impl<'a> Lowerer<'a> {
         let h = self.out.constants.append(naga::Constant { name: Some(name), ty, init }, Span::UNDEFINED);
         self.consts.insert(c, h);
         h
+    }
+
+    /// A module-scope private variable initialized with constant `c`. Naga indexes
+    /// arrays dynamically only through a pointer; pointing into this variable
+    /// spares copying the whole table into a function local at every lookup.
+    /// Nothing writes it.
+    fn const_table(&mut self, c: tir::ConstId) -> Handle<naga::GlobalVariable> {
+        if let Some(&g) = self.const_tables.get(&c) {
+            return g;
+        }
+        let k = self.constant(c);
+        let (ty, name) = (self.out.constants[k].ty, self.out.constants[k].name.clone());
+        let init = self.out.global_expressions.append(naga::Expression::Constant(k), Span::UNDEFINED);
+        let g = self.out.global_variables.append(
+            naga::GlobalVariable {
+                name: name.map(|n| format!("{n}_table")),
+                space: naga::AddressSpace::Private,
+                binding: None,
+                ty,
+                init: Some(init),
+                memory_decorations: Default::default(),
+            },
+            Span::UNDEFINED,
+        );
+        self.const_tables.insert(c, g);
+        g
     }
 
     /// Lowers one function body. `env` says where inputs come from.
@@ -688,6 +716,10 @@ impl<'a> Lowerer<'a> {
                             let var = self.var(b, *l);
                             b.append(naga::Expression::LocalVariable(var), sp)
                         }
+                        Expr::Const(c) => {
+                            let g = self.const_table(*c);
+                            b.append(naga::Expression::GlobalVariable(g), sp)
+                        }
                         _ => {
                             let v = self.expr(b, env, *base);
                             let t = self.ty(base_ty);
@@ -1036,6 +1068,7 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
         out: naga::Module::default(),
         types: Types { cache: HashMap::default() },
         consts: HashMap::default(),
+        const_tables: HashMap::default(),
         functions: HashMap::default(),
         builtins: builtin_uses(tir),
     };
