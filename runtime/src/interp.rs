@@ -10,8 +10,15 @@
 //! parts) and stored structure-of-arrays: word `w` of a value holds one entry
 //! per lane, contiguously, so each operation is a tight loop the compiler
 //! vectorizes. Each function is compiled once into a register program: every
-//! expression of the typed IR is a register, and every statement carries the
-//! list of registers it must compute, in dependency order.
+//! statement carries the instructions computing the expressions it needs, in
+//! dependency order, each writing one register. Registers are allocated per
+//! statement and reused after their last use, so a long computation touches
+//! a few kilobytes; locals are read in place; expressions that depend only on
+//! literals, constants, parameters and built-in inputs are computed once per
+//! call (the prologue). Common operations are decoded into fast forms whose
+//! lane loops are compiled twice, portably and for AVX2 (chosen at run time;
+//! both give the same bits, as no operation is contracted into a fused
+//! multiply-add). The rest go through a general path that looks at types.
 //!
 //! **Control flow** uses lane masks (a `u64`, one bit per lane): `if` runs both
 //! branches under complementary masks, loops run while any lane is still in
@@ -1074,10 +1081,19 @@ impl Machine<'_, '_> {
     }
 }
 
+static SIMD: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Whether fast instructions may use the CPU's vector extensions (AVX2) when
+/// it has them; on by default. Both ways give the same bits: this switch is for
+/// tests and measurements.
+pub fn set_simd(enabled: bool) {
+    SIMD.store(enabled, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Runs instructions that all have fast forms, on the widest vectors the CPU has.
 fn run_fast(consts: &[Vec<u32>], words: &mut [u32], code: &[Inst]) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if SIMD.load(std::sync::atomic::Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, as just checked.
         #[allow(unsafe_code)]
         unsafe {

@@ -285,6 +285,22 @@ fn perlin_2d_is_the_z0_slice_of_perlin_3d() {
 }
 
 #[test]
+fn vector_and_portable_lane_loops_agree_to_the_bit() {
+    let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
+    let src = "use noise::{fbm, perlin};\nuse hash::{pcg};\ntexture t() -> vec4 { \
+        let q = uv * 37.0 - 11.0; \
+        vec4(fbm(q, octaves = 6), perlin(vec3(q, uv.y * 5.0)), float(pcg(uvec2(ivec2(q * 9.0))) >> 8u), floor(q.x) / q.y) }";
+    for program in [marble.as_str(), src] {
+        patina_runtime::interp::set_simd(false);
+        let portable = render(program, 70, 30);
+        patina_runtime::interp::set_simd(true);
+        let vector = render(program, 70, 30);
+        let bits = |px: &[[f32; 4]]| px.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&portable), bits(&vector));
+    }
+}
+
+#[test]
 fn progress_reaches_the_total() {
     use std::sync::atomic::{AtomicUsize, Ordering};
     let c = check("t.ptn", "texture t() -> float { uv.x }", &mut NoModules);
