@@ -115,17 +115,23 @@ fn noise_rs_perlin3() -> f32 {
     grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
 }
 
-/// Median seconds of `runs` runs.
-fn time(runs: usize, mut f: impl FnMut() -> f32) -> f64 {
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
+/// Median seconds per task over `rounds` rounds; each round runs every task
+/// once, so a slow spell of a shared machine falls on all of them alike.
+fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64> {
+    let mut t = vec![Vec::new(); tasks.len()];
+    for _ in 0..rounds {
+        for (k, task) in tasks.iter_mut().enumerate() {
             let s = Instant::now();
-            black_box(f());
-            s.elapsed().as_secs_f64()
+            black_box(task());
+            t[k].push(s.elapsed().as_secs_f64());
+        }
+    }
+    t.iter_mut()
+        .map(|v| {
+            v.sort_by(f64::total_cmp);
+            v[rounds / 2]
         })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[runs / 2]
+        .collect()
 }
 
 fn main() {
@@ -148,16 +154,22 @@ fn main() {
     c.final_summary();
 
     let ms = |secs: f64| f64::from(N * N) / secs / 1e6;
-    let fbm1 = time(5, || ours(&fbm, 1));
-    let fbm2 = time(5, || ours(&fbm, 2));
-    let nrs = time(5, noise_rs_fbm);
-    let fnl = time(5, || fastnoise(true, false));
-    let hand = time(5, || grid(hand::fbm));
-    let p3 = time(3, || ours(&perlin3, 1));
-    let nrs3 = time(3, noise_rs_perlin3);
-    let fnl3 = time(3, || fastnoise(false, true));
-    let marble1 = time(3, || ours(&marble, 1));
-    println!("\nMsamples/s on a {N}x{N} grid (medians of 5 for fbm, 3 otherwise):");
+    let m = medians(
+        7,
+        &mut [
+            &mut || ours(&fbm, 1),
+            &mut || ours(&fbm, 2),
+            &mut noise_rs_fbm,
+            &mut || fastnoise(true, false),
+            &mut || grid(hand::fbm),
+            &mut || ours(&perlin3, 1),
+            &mut noise_rs_perlin3,
+            &mut || fastnoise(false, true),
+            &mut || ours(&marble, 1),
+        ],
+    );
+    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1] = m[..] else { unreachable!() };
+    println!("\nMsamples/s on a {N}x{N} grid (medians of 7 interleaved rounds):");
     println!("  patina fbm6:          {:7.2} (1 thread)  {:7.2} (2 threads)", ms(fbm1), ms(fbm2));
     println!("  noise-rs Fbm<Perlin>: {:7.2}", ms(nrs));
     println!("  fastnoise-lite FBm:   {:7.2}", ms(fnl));
