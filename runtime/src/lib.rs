@@ -1,6 +1,12 @@
-//! The Patina runtime: the CPU interpreter (the reference semantics) and
-//! rendering of entry points to images. The `patina` command line is built on it.
+//! The Patina runtime: the CPU interpreter (the reference semantics), the GPU
+//! executor on wgpu, and the embedding API over both ([`Runtime`], [`Program`]).
+//! The `patina` command line is built on it.
 
+pub mod api;
+pub mod gpu;
 pub mod inline;
 pub mod interp;
 pub mod render;
+
+pub use api::{Backend, Error, Program, Runtime, Value};
+pub use render::{Image, Request};

@@ -416,24 +416,13 @@ fn parse_sets(
     entry: usize,
     sets: &[String],
 ) -> Result<Vec<(usize, patina_compiler::tir::ConstValue)>, String> {
-    let ep = &module.entry_points[entry];
     let mut out = Vec::new();
     for s in sets {
         let Some((name, value)) = s.split_once('=') else {
             return Err(format!("--set takes NAME=VALUE, got `{s}`"));
         };
-        let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
-            let names: Vec<&str> = ep.params.iter().map(|p| p.name.as_str()).collect();
-            return Err(format!("`{}` has no parameter `{name}`; its parameters are: {}", ep.name, names.join(", ")));
-        };
-        let p = &ep.params[i];
-        let v = patina_runtime::render::parse_value(module, p.ty, value).map_err(|e| format!("--set {name}: {e}"))?;
-        if let (Some((lo, hi)), Some(x)) = (p.range, v.as_f64()) {
-            if x < lo || x > hi {
-                return Err(format!("--set {name}: {x} is outside the parameter's range {}..{}", lo as f32, hi as f32));
-            }
-        }
-        out.push((i, v));
+        let v = patina_runtime::render::param_value(module, entry, name, value).map_err(|e| format!("--set {e}"))?;
+        out.push(v);
     }
     Ok(out)
 }

@@ -52,7 +52,7 @@ pub struct Image {
     pub is_color: bool,
 }
 
-fn check_size(r: &Request) -> Result<(), String> {
+pub fn check_size(r: &Request) -> Result<(), String> {
     for (what, v) in [("width", r.width), ("height", r.height), ("depth", r.depth)] {
         if v == 0 || v > MAX_SIDE {
             return Err(format!("{what} must be between 1 and {MAX_SIDE}, got {v}"));
@@ -173,6 +173,25 @@ pub fn eval_points(
         }
     }
     Ok(results)
+}
+
+/// Finds parameter `name` of entry point `entry` and parses `text` as its value,
+/// refusing unknown names, wrong types and values outside the declared range.
+pub fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Result<(usize, ConstValue), String> {
+    let ep = &module.entry_points[entry];
+    let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
+        let names: Vec<&str> = ep.params.iter().map(|p| p.name.as_str()).collect();
+        let list = if names.is_empty() { "it has none".to_string() } else { format!("its parameters are: {}", names.join(", ")) };
+        return Err(format!("`{}` has no parameter `{name}`; {list}", ep.name));
+    };
+    let p = &ep.params[i];
+    let v = parse_value(module, p.ty, text).map_err(|e| format!("{name}: {e}"))?;
+    if let (Some((lo, hi)), Some(x)) = (p.range, v.as_f64()) {
+        if x < lo || x > hi {
+            return Err(format!("{name}: {x} is outside the parameter's range {}..{}", lo as f32, hi as f32));
+        }
+    }
+    Ok((i, v))
 }
 
 /// Parses a parameter value written on the command line for a parameter of

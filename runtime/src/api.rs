@@ -1,0 +1,307 @@
+//! The embedding API: compile once, set parameters by name, render on the CPU
+//! interpreter or the GPU with the same request.
+//!
+//! ```
+//! use patina_runtime::{Backend, Program, Runtime};
+//!
+//! let runtime = Runtime::auto(); // the GPU when an adapter opens, else the CPU
+//! let mut program = Program::compile("rings.ptn", "
+//!     texture rings(scale: float = 4.0) -> float { fract(length(uv - 0.5) * scale) }
+//! ").expect("compiles");
+//! program.set("scale", 8.0).expect("a float parameter");
+//! let request = program.request("rings", 64, 64).expect("an entry point");
+//! let image = program.render(&runtime, Backend::Cpu, &request).expect("renders");
+//! assert_eq!(image.pixels.len(), 64 * 64);
+//! ```
+
+use crate::gpu::{self, Gpu, Pipeline};
+use crate::render::{self, Image, Request};
+use patina_compiler::tir::{ConstValue, Module};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+/// Where to render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The CPU interpreter, the reference semantics.
+    Cpu,
+    /// The GPU; an error when the runtime has no GPU.
+    Gpu,
+    /// The GPU when the runtime has one, else the CPU.
+    Auto,
+}
+
+/// What went wrong, with the whole message a user needs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Error {
+    /// The source has errors: the diagnostics, rendered.
+    Compile(String),
+    /// No GPU adapter could be opened.
+    NoAdapter(String),
+    /// A parameter name, type or value was refused.
+    Parameter(String),
+    /// A request the backends cannot serve (size, entry point).
+    Request(String),
+    /// The GPU reported an error (validation, out of memory, device lost).
+    Gpu(String),
+    /// The interpreter stopped (step budget).
+    Eval(String),
+}
+
+impl std::fmt::Display for Error {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Error::Compile(s)
+            | Error::NoAdapter(s)
+            | Error::Parameter(s)
+            | Error::Request(s)
+            | Error::Gpu(s)
+            | Error::Eval(s) => f.write_str(s),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// The devices a program can render on: always the CPU, and a GPU when one was opened.
+#[derive(Debug)]
+pub struct Runtime {
+    gpu: Option<Gpu>,
+    /// Why there is no GPU, for [`Runtime::auto`].
+    no_gpu: Option<String>,
+}
+
+impl Runtime {
+    /// Opens the best GPU adapter wgpu finds; no adapter is [`Error::NoAdapter`].
+    pub fn new() -> Result<Runtime, Error> {
+        Gpu::new().map(|g| Runtime { gpu: Some(g), no_gpu: None }).map_err(Error::NoAdapter)
+    }
+
+    /// A GPU when an adapter opens, else only the CPU; [`Runtime::note`] says why.
+    pub fn auto() -> Runtime {
+        match Gpu::new() {
+            Ok(g) => Runtime { gpu: Some(g), no_gpu: None },
+            Err(e) => Runtime { gpu: None, no_gpu: Some(e) },
+        }
+    }
+
+    /// Only the CPU interpreter.
+    pub fn cpu() -> Runtime {
+        Runtime { gpu: None, no_gpu: Some("the runtime was created for the CPU only".into()) }
+    }
+
+    /// Renders on the host application's device.
+    pub fn with_device(device: wgpu::Device, queue: wgpu::Queue) -> Runtime {
+        Runtime { gpu: Some(Gpu::with_device(device, queue)), no_gpu: None }
+    }
+
+    pub fn gpu(&self) -> Option<&Gpu> {
+        self.gpu.as_ref()
+    }
+
+    /// Why this runtime has no GPU, when it has none.
+    pub fn note(&self) -> Option<&str> {
+        self.no_gpu.as_deref()
+    }
+
+    /// The backend `b` resolves to on this runtime.
+    pub fn resolve(&self, b: Backend) -> Result<Backend, Error> {
+        match (b, &self.gpu) {
+            (Backend::Cpu, _) | (Backend::Auto, None) => Ok(Backend::Cpu),
+            (Backend::Gpu | Backend::Auto, Some(_)) => Ok(Backend::Gpu),
+            (Backend::Gpu, None) => {
+                Err(Error::NoAdapter(self.no_gpu.clone().unwrap_or_else(|| "no GPU adapter".into())))
+            }
+        }
+    }
+}
+
+/// A checked program: parameter values set by name, GPU pipelines made on
+/// first use and kept per entry point.
+#[derive(Debug)]
+pub struct Program {
+    module: Module,
+    /// Values set with [`Program::set`]: entry point, parameter, value.
+    values: Vec<(usize, usize, ConstValue)>,
+    pipelines: Mutex<HashMap<usize, Arc<Pipeline>>>,
+}
+
+/// A parameter value for [`Program::set`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    Float(f64),
+    Int(i64),
+    Bool(bool),
+    /// Components of a vector (or colour).
+    Floats(Vec<f64>),
+    Ints(Vec<i64>),
+    Bools(Vec<bool>),
+    /// Written as on the command line: `8`, `#e8e0d0`, `0.1,0.2`.
+    Text(String),
+}
+
+impl From<f32> for Value {
+    fn from(v: f32) -> Value {
+        Value::Float(f64::from(v))
+    }
+}
+impl From<f64> for Value {
+    fn from(v: f64) -> Value {
+        Value::Float(v)
+    }
+}
+impl From<i32> for Value {
+    fn from(v: i32) -> Value {
+        Value::Int(i64::from(v))
+    }
+}
+impl From<u32> for Value {
+    fn from(v: u32) -> Value {
+        Value::Int(i64::from(v))
+    }
+}
+impl From<bool> for Value {
+    fn from(v: bool) -> Value {
+        Value::Bool(v)
+    }
+}
+impl<const N: usize> From<[f32; N]> for Value {
+    fn from(v: [f32; N]) -> Value {
+        Value::Floats(v.iter().map(|x| f64::from(*x)).collect())
+    }
+}
+impl<const N: usize> From<[f64; N]> for Value {
+    fn from(v: [f64; N]) -> Value {
+        Value::Floats(v.to_vec())
+    }
+}
+impl<const N: usize> From<[i32; N]> for Value {
+    fn from(v: [i32; N]) -> Value {
+        Value::Ints(v.iter().map(|x| i64::from(*x)).collect())
+    }
+}
+impl<const N: usize> From<[u32; N]> for Value {
+    fn from(v: [u32; N]) -> Value {
+        Value::Ints(v.iter().map(|x| i64::from(*x)).collect())
+    }
+}
+impl<const N: usize> From<[bool; N]> for Value {
+    fn from(v: [bool; N]) -> Value {
+        Value::Bools(v.to_vec())
+    }
+}
+impl From<&str> for Value {
+    fn from(v: &str) -> Value {
+        Value::Text(v.to_string())
+    }
+}
+
+impl Value {
+    /// The value as the command line writes it; parsing that text applies the
+    /// parameter's type and range, so the API and `--set` accept the same values.
+    fn text(&self) -> String {
+        let join = |v: Vec<String>| v.join(",");
+        match self {
+            // f32's display form reads back to the same f32.
+            Value::Float(x) => format!("{}", *x as f32),
+            Value::Int(i) => i.to_string(),
+            Value::Bool(b) => b.to_string(),
+            Value::Floats(v) => join(v.iter().map(|x| format!("{}", *x as f32)).collect()),
+            Value::Ints(v) => join(v.iter().map(i64::to_string).collect()),
+            Value::Bools(v) => join(v.iter().map(bool::to_string).collect()),
+            Value::Text(t) => t.clone(),
+        }
+    }
+}
+
+impl Program {
+    /// Checks a source file with the standard library available (user modules are not).
+    pub fn compile(name: &str, source: &str) -> Result<Program, Error> {
+        let c = patina_compiler::check(name, source, &mut patina_compiler::NoModules);
+        if c.has_errors() {
+            return Err(Error::Compile(c.render()));
+        }
+        Ok(Program::new(c.module))
+    }
+
+    /// A program from a module the host checked itself (for example with its own module loader).
+    pub fn new(module: Module) -> Program {
+        Program { module, values: Vec::new(), pipelines: Mutex::new(HashMap::new()) }
+    }
+
+    pub fn module(&self) -> &Module {
+        &self.module
+    }
+
+    /// Names of the entry points, in source order.
+    pub fn entry_points(&self) -> Vec<&str> {
+        self.module.entry_points.iter().map(|e| e.name.as_str()).collect()
+    }
+
+    /// Sets parameter `name` of every entry point that has one by that name.
+    /// The value must suit the parameter's type and declared range.
+    pub fn set(&mut self, name: &str, value: impl Into<Value>) -> Result<(), Error> {
+        let text = value.into().text();
+        let mut found = false;
+        for e in 0..self.module.entry_points.len() {
+            if !self.module.entry_points[e].params.iter().any(|p| p.name == name) {
+                continue;
+            }
+            let (p, v) = render::param_value(&self.module, e, name, &text).map_err(Error::Parameter)?;
+            self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
+            self.values.push((e, p, v));
+            found = true;
+        }
+        if !found {
+            return Err(Error::Parameter(format!("no entry point has a parameter `{name}`")));
+        }
+        Ok(())
+    }
+
+    /// A request for entry point `entry` at `width` x `height`, with the values set so far.
+    pub fn request(&self, entry: &str, width: u32, height: u32) -> Result<Request, Error> {
+        let e = self
+            .module
+            .entry_points
+            .iter()
+            .position(|p| p.name == entry)
+            .ok_or_else(|| Error::Request(format!("no entry point `{entry}`")))?;
+        let mut r = Request::new(e, width, height);
+        r.overrides = self.values.iter().filter(|(ve, ..)| *ve == e).map(|(_, p, v)| (*p, v.clone())).collect();
+        Ok(r)
+    }
+
+    /// The GPU pipeline of entry point `entry`, made on first use.
+    pub fn pipeline(&self, gpu: &Gpu, entry: usize) -> Result<Arc<Pipeline>, Error> {
+        let mut cache = self.pipelines.lock().map_err(|_| Error::Gpu("the pipeline cache was poisoned".into()))?;
+        if let Some(p) = cache.get(&entry) {
+            return Ok(Arc::clone(p));
+        }
+        let p = Arc::new(gpu::pipeline(gpu, &self.module, entry).map_err(Error::Gpu)?);
+        cache.insert(entry, Arc::clone(&p));
+        Ok(p)
+    }
+
+    /// Renders `request` on `backend`. Both backends take the same request and
+    /// give the same image layout, so their results can be compared.
+    pub fn render(&self, runtime: &Runtime, backend: Backend, request: &Request) -> Result<Image, Error> {
+        if request.entry >= self.module.entry_points.len() {
+            return Err(Error::Request(format!("no entry point number {}", request.entry)));
+        }
+        match runtime.resolve(backend)? {
+            Backend::Gpu => {
+                let gpu = runtime.gpu().ok_or_else(|| Error::NoAdapter("no GPU adapter".into()))?;
+                render::check_size(request).map_err(Error::Request)?;
+                let p = self.pipeline(gpu, request.entry)?;
+                gpu::render(gpu, &self.module, &p, request).map(|(img, _)| img).map_err(Error::Gpu)
+            }
+            _ => render::render_cpu(&self.module, request).map_err(|e| {
+                if e.contains("steps") {
+                    Error::Eval(e)
+                } else {
+                    Error::Request(e)
+                }
+            }),
+        }
+    }
+}

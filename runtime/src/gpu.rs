@@ -1,0 +1,429 @@
+//! The GPU executor: renders an entry point with wgpu.
+//!
+//! The naga module the compiler built is handed to wgpu as naga IR (no WGSL
+//! round trip). A render pipeline draws `vs_fullscreen`'s one triangle with
+//! `fs_<name>` into an `Rgba32Float` target, so derivatives are the hardware's
+//! own fine derivatives within 2x2 quads. The image is rendered in bands of
+//! full rows: each band is one submission whose height adapts so that it
+//! takes about [`BAND_SECONDS`] (real drivers reset a device whose work runs
+//! for about two seconds, and lavapipe is slow). Band origins are even, so
+//! the GPU's quads are the interpreter's.
+//!
+//! Errors never panic: wgpu's default handler for uncaptured errors is
+//! replaced, pipeline creation and every submission run inside validation and
+//! out-of-memory error scopes, and a lost device is recorded by its callback
+//! and reported by the next operation.
+
+use crate::interp;
+use crate::render::{check_size, Image, Request};
+use patina_compiler::back::{self, Built};
+use patina_compiler::back::layout::{ParamBlock, Stored};
+use patina_compiler::tir::{Module, Type};
+use std::borrow::Cow;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// The time one submission should take.
+pub const BAND_SECONDS: f64 = 0.1;
+/// Most pixels in one band, which bounds the target and readback buffers (64 MiB each).
+const MAX_BAND_PIXELS: u64 = 1 << 22;
+const BYTES_PER_PIXEL: u32 = 16;
+
+/// A wgpu device and queue, with the error state this runtime tracks.
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: Option<wgpu::AdapterInfo>,
+    uncaptured: Arc<Mutex<Vec<String>>>,
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+impl std::fmt::Debug for Gpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Gpu").field("adapter", &self.info.as_ref().map(|i| &i.name)).finish_non_exhaustive()
+    }
+}
+
+/// Every adapter wgpu finds, on every backend it was built with.
+pub fn adapters() -> Vec<wgpu::AdapterInfo> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all())).iter().map(wgpu::Adapter::get_info).collect()
+}
+
+/// Preference among adapter kinds: real GPUs first, CPU implementations (lavapipe, WARP) last.
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+impl Gpu {
+    /// Opens the best adapter wgpu finds (a CPU implementation such as lavapipe
+    /// included). No adapter, or a failure to open it, is an error value.
+    pub fn new() -> Result<Gpu, String> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let mut found = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        found.sort_by_key(|a| rank(a.get_info().device_type));
+        let adapter = found.into_iter().next().ok_or_else(|| {
+            "no GPU adapter found: wgpu sees no Vulkan, Metal, DirectX 12 or OpenGL device \
+             (on Linux without a GPU, install Mesa's lavapipe: apt-get install mesa-vulkan-drivers)"
+                .to_string()
+        })?;
+        let info = adapter.get_info();
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("patina"),
+            required_features: wgpu::Features::empty(),
+            required_limits: adapter.limits(),
+            ..Default::default()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| format!("cannot open the GPU adapter `{}`: {e}", info.name))?;
+        Ok(Gpu::from_parts(device, queue, Some(info)))
+    }
+
+    /// Uses a device the host application opened. Its uncaptured-error handler
+    /// and device-lost callback are replaced by this runtime's.
+    pub fn with_device(device: wgpu::Device, queue: wgpu::Queue) -> Gpu {
+        Gpu::from_parts(device, queue, None)
+    }
+
+    fn from_parts(device: wgpu::Device, queue: wgpu::Queue, info: Option<wgpu::AdapterInfo>) -> Gpu {
+        let uncaptured = Arc::new(Mutex::new(Vec::new()));
+        let lost = Arc::new(Mutex::new(None));
+        let sink = Arc::clone(&uncaptured);
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        let flag = Arc::clone(&lost);
+        device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut l) = flag.lock() {
+                *l = Some(format!("{reason:?}: {message}"));
+            }
+        });
+        Gpu { device, queue, info, uncaptured, lost }
+    }
+
+    /// The adapter, when this runtime opened it.
+    pub fn adapter_info(&self) -> Option<&wgpu::AdapterInfo> {
+        self.info.as_ref()
+    }
+
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    /// Fails if the device was lost or reported an error outside any scope.
+    fn health(&self, doing: &str) -> Result<(), String> {
+        if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(format!("the GPU device was lost while {doing} ({l})"));
+        }
+        if let Some(e) = self.uncaptured.lock().ok().and_then(|mut v| v.drain(..).next()) {
+            return Err(format!("GPU error while {doing}: {e}"));
+        }
+        Ok(())
+    }
+
+    /// Runs `f` inside validation and out-of-memory error scopes.
+    fn scoped<T>(&self, doing: &str, f: impl FnOnce() -> T) -> Result<T, String> {
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let value = f();
+        let v = pollster::block_on(validation.pop());
+        let o = pollster::block_on(oom.pop());
+        if let Some(e) = v.or(o) {
+            return Err(format!("GPU error while {doing}: {e}"));
+        }
+        self.health(doing)?;
+        Ok(value)
+    }
+}
+
+/// One entry point ready to render: the pipeline and the layout of its bindings.
+pub struct Pipeline {
+    pipeline: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    params: ParamBlock,
+    params_binding: Option<u32>,
+    /// Seconds the shader module and pipeline took to create.
+    pub creation_seconds: f64,
+}
+
+impl std::fmt::Debug for Pipeline {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pipeline").field("creation_seconds", &self.creation_seconds).finish_non_exhaustive()
+    }
+}
+
+/// Builds the naga module of entry point `entry` and its render pipeline.
+pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize) -> Result<Pipeline, String> {
+    let built: Built = back::build(module, &[entry], patina_compiler::span::FileId(0))
+        .map_err(|d| format!("the compiler could not build the GPU module: {}", d.message))?;
+    let res = built.resources.first().ok_or("the GPU module has no entry point")?.clone();
+    if let Some((param, ..)) = res.textures.first() {
+        let name = &module.entry_points[entry].params[*param].name;
+        return Err(format!("texture parameter `{name}` has no image bound"));
+    }
+    let started = Instant::now();
+    let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    let mut entries = vec![uniform(back::lower::GLOBALS_BINDING)];
+    entries.extend(res.params_binding.map(uniform));
+    let fragment = res.fragment.clone();
+    let (pipeline, layout) = gpu.scoped("creating the render pipeline", || {
+        let shader = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(&fragment),
+            source: wgpu::ShaderSource::Naga(Cow::Owned(built.module)),
+        });
+        let layout = gpu
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("patina"), entries: &entries });
+        let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("patina"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(&fragment),
+            layout: Some(&pl),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_fullscreen"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: wgpu::MultisampleState::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some(&fragment),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        (pipeline, layout)
+    })?;
+    Ok(Pipeline {
+        pipeline,
+        layout,
+        params: res.params,
+        params_binding: res.params_binding,
+        creation_seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The bytes of the parameter block: each parameter's default or override,
+/// stored as `docs/EMBEDDING.md` describes.
+pub fn param_bytes(module: &Module, r: &Request, block: &ParamBlock) -> Vec<u8> {
+    let words = interp::uniform_words(module, r.entry, &r.overrides);
+    let mut out = vec![0u8; block.size.max(16) as usize];
+    let ep = &module.entry_points[r.entry];
+    for slot in &block.slots {
+        let ws = &words[slot.param];
+        let mut put = |k: usize, w: u32| {
+            let at = slot.offset as usize + 4 * k;
+            if let Some(b) = out.get_mut(at..at + 4) {
+                b.copy_from_slice(&w.to_le_bytes());
+            }
+        };
+        match (slot.stored, module.ty(ep.params[slot.param].ty)) {
+            // Each column of a mat3 takes 16 bytes.
+            (Stored::Plain, Type::Matrix { size: 3 }) => {
+                for (i, w) in ws.iter().enumerate() {
+                    put(i / 3 * 4 + i % 3, *w);
+                }
+            }
+            _ => ws.iter().enumerate().for_each(|(i, w)| put(i, *w)),
+        }
+    }
+    out
+}
+
+/// The 32 bytes of `PatinaGlobals`.
+fn globals_bytes(width: u32, height: u32, y0: u32, time: f32, slice: u32, depth: u32) -> [u8; 32] {
+    let vals = [width as f32, height as f32, 0.0, y0 as f32, time, slice as f32, depth as f32, 0.0];
+    let mut out = [0u8; 32];
+    for (chunk, v) in out.chunks_exact_mut(4).zip(vals) {
+        chunk.copy_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// What a GPU render measured.
+#[derive(Clone, Debug, Default)]
+pub struct Timing {
+    pub submissions: u32,
+    /// Seconds of the longest submission, readback included.
+    pub longest_submission: f64,
+}
+
+/// Renders request `r` with a pipeline made for its entry point.
+pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(Image, Timing), String> {
+    check_size(r)?;
+    let ep = module.entry_points.get(r.entry).ok_or("no such entry point")?;
+    let (w, h, d) = (r.width, r.height, r.depth);
+    let max_side = gpu.device.limits().max_texture_dimension_2d;
+    if w > max_side {
+        return Err(format!("width {w} is more than the GPU's largest texture side, {max_side}"));
+    }
+    let even = |n: u32| n.max(2) & !1;
+    let cap_rows = even(((MAX_BAND_PIXELS / u64::from(w)) as u32).min(h.next_multiple_of(2)).min(max_side));
+    let dev = &gpu.device;
+    let (target, globals, params, readback, bind) = gpu.scoped("allocating render buffers", || {
+        let target = dev.create_texture(&wgpu::TextureDescriptor {
+            label: Some("patina target"),
+            size: wgpu::Extent3d { width: w, height: cap_rows, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
+        let globals = buffer("patina globals", 32, uniform);
+        let params = p.params_binding.map(|_| buffer("patina params", u64::from(p.params.size.max(16)), uniform));
+        let row_bytes = padded_row_bytes(w);
+        let readback = buffer(
+            "patina readback",
+            u64::from(row_bytes) * u64::from(cap_rows),
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        );
+        let mut entries =
+            vec![wgpu::BindGroupEntry { binding: back::lower::GLOBALS_BINDING, resource: globals.as_entire_binding() }];
+        if let (Some(b), Some(buf)) = (p.params_binding, &params) {
+            entries.push(wgpu::BindGroupEntry { binding: b, resource: buf.as_entire_binding() });
+        }
+        let bind =
+            dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("patina"), layout: &p.layout, entries: &entries });
+        (target, globals, params, readback, bind)
+    })?;
+    if let Some(buf) = &params {
+        gpu.queue.write_buffer(buf, 0, &param_bytes(module, r, &p.params));
+    }
+    let view = target.create_view(&wgpu::TextureViewDescriptor::default());
+    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * d as usize];
+    let mut timing = Timing::default();
+    // The first band is small; later ones are sized from the time the last one took.
+    let mut rows = even((65_536 / w).min(cap_rows));
+    for z in 0..d {
+        let mut y0 = 0;
+        while y0 < h {
+            let band = rows.min(cap_rows).min(even(h - y0));
+            let started = Instant::now();
+            gpu.queue.write_buffer(&globals, 0, &globals_bytes(w, h, y0, r.time, z, d));
+            gpu.scoped("rendering", || {
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("patina") });
+                {
+                    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                        label: Some("patina"),
+                        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                            view: &view,
+                            depth_slice: None,
+                            resolve_target: None,
+                            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                        })],
+                        depth_stencil_attachment: None,
+                        timestamp_writes: None,
+                        occlusion_query_set: None,
+                        multiview_mask: None,
+                    });
+                    pass.set_pipeline(&p.pipeline);
+                    pass.set_bind_group(0, &bind, &[]);
+                    pass.set_viewport(0.0, 0.0, w as f32, band as f32, 0.0, 1.0);
+                    pass.draw(0..3, 0..1);
+                }
+                enc.copy_texture_to_buffer(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &target,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d::ZERO,
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &readback,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(padded_row_bytes(w)),
+                            rows_per_image: Some(band),
+                        },
+                    },
+                    wgpu::Extent3d { width: w, height: band, depth_or_array_layers: 1 },
+                );
+                gpu.queue.submit([enc.finish()]);
+            })?;
+            let rows_here = band.min(h - y0);
+            read_band(gpu, &readback, w, rows_here, &mut pixels[((z * h + y0) * w) as usize..])?;
+            let secs = started.elapsed().as_secs_f64();
+            timing.submissions += 1;
+            timing.longest_submission = timing.longest_submission.max(secs);
+            y0 += band;
+            // Aim the next band at the target time, growing at most fourfold.
+            let scale = (BAND_SECONDS / secs.max(1e-6)).clamp(0.25, 4.0);
+            rows = even(((f64::from(band) * scale) as u32).min(cap_rows));
+        }
+    }
+    Ok((Image { width: w, height: h, depth: d, pixels, is_color: ep.output_is_color }, timing))
+}
+
+/// Bytes per row of the readback buffer: a row of pixels padded to wgpu's copy alignment.
+fn padded_row_bytes(width: u32) -> u32 {
+    (width * BYTES_PER_PIXEL).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+}
+
+/// Maps the readback buffer and copies `rows` rows of `width` pixels into `out`.
+fn read_band(gpu: &Gpu, readback: &wgpu::Buffer, width: u32, rows: u32, out: &mut [[f32; 4]]) -> Result<(), String> {
+    let row_bytes = padded_row_bytes(width) as usize;
+    let len = (row_bytes * rows as usize) as u64;
+    let (tx, rx) = std::sync::mpsc::channel();
+    readback.slice(..len).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| format!("waiting for the GPU: {e}"))?;
+    gpu.health("rendering")?;
+    match rx.recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return Err(format!("reading the image back from the GPU: {e}")),
+        Err(_) => return Err("reading the image back from the GPU: the map request was dropped".into()),
+    }
+    {
+        let data = readback.slice(..len).get_mapped_range().map_err(|e| format!("reading the image back: {e}"))?;
+        for (y, row) in data.chunks_exact(row_bytes).take(rows as usize).enumerate() {
+            let dst = &mut out[y * width as usize..(y + 1) * width as usize];
+            for (px, bytes) in dst.iter_mut().zip(row.chunks_exact(BYTES_PER_PIXEL as usize)) {
+                for (k, c) in bytes.chunks_exact(4).enumerate() {
+                    px[k] = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                }
+            }
+        }
+    }
+    readback.unmap();
+    Ok(())
+}
