@@ -44,10 +44,29 @@ impl std::fmt::Debug for Gpu {
     }
 }
 
-/// Every adapter wgpu finds, on every backend it was built with.
+/// Every adapter wgpu finds: Vulkan, Metal and DirectX 12 first, OpenGL only when
+/// none of those has one (probing OpenGL without a display prints noise).
+/// `WGPU_BACKEND` (for example `gl`) overrides the choice.
+fn find_adapters() -> Vec<wgpu::Adapter> {
+    let on = |backends: wgpu::Backends| {
+        let desc = wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle_from_env() };
+        pollster::block_on(wgpu::Instance::new(desc).enumerate_adapters(backends))
+    };
+    if let Some(b) = wgpu::Backends::from_env() {
+        return on(b);
+    }
+    let primary = on(wgpu::Backends::PRIMARY);
+    if !primary.is_empty() {
+        return primary;
+    }
+    on(wgpu::Backends::SECONDARY)
+}
+
+/// Every adapter [`Gpu::new`] chooses from, best first.
 pub fn adapters() -> Vec<wgpu::AdapterInfo> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all())).iter().map(wgpu::Adapter::get_info).collect()
+    let mut found: Vec<wgpu::AdapterInfo> = find_adapters().iter().map(wgpu::Adapter::get_info).collect();
+    found.sort_by_key(|i| rank(i.device_type));
+    found
 }
 
 /// Preference among adapter kinds: real GPUs first, CPU implementations (lavapipe, WARP) last.
@@ -65,8 +84,7 @@ impl Gpu {
     /// Opens the best adapter wgpu finds (a CPU implementation such as lavapipe
     /// included). No adapter, or a failure to open it, is an error value.
     pub fn new() -> Result<Gpu, String> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let mut found = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        let mut found = find_adapters();
         found.sort_by_key(|a| rank(a.get_info().device_type));
         let adapter = found.into_iter().next().ok_or_else(|| {
             "no GPU adapter found: wgpu sees no Vulkan, Metal, DirectX 12 or OpenGL device \

@@ -98,6 +98,32 @@ enum Command {
         #[arg(long)]
         verbose: bool,
     },
+    /// Render with both backends and compare: max and mean absolute error, PSNR,
+    /// 8-bit differences, the worst pixel. Exits 1 above the tolerance.
+    Diff {
+        /// Source file (`.ptn`).
+        file: PathBuf,
+        /// The entry point; default: the only one.
+        #[arg(long)]
+        entry: Option<String>,
+        /// N, WxH, or WxHxD for a volume.
+        #[arg(long, default_value = "256")]
+        size: String,
+        /// Set a parameter: NAME=VALUE (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Seconds, for the built-in input `time`.
+        #[arg(long, default_value_t = 0.0)]
+        time: f32,
+        /// Write the error as an image (PNG).
+        #[arg(long, value_name = "OUT.png")]
+        heatmap: Option<PathBuf>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the GPU adapters wgpu can see, best first.
+    Adapters,
     /// Evaluate an entry point at points, or an expression.
     Eval {
         /// Source file (`.ptn`); not needed with -e.
@@ -449,13 +475,77 @@ fn parse_size(text: &str, volume: bool) -> Result<(u32, u32, u32), String> {
     Ok((w, h, d))
 }
 
-fn linear_to_srgb(v: f32) -> f32 {
-    let v = v.clamp(0.0, 1.0);
-    if v <= 0.003_130_8 {
-        v * 12.92
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
+use patina_runtime::compare::linear_to_srgb;
+
+/// Opens the GPU a backend choice asks for: `None` means the CPU. `auto` falls
+/// back to the CPU with a note; `gpu` without an adapter is an error (exit 2).
+fn open_gpu(backend: RenderBackend, verbose: bool) -> Result<Option<patina_runtime::gpu::Gpu>, ExitCode> {
+    let gpu = match backend {
+        RenderBackend::Cpu => return Ok(None),
+        RenderBackend::Gpu => match patina_runtime::gpu::Gpu::new() {
+            Ok(g) => g,
+            Err(e) => {
+                say_err!("error: {e}");
+                return Err(ExitCode::from(2));
+            }
+        },
+        RenderBackend::Auto => match patina_runtime::gpu::Gpu::new() {
+            Ok(g) => g,
+            Err(e) => {
+                say_err!("note: rendering on the CPU: {e}");
+                return Ok(None);
+            }
+        },
+    };
+    if verbose {
+        if let Some(i) = gpu.adapter_info() {
+            say_err!("using GPU adapter {} ({:?}, {:?}, driver {})", i.name, i.device_type, i.backend, i.driver_info);
+        }
     }
+    Ok(Some(gpu))
+}
+
+fn render_gpu(
+    gpu: &patina_runtime::gpu::Gpu,
+    module: &patina_compiler::tir::Module,
+    request: &patina_runtime::render::Request,
+) -> Result<patina_runtime::render::Image, String> {
+    let pipeline = patina_runtime::gpu::pipeline(gpu, module, request.entry)?;
+    if std::env::var_os("PATINA_VERBOSE_GPU").is_some() {
+        say_err!("pipeline created in {:.1} ms", pipeline.creation_seconds * 1e3);
+    }
+    patina_runtime::gpu::render(gpu, module, &pipeline, request).map(|(image, t)| {
+        if std::env::var_os("PATINA_VERBOSE_GPU").is_some() {
+            say_err!("{} submissions, longest {:.1} ms", t.submissions, t.longest_submission * 1e3);
+        }
+        image
+    })
+}
+
+/// Renders on the CPU with a progress line on a terminal, once a render has taken more than half a second.
+fn render_cpu_progress(
+    module: &patina_compiler::tir::Module,
+    request: &patina_runtime::render::Request,
+) -> Result<patina_runtime::render::Image, String> {
+    let started = std::time::Instant::now();
+    let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let last = std::sync::Mutex::new(std::time::Instant::now());
+    let progress = |done: usize, total: usize| {
+        if !show || started.elapsed().as_millis() < 500 {
+            return;
+        }
+        if let Ok(mut t) = last.lock() {
+            if t.elapsed().as_millis() >= 100 || done == total {
+                *t = std::time::Instant::now();
+                let _ = write!(std::io::stderr(), "\rrendering {:3}%", done * 100 / total.max(1));
+            }
+        }
+    };
+    let result = patina_runtime::render::render_cpu_with_progress(module, request, &progress);
+    if show && started.elapsed().as_millis() >= 500 {
+        say_err!("");
+    }
+    result
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -470,10 +560,6 @@ fn render(
     output: &Path,
     verbose: bool,
 ) -> ExitCode {
-    if backend == RenderBackend::Gpu {
-        say_err!("error: the GPU backend is not built yet; use --backend cpu (or auto, which falls back to the CPU)");
-        return ExitCode::from(2);
-    }
     let (compilation, index) = match load_entry(path, entry) {
         Ok(x) => x,
         Err(code) => return code,
@@ -508,9 +594,6 @@ fn render(
             }
         },
     };
-    if backend == RenderBackend::Auto && verbose {
-        say_err!("note: no GPU backend yet; rendering on the CPU");
-    }
     let request = patina_runtime::render::Request {
         depth,
         time,
@@ -518,24 +601,14 @@ fn render(
         ..patina_runtime::render::Request::new(index, width, height)
     };
     let started = std::time::Instant::now();
-    // A progress line on a terminal, once a render has taken more than half a second.
-    let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let last = std::sync::Mutex::new(std::time::Instant::now());
-    let progress = |done: usize, total: usize| {
-        if !show || started.elapsed().as_millis() < 500 {
-            return;
-        }
-        if let Ok(mut t) = last.lock() {
-            if t.elapsed().as_millis() >= 100 || done == total {
-                *t = std::time::Instant::now();
-                let _ = write!(std::io::stderr(), "\rrendering {:3}%", done * 100 / total.max(1));
-            }
-        }
+    let gpu = match open_gpu(backend, verbose) {
+        Ok(g) => g,
+        Err(code) => return code,
     };
-    let result = patina_runtime::render::render_cpu_with_progress(module, &request, &progress);
-    if show && started.elapsed().as_millis() >= 500 {
-        say_err!("");
-    }
+    let result = match &gpu {
+        Some(gpu) => render_gpu(gpu, module, &request),
+        None => render_cpu_progress(module, &request),
+    };
     let image = match result {
         Ok(i) => i,
         Err(e) => {
@@ -544,9 +617,15 @@ fn render(
         }
     };
     if verbose {
-        say_err!("rendered {width}x{height}x{depth} on the CPU in {:.1} ms", started.elapsed().as_secs_f64() * 1e3);
+        let on = if gpu.is_some() { "the GPU" } else { "the CPU" };
+        say_err!("rendered {width}x{height}x{depth} on {on} in {:.1} ms", started.elapsed().as_secs_f64() * 1e3);
     }
-    // A volume is written as a grid of slices, row by row from the top-left.
+    write_image(&image, output, format)
+}
+
+/// Writes an image: a volume as a grid of slices, row by row from the top-left.
+fn write_image(image: &patina_runtime::render::Image, output: &Path, format: ImageFormat) -> ExitCode {
+    let (width, height, depth) = (image.width, image.height, image.depth);
     let cols = (depth as f64).sqrt().ceil() as u32;
     let rows = depth.div_ceil(cols);
     let (iw, ih) = (width * cols, height * rows);
@@ -591,6 +670,115 @@ fn render(
         return ExitCode::from(2);
     }
     ExitCode::SUCCESS
+}
+
+fn adapters() -> ExitCode {
+    let found = patina_runtime::gpu::adapters();
+    if found.is_empty() {
+        say_err!("no GPU adapter found (on Linux without a GPU, install Mesa's lavapipe: mesa-vulkan-drivers)");
+        return ExitCode::from(1);
+    }
+    for i in found {
+        say_out!("{} ({:?}, {:?}): {} {}\n", i.name, i.device_type, i.backend, i.driver, i.driver_info);
+    }
+    ExitCode::SUCCESS
+}
+
+fn diff(
+    path: &Path,
+    entry: Option<&str>,
+    size: &str,
+    sets: &[String],
+    time: f32,
+    heatmap: Option<&Path>,
+    json: bool,
+) -> ExitCode {
+    let (compilation, index) = match load_entry(path, entry) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let source = compilation.sources.get(patina_compiler::span::FileId(0)).map(|s| s.text.clone()).unwrap_or_default();
+    let tolerance = match patina_runtime::compare::declared_tolerance(&source) {
+        Ok(t) => t,
+        Err(e) => {
+            say_err!("error: {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+    };
+    let module = &compilation.module;
+    let volume = module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
+    let request = match parse_size(size, volume).and_then(|(w, h, d)| {
+        let overrides = parse_sets(module, index, sets)?;
+        Ok(patina_runtime::render::Request {
+            depth: d,
+            time,
+            overrides,
+            ..patina_runtime::render::Request::new(index, w, h)
+        })
+    }) {
+        Ok(r) => r,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let gpu = match open_gpu(RenderBackend::Gpu, false) {
+        Ok(Some(g)) => g,
+        Ok(None) | Err(_) => return ExitCode::from(2),
+    };
+    let (cpu, gpu_image) = match (render_cpu_progress(module, &request), render_gpu(&gpu, module, &request)) {
+        (Ok(c), Ok(g)) => (c, g),
+        (Err(e), _) | (_, Err(e)) => {
+            say_err!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let c = patina_runtime::compare::compare(&cpu, &gpu_image);
+    let pass = c.passes(&tolerance);
+    if json {
+        let worst = c.worst.as_ref().map(|w| {
+            serde_json::json!({"x": w.x, "y": w.y, "slice": w.slice, "channel": w.channel, "cpu": w.cpu, "gpu": w.gpu})
+        });
+        let v = serde_json::json!({
+            "max_abs_error": c.max_abs,
+            "mean_abs_error": c.mean_abs,
+            "psnr_db": if c.psnr.is_finite() { serde_json::json!(c.psnr) } else { serde_json::Value::Null },
+            "share_8bit_off_by_more_than_one": c.share_8bit_off,
+            "nan_mismatches": c.nan_mismatches,
+            "worst": worst,
+            "tolerance": tolerance.max_abs,
+            "tolerance_reason": tolerance.reason,
+            "pass": pass,
+        });
+        say_out!("{}\n", serde_json::to_string_pretty(&v).unwrap_or_default());
+    } else {
+        let psnr = if c.psnr.is_finite() { format!("{:.1} dB", c.psnr) } else { "infinite (identical)".into() };
+        say_out!("max abs error:  {:.3e}\n", c.max_abs);
+        say_out!("mean abs error: {:.3e}\n", c.mean_abs);
+        say_out!("PSNR:           {psnr}\n");
+        say_out!("8-bit pixels off by more than 1/255: {:.4}%\n", c.share_8bit_off * 100.0);
+        if c.nan_mismatches > 0 {
+            say_out!("NaN on one side only: {} channels\n", c.nan_mismatches);
+        }
+        if let Some(w) = &c.worst {
+            let at = if request.depth > 1 { format!("({}, {}, slice {})", w.x, w.y, w.slice) } else { format!("({}, {})", w.x, w.y) };
+            say_out!("worst pixel:    {at} channel {}: cpu {} gpu {}\n", w.channel, w.cpu, w.gpu);
+        }
+        let why = if tolerance.reason.is_empty() { "default".to_string() } else { tolerance.reason.clone() };
+        say_out!("tolerance:      {:.1e} ({why}): {}\n", tolerance.max_abs, if pass { "pass" } else { "FAIL" });
+    }
+    if let Some(out) = heatmap {
+        let map = patina_runtime::compare::heatmap(&cpu, &gpu_image, &tolerance);
+        let code = write_image(&map, out, ImageFormat::Png);
+        if code != ExitCode::SUCCESS {
+            return code;
+        }
+    }
+    if pass {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
 }
 
 fn eval(
@@ -694,6 +882,10 @@ fn main() -> ExitCode {
         Command::Render { file, entry, size, backend, set, time, format, output, verbose } => {
             render(&file, entry.as_deref(), &size, backend, &set, time, format, &output, verbose)
         }
+        Command::Diff { file, entry, size, set, time, heatmap, json } => {
+            diff(&file, entry.as_deref(), &size, &set, time, heatmap.as_deref(), json)
+        }
+        Command::Adapters => adapters(),
         Command::Eval { file, entry, at, set, expr, json } => {
             eval(file.as_deref(), entry.as_deref(), &at, &set, expr.as_deref(), json)
         }

@@ -1,0 +1,180 @@
+//! Comparing a CPU render with a GPU render of the same request.
+//!
+//! The interpreter defines the semantics; the GPU must match it within a
+//! tolerance. The default, [`DEFAULT_TOLERANCE`], is a maximum absolute error
+//! of 1e-4 per channel: f32 arithmetic is the same on both sides, but GPU
+//! drivers compute `sin`, `exp`, `pow` and friends with their own
+//! approximations (WGSL allows a few ULP, and absolute errors around 1e-4 for
+//! `sin`/`cos` of large arguments), and they may fuse `a * b + c`.
+//!
+//! A program whose results amplify those differences (a `fract` of a large
+//! product, say) may declare a wider tolerance with a comment that says why:
+//!
+//! ```text
+//! // tolerance: 2e-3 fract(sin(x) * 43758) magnifies the drivers' sin error
+//! ```
+//!
+//! The number comes first, then the reason, which is required. NaN must occur
+//! at the same pixels and channels on both sides.
+
+use crate::render::Image;
+
+/// Largest absolute error per channel accepted by default.
+pub const DEFAULT_TOLERANCE: f32 = 1e-4;
+
+/// A tolerance declared in a program's source.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tolerance {
+    pub max_abs: f32,
+    /// Why, as the program's comment says; empty for the default.
+    pub reason: String,
+}
+
+impl Default for Tolerance {
+    fn default() -> Tolerance {
+        Tolerance { max_abs: DEFAULT_TOLERANCE, reason: String::new() }
+    }
+}
+
+/// Finds a `// tolerance: NUMBER REASON` comment in `source`.
+pub fn declared_tolerance(source: &str) -> Result<Tolerance, String> {
+    for (n, line) in source.lines().enumerate() {
+        let Some(rest) = line.trim_start().strip_prefix("//").map(str::trim_start) else { continue };
+        let Some(rest) = rest.strip_prefix("tolerance:") else { continue };
+        let rest = rest.trim();
+        let (num, reason) = rest.split_once(char::is_whitespace).unwrap_or((rest, ""));
+        let max_abs = num
+            .parse::<f32>()
+            .ok()
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .ok_or_else(|| format!("line {}: `{num}` is not a positive tolerance", n + 1))?;
+        let reason = reason.trim();
+        if reason.is_empty() {
+            return Err(format!("line {}: a tolerance needs a reason after the number", n + 1));
+        }
+        return Ok(Tolerance { max_abs, reason: reason.to_string() });
+    }
+    Ok(Tolerance::default())
+}
+
+/// The worst pixel of a comparison.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Worst {
+    pub x: u32,
+    pub y: u32,
+    pub slice: u32,
+    pub channel: usize,
+    pub cpu: f32,
+    pub gpu: f32,
+}
+
+/// How far two renders are apart.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Comparison {
+    pub max_abs: f32,
+    pub mean_abs: f64,
+    /// Peak signal-to-noise ratio in dB with a peak of 1; infinite when equal.
+    pub psnr: f64,
+    /// Share of pixels whose 8-bit encoding (as `patina render` writes PNGs)
+    /// differs by more than one step in some channel.
+    pub share_8bit_off: f64,
+    pub worst: Option<Worst>,
+    /// Channels that are NaN on one side only.
+    pub nan_mismatches: usize,
+}
+
+impl Comparison {
+    pub fn passes(&self, t: &Tolerance) -> bool {
+        self.nan_mismatches == 0 && self.max_abs <= t.max_abs
+    }
+}
+
+/// The 8-bit value `patina render` writes for a channel.
+fn quantize(v: f32, srgb: bool) -> i32 {
+    let v = if srgb { linear_to_srgb(v) } else { v.clamp(0.0, 1.0) };
+    (v * 255.0).round() as i32
+}
+
+/// Linear to sRGB-encoded, on [0, 1].
+pub fn linear_to_srgb(v: f32) -> f32 {
+    let v = v.clamp(0.0, 1.0);
+    if v <= 0.003_130_8 {
+        v * 12.92
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Compares two renders of the same request. Images of different sizes are a bug of the caller.
+pub fn compare(cpu: &Image, gpu: &Image) -> Comparison {
+    let (mut max_abs, mut sum, mut sq, mut off, mut nans) = (0.0f32, 0.0f64, 0.0f64, 0usize, 0usize);
+    let mut worst = None;
+    let n = cpu.pixels.len().min(gpu.pixels.len());
+    for (i, (a, b)) in cpu.pixels.iter().zip(&gpu.pixels).enumerate() {
+        let mut pixel_off = false;
+        for k in 0..4 {
+            let (x, y) = (a[k], b[k]);
+            if x.is_nan() || y.is_nan() {
+                nans += usize::from(x.is_nan() != y.is_nan());
+                continue;
+            }
+            let e = if x == y { 0.0 } else { (x - y).abs() };
+            let e = if e.is_nan() { f32::INFINITY } else { e };
+            if e > max_abs || worst.is_none() {
+                if e > max_abs {
+                    max_abs = e;
+                }
+                let (w, h) = (cpu.width as usize, cpu.height as usize);
+                worst = Some(Worst {
+                    x: (i % w) as u32,
+                    y: (i / w % h) as u32,
+                    slice: (i / (w * h)) as u32,
+                    channel: k,
+                    cpu: x,
+                    gpu: y,
+                });
+            }
+            sum += f64::from(e);
+            sq += f64::from(e) * f64::from(e);
+            let srgb = cpu.is_color && k < 3;
+            pixel_off |= (quantize(x, srgb) - quantize(y, srgb)).abs() > 1;
+        }
+        off += usize::from(pixel_off);
+    }
+    let channels = (4 * n).max(1) as f64;
+    let mse = sq / channels;
+    Comparison {
+        max_abs,
+        mean_abs: sum / channels,
+        psnr: if mse == 0.0 { f64::INFINITY } else { -10.0 * mse.log10() },
+        share_8bit_off: off as f64 / n.max(1) as f64,
+        worst,
+        nan_mismatches: nans,
+    }
+}
+
+/// An image of the error: black where the renders agree, red rising to full at
+/// the tolerance, then yellow to white at ten times the tolerance and beyond;
+/// magenta where NaN occurs on one side only.
+pub fn heatmap(cpu: &Image, gpu: &Image, t: &Tolerance) -> Image {
+    let pixels = cpu
+        .pixels
+        .iter()
+        .zip(&gpu.pixels)
+        .map(|(a, b)| {
+            let mut e = 0.0f32;
+            for k in 0..4 {
+                if a[k].is_nan() != b[k].is_nan() {
+                    return [1.0, 0.0, 1.0, 1.0];
+                }
+                if !a[k].is_nan() {
+                    e = e.max((a[k] - b[k]).abs());
+                }
+            }
+            let r = (e / t.max_abs).min(1.0);
+            let g = ((e / t.max_abs - 1.0) / 9.0).clamp(0.0, 1.0);
+            [r, g, g * g, 1.0]
+        })
+        .collect();
+    Image { width: cpu.width, height: cpu.height, depth: cpu.depth, pixels, is_color: false }
+}

@@ -1,0 +1,88 @@
+//! CPU-GPU agreement: every valid test case and every example is rendered on
+//! both backends and must agree within its tolerance (`runtime/src/compare.rs`:
+//! 1e-4 by default, wider only with a `// tolerance:` comment that says why),
+//! with NaN at the same pixels. The measured worst error of each entry point
+//! is snapshotted, rounded to its order of magnitude, so drift shows in review.
+//!
+//! Without a GPU adapter these tests print one line and pass, unless
+//! `PATINA_REQUIRE_GPU=1` (as in CI), which makes a missing adapter a failure.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use patina_compiler::ast::EntryKind;
+use patina_compiler::tir::Type;
+use patina_runtime::compare::{compare, declared_tolerance};
+use patina_runtime::gpu::{self, Gpu};
+use patina_runtime::render::{render_cpu, Request};
+use patina_tests::{cases_dir, check_file, ptn_files};
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// The GPU, or `None` (with one line on stderr) when there is none and none is required.
+pub fn gpu() -> Option<&'static Gpu> {
+    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
+    match GPU.get_or_init(Gpu::new) {
+        Ok(g) => Some(g),
+        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping GPU tests: {e}");
+            None
+        }
+    }
+}
+
+/// Orders of magnitude read better in a snapshot than digits that vary by driver.
+fn magnitude(e: f32) -> String {
+    if e == 0.0 {
+        "0 (identical)".into()
+    } else {
+        format!("< 1e{}", e.log10().floor() as i32 + 1)
+    }
+}
+
+fn agree(path: &Path, report: &mut String) -> Result<(), String> {
+    let gpu = gpu().ok_or("no GPU")?;
+    let (source, c) = check_file(path);
+    let dir = path.parent().and_then(Path::file_name).map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = format!("{dir}/{}", path.file_stem().unwrap().to_string_lossy());
+    let tolerance = declared_tolerance(&source).map_err(|e| format!("{name}: {e}"))?;
+    let module = &c.module;
+    for (i, ep) in module.entry_points.iter().enumerate() {
+        let label = format!("{name}::{}", ep.name);
+        if ep.params.iter().any(|p| matches!(module.ty(p.ty), Type::Texture(_))) {
+            report.push_str(&format!("{label}: not rendered (texture parameters need bound images)\n"));
+            continue;
+        }
+        let r = match ep.kind {
+            EntryKind::Volume => Request { depth: 4, ..Request::new(i, 32, 32) },
+            _ => Request::new(i, 64, 64),
+        };
+        let cpu = render_cpu(module, &r).map_err(|e| format!("{label}: CPU: {e}"))?;
+        let p = gpu::pipeline(gpu, module, i).map_err(|e| format!("{label}: {e}"))?;
+        let (on_gpu, _) = gpu::render(gpu, module, &p, &r).map_err(|e| format!("{label}: GPU: {e}"))?;
+        let cmp = compare(&cpu, &on_gpu);
+        if !cmp.passes(&tolerance) {
+            return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
+        }
+        let why = if tolerance.reason.is_empty() { String::new() } else { format!(" (tolerance {})", tolerance.max_abs) };
+        report.push_str(&format!("{label}: max abs error {}{why}\n", magnitude(cmp.max_abs)));
+    }
+    Ok(())
+}
+
+#[test]
+fn cases_and_examples_agree_on_cpu_and_gpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let mut files = ptn_files(&cases_dir().join("ok"));
+    files.extend(ptn_files(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples")));
+    let mut report = String::new();
+    let failures: Vec<String> = files.iter().filter_map(|f| agree(f, &mut report).err()).collect();
+    assert!(failures.is_empty(), "{} disagreement(s):\n{}", failures.len(), failures.join("\n"));
+    insta::with_settings!({ snapshot_path => "snapshots", prepend_module_to_snapshot => false, omit_expression => true }, {
+        insta::assert_snapshot!("gpu_agreement", report);
+    });
+}
