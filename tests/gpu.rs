@@ -66,7 +66,8 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
         if !cmp.passes(&tolerance) {
             return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
         }
-        let why = if tolerance.reason.is_empty() { String::new() } else { format!(" (tolerance {})", tolerance.max_abs) };
+        let why =
+            if tolerance.reason.is_empty() { String::new() } else { format!(" (tolerance {})", tolerance.max_abs) };
         report.push_str(&format!("{label}: max abs error {}{why}\n", magnitude(cmp.max_abs)));
     }
     Ok(())

@@ -16,8 +16,8 @@
 
 use crate::interp;
 use crate::render::{check_size, Image, Request};
-use patina_compiler::back::{self, Built};
 use patina_compiler::back::layout::{ParamBlock, Stored};
+use patina_compiler::back::{self, Built};
 use patina_compiler::tir::{Module, Type};
 use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
@@ -49,7 +49,8 @@ impl std::fmt::Debug for Gpu {
 /// `WGPU_BACKEND` (for example `gl`) overrides the choice.
 fn find_adapters() -> Vec<wgpu::Adapter> {
     let on = |backends: wgpu::Backends| {
-        let desc = wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle_from_env() };
+        let desc =
+            wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle_from_env() };
         pollster::block_on(wgpu::Instance::new(desc).enumerate_adapters(backends))
     };
     if let Some(b) = wgpu::Backends::from_env() {
@@ -339,8 +340,11 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
         if let (Some(b), Some(buf)) = (p.params_binding, &params) {
             entries.push(wgpu::BindGroupEntry { binding: b, resource: buf.as_entire_binding() });
         }
-        let bind =
-            dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("patina"), layout: &p.layout, entries: &entries });
+        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("patina"),
+            layout: &p.layout,
+            entries: &entries,
+        });
         (target, globals, params, readback, bind)
     })?;
     if let Some(buf) = &params {
@@ -366,7 +370,10 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
                             view: &view,
                             depth_slice: None,
                             resolve_target: None,
-                            ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                            ops: wgpu::Operations {
+                                load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                                store: wgpu::StoreOp::Store,
+                            },
                         })],
                         depth_stencil_attachment: None,
                         timestamp_writes: None,

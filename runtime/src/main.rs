@@ -761,7 +761,11 @@ fn diff(
             say_out!("NaN on one side only: {} channels\n", c.nan_mismatches);
         }
         if let Some(w) = &c.worst {
-            let at = if request.depth > 1 { format!("({}, {}, slice {})", w.x, w.y, w.slice) } else { format!("({}, {})", w.x, w.y) };
+            let at = if request.depth > 1 {
+                format!("({}, {}, slice {})", w.x, w.y, w.slice)
+            } else {
+                format!("({}, {})", w.x, w.y)
+            };
             say_out!("worst pixel:    {at} channel {}: cpu {} gpu {}\n", w.channel, w.cpu, w.gpu);
         }
         let why = if tolerance.reason.is_empty() { "default".to_string() } else { tolerance.reason.clone() };

@@ -181,7 +181,11 @@ pub fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Res
     let ep = &module.entry_points[entry];
     let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
         let names: Vec<&str> = ep.params.iter().map(|p| p.name.as_str()).collect();
-        let list = if names.is_empty() { "it has none".to_string() } else { format!("its parameters are: {}", names.join(", ")) };
+        let list = if names.is_empty() {
+            "it has none".to_string()
+        } else {
+            format!("its parameters are: {}", names.join(", "))
+        };
         return Err(format!("`{}` has no parameter `{name}`; {list}", ep.name));
     };
     let p = &ep.params[i];

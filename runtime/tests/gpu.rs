@@ -1,0 +1,117 @@
+//! GPU tests of the runtime: the embedding example against the interpreter,
+//! the API on both backends, errors as values. Without an adapter they print
+//! one line and pass, unless `PATINA_REQUIRE_GPU=1` (as in CI).
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+#[path = "../examples/embed.rs"]
+mod embed;
+
+use patina_runtime::compare::compare;
+use patina_runtime::gpu::Gpu;
+use patina_runtime::{Backend, Program, Runtime};
+use std::sync::OnceLock;
+
+fn gpu() -> Option<&'static Gpu> {
+    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
+    match GPU.get_or_init(Gpu::new) {
+        Ok(g) => Some(g),
+        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping GPU tests: {e}");
+            None
+        }
+    }
+}
+
+#[test]
+fn the_embedding_example_computes_what_the_interpreter_does() {
+    let Some(gpu) = gpu() else { return };
+    let n = 48;
+    let pixels = embed::run(gpu.device(), gpu.queue(), n).expect("the host shader runs");
+    let source = include_str!("../../examples/marble.ptn");
+    let c = patina_compiler::check("marble.ptn", source, &mut patina_compiler::NoModules);
+    let overrides: Vec<_> = embed::host_params()
+        .into_iter()
+        .map(|(name, v)| {
+            let text = v.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
+            patina_runtime::render::param_value(&c.module, 0, name, &text).expect("a valid value")
+        })
+        .collect();
+    let points: Vec<[f32; 3]> = (0..n * n)
+        .map(|i| {
+            let [u, v] = embed::host_uv(i % n, i / n, n);
+            [u, v, 0.0]
+        })
+        .collect();
+    let want = patina_runtime::render::eval_points(&c.module, 0, &points, &overrides).expect("evaluates");
+    let mut worst = 0.0f32;
+    for (got, want) in pixels.iter().zip(&want) {
+        for k in 0..3 {
+            worst = worst.max((got[k] - want[k]).abs());
+        }
+    }
+    // The host's uv comes from its own WGSL arithmetic, so it may differ from the Rust
+    // mapping by an ULP; marble is smooth, so that moves colours by far less than this.
+    assert!(worst < 1e-3, "worst difference {worst}");
+}
+
+#[test]
+fn the_api_renders_the_same_request_on_both_backends() {
+    let Some(_) = gpu() else { return };
+    let runtime = Runtime::new().expect("an adapter");
+    let src = "texture rings(scale: float = 4.0 in 1.0..40.0, c: color = #ff8000) -> color { \
+               c * fract(length(uv - 0.5) * scale) }";
+    let mut program = Program::compile("rings.ptn", src).expect("compiles");
+    program.set("scale", 9.0).expect("a float in range");
+    assert!(program.set("scale", 400.0).is_err(), "outside the declared range");
+    assert!(program.set("scale", [1.0f32, 2.0]).is_err(), "wrong shape");
+    assert!(program.set("nope", 1.0).is_err(), "unknown name");
+    let r = program.request("rings", 96, 64).expect("an entry point");
+    let cpu = program.render(&runtime, Backend::Cpu, &r).expect("CPU");
+    let on_gpu = program.render(&runtime, Backend::Gpu, &r).expect("GPU");
+    let again = program.render(&runtime, Backend::Auto, &r).expect("auto picks the GPU, cached pipeline");
+    let c = compare(&cpu, &on_gpu);
+    assert!(c.max_abs < 1e-4, "{c:?}");
+    assert_eq!(on_gpu.pixels, again.pixels);
+    // The value set is used: at scale 9 the ring at the corner is not what scale 4 gives.
+    let default = Program::compile("rings.ptn", src).unwrap();
+    let d = default.render(&runtime, Backend::Cpu, &default.request("rings", 96, 64).unwrap()).unwrap();
+    assert_ne!(d.pixels, cpu.pixels);
+}
+
+#[test]
+fn tall_images_are_rendered_in_bands_that_match_the_interpreter() {
+    let Some(gpu) = gpu() else { return };
+    let c = patina_compiler::check(
+        "t.ptn",
+        "texture t() -> vec4 { vec4(uv, fwidth(uv.x * 50.0), dy(uv.y * uv.y * 300.0)) }",
+        &mut patina_compiler::NoModules,
+    );
+    let r = patina_runtime::render::Request::new(0, 16, 8001);
+    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
+    let (img, timing) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).expect("renders");
+    assert!(timing.submissions > 1, "one band only: {timing:?}");
+    let cpu = patina_runtime::render::render_cpu(&c.module, &r).unwrap();
+    let cmp = compare(&cpu, &img);
+    assert!(cmp.max_abs < 1e-4, "{cmp:?}");
+}
+
+#[test]
+fn gpu_errors_are_values() {
+    let Some(gpu) = gpu() else { return };
+    let c = patina_compiler::check(
+        "t.ptn",
+        "texture t(albedo: texture2d) -> float { 1.0 }",
+        &mut patina_compiler::NoModules,
+    );
+    assert!(!c.has_errors(), "{}", c.render());
+    let err = patina_runtime::gpu::pipeline(gpu, &c.module, 0).expect_err("no image bound");
+    assert!(err.contains("albedo"), "{err}");
+    let c = patina_compiler::check("t.ptn", "texture t() -> float { 1.0 }", &mut patina_compiler::NoModules);
+    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
+    let too_wide = patina_runtime::render::Request::new(0, 20_000, 2);
+    assert!(patina_runtime::gpu::render(gpu, &c.module, &p, &too_wide).is_err());
+}
