@@ -278,7 +278,6 @@ fn render_rejects_bad_requests_with_clear_errors() {
         (&["--set", "base=1,2"], "expected 3 comma-separated components"),
         (&["--size", "99999"], "between 1 and 16384"),
         (&["--size", "12x"], "is not a size"),
-        (&["--backend", "gpu"], "GPU backend is not built yet"),
     ];
     for (extra, needle) in cases {
         let mut args = vec!["render", marble.as_str(), "-o", o.as_str()];
@@ -319,4 +318,88 @@ fn render_writes_linear_float_exr() {
     assert_eq!(img.dimensions(), (8, 2));
     // Unclamped and linear: the last pixel centre is at u = 7.5 / 8.
     assert!((img.get_pixel(7, 0).0[0] - 7.5 / 8.0 * 4.0).abs() < 1e-6);
+}
+
+/// Whether GPU commands can run here; `PATINA_REQUIRE_GPU=1` makes a missing adapter a failure.
+fn have_gpu() -> bool {
+    let out = patina(&["adapters"]);
+    let ok = out.status.success();
+    if !ok {
+        assert_ne!(std::env::var("PATINA_REQUIRE_GPU").as_deref(), Ok("1"), "PATINA_REQUIRE_GPU=1 but no adapter");
+        eprintln!("skipping GPU command tests: no adapter");
+    }
+    ok
+}
+
+#[test]
+fn diff_reports_agreement_and_fails_beyond_the_tolerance() {
+    if !have_gpu() {
+        return;
+    }
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let heat = std::env::temp_dir().join(format!("patina-heat-{}.png", std::process::id()));
+    let out = patina(&["diff", &marble, "--size", "48", "--json", "--heatmap", &heat.display().to_string()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["pass"], true);
+    assert!(v["max_abs_error"].as_f64().unwrap() < 1e-4);
+    assert!(v["worst"]["x"].is_u64());
+    assert_eq!(image::open(&heat).expect("a heatmap PNG").width(), 48);
+    // A tolerance tighter than the drivers' sin: the diff must fail and say so.
+    let tight = scratch(
+        "tight.ptn",
+        b"// tolerance: 1e-30 tighter than any driver's sin\ntexture t() -> float { sin(uv.x * 1000.0) }\n",
+    );
+    let out = patina(&["diff", &tight.display().to_string(), "--size", "32"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(text.contains("FAIL") && text.contains("worst pixel"), "{text}");
+    // A tolerance without a reason is refused.
+    let bare = scratch("bare.ptn", b"// tolerance: 1e-3\ntexture t() -> float { uv.x }\n");
+    let out = patina(&["diff", &bare.display().to_string()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs a reason"));
+}
+
+#[test]
+fn render_on_the_gpu_writes_the_same_image_as_the_cpu() {
+    if !have_gpu() {
+        return;
+    }
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let dir = std::env::temp_dir();
+    let (c, g) = (dir.join("patina-cpu.png"), dir.join("patina-gpu.png"));
+    let out = patina(&["render", &marble, "--size", "40", "--backend", "cpu", "-o", &c.display().to_string()]);
+    assert!(out.status.success());
+    let out =
+        patina(&["render", &marble, "--size", "40", "--backend", "auto", "--verbose", "-o", &g.display().to_string()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("using GPU adapter") && err.contains("on the GPU"), "{err}");
+    let (a, b) = (image::open(&c).unwrap().to_rgba8(), image::open(&g).unwrap().to_rgba8());
+    let off = a.pixels().zip(b.pixels()).filter(|(p, q)| p.0.iter().zip(q.0).any(|(x, y)| x.abs_diff(y) > 1)).count();
+    assert_eq!(off, 0, "8-bit pixels differing by more than one step");
+}
+
+#[test]
+fn without_an_adapter_gpu_is_an_error_and_auto_falls_back() {
+    // Metal exists only on Apple systems, so on others this hides every adapter.
+    if cfg!(target_os = "macos") {
+        return;
+    }
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let o = scratch("fallback.png", b"").display().to_string();
+    let run = |backend: &str| {
+        Command::new(env!("CARGO_BIN_EXE_patina"))
+            .args(["render", &marble, "--size", "16", "--backend", backend, "-o", &o])
+            .env("WGPU_BACKEND", "metal")
+            .output()
+            .unwrap()
+    };
+    let out = run("gpu");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no GPU adapter found"));
+    let out = run("auto");
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("note: rendering on the CPU"));
 }

@@ -1,0 +1,79 @@
+//! The GPU path, measured: pipeline creation, render throughput at 1024x1024
+//! (readback included) for fbm and marble, and the overhead of one submission
+//! (a 2x2 render). The CPU interpreter renders the same images in the same run
+//! for comparison. On lavapipe this is a correctness gate, not a speed claim;
+//! on a real GPU the same command measures it.
+//!
+//! Run with `cargo bench -p patina-runtime --bench gpu`.
+
+#![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
+
+use patina_runtime::gpu::{self, Gpu};
+use patina_runtime::render::{render_cpu, Request};
+use std::time::Instant;
+
+const N: u32 = 1024;
+
+fn checked(src: &str) -> patina_compiler::tir::Module {
+    let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
+    assert!(!c.has_errors(), "{}", c.render());
+    c.module
+}
+
+fn median(runs: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[runs / 2]
+}
+
+fn main() {
+    let gpu = match Gpu::new() {
+        Ok(g) => g,
+        Err(e) => {
+            println!("no GPU adapter, nothing to measure: {e}");
+            return;
+        }
+    };
+    let info = gpu.adapter_info().map(|i| format!("{} ({:?})", i.name, i.backend)).unwrap_or_default();
+    println!("adapter: {info}");
+    let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
+    let programs = [
+        ("fbm6", checked("use noise::{fbm};\ntexture b() -> float { fbm(uv * 16.0, octaves = 6) }")),
+        ("marble", checked(&marble)),
+    ];
+    let ms = |secs: f64| f64::from(N * N) / secs / 1e6;
+    for (name, module) in &programs {
+        let create = median(3, || {
+            gpu::pipeline(&gpu, module, 0).unwrap();
+        });
+        let p = gpu::pipeline(&gpu, module, 0).unwrap();
+        let r = Request::new(0, N, N);
+        let mut subs = 0;
+        let on_gpu = median(3, || {
+            subs = gpu::render(&gpu, module, &p, &r).unwrap().1.submissions;
+        });
+        let on_cpu = median(3, || {
+            render_cpu(module, &r).unwrap();
+        });
+        println!(
+            "{name:8} pipeline creation {:7.1} ms   GPU {:7.2} Msamples/s ({subs} submissions)   CPU interpreter {:7.2} Msamples/s   GPU/CPU {:.2}x",
+            create * 1e3,
+            ms(on_gpu),
+            ms(on_cpu),
+            on_cpu / on_gpu
+        );
+    }
+    let (_, module) = &programs[0];
+    let p = gpu::pipeline(&gpu, module, 0).unwrap();
+    let tiny = Request::new(0, 2, 2);
+    let overhead = median(21, || {
+        gpu::render(&gpu, module, &p, &tiny).unwrap();
+    });
+    println!("one submission (a 2x2 render, buffers, readback): {:.2} ms", overhead * 1e3);
+}
