@@ -63,6 +63,18 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
         let p = gpu::pipeline(gpu, module, i).map_err(|e| format!("{label}: {e}"))?;
         let (on_gpu, _) = gpu::render(gpu, module, &p, &r).map_err(|e| format!("{label}: GPU: {e}"))?;
         let cmp = compare(&cpu, &on_gpu);
+        // Integer results (hashes, counts, conversions) must be exact: wherever the
+        // interpreter produced a whole number below 2^24, the GPU must produce it too.
+        let inexact = cpu
+            .pixels
+            .iter()
+            .zip(&on_gpu.pixels)
+            .flat_map(|(a, b)| a.iter().zip(b))
+            .filter(|(a, b)| a.fract() == 0.0 && a.abs() < 16_777_216.0 && a.to_bits() != b.to_bits() && **a != **b)
+            .count();
+        if inexact > 0 {
+            return Err(format!("{label}: {inexact} whole-number results differ on the GPU"));
+        }
         if !cmp.passes(&tolerance) {
             return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
         }

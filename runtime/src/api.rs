@@ -233,6 +233,15 @@ impl Program {
         &self.module
     }
 
+    /// The interface of every entry point as `patina compile --emit reflect`
+    /// prints it: bindings, the parameter block's layout, defaults, ranges, docs.
+    pub fn reflection(&self) -> Result<serde_json::Value, Error> {
+        let all: Vec<usize> = (0..self.module.entry_points.len()).collect();
+        let built = patina_compiler::back::build(&self.module, &all, patina_compiler::span::FileId(0))
+            .map_err(|d| Error::Gpu(format!("the compiler could not build the GPU module: {}", d.message)))?;
+        Ok(patina_compiler::back::reflect::reflect(&self.module, &built))
+    }
+
     /// Names of the entry points, in source order.
     pub fn entry_points(&self) -> Vec<&str> {
         self.module.entry_points.iter().map(|e| e.name.as_str()).collect()

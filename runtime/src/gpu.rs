@@ -351,11 +351,12 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
         gpu.queue.write_buffer(buf, 0, &param_bytes(module, r, &p.params));
     }
     let view = target.create_view(&wgpu::TextureViewDescriptor::default());
-    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * d as usize];
+    let range = r.slice_range();
+    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * range.len()];
     let mut timing = Timing::default();
     // The first band is small; later ones are sized from the time the last one took.
-    let mut rows = even((65_536 / w).min(cap_rows));
-    for z in 0..d {
+    let mut rows = even((16_384 / w).min(cap_rows));
+    for (k, z) in range.clone().enumerate() {
         let mut y0 = 0;
         while y0 < h {
             let band = rows.min(cap_rows).min(even(h - y0));
@@ -405,7 +406,8 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
                 gpu.queue.submit([enc.finish()]);
             })?;
             let rows_here = band.min(h - y0);
-            read_band(gpu, &readback, w, rows_here, &mut pixels[((z * h + y0) * w) as usize..])?;
+            let at = (k * h as usize + y0 as usize) * w as usize;
+            read_band(gpu, &readback, w, rows_here, &mut pixels[at..])?;
             let secs = started.elapsed().as_secs_f64();
             timing.submissions += 1;
             timing.longest_submission = timing.longest_submission.max(secs);
@@ -415,7 +417,7 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
             rows = even(((f64::from(band) * scale) as u32).min(cap_rows));
         }
     }
-    Ok((Image { width: w, height: h, depth: d, pixels, is_color: ep.output_is_color }, timing))
+    Ok((Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color }, timing))
 }
 
 /// Bytes per row of the readback buffer: a row of pixels padded to wgpu's copy alignment.

@@ -475,8 +475,6 @@ fn parse_size(text: &str, volume: bool) -> Result<(u32, u32, u32), String> {
     Ok((w, h, d))
 }
 
-use patina_runtime::compare::linear_to_srgb;
-
 /// Opens the GPU a backend choice asks for: `None` means the CPU. `auto` falls
 /// back to the CPU with a note; `gpu` without an adapter is an error (exit 2).
 fn open_gpu(backend: RenderBackend, verbose: bool) -> Result<Option<patina_runtime::gpu::Gpu>, ExitCode> {
@@ -625,51 +623,19 @@ fn render(
 
 /// Writes an image: a volume as a grid of slices, row by row from the top-left.
 fn write_image(image: &patina_runtime::render::Image, output: &Path, format: ImageFormat) -> ExitCode {
-    let (width, height, depth) = (image.width, image.height, image.depth);
-    let cols = (depth as f64).sqrt().ceil() as u32;
-    let rows = depth.div_ceil(cols);
-    let (iw, ih) = (width * cols, height * rows);
-    let encode = |v: f32, is_alpha: bool| -> f32 {
-        if image.is_color && !is_alpha {
-            linear_to_srgb(v)
-        } else {
-            v.clamp(0.0, 1.0)
-        }
+    use patina_runtime::render::FileFormat;
+    let f = match format {
+        ImageFormat::Png => FileFormat::Png,
+        ImageFormat::Png16 => FileFormat::Png16,
+        ImageFormat::Exr => FileFormat::Exr,
     };
-    let pixel = |x: u32, y: u32| -> Option<[f32; 4]> {
-        let (cx, cy) = (x / width, y / height);
-        let slice = cy * cols + cx;
-        if slice >= depth {
-            return None;
+    match image.save(output, f) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            say_err!("error: {e}");
+            ExitCode::from(2)
         }
-        let (px, py) = (x % width, y % height);
-        image.pixels.get(((slice * height + py) * width + px) as usize).copied()
-    };
-    let result = match format {
-        ImageFormat::Png => {
-            let img = image::RgbaImage::from_fn(iw, ih, |x, y| {
-                let p = pixel(x, y).unwrap_or([0.0; 4]);
-                image::Rgba([0, 1, 2, 3].map(|k| (encode(p[k], k == 3) * 255.0).round() as u8))
-            });
-            img.save_with_format(output, image::ImageFormat::Png)
-        }
-        ImageFormat::Exr => {
-            let img = image::Rgba32FImage::from_fn(iw, ih, |x, y| image::Rgba(pixel(x, y).unwrap_or([0.0; 4])));
-            img.save_with_format(output, image::ImageFormat::OpenExr)
-        }
-        ImageFormat::Png16 => {
-            let img = image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_fn(iw, ih, |x, y| {
-                let p = pixel(x, y).unwrap_or([0.0; 4]);
-                image::Rgba([0, 1, 2, 3].map(|k| (encode(p[k], k == 3) * 65535.0).round() as u16))
-            });
-            img.save_with_format(output, image::ImageFormat::Png)
-        }
-    };
-    if let Err(e) = result {
-        say_err!("error: cannot write {}: {e}", output.display());
-        return ExitCode::from(2);
     }
-    ExitCode::SUCCESS
 }
 
 fn adapters() -> ExitCode {

@@ -31,12 +31,29 @@ pub struct Request {
     pub overrides: Vec<(usize, ConstValue)>,
     /// Most steps one batch of pixels may take; see [`interp::STEP_BUDGET`].
     pub step_budget: u64,
+    /// Only these slices of a volume, `first..end` within `0..depth`; the
+    /// image then holds `end - first` slices. `None` renders all of them.
+    pub slices: Option<std::ops::Range<u32>>,
 }
 
 impl Request {
     /// A request for entry point `entry` at `width` x `height` with default parameters.
     pub fn new(entry: usize, width: u32, height: u32) -> Request {
-        Request { entry, width, height, depth: 1, time: 0.0, overrides: Vec::new(), step_budget: interp::STEP_BUDGET }
+        Request {
+            entry,
+            width,
+            height,
+            depth: 1,
+            time: 0.0,
+            overrides: Vec::new(),
+            step_budget: interp::STEP_BUDGET,
+            slices: None,
+        }
+    }
+
+    /// The slices to render.
+    pub fn slice_range(&self) -> std::ops::Range<u32> {
+        self.slices.clone().unwrap_or(0..self.depth)
     }
 }
 
@@ -52,6 +69,80 @@ pub struct Image {
     pub is_color: bool,
 }
 
+/// File formats an [`Image`] can be written in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FileFormat {
+    /// 8 bits per channel; colour is sRGB-encoded, data clamped to 0..1.
+    Png,
+    /// 16 bits per channel, encoded as `Png`.
+    Png16,
+    /// OpenEXR, 32-bit float, linear and unclamped.
+    Exr,
+}
+
+impl Image {
+    /// The pixels laid out for a file: a volume's slices in a grid, left to
+    /// right and top to bottom, about as many columns as rows. Returns the
+    /// grid's width and height and the values, 4 per pixel.
+    fn grid(&self, encode: impl Fn(f32, bool) -> f32 + Sync) -> (u32, u32, Vec<f32>) {
+        let (w, h, d) = (self.width, self.height, self.depth);
+        let cols = (f64::from(d)).sqrt().ceil() as u32;
+        let rows = d.div_ceil(cols);
+        let (gw, gh) = (w * cols, h * rows);
+        let mut out = vec![0.0f32; gw as usize * gh as usize * 4];
+        out.par_chunks_mut(gw as usize * 4).enumerate().for_each(|(y, row)| {
+            let (cy, py) = (y as u32 / h, y as u32 % h);
+            for (x, px) in row.chunks_exact_mut(4).enumerate() {
+                let (cx, qx) = (x as u32 / w, x as u32 % w);
+                let slice = cy * cols + cx;
+                if slice >= d {
+                    continue;
+                }
+                let p = self.pixels[((slice * h + py) * w + qx) as usize];
+                for k in 0..4 {
+                    px[k] = encode(p[k], k == 3);
+                }
+            }
+        });
+        (gw, gh, out)
+    }
+
+    /// Writes the image; see [`FileFormat`] for what each format stores.
+    pub fn save(&self, path: &std::path::Path, format: FileFormat) -> Result<(), String> {
+        let srgb = self.is_color;
+        let display = |v: f32, alpha: bool| {
+            if srgb && !alpha {
+                crate::compare::linear_to_srgb(v)
+            } else {
+                v.clamp(0.0, 1.0)
+            }
+        };
+        let result = match format {
+            FileFormat::Png => {
+                let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
+                let bytes = v.iter().map(|x| *x as u8).collect();
+                image::RgbaImage::from_raw(w, h, bytes)
+                    .ok_or("image size overflow")?
+                    .save_with_format(path, image::ImageFormat::Png)
+            }
+            FileFormat::Png16 => {
+                let (w, h, v) = self.grid(|x, a| (display(x, a) * 65535.0).round());
+                let words = v.iter().map(|x| *x as u16).collect();
+                image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_raw(w, h, words)
+                    .ok_or("image size overflow")?
+                    .save_with_format(path, image::ImageFormat::Png)
+            }
+            FileFormat::Exr => {
+                let (w, h, v) = self.grid(|x, _| x);
+                image::Rgba32FImage::from_raw(w, h, v)
+                    .ok_or("image size overflow")?
+                    .save_with_format(path, image::ImageFormat::OpenExr)
+            }
+        };
+        result.map_err(|e| format!("cannot write {}: {e}", path.display()))
+    }
+}
+
 pub fn check_size(r: &Request) -> Result<(), String> {
     for (what, v) in [("width", r.width), ("height", r.height), ("depth", r.depth)] {
         if v == 0 || v > MAX_SIDE {
@@ -61,6 +152,10 @@ pub fn check_size(r: &Request) -> Result<(), String> {
     let total = u64::from(r.width) * u64::from(r.height) * u64::from(r.depth);
     if total > MAX_PIXELS {
         return Err(format!("{total} pixels is more than the limit of {MAX_PIXELS}"));
+    }
+    let sl = r.slice_range();
+    if sl.start >= sl.end || sl.end > r.depth {
+        return Err(format!("slices {}..{} are not a nonempty range within 0..{}", sl.start, sl.end, r.depth));
     }
     Ok(())
 }
@@ -84,11 +179,12 @@ pub fn render_cpu_with_progress(
     let out_words = interp::words(module, ep.output) as usize;
     let (w, h, d) = (r.width, r.height, r.depth);
     // The image, cut into strips of two rows (one quad high) that threads fill in place.
-    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * d as usize];
+    let range = r.slice_range();
+    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * range.len()];
     let mut strips: Vec<(u32, u32, &mut [[f32; 4]])> = Vec::new();
-    for (z, slice) in pixels.chunks_mut(w as usize * h as usize).enumerate() {
+    for (z, slice) in range.clone().zip(pixels.chunks_mut(w as usize * h as usize)) {
         for (s, rows) in slice.chunks_mut(2 * w as usize).enumerate() {
-            strips.push((z as u32, 2 * s as u32, rows));
+            strips.push((z, 2 * s as u32, rows));
         }
     }
     let total = strips.len();
@@ -135,7 +231,7 @@ pub fn render_cpu_with_progress(
             Ok(())
         });
     result.map_err(|e| e.to_string())?;
-    Ok(Image { width: w, height: h, depth: d, pixels, is_color: ep.output_is_color })
+    Ok(Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color })
 }
 
 /// Evaluates an entry point at given points: `uv` for a texture, `(u, v, w)`

@@ -69,6 +69,8 @@ fn the_api_renders_the_same_request_on_both_backends() {
     assert!(program.set("scale", 400.0).is_err(), "outside the declared range");
     assert!(program.set("scale", [1.0f32, 2.0]).is_err(), "wrong shape");
     assert!(program.set("nope", 1.0).is_err(), "unknown name");
+    let reflection = program.reflection().expect("reflects");
+    assert_eq!(reflection["entry_points"][0]["params"]["members"][0]["name"], "scale");
     let r = program.request("rings", 96, 64).expect("an entry point");
     let cpu = program.render(&runtime, Backend::Cpu, &r).expect("CPU");
     let on_gpu = program.render(&runtime, Backend::Gpu, &r).expect("GPU");
@@ -114,4 +116,27 @@ fn gpu_errors_are_values() {
     let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
     let too_wide = patina_runtime::render::Request::new(0, 20_000, 2);
     assert!(patina_runtime::gpu::render(gpu, &c.module, &p, &too_wide).is_err());
+}
+
+#[test]
+fn a_slice_range_renders_those_slices_of_the_volume_on_both_backends() {
+    let Some(gpu) = gpu() else { return };
+    let c = patina_compiler::check(
+        "v.ptn",
+        "use noise::{perlin};\nvolume v() -> float { perlin(position * 6.0) }",
+        &mut patina_compiler::NoModules,
+    );
+    let full = patina_runtime::render::Request { depth: 4, ..patina_runtime::render::Request::new(0, 16, 12) };
+    let part = patina_runtime::render::Request { slices: Some(1..3), ..full.clone() };
+    let all = patina_runtime::render::render_cpu(&c.module, &full).unwrap();
+    let some = patina_runtime::render::render_cpu(&c.module, &part).unwrap();
+    assert_eq!(some.depth, 2);
+    assert_eq!(some.pixels[..], all.pixels[16 * 12..3 * 16 * 12]);
+    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
+    let (on_gpu, _) = patina_runtime::gpu::render(gpu, &c.module, &p, &part).unwrap();
+    assert_eq!(on_gpu.depth, 2);
+    let cmp = compare(&some, &on_gpu);
+    assert!(cmp.max_abs < 1e-4, "{cmp:?}");
+    let bad = patina_runtime::render::Request { slices: Some(3..5), ..full };
+    assert!(patina_runtime::render::render_cpu(&c.module, &bad).is_err());
 }
