@@ -7,6 +7,9 @@ pub const MODULES: &[(&str, &str)] = &[
     ("math", include_str!("../math.ptn")),
     ("hash", include_str!("../hash.ptn")),
     ("noise", include_str!("../noise.ptn")),
+    ("cellular", include_str!("../cellular.ptn")),
+    ("color", include_str!("../color.ptn")),
+    ("pattern", include_str!("../pattern.ptn")),
 ];
 
 /// The source of the module called `name`, if there is one.

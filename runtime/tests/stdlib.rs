@@ -1,0 +1,177 @@
+//! The procedural standard library, evaluated by the interpreter: ranges,
+//! means, continuity and NaN-freedom of every noise, tiling of the periodic
+//! variants, cellular-noise invariants, and a measurement proving the
+//! antialiased patterns alias less than the plain ones.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use patina_compiler::NoModules;
+use patina_runtime::render::{eval_points, render_cpu, Request};
+
+fn check(src: &str) -> patina_compiler::tir::Module {
+    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
+    assert!(!c.has_errors(), "{}", c.render());
+    c.module
+}
+
+/// The red channel of `body` (a float expression of `uv`) over a w x h grid.
+fn grid(uses: &str, body: &str, w: u32, h: u32) -> Vec<f32> {
+    let m = check(&format!("{uses}\ntexture t() -> float {{ {body} }}"));
+    render_cpu(&m, &Request::new(0, w, h)).unwrap().pixels.iter().map(|p| p[0]).collect()
+}
+
+struct Stats {
+    min: f32,
+    max: f32,
+    mean: f32,
+    /// Largest difference between horizontally adjacent samples.
+    jump: f32,
+}
+
+fn stats(v: &[f32], w: usize) -> Stats {
+    assert!(v.iter().all(|x| x.is_finite()), "NaN or infinity");
+    let jump = v.chunks(w).flat_map(|row| row.windows(2).map(|p| (p[1] - p[0]).abs())).fold(0.0, f32::max);
+    Stats {
+        min: v.iter().copied().fold(f32::INFINITY, f32::min),
+        max: v.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        mean: v.iter().sum::<f32>() / v.len() as f32,
+        jump,
+    }
+}
+
+#[test]
+fn signed_noises_stay_in_range_with_mean_zero_and_are_continuous() {
+    // 128 samples over 32 lattice cells: a step of 1/4 cell.
+    for body in [
+        "perlin(uv * 32.0 - 16.0)",
+        "perlin(vec3(uv * 32.0 - 16.0, 0.37))",
+        "perlin(vec4(uv * 32.0 - 16.0, 0.37, 2.6))",
+        "simplex(uv * 32.0 - 16.0)",
+        "simplex(vec3(uv * 32.0 - 16.0, 0.37))",
+        "perlin(uv * 32.0 - 16.0, ivec2(8, 8))",
+    ] {
+        let s = stats(&grid("use noise::*;", body, 128, 128), 128);
+        assert!(s.min >= -1.05 && s.max <= 1.05, "{body}: range {}..{}", s.min, s.max);
+        assert!(s.max - s.min > 0.8, "{body}: too flat, {}..{}", s.min, s.max);
+        assert!(s.mean.abs() < 0.06, "{body}: mean {}", s.mean);
+        // Continuity: 1/64 of a cell apart, neighbours differ by little (simplex is
+        // the steepest, about 12 per cell next to a vertex).
+        let fine = body.replace("uv * 32.0", "uv * vec2(2.0, 0.25)");
+        let f = stats(&grid("use noise::*;", &fine, 128, 8), 128);
+        assert!(f.jump < 0.25, "{fine}: jumps by {}", f.jump);
+    }
+}
+
+#[test]
+fn unsigned_noises_stay_in_their_ranges() {
+    for (body, lo, hi, mean) in [
+        ("value_noise(uv.x * 32.0 + uv.y * 300.0)", 0.0, 1.0, 0.5),
+        ("value_noise(uv * 32.0)", 0.0, 1.0, 0.5),
+        ("value_noise(vec4(uv * 32.0, 0.5, 1.5))", 0.0, 1.0, 0.5),
+        ("value_noise(uv * 32.0, ivec2(5, 5))", 0.0, 1.0, 0.5),
+        ("turbulence(uv * 8.0)", 0.0, 1.0, 0.25),
+        ("ridged(uv * 8.0)", 0.0, 1.0, 0.6),
+        ("worley(uv * 16.0).f1", 0.0, 1.2, 0.5),
+        ("crackle(uv * 16.0)", 0.0, 1.2, 0.3),
+        ("voronoi(uv * 16.0)", 0.0, 1.0, 0.5),
+    ] {
+        let s = stats(&grid("use noise::*;\nuse cellular::*;", body, 128, 128), 128);
+        assert!(s.min >= lo && s.max <= hi, "{body}: range {}..{}", s.min, s.max);
+        assert!((s.mean - mean).abs() < 0.15, "{body}: mean {}", s.mean);
+    }
+}
+
+#[test]
+fn periodic_noises_repeat_and_tile() {
+    let m = check(
+        "use noise::*;\nuse cellular::*;\nvolume t() -> vec4 { let p = position.xy * 10.0 - 3.0; \
+         let q = p + vec2(position.z * 4.0, 0.0); \
+         vec4(perlin(p, ivec2(4, 6)) - perlin(q, ivec2(4, 6)), value_noise(p, ivec2(4, 3)) - value_noise(q, ivec2(4, 3)), \
+              worley(p, ivec2(4, 5)).f1 - worley(q, ivec2(4, 5)).f1, perlin(p, ivec2(256, 256)) - perlin(p)) }",
+    );
+    // position.z = 1 shifts by 4 cells (one period of x); position.z = 0 shifts by nothing.
+    let pts: Vec<[f32; 3]> = (0..200).map(|i| [(i as f32 * 0.37).fract(), (i as f32 * 0.113).fract(), 1.0]).collect();
+    for v in eval_points(&m, 0, &pts, &[]).unwrap() {
+        // Shifting by a period changes only the rounding of the fractional position.
+        assert!(v[..3].iter().all(|d| d.abs() < 1e-5), "{v:?}");
+        assert_eq!(v[3], 0.0, "period 256 is the plain noise");
+    }
+    // A tileable texture: the column past the right edge continues the left one.
+    let tile = check("use noise::*;\ntexture t() -> float { perlin(uv * 4.0, ivec2(4, 4)) }");
+    let edge: Vec<[f32; 3]> =
+        (0..64).flat_map(|j| [[0.0, j as f32 / 64.0, 0.0], [1.0, j as f32 / 64.0, 0.0]]).collect();
+    let v = eval_points(&tile, 0, &edge, &[]).unwrap();
+    for pair in v.chunks(2) {
+        assert!((pair[0][0] - pair[1][0]).abs() < 1e-6, "{pair:?}");
+    }
+}
+
+#[test]
+fn cellular_distances_are_ordered_by_metric_and_rank() {
+    let m = check(
+        "use cellular::*;\ntexture t() -> vec4 { let p = uv * 12.0; let e = worley(p); \
+         vec4(e.f2 - e.f1, worley(p, metric = CHEBYSHEV).f1, e.f1, worley(p, metric = MANHATTAN).f1) }",
+    );
+    for px in render_cpu(&m, &Request::new(0, 64, 64)).unwrap().pixels {
+        assert!(px[0] >= 0.0, "F2 < F1");
+        assert!(px[1] <= px[2] + 1e-6 && px[2] <= px[3] + 1e-6, "Chebyshev <= Euclidean <= Manhattan: {px:?}");
+    }
+}
+
+/// Root-mean-square error of `w x h` renders of `body` against a render of
+/// `reference` supersampled `ss x ss` times per pixel.
+fn aliasing(body: &str, reference: &str, w: u32, h: u32, ss: u32) -> f32 {
+    let uses = "use noise::*;\nuse pattern::*;";
+    // A plane receding to the horizon: rows near the top are far away.
+    let plane = |e: &str| {
+        format!("let z = 1.0 / (1.05 - uv.y); let p = vec2((uv.x - 0.5) * z, z) * 3.0; {}", e.replace("$p", "p"))
+    };
+    let img = grid(uses, &plane(body), w, h);
+    let fine = grid(uses, &plane(reference), ss * w, ss * h);
+    let (n, fw) = (ss as usize, (ss * w) as usize);
+    let mut sq = 0.0f64;
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let mut s = 0.0f32;
+            for j in 0..n {
+                for i in 0..n {
+                    s += fine[(n * y + j) * fw + n * x + i];
+                }
+            }
+            let e = f64::from(img[y * w as usize + x] - s / (n * n) as f32);
+            sq += e * e;
+        }
+    }
+    (sq / f64::from(w * h)).sqrt() as f32
+}
+
+#[test]
+fn filtered_patterns_alias_less_than_plain_ones() {
+    let plain = aliasing("checker($p)", "checker($p)", 96, 64, 4);
+    let filtered = aliasing("checker_filtered($p)", "checker($p)", 96, 64, 4);
+    eprintln!("checker RMS error against 4x4 supersampling: plain {plain:.4}, filtered {filtered:.4}");
+    assert!(filtered < 0.6 * plain, "plain {plain}, filtered {filtered}");
+    let plain = aliasing("stripes($p.x * 2.0)", "stripes($p.x * 2.0)", 96, 64, 4);
+    let filtered = aliasing("stripes_filtered($p.x * 2.0)", "stripes($p.x * 2.0)", 96, 64, 4);
+    eprintln!("stripes RMS error: plain {plain:.4}, filtered {filtered:.4}");
+    assert!(filtered < 0.6 * plain, "plain {plain}, filtered {filtered}");
+    // Noise needs many samples per pixel for a converged reference.
+    let plain = aliasing("fbm($p, octaves = 5)", "fbm($p, octaves = 5)", 48, 32, 12);
+    let filtered = aliasing("fbm_filtered($p, octaves = 5)", "fbm($p, octaves = 5)", 48, 32, 12);
+    eprintln!("fbm RMS error against 12x12 supersampling: plain {plain:.4}, filtered {filtered:.4}");
+    assert!(filtered < 0.75 * plain, "plain {plain}, filtered {filtered}");
+}
+
+#[test]
+fn colour_conversions_round_trip() {
+    let m = check(
+        "use color::*;\ntexture t() -> vec4 { let c = color(uv.x, uv.y, 0.3); \
+         let a = linear_to_srgb(srgb_to_linear(c)) - c; let b = hsv_to_rgb(rgb_to_hsv(c)) - c; \
+         vec4(abs(a.r) + abs(a.g) + abs(a.b), abs(b.r) + abs(b.g) + abs(b.b), \
+              ramp(0.25, [0.0, 0.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], [color(0.0), color(1.0), color(0.0), color(0.0), color(0.0), color(0.0), color(0.0), color(0.0)], count = 3).r, 0.0) }",
+    );
+    for px in render_cpu(&m, &Request::new(0, 32, 32)).unwrap().pixels {
+        assert!(px[0] < 1e-5 && px[1] < 1e-5, "{px:?}");
+        assert!((px[2] - 0.5).abs() < 1e-6, "ramp halfway between stops: {}", px[2]);
+    }
+}
