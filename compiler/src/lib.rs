@@ -13,6 +13,7 @@ pub mod back;
 pub mod check;
 pub mod consteval;
 pub mod diagnostic;
+pub mod doc;
 pub mod intrinsics;
 pub mod lexer;
 pub mod parser;

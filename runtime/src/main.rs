@@ -124,6 +124,12 @@ enum Command {
     },
     /// List the GPU adapters wgpu can see, best first.
     Adapters,
+    /// Write the standard library's reference (Markdown) from its doc comments.
+    Doc {
+        /// Output file; stdout without it.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Evaluate an entry point at points, or an expression.
     Eval {
         /// Source file (`.ptn`); not needed with -e.
@@ -638,6 +644,31 @@ fn write_image(image: &patina_runtime::render::Image, output: &Path, format: Ima
     }
 }
 
+/// The standard library reference, as `docs/STDLIB.md` holds it.
+pub fn stdlib_reference() -> String {
+    patina_compiler::doc::markdown(
+        "The Patina standard library",
+        "Modules written in Patina itself (`stdlib/*.ptn`), embedded in the compiler. Import them with `use`, for \
+         example `use noise::{fbm};`. Every function states its range and sign convention. This file is generated \
+         by `patina doc -o docs/STDLIB.md` from the doc comments; a test keeps it current.",
+        patina_stdlib::MODULES,
+    )
+}
+
+fn doc(output: Option<&Path>) -> ExitCode {
+    let text = stdlib_reference();
+    match output {
+        Some(path) => {
+            if let Err(e) = std::fs::write(path, text) {
+                say_err!("error: cannot write {}: {e}", path.display());
+                return ExitCode::from(2);
+            }
+        }
+        None => say_out!("{text}"),
+    }
+    ExitCode::SUCCESS
+}
+
 fn adapters() -> ExitCode {
     let found = patina_runtime::gpu::adapters();
     if found.is_empty() {
@@ -856,6 +887,7 @@ fn main() -> ExitCode {
             diff(&file, entry.as_deref(), &size, &set, time, heatmap.as_deref(), json)
         }
         Command::Adapters => adapters(),
+        Command::Doc { output } => doc(output.as_deref()),
         Command::Eval { file, entry, at, set, expr, json } => {
             eval(file.as_deref(), entry.as_deref(), &at, &set, expr.as_deref(), json)
         }

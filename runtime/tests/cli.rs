@@ -403,3 +403,24 @@ fn without_an_adapter_gpu_is_an_error_and_auto_falls_back() {
     assert_eq!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stderr).contains("note: rendering on the CPU"));
 }
+
+/// `docs/STDLIB.md` is what `patina doc` prints; `PATINA_BLESS=1` rewrites it.
+#[test]
+fn the_stdlib_reference_is_current_and_complete() {
+    let out = patina(&["doc"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let path = repo().join("docs/STDLIB.md");
+    if std::env::var_os("PATINA_BLESS").is_some() {
+        std::fs::write(&path, &text).unwrap();
+    }
+    assert!(
+        std::fs::read_to_string(&path).unwrap_or_default() == text,
+        "docs/STDLIB.md is out of date; run `patina doc -o docs/STDLIB.md`"
+    );
+    let missing = patina_compiler::doc::undocumented(patina_stdlib::MODULES);
+    assert!(missing.is_empty(), "public items without doc comments: {missing:?}");
+    for name in ["simplex", "worley", "fbm_filtered", "aastep", "checker_filtered", "bricks", "hsv_to_rgb", "ramp"] {
+        assert!(text.contains(&format!("pub fn {name}(")), "{name} is not in the reference");
+    }
+}
