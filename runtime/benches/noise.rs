@@ -1,7 +1,8 @@
 //! The CPU interpreter against peers, side by side in one run, on a 1024 x 1024
 //! grid: fbm of 6 octaves of Perlin noise (ours, the `noise` crate's
 //! `Fbm<Perlin>`, fastnoise-lite's FBm, and a hand-written Rust loop of our
-//! algorithm; all four are 2D Perlin noise), single 3D Perlin, and the marble example end to end; ours on 1
+//! algorithm; all four are 2D Perlin noise), single 3D Perlin, 3D simplex and
+//! 3D Worley F1 against both crates, and the marble example end to end; ours on 1
 //! and 2 threads. Prints Msamples/s and the ratios the goals are stated in.
 //!
 //! Run with `cargo bench -p patina-runtime --bench noise`.
@@ -41,6 +42,8 @@ fn ours(module: &patina_compiler::tir::Module, threads: usize) -> f32 {
 
 const OUR_FBM: &str = "use noise::{fbm};\ntexture b() -> float { fbm(uv * 16.0, octaves = 6) }";
 const OUR_PERLIN3: &str = "use noise::{perlin};\ntexture b() -> float { perlin(vec3(uv * 16.0, 0.5)) }";
+const OUR_SIMPLEX3: &str = "use noise::{simplex};\ntexture b() -> float { simplex(vec3(uv * 16.0, 0.5)) }";
+const OUR_WORLEY3: &str = "use cellular::{worley};\ntexture b() -> float { worley(vec3(uv * 16.0, 0.5)).f1 }";
 
 /// Perlin's improved noise in 2D and fbm written directly in Rust, the algorithm of `stdlib/noise.ptn`.
 mod hand {
@@ -110,6 +113,23 @@ fn fastnoise(fractal: bool, three_d: bool) -> f32 {
     }
 }
 
+fn noise_rs_simplex3() -> f32 {
+    let p = noise::OpenSimplex::new(0);
+    grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
+}
+
+fn noise_rs_worley3() -> f32 {
+    let w = noise::Worley::new(0).set_return_type(noise::core::worley::ReturnType::Distance);
+    grid(|x, y| w.get([f64::from(x), f64::from(y), 0.5]) as f32)
+}
+
+fn fastnoise_3d(kind: fastnoise_lite::NoiseType) -> f32 {
+    let mut n = fastnoise_lite::FastNoiseLite::new();
+    n.set_noise_type(Some(kind));
+    n.set_frequency(Some(1.0));
+    grid(|x, y| n.get_noise_3d(x, y, 0.5))
+}
+
 fn noise_rs_perlin3() -> f32 {
     let p = noise::Perlin::new(0);
     grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
@@ -137,6 +157,7 @@ fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64> {
 fn main() {
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
     let (fbm, perlin3, marble) = (checked(OUR_FBM), checked(OUR_PERLIN3), checked(&marble));
+    let (simplex3, worley3) = (checked(OUR_SIMPLEX3), checked(OUR_WORLEY3));
     let mut c = Criterion::default().sample_size(10).configure_from_args();
     {
         let mut g = c.benchmark_group("noise 1024x1024");
@@ -166,9 +187,17 @@ fn main() {
             &mut noise_rs_perlin3,
             &mut || fastnoise(false, true),
             &mut || ours(&marble, 1),
+            &mut || ours(&simplex3, 1),
+            &mut noise_rs_simplex3,
+            &mut || fastnoise_3d(fastnoise_lite::NoiseType::OpenSimplex2),
+            &mut || ours(&worley3, 1),
+            &mut noise_rs_worley3,
+            &mut || fastnoise_3d(fastnoise_lite::NoiseType::Cellular),
         ],
     );
-    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1] = m[..] else { unreachable!() };
+    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3] = m[..] else {
+        unreachable!()
+    };
     println!("\nMsamples/s on a {N}x{N} grid (medians of 7 interleaved rounds):");
     println!("  patina fbm6:          {:7.2} (1 thread)  {:7.2} (2 threads)", ms(fbm1), ms(fbm2));
     println!("  noise-rs Fbm<Perlin>: {:7.2}", ms(nrs));
@@ -176,9 +205,24 @@ fn main() {
     println!("  hand-written Rust:    {:7.2}", ms(hand));
     println!("  patina perlin3:       {:7.2}   noise-rs {:7.2}   fastnoise-lite {:7.2}", ms(p3), ms(nrs3), ms(fnl3));
     println!("  patina marble:        {:7.2}", ms(marble1));
+    println!(
+        "  patina simplex3:      {:7.2}   noise-rs OpenSimplex {:7.2}   fastnoise-lite OpenSimplex2 {:7.2}",
+        ms(s3),
+        ms(nrs_s3),
+        ms(fnl_s3)
+    );
+    println!(
+        "  patina worley3 F1:    {:7.2}   noise-rs Worley {:7.2}   fastnoise-lite Cellular {:7.2}",
+        ms(w3),
+        ms(nrs_w3),
+        ms(fnl_w3)
+    );
     println!("ratios (goal):");
     println!("  fbm vs noise-rs:        {:.2}x (>= 2)", nrs / fbm1);
     println!("  fbm vs fastnoise-lite:  {:.2}x (>= 1.5)", fnl / fbm1);
     println!("  fbm vs hand-written:    {:.0}% (>= 60%)", hand / fbm1 * 100.0);
     println!("  2-thread speed-up:      {:.2}x (>= 1.9)", fbm1 / fbm2);
+    println!("  worley3 vs noise-rs:    {:.2}x (>= 1.0)", nrs_w3 / w3);
+    println!("  worley3 vs fastnoise:   {:.2}x (>= 0.9)", fnl_w3 / w3);
+    println!("  simplex3 vs noise-rs:   {:.2}x", nrs_s3 / s3);
 }
