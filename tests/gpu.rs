@@ -16,21 +16,9 @@ use patina_runtime::gpu::{self, Gpu};
 use patina_runtime::render::{render_cpu, Request};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::Path;
-use std::sync::OnceLock;
 
-/// The GPU, or `None` (with one line on stderr) when there is none and none is required.
-pub fn gpu() -> Option<&'static Gpu> {
-    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
-    match GPU.get_or_init(Gpu::new) {
-        Ok(g) => Some(g),
-        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping GPU tests: {e}");
-            None
-        }
-    }
+fn gpu() -> Option<&'static Gpu> {
+    patina_runtime::gpu::gpu_for_tests()
 }
 
 /// Orders of magnitude read better in a snapshot than digits that vary by driver.

@@ -297,20 +297,15 @@ impl Program {
         if request.entry >= self.module.entry_points.len() {
             return Err(Error::Request(format!("no entry point number {}", request.entry)));
         }
+        render::check_size(request).map_err(Error::Request)?;
         match runtime.resolve(backend)? {
             Backend::Gpu => {
                 let gpu = runtime.gpu().ok_or_else(|| Error::NoAdapter("no GPU adapter".into()))?;
-                render::check_size(request).map_err(Error::Request)?;
                 let p = self.pipeline(gpu, request.entry)?;
                 gpu::render(gpu, &self.module, &p, request).map(|(img, _)| img).map_err(Error::Gpu)
             }
-            _ => render::render_cpu(&self.module, request).map_err(|e| {
-                if e.contains("steps") {
-                    Error::Eval(e)
-                } else {
-                    Error::Request(e)
-                }
-            }),
+            // The request was checked, so what the interpreter can still report is a stop.
+            _ => render::render_cpu(&self.module, request).map_err(Error::Eval),
         }
     }
 }

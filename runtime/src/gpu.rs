@@ -167,6 +167,26 @@ impl Gpu {
     }
 }
 
+/// The GPU tests share: opened once per process. Without an adapter it prints
+/// one line and returns `None`, so a test can skip, unless `PATINA_REQUIRE_GPU=1`
+/// (as `.ci/run` sets), which makes a missing adapter a test failure (a panic).
+pub fn gpu_for_tests() -> Option<&'static Gpu> {
+    static GPU: std::sync::OnceLock<Result<Gpu, String>> = std::sync::OnceLock::new();
+    match GPU.get_or_init(Gpu::new) {
+        Ok(g) => Some(g),
+        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
+            #[allow(clippy::panic)]
+            {
+                panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
+            }
+        }
+        Err(e) => {
+            eprintln!("skipping GPU tests: {e}");
+            None
+        }
+    }
+}
+
 /// One entry point ready to render: the pipeline and the layout of its bindings.
 pub struct Pipeline {
     pipeline: wgpu::RenderPipeline,

@@ -97,6 +97,18 @@ struct Inst {
     words: u32,
     /// This instruction's operand registers in [`Compiled::operands`], in the order of `Expr::operands`.
     ops: (u32, u32),
+    /// How many instructions from this one on have fast forms (0 for a general one),
+    /// so a run of them goes to the vector loop without scanning.
+    fast_run: u32,
+}
+
+/// Fills in `fast_run` over a finished instruction list.
+fn mark_fast_runs(code: &mut [Inst]) {
+    let mut run = 0;
+    for inst in code.iter_mut().rev() {
+        run = if matches!(inst.fast, Fast::General) { 0 } else { run + 1 };
+        inst.fast_run = run;
+    }
 }
 
 /// One function compiled for the interpreter.
@@ -424,7 +436,7 @@ impl FunctionCompiler<'_> {
         let ops = self.f.exprs[e].operands();
         self.operands.extend(ops.iter().map(|o| slot(*o)));
         let fast = decode(self.module, self.f, slot, e);
-        Inst { fast, expr: e, dst: dst.0, words: dst.1, ops: (start, ops.len() as u32) }
+        Inst { fast, expr: e, dst: dst.0, words: dst.1, ops: (start, ops.len() as u32), fast_run: 0 }
     }
 
     /// The instructions computing `roots`, and the registers holding them.
@@ -466,6 +478,7 @@ impl FunctionCompiler<'_> {
                 }
             }
         }
+        mark_fast_runs(&mut code);
         self.peak = self.peak.max(top - self.base);
         let root_slots = roots.iter().map(|r| fixed[r.index()].unwrap_or_else(|| slots[r])).collect();
         self.fixed = fixed;
@@ -567,7 +580,8 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
     let mut c = FunctionCompiler { module, f, fixed, base: top, peak: 0, operands: Vec::new() };
     let fixed = c.fixed.clone();
     let slot = |x: ExprId| fixed[x.index()].unwrap_or((u32::MAX, 0));
-    let prologue: Vec<Inst> = prologue_order.iter().map(|e| c.inst(*e, slot(*e), &slot)).collect();
+    let mut prologue: Vec<Inst> = prologue_order.iter().map(|e| c.inst(*e, slot(*e), &slot)).collect();
+    mark_fast_runs(&mut prologue);
     let body = c.block(&f.body);
     Compiled { local_slot, operands: c.operands, prologue, total_words: (c.base + c.peak) as usize, body }
 }
@@ -746,14 +760,17 @@ impl Machine<'_, '_> {
         if self.steps > self.budget {
             return Err(EvalError::StepBudget(self.budget));
         }
-        let mut rest = code;
-        while !rest.is_empty() {
+        let mut i = 0;
+        while let Some(inst) = code.get(i) {
             // Runs of fast instructions go to one loop compiled for the CPU's vector width.
-            let k = rest.iter().position(|i| matches!(i.fast, Fast::General)).unwrap_or(rest.len());
-            run_fast(&self.program.consts, &mut frame.words, &rest[..k]);
-            let Some(general) = rest.get(k) else { break };
-            self.general(fid, frame, general)?;
-            rest = &rest[k + 1..];
+            let n = inst.fast_run as usize;
+            if n == 0 {
+                self.general(fid, frame, inst)?;
+                i += 1;
+            } else {
+                run_fast(&self.program.consts, &mut frame.words, &code[i..i + n]);
+                i += n;
+            }
         }
         Ok(())
     }

@@ -522,13 +522,14 @@ fn render_gpu(
     gpu: &patina_runtime::gpu::Gpu,
     module: &patina_compiler::tir::Module,
     request: &patina_runtime::render::Request,
+    verbose: bool,
 ) -> Result<patina_runtime::render::Image, String> {
     let pipeline = patina_runtime::gpu::pipeline(gpu, module, request.entry)?;
-    if std::env::var_os("PATINA_VERBOSE_GPU").is_some() {
+    if verbose {
         say_err!("pipeline created in {:.1} ms", pipeline.creation_seconds * 1e3);
     }
     patina_runtime::gpu::render(gpu, module, &pipeline, request).map(|(image, t)| {
-        if std::env::var_os("PATINA_VERBOSE_GPU").is_some() {
+        if verbose {
             say_err!("{} submissions, longest {:.1} ms", t.submissions, t.longest_submission * 1e3);
         }
         image
@@ -619,7 +620,7 @@ fn render(
         Err(code) => return code,
     };
     let result = match &gpu {
-        Some(gpu) => render_gpu(gpu, module, &request),
+        Some(gpu) => render_gpu(gpu, module, &request, verbose),
         None => render_cpu_progress(module, &request),
     };
     let image = match result {
@@ -825,7 +826,7 @@ fn diff(
         Ok(Some(g)) => g,
         Ok(None) | Err(_) => return ExitCode::from(2),
     };
-    let (cpu, gpu_image) = match (render_cpu_progress(module, &request), render_gpu(&gpu, module, &request)) {
+    let (cpu, gpu_image) = match (render_cpu_progress(module, &request), render_gpu(&gpu, module, &request, false)) {
         (Ok(c), Ok(g)) => (c, g),
         (Err(e), _) | (_, Err(e)) => {
             say_err!("error: {e}");

@@ -10,20 +10,9 @@ mod embed;
 use patina_runtime::compare::compare;
 use patina_runtime::gpu::Gpu;
 use patina_runtime::{Backend, Program, Runtime};
-use std::sync::OnceLock;
 
 fn gpu() -> Option<&'static Gpu> {
-    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
-    match GPU.get_or_init(Gpu::new) {
-        Ok(g) => Some(g),
-        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping GPU tests: {e}");
-            None
-        }
-    }
+    patina_runtime::gpu::gpu_for_tests()
 }
 
 #[test]
