@@ -5,7 +5,8 @@
 //! 3D Worley F1 against both crates, and the marble example end to end; ours on 1
 //! and 2 threads. Prints Msamples/s and the ratios the goals are stated in.
 //!
-//! Run with `cargo bench -p patina-runtime --bench noise`.
+//! Run with `cargo bench -p patina-runtime --bench noise` (with `PATINA_BENCH_QUICK=1`,
+//! only the interleaved medians).
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
@@ -44,6 +45,9 @@ const OUR_FBM: &str = "use noise::{fbm};\ntexture b() -> float { fbm(uv * 16.0, 
 const OUR_PERLIN3: &str = "use noise::{perlin};\ntexture b() -> float { perlin(vec3(uv * 16.0, 0.5)) }";
 const OUR_SIMPLEX3: &str = "use noise::{simplex};\ntexture b() -> float { simplex(vec3(uv * 16.0, 0.5)) }";
 const OUR_WORLEY3: &str = "use cellular::{worley};\ntexture b() -> float { worley(vec3(uv * 16.0, 0.5)).f1 }";
+/// The 2x2x2-cell approximation, the same search the `noise` crate's Worley makes.
+const OUR_WORLEY3_FAST: &str =
+    "use cellular::{worley_fast};\ntexture b() -> float { worley_fast(vec3(uv * 16.0, 0.5)) }";
 
 /// Perlin's improved noise in 2D and fbm written directly in Rust, the algorithm of `stdlib/noise.ptn`.
 mod hand {
@@ -157,9 +161,10 @@ fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64> {
 fn main() {
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
     let (fbm, perlin3, marble) = (checked(OUR_FBM), checked(OUR_PERLIN3), checked(&marble));
-    let (simplex3, worley3) = (checked(OUR_SIMPLEX3), checked(OUR_WORLEY3));
+    let (simplex3, worley3, worley3_fast) = (checked(OUR_SIMPLEX3), checked(OUR_WORLEY3), checked(OUR_WORLEY3_FAST));
     let mut c = Criterion::default().sample_size(10).configure_from_args();
-    {
+    // `PATINA_BENCH_QUICK=1` skips the criterion statistics and prints only the interleaved medians.
+    if std::env::var_os("PATINA_BENCH_QUICK").is_none() {
         let mut g = c.benchmark_group("noise 1024x1024");
         g.bench_function("patina fbm6, 1 thread", |b| b.iter(|| ours(&fbm, 1)));
         g.bench_function("patina fbm6, 2 threads", |b| b.iter(|| ours(&fbm, 2)));
@@ -171,8 +176,8 @@ fn main() {
         g.bench_function("fastnoise-lite Perlin 3D", |b| b.iter(|| fastnoise(false, true)));
         g.bench_function("patina marble, 1 thread", |b| b.iter(|| ours(&marble, 1)));
         g.finish();
+        c.final_summary();
     }
-    c.final_summary();
 
     let ms = |secs: f64| f64::from(N * N) / secs / 1e6;
     let m = medians(
@@ -193,9 +198,10 @@ fn main() {
             &mut || ours(&worley3, 1),
             &mut noise_rs_worley3,
             &mut || fastnoise_3d(fastnoise_lite::NoiseType::Cellular),
+            &mut || ours(&worley3_fast, 1),
         ],
     );
-    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3] = m[..] else {
+    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3, w3f] = m[..] else {
         unreachable!()
     };
     println!("\nMsamples/s on a {N}x{N} grid (medians of 7 interleaved rounds):");
@@ -217,12 +223,13 @@ fn main() {
         ms(nrs_w3),
         ms(fnl_w3)
     );
+    println!("  patina worley_fast:   {:7.2}   (2x2x2 cells, as noise-rs searches)", ms(w3f));
     println!("ratios (goal):");
     println!("  fbm vs noise-rs:        {:.2}x (>= 2)", nrs / fbm1);
     println!("  fbm vs fastnoise-lite:  {:.2}x (>= 1.5)", fnl / fbm1);
     println!("  fbm vs hand-written:    {:.0}% (>= 60%)", hand / fbm1 * 100.0);
     println!("  2-thread speed-up:      {:.2}x (>= 1.9)", fbm1 / fbm2);
-    println!("  worley3 vs noise-rs:    {:.2}x (>= 1.0)", nrs_w3 / w3);
+    println!("  worley3 vs noise-rs:    {:.2}x exact 27 cells, {:.2}x worley_fast (>= 1.0)", nrs_w3 / w3, nrs_w3 / w3f);
     println!("  worley3 vs fastnoise:   {:.2}x (>= 0.9)", fnl_w3 / w3);
     println!("  simplex3 vs noise-rs:   {:.2}x", nrs_s3 / s3);
 }

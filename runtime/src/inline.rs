@@ -7,15 +7,82 @@
 //! interpreter evaluates it without setting up a call frame. Functions are
 //! rebuilt callees first, and each rebuilt arena keeps the invariant the
 //! interpreter relies on: operands come before the expressions that use them.
+//!
+//! Loops with literal bounds and few iterations (the 3x3 neighbourhood of a
+//! cellular noise) are unrolled: each iteration's copy of the body reads its
+//! index as a literal, so everything that depends only on the index is hoisted
+//! out of the batch loop with the other invariant expressions.
 
 use patina_compiler::arena::Arena;
 use patina_compiler::tir::{
-    Access, Block, Expr, ExprId, Function, FunctionId, LocalId, LocalKind, Module, Statement, Stmt,
+    Access, Block, Expr, ExprId, Function, FunctionId, Literal, LocalId, LocalKind, Module, Statement, Stmt,
 };
 use std::collections::HashMap;
 
 /// Largest callee body, in expressions, that is copied into its callers.
 const MAX_INLINE_EXPRS: usize = 400;
+
+/// Most iterations of a loop that is unrolled.
+const MAX_UNROLL_TRIPS: i64 = 8;
+/// Most statements an unrolled loop may expand to, nested loops counted.
+const MAX_UNROLL_STATEMENTS: usize = 400;
+
+/// Statements in `b`, those inside nested blocks included.
+fn statement_count(b: &Block) -> usize {
+    b.stmts
+        .iter()
+        .map(|s| match &s.kind {
+            Stmt::If { accept, reject, .. } => 1 + statement_count(accept) + statement_count(reject),
+            Stmt::For { body, .. } => 1 + statement_count(body),
+            _ => 1,
+        })
+        .sum()
+}
+
+/// Whether `b` leaves its loop early (a `break` or `continue` outside nested
+/// loops) or assigns to `index`.
+fn exits_or_assigns(b: &Block, index: LocalId) -> bool {
+    b.stmts.iter().any(|s| match &s.kind {
+        Stmt::Break | Stmt::Continue => true,
+        Stmt::Store { place, .. } => place.local == index,
+        Stmt::If { accept, reject, .. } => exits_or_assigns(accept, index) || exits_or_assigns(reject, index),
+        Stmt::For { body, .. } => has_store(body, index),
+        _ => false,
+    })
+}
+
+fn has_store(b: &Block, index: LocalId) -> bool {
+    b.stmts.iter().any(|s| match &s.kind {
+        Stmt::Store { place, .. } => place.local == index,
+        Stmt::If { accept, reject, .. } => has_store(accept, index) || has_store(reject, index),
+        Stmt::For { body, .. } => has_store(body, index),
+        _ => false,
+    })
+}
+
+/// The values of the index of a loop worth unrolling: literal integer bounds,
+/// a handful of iterations, a body that runs to its end.
+fn unroll_values(src: &Function, stmt: &Stmt) -> Option<Vec<Literal>> {
+    let Stmt::For { index, start, end, max_iterations, body } = stmt else { return None };
+    let bound = |e: ExprId| match src.exprs[e] {
+        Expr::Literal(Literal::Int(v)) => Some((i64::from(v), true)),
+        Expr::Literal(Literal::Uint(v)) => Some((i64::from(v), false)),
+        _ => None,
+    };
+    let ((lo, signed), (hi, _)) = (bound(*start)?, bound(*end)?);
+    let trips = (hi - lo).clamp(0, i64::from(max_iterations.unwrap_or(u32::MAX)));
+    if trips > MAX_UNROLL_TRIPS
+        || statement_count(body) * trips as usize > MAX_UNROLL_STATEMENTS
+        || exits_or_assigns(body, *index)
+    {
+        return None;
+    }
+    Some(
+        (lo..lo + trips)
+            .map(|v| if signed { Literal::Int(v as i32) } else { Literal::Uint(v as u32) })
+            .collect(),
+    )
+}
 
 /// Whether `f` is `let`s followed by one `return`.
 fn straight_line(f: &Function) -> bool {
@@ -34,12 +101,36 @@ struct Builder<'a> {
     types: Vec<patina_compiler::tir::TypeId>,
     done: &'a [Option<Function>],
     inline: &'a [bool],
+    /// Per expression: whether it depends only on literals, constants, parameters and built-in inputs.
+    invariant: Vec<bool>,
+    /// The parameters of the function being rebuilt.
+    params: Vec<LocalId>,
+    /// The invariant expressions built so far, by their text and type.
+    interned: HashMap<(String, patina_compiler::tir::TypeId), ExprId>,
 }
 
 impl Builder<'_> {
     fn push(&mut self, e: Expr, src: &Function, at: ExprId) -> ExprId {
+        let ty = src.expr_type(at);
+        // Expressions of literals, constants, parameters and built-in inputs are
+        // built once: unrolled and inlined copies share them.
+        let invariant = match &e {
+            Expr::Literal(_) | Expr::Const(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::ZeroValue(_) => true,
+            // Parameters cannot be assigned: one value for the whole call.
+            Expr::Local(l) => self.params.contains(l),
+            Expr::Call { .. } => false,
+            other => other.operands().iter().all(|o| self.invariant.get(o.index()).copied().unwrap_or(false)),
+        };
+        let key = invariant.then(|| (format!("{e:?}"), ty));
+        if let Some(&id) = key.as_ref().and_then(|k| self.interned.get(k)) {
+            return id;
+        }
         let id = self.exprs.append(e, src.exprs.span(at));
-        self.types.push(src.expr_type(at));
+        self.types.push(ty);
+        self.invariant.push(invariant);
+        if let Some(k) = key {
+            self.interned.insert(k, id);
+        }
         id
     }
 
@@ -94,11 +185,82 @@ impl Builder<'_> {
                     | Expr::Uniform(_)
                     | Expr::Builtin(_) => {}
                 }
+                let e2 = self.fold(e2);
                 self.push(e2, src, e)
             }
         };
         memo.insert(e, new);
         new
+    }
+
+    fn literal(&mut self, v: Literal, ty: patina_compiler::tir::TypeId, span: patina_compiler::span::Span) -> ExprId {
+        let e = Expr::Literal(v);
+        let key = (format!("{e:?}"), ty);
+        if let Some(&id) = self.interned.get(&key) {
+            return id;
+        }
+        let id = self.exprs.append(e, span);
+        self.types.push(ty);
+        self.invariant.push(true);
+        self.interned.insert(key, id);
+        id
+    }
+
+    /// Integer `+`, `-` and `*` of two literals become a literal (wrapping, as
+    /// the language defines), so an unrolled loop's `i + 1` is a known index.
+    fn fold(&self, e: Expr) -> Expr {
+        use patina_compiler::ast::BinaryOp;
+        // `select(f, t, c)` with a known condition is one of its operands.
+        if let Expr::Intrinsic { fun: patina_compiler::intrinsics::Intrinsic::Select, args } = &e {
+            if let [f, t, c] = args[..] {
+                if let Expr::Literal(Literal::Bool(c)) = self.exprs[c] {
+                    return self.exprs[if c { t } else { f }].clone();
+                }
+            }
+            return e;
+        }
+        // `float(3)` of an integer literal is a float literal (exact for the small indices of unrolled loops).
+        if let Expr::Convert { value, to: patina_compiler::tir::Scalar::Float } = &e {
+            return match self.exprs[*value] {
+                Expr::Literal(Literal::Int(v)) if v.unsigned_abs() < 1 << 24 => Expr::Literal(Literal::Float(v as f32)),
+                Expr::Literal(Literal::Uint(v)) if v < 1 << 24 => Expr::Literal(Literal::Float(v as f32)),
+                _ => e,
+            };
+        }
+        let Expr::Binary { op, left, right } = &e else { return e };
+        let compare = |a: i64, b: i64| match op {
+            BinaryOp::Eq => Some(a == b),
+            BinaryOp::Ne => Some(a != b),
+            BinaryOp::Lt => Some(a < b),
+            BinaryOp::Le => Some(a <= b),
+            BinaryOp::Gt => Some(a > b),
+            BinaryOp::Ge => Some(a >= b),
+            _ => None,
+        };
+        let known = match (&self.exprs[*left], &self.exprs[*right]) {
+            (Expr::Literal(Literal::Int(a)), Expr::Literal(Literal::Int(b))) => compare(i64::from(*a), i64::from(*b)),
+            (Expr::Literal(Literal::Uint(a)), Expr::Literal(Literal::Uint(b))) => compare(i64::from(*a), i64::from(*b)),
+            _ => None,
+        };
+        if let Some(v) = known {
+            return Expr::Literal(Literal::Bool(v));
+        }
+        let folded = match (&self.exprs[*left], &self.exprs[*right]) {
+            (Expr::Literal(Literal::Int(a)), Expr::Literal(Literal::Int(b))) => match op {
+                BinaryOp::Add => Some(Literal::Int(a.wrapping_add(*b))),
+                BinaryOp::Sub => Some(Literal::Int(a.wrapping_sub(*b))),
+                BinaryOp::Mul => Some(Literal::Int(a.wrapping_mul(*b))),
+                _ => None,
+            },
+            (Expr::Literal(Literal::Uint(a)), Expr::Literal(Literal::Uint(b))) => match op {
+                BinaryOp::Add => Some(Literal::Uint(a.wrapping_add(*b))),
+                BinaryOp::Sub => Some(Literal::Uint(a.wrapping_sub(*b))),
+                BinaryOp::Mul => Some(Literal::Uint(a.wrapping_mul(*b))),
+                _ => None,
+            },
+            _ => None,
+        };
+        folded.map_or(e, Expr::Literal)
     }
 
     /// The expression a straight-line callee returns, built in this arena.
@@ -122,48 +284,79 @@ impl Builder<'_> {
         args.first().copied().unwrap_or_else(|| ExprId::from_index(0))
     }
 
-    fn block(&mut self, src: &Function, b: &Block, memo: &mut HashMap<ExprId, ExprId>) -> Block {
-        let none = HashMap::new();
-        let stmts = b
-            .stmts
-            .iter()
-            .map(|s| {
+    /// Copies block `b` of `src`; `locals` gives the literal values of the
+    /// indices of the loops being unrolled around it.
+    fn block(
+        &mut self,
+        src: &Function,
+        b: &Block,
+        memo: &mut HashMap<ExprId, ExprId>,
+        locals: &HashMap<LocalId, ExprId>,
+    ) -> Block {
+        let mut scope = locals.clone();
+        let mut stmts = Vec::with_capacity(b.stmts.len());
+        for s in &b.stmts {
+            let none = &scope;
+            if let Stmt::Init { local, value } = &s.kind {
+                // A `let` of an invariant value is that value wherever it is read.
+                if src.locals[*local].kind == LocalKind::Let {
+                    let v = self.copy(src, *value, memo, none);
+                    if self.invariant[v.index()] {
+                        scope.insert(*local, v);
+                        continue;
+                    }
+                    stmts.push(Statement { kind: Stmt::Init { local: *local, value: v }, span: s.span });
+                    continue;
+                }
+            }
+            let none = &scope;
+            if let (Some(values), Stmt::For { index, body, .. }) = (unroll_values(src, &s.kind), &s.kind) {
+                for v in values {
+                    // Each iteration is a fresh copy: the memo would share the previous one's expressions.
+                    let mut inner = scope.clone();
+                    let lit = self.literal(v, src.locals[*index].ty, s.span);
+                    inner.insert(*index, lit);
+                    stmts.extend(self.block(src, body, &mut HashMap::new(), &inner).stmts);
+                }
+                continue;
+            }
+            stmts.push({
                 let kind = match &s.kind {
                     Stmt::Init { local, value } => {
-                        Stmt::Init { local: *local, value: self.copy(src, *value, memo, &none) }
+                        Stmt::Init { local: *local, value: self.copy(src, *value, memo, none) }
                     }
                     Stmt::Store { place, value } => {
-                        let value = self.copy(src, *value, memo, &none);
+                        let value = self.copy(src, *value, memo, none);
                         let mut place = place.clone();
                         for a in &mut place.path {
                             if let Access::Index(i) = a {
-                                *i = self.copy(src, *i, memo, &none);
+                                *i = self.copy(src, *i, memo, none);
                             }
                         }
                         Stmt::Store { place, value }
                     }
                     Stmt::If { cond, accept, reject } => {
-                        let cond = self.copy(src, *cond, memo, &none);
-                        Stmt::If { cond, accept: self.block(src, accept, memo), reject: self.block(src, reject, memo) }
+                        let cond = self.copy(src, *cond, memo, none);
+                        Stmt::If { cond, accept: self.block(src, accept, memo, none), reject: self.block(src, reject, memo, none) }
                     }
                     Stmt::For { index, start, end, max_iterations, body } => {
-                        let start = self.copy(src, *start, memo, &none);
-                        let end = self.copy(src, *end, memo, &none);
+                        let start = self.copy(src, *start, memo, none);
+                        let end = self.copy(src, *end, memo, none);
                         Stmt::For {
                             index: *index,
                             start,
                             end,
                             max_iterations: *max_iterations,
-                            body: self.block(src, body, memo),
+                            body: self.block(src, body, memo, none),
                         }
                     }
                     Stmt::Break => Stmt::Break,
                     Stmt::Continue => Stmt::Continue,
-                    Stmt::Return(v) => Stmt::Return(self.copy(src, *v, memo, &none)),
+                    Stmt::Return(v) => Stmt::Return(self.copy(src, *v, memo, none)),
                 };
                 Statement { kind, span: s.span }
-            })
-            .collect();
+            });
+        }
         Block { stmts }
     }
 }
@@ -198,9 +391,17 @@ pub fn inline_module(module: &Module) -> Vec<Function> {
     let mut done: Vec<Option<Function>> = (0..n).map(|_| None).collect();
     for f in order {
         let src = &module.functions[FunctionId::from_index(f)];
-        let mut b = Builder { exprs: Arena::new(), types: Vec::new(), done: &done, inline: &inline };
+        let mut b = Builder {
+            exprs: Arena::new(),
+            types: Vec::new(),
+            done: &done,
+            inline: &inline,
+            invariant: Vec::new(),
+            params: src.params.clone(),
+            interned: HashMap::new(),
+        };
         let mut memo = HashMap::new();
-        let body = b.block(src, &src.body, &mut memo);
+        let body = b.block(src, &src.body, &mut memo, &HashMap::new());
         let rebuilt = Function { exprs: b.exprs, expr_types: b.types, body, ..src.clone() };
         done[f] = Some(rebuilt);
     }

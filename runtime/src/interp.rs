@@ -153,6 +153,12 @@ enum Fast {
     Or(u32, u32),
     Xor(u32, u32),
     Shl(u32, u32),
+    /// Integer division and remainder, with the language's answers for a zero
+    /// divisor and `i32::MIN / -1` (see [`int_div`]).
+    SDiv(u32, u32),
+    SRem(u32, u32),
+    UDiv(u32, u32),
+    URem(u32, u32),
     /// Logical shift right (`uint`).
     Shr(u32, u32),
     /// Arithmetic shift right (`int`).
@@ -178,8 +184,25 @@ enum Fast {
     Mix(u32, u32, u32),
     /// `select(f, t, c)` with a condition of the same shape.
     Select(u32, u32, u32),
+    /// `select(f, t, c)` of vectors with one `bool` for all components.
+    SelectAll(u32, u32, u32),
     /// `floor(x)`.
     Floor(u32),
+    /// `fract(x)` and `sqrt(x)` on floats.
+    Fract(u32),
+    Sqrt(u32),
+    /// `min`, `max` and `clamp` of operands of one shape: float (IEEE minNum and
+    /// maxNum for `min`/`max`), signed and unsigned integers.
+    FMin(u32, u32),
+    FMax(u32, u32),
+    FClamp(u32, u32, u32),
+    SMin(u32, u32),
+    SMax(u32, u32),
+    UMin(u32, u32),
+    UMax(u32, u32),
+    /// `dot(a, b)` and `length(a)` of float vectors with this many components.
+    Dot(u32, u32, u8),
+    Length(u32, u8),
     /// Float negation.
     Neg(u32),
     /// Float `abs(x)`.
@@ -189,6 +212,8 @@ enum Fast {
     UintToFloat(u32),
     FloatToInt(u32),
     FloatToUint(u32),
+    /// A register copied unchanged: `int` <-> `uint` conversions keep the bits.
+    Copy(u32),
     /// Indexing a table of scalars (a module constant) by a scalar index: the
     /// constant's number, the index register, the table length, whether the index is signed.
     Table(u32, u32, u32, bool),
@@ -222,8 +247,35 @@ fn decode(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32
                 Intrinsic::Select if args.len() == 3 && slot(args[2]).1 == slot(e).1 => {
                     Fast::Select(at(0), at(1), at(2))
                 }
+                Intrinsic::Select if args.len() == 3 && slot(args[2]).1 == 1 => Fast::SelectAll(at(0), at(1), at(2)),
                 Intrinsic::Floor => Fast::Floor(at(0)),
+                Intrinsic::Fract => Fast::Fract(at(0)),
+                Intrinsic::Sqrt => Fast::Sqrt(at(0)),
                 Intrinsic::Abs if is_float(ty) => Fast::Abs(at(0)),
+                Intrinsic::Min | Intrinsic::Max if same && args.len() == 2 => {
+                    let min = *fun == Intrinsic::Min;
+                    match scalar_of(module, ty) {
+                        Scalar::Float if min => Fast::FMin(at(0), at(1)),
+                        Scalar::Float => Fast::FMax(at(0), at(1)),
+                        Scalar::Int if min => Fast::SMin(at(0), at(1)),
+                        Scalar::Int => Fast::SMax(at(0), at(1)),
+                        Scalar::Uint if min => Fast::UMin(at(0), at(1)),
+                        Scalar::Uint => Fast::UMax(at(0), at(1)),
+                        Scalar::Bool => Fast::General,
+                    }
+                }
+                Intrinsic::Clamp if same && args.len() == 3 && is_float(ty) => Fast::FClamp(at(0), at(1), at(2)),
+                Intrinsic::Dot | Intrinsic::Length if is_float(f.expr_type(args[0])) => {
+                    let n = match module.ty(f.expr_type(args[0])) {
+                        Type::Vector { size, .. } => size,
+                        _ => 1,
+                    };
+                    if *fun == Intrinsic::Dot {
+                        Fast::Dot(at(0), at(1), n)
+                    } else {
+                        Fast::Length(at(0), n)
+                    }
+                }
                 _ => Fast::General,
             }
         }
@@ -235,11 +287,22 @@ fn decode(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32
                 (Scalar::Uint, Scalar::Float) => Fast::UintToFloat(x),
                 (Scalar::Float, Scalar::Int) => Fast::FloatToInt(x),
                 (Scalar::Float, Scalar::Uint) => Fast::FloatToUint(x),
+                (Scalar::Int, Scalar::Uint) | (Scalar::Uint, Scalar::Int) => Fast::Copy(x),
                 _ => Fast::General,
             }
         }
         Expr::Index { base, index } => {
             let (len, elem) = index_info(module, f.expr_type(*base));
+            let known = match f.exprs[*index] {
+                Expr::Literal(Literal::Int(k)) => Some(clamp_index(k as u32, true, len)),
+                Expr::Literal(Literal::Uint(k)) => Some(clamp_index(k, false, len)),
+                _ => None,
+            };
+            if let (Type::Vector { .. }, Some(k)) = (module.ty(f.expr_type(*base)), known) {
+                // A component at a known index (after unrolling): a one-component swizzle,
+                // clamped as every index is.
+                return Fast::Swizzle(slot(*base).0, [k as u8, 0, 0, 0], 1);
+            }
             match &f.exprs[*base] {
                 Expr::Const(c) if words(module, elem) == 1 && len > 0 => Fast::Table(
                     c.index() as u32,
@@ -264,7 +327,9 @@ fn decode(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32
 fn decode_binary(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u32, u32), e: ExprId) -> Fast {
     let Expr::Binary { op, left, right } = &f.exprs[e] else { return Fast::General };
     let (lt, rt) = (f.expr_type(*left), f.expr_type(*right));
-    if lt != rt || !matches!(module.ty(lt), Type::Scalar(_) | Type::Vector { .. }) {
+    // Shifts may take an `int` amount for a `uint` value and the reverse: words of one shape.
+    let shift_shapes = matches!(op, BinaryOp::Shl | BinaryOp::Shr) && words(module, lt) == words(module, rt);
+    if (lt != rt && !shift_shapes) || !matches!(module.ty(lt), Type::Scalar(_) | Type::Vector { .. }) {
         return Fast::General;
     }
     let (l, r) = (slot(*left).0, slot(*right).0);
@@ -293,6 +358,10 @@ fn decode_binary(module: &Module, f: &tir::Function, slot: &dyn Fn(ExprId) -> (u
         (_, BinaryOp::Add) if int => Fast::IAdd,
         (_, BinaryOp::Sub) if int => Fast::ISub,
         (_, BinaryOp::Mul) if int => Fast::IMul,
+        (_, BinaryOp::Div) if signed => Fast::SDiv,
+        (_, BinaryOp::Rem) if signed => Fast::SRem,
+        (_, BinaryOp::Div) if int => Fast::UDiv,
+        (_, BinaryOp::Rem) if int => Fast::URem,
         (_, BinaryOp::Shl) if int => Fast::Shl,
         (_, BinaryOp::Shr) if signed => Fast::Sar,
         (_, BinaryOp::Shr) if int => Fast::Shr,
@@ -362,6 +431,25 @@ fn statement_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
     }
 }
 
+/// [`statement_roots`], leaving out the blocks of `if` statements.
+fn unconditional_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
+    for s in &b.stmts {
+        match &s.kind {
+            Stmt::Init { value, .. } | Stmt::Return(value) => out.push(*value),
+            Stmt::Store { place, value } => {
+                out.push(*value);
+                out.extend(store_indices(place));
+            }
+            Stmt::If { cond, .. } => out.push(*cond),
+            Stmt::For { start, end, body, .. } => {
+                out.extend([*start, *end]);
+                unconditional_roots(body, out);
+            }
+            Stmt::Break | Stmt::Continue => {}
+        }
+    }
+}
+
 fn store_indices(place: &tir::Place) -> impl Iterator<Item = ExprId> + '_ {
     place.path.iter().filter_map(|a| if let Access::Index(i) = a { Some(*i) } else { None })
 }
@@ -386,6 +474,35 @@ fn indexed_constants(f: &tir::Function) -> Vec<bool> {
         only_indexed[r.index()] = false;
     }
     only_indexed
+}
+
+/// Whether `e` reads words of another register unchanged (a contiguous
+/// swizzle such as `.x` or `.yz`, a struct field, a vector component at a known
+/// index): then it needs no instruction, only a register inside its operand's.
+/// Returns the operand, the word offset and the number of words.
+fn view_of(module: &Module, f: &tir::Function, e: ExprId) -> Option<(ExprId, u32, u32)> {
+    match &f.exprs[e] {
+        Expr::Swizzle { vector, pattern, len } => {
+            let p = &pattern[..*len as usize];
+            p.windows(2).all(|w| w[1] == w[0] + 1).then(|| (*vector, u32::from(p[0]), u32::from(*len)))
+        }
+        Expr::Field { base, index } => {
+            let Type::Struct(s) = module.ty(f.expr_type(*base)) else { return None };
+            let fields = &module.structs[s].fields;
+            let skip: u32 = fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
+            Some((*base, skip, words(module, fields[*index as usize].ty)))
+        }
+        Expr::Index { base, index } => {
+            let Type::Vector { size, .. } = module.ty(f.expr_type(*base)) else { return None };
+            let k = match f.exprs[*index] {
+                Expr::Literal(Literal::Int(k)) => clamp_index(k as u32, true, u32::from(size)),
+                Expr::Literal(Literal::Uint(k)) => clamp_index(k, false, u32::from(size)),
+                _ => return None,
+            };
+            Some((*base, k, 1))
+        }
+        _ => None,
+    }
 }
 
 /// The expressions `roots` need, operands before users, each once, not
@@ -428,6 +545,7 @@ struct FunctionCompiler<'a> {
     base: u32,
     peak: u32,
     operands: Vec<(u32, u32)>,
+    local_slot: Vec<(u32, u32)>,
 }
 
 impl FunctionCompiler<'_> {
@@ -441,17 +559,35 @@ impl FunctionCompiler<'_> {
 
     /// The instructions computing `roots`, and the registers holding them.
     fn list(&mut self, roots: &[ExprId]) -> (Vec<Inst>, Vec<(u32, u32)>) {
+        self.list_pinned(roots, &HashMap::new())
+    }
+
+    /// [`Self::list`], computing the expressions in `pinned` straight into the
+    /// registers given there, which are never reused for temporaries.
+    fn list_pinned(
+        &mut self,
+        roots: &[ExprId],
+        pinned: &HashMap<ExprId, (u32, u32)>,
+    ) -> (Vec<Inst>, Vec<(u32, u32)>) {
         let (f, module) = (self.f, self.module);
         let fixed = std::mem::take(&mut self.fixed);
         let order = schedule(f, roots, &|e| fixed[e.index()].is_some());
+        // A view keeps the register it reads alive: uses of views count as uses of that register.
+        let mut owner: HashMap<ExprId, ExprId> = HashMap::new();
+        for &e in &order {
+            if let Some((src, _, _)) = view_of(module, f, e) {
+                owner.insert(e, owner.get(&src).copied().unwrap_or(src));
+            }
+        }
+        let own = |x: ExprId| owner.get(&x).copied().unwrap_or(x);
         let mut last_use: HashMap<ExprId, usize> = HashMap::new();
         for (i, e) in order.iter().enumerate() {
             for op in f.exprs[*e].operands() {
-                last_use.insert(op, i);
+                last_use.insert(own(op), i);
             }
         }
         for r in roots {
-            last_use.insert(*r, usize::MAX);
+            last_use.insert(own(*r), usize::MAX);
         }
         let mut slots: HashMap<ExprId, (u32, u32)> = HashMap::new();
         let mut free: HashMap<u32, Vec<u32>> = HashMap::new();
@@ -459,7 +595,15 @@ impl FunctionCompiler<'_> {
         let mut code = Vec::with_capacity(order.len());
         for (i, &e) in order.iter().enumerate() {
             let w = words(module, f.expr_type(e));
-            let off = free.get_mut(&w).and_then(Vec::pop).unwrap_or_else(|| {
+            if let Some((src, off, n)) = view_of(module, f, e).filter(|_| !pinned.contains_key(&e)) {
+                let at = fixed[src.index()].or_else(|| slots.get(&src).copied());
+                if let Some((base, _)) = at.filter(|a| a.0 != u32::MAX) {
+                    slots.insert(e, (base + off, n));
+                    continue;
+                }
+            }
+            let target = pinned.get(&e).filter(|t| t.1 == w);
+            let off = target.map(|t| t.0).or_else(|| free.get_mut(&w).and_then(Vec::pop)).unwrap_or_else(|| {
                 top += w;
                 top - w
             });
@@ -468,11 +612,11 @@ impl FunctionCompiler<'_> {
             let slot = |x: ExprId| fixed[x.index()].unwrap_or_else(|| slots[&x]);
             let inst = self.inst(e, (off, w), &slot);
             code.push(inst);
-            let mut ops = f.exprs[e].operands();
+            let mut ops: Vec<ExprId> = f.exprs[e].operands().into_iter().map(own).collect();
             ops.sort_unstable_by_key(|x| x.index());
             ops.dedup();
             for op in ops {
-                if fixed[op.index()].is_none() && last_use.get(&op) == Some(&i) {
+                if fixed[op.index()].is_none() && last_use.get(&op) == Some(&i) && !pinned.contains_key(&op) {
                     let (o, ow) = slots[&op];
                     free.entry(ow).or_default().push(o);
                 }
@@ -485,12 +629,19 @@ impl FunctionCompiler<'_> {
         (code, root_slots)
     }
 
+    fn fixed_local(&self, local: LocalId) -> (u32, u32) {
+        self.local_slot[local.index()]
+    }
+
     fn block(&mut self, b: &tir::Block) -> Vec<Code> {
         b.stmts
             .iter()
             .map(|s| match &s.kind {
                 Stmt::Init { local, value } => {
-                    let (code, r) = self.list(&[*value]);
+                    // A local's initializer is computed in the local's own register,
+                    // all lanes: a lane inactive here never reads this local in its scope.
+                    let slot = self.fixed_local(*local);
+                    let (code, r) = self.list_pinned(&[*value], &HashMap::from([(*value, slot)]));
                     Code::Init { local: *local, value: r[0], code }
                 }
                 Stmt::Store { place, value } => {
@@ -529,11 +680,33 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
     let n = f.exprs.len();
     let skip = indexed_constants(f);
     // Invariant expressions: operands precede users, so one pass in arena order decides them.
+    // A parameter that is never assigned holds one value for the whole call (the
+    // prologue runs after the arguments are copied in).
+    fn stored(b: &tir::Block, out: &mut Vec<LocalId>) {
+        for s in &b.stmts {
+            match &s.kind {
+                Stmt::Store { place, .. } => out.push(place.local),
+                Stmt::If { accept, reject, .. } => {
+                    stored(accept, out);
+                    stored(reject, out);
+                }
+                Stmt::For { index, body, .. } => {
+                    out.push(*index);
+                    stored(body, out);
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut assigned = Vec::new();
+    stored(&f.body, &mut assigned);
+    let fixed_param = |l: LocalId| f.params.contains(&l) && !assigned.contains(&l);
     let mut invariant = vec![false; n];
     for (e, x) in f.exprs.iter() {
         invariant[e.index()] = match x {
             Expr::Literal(_) | Expr::Const(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::ZeroValue(_) => true,
-            Expr::Local(_) | Expr::Call { .. } => false,
+            Expr::Local(l) => fixed_param(*l),
+            Expr::Call { .. } => false,
             other => other.operands().iter().all(|o| invariant[o.index()]),
         };
     }
@@ -555,9 +728,10 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
             fixed[e.index()] = Some(local_slot[l.index()]);
         }
     }
-    // The invariant expressions statements reach, outermost first.
+    // The invariant expressions statements reach, outermost first. Those only
+    // inside an `if` stay there: hoisting them would do the work of untaken branches.
     let mut roots = Vec::new();
-    statement_roots(&f.body, &mut roots);
+    unconditional_roots(&f.body, &mut roots);
     let mut hoisted = Vec::new();
     let mut visited = vec![false; n];
     while let Some(e) = roots.pop() {
@@ -571,17 +745,21 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
         }
     }
     hoisted.sort_unstable_by_key(|e| e.index());
-    let prologue_order = schedule(f, &hoisted, &|e| fixed[e.index()].is_some());
-    for e in &prologue_order {
+    // Only the hoisted roots (the values statements read) keep registers for
+    // the whole call; the prologue's intermediate values are temporaries reused
+    // like a statement's, which keeps the frame small enough for the L1 cache.
+    let mut pinned = HashMap::new();
+    for e in &hoisted {
         let w = words(module, f.expr_type(*e));
-        fixed[e.index()] = Some((top, w));
+        pinned.insert(*e, (top, w));
         top += w;
     }
-    let mut c = FunctionCompiler { module, f, fixed, base: top, peak: 0, operands: Vec::new() };
-    let fixed = c.fixed.clone();
-    let slot = |x: ExprId| fixed[x.index()].unwrap_or((u32::MAX, 0));
-    let mut prologue: Vec<Inst> = prologue_order.iter().map(|e| c.inst(*e, slot(*e), &slot)).collect();
-    mark_fast_runs(&mut prologue);
+    let mut c =
+        FunctionCompiler { module, f, fixed, base: top, peak: 0, operands: Vec::new(), local_slot: local_slot.clone() };
+    let (prologue, _) = c.list_pinned(&hoisted, &pinned);
+    for (e, at) in &pinned {
+        c.fixed[e.index()] = Some(*at);
+    }
     let body = c.block(&f.body);
     Compiled { local_slot, operands: c.operands, prologue, total_words: (c.base + c.peak) as usize, body }
 }
@@ -816,6 +994,9 @@ impl Machine<'_, '_> {
             Code::Init { local, value, code } => {
                 self.run(fid, frame, code)?;
                 let dst = comp.local_slot[local.index()];
+                if *value == dst {
+                    return Ok(mask);
+                }
                 if mask == u64::MAX {
                     let (src, dst) = ((value.0 as usize * LANES), dst.0 as usize * LANES);
                     frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
@@ -1186,6 +1367,13 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
         Fast::And(l, r) => map2(out, g(l), g(r), |x, y| x & y),
         Fast::Or(l, r) => map2(out, g(l), g(r), |x, y| x | y),
         Fast::Xor(l, r) => map2(out, g(l), g(r), |x, y| x ^ y),
+        Fast::SDiv(l, r) => map2(out, g(l), g(r), sdiv_lane),
+        Fast::SRem(l, r) => map2(out, g(l), g(r), |a, d| a.wrapping_sub(sdiv_lane(a, d).wrapping_mul(d)) & rem_mask(a, d)),
+        Fast::UDiv(l, r) => map2(out, g(l), g(r), udiv_lane),
+        Fast::URem(l, r) => map2(out, g(l), g(r), |a, d| {
+            let keep = 0u32.wrapping_sub(u32::from(d != 0));
+            a.wrapping_sub(udiv_lane(a, d).wrapping_mul(d)) & keep
+        }),
         Fast::Shl(l, r) => map2(out, g(l), g(r), |x, y| x << (y & 31)),
         Fast::Shr(l, r) => map2(out, g(l), g(r), |x, y| x >> (y & 31)),
         Fast::Sar(l, r) => map2(out, g(l), g(r), |x, y| ((x as i32) >> (y & 31)) as u32),
@@ -1204,8 +1392,42 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
             let m = 0u32.wrapping_sub(u32::from(c != 0));
             (tr & m) | (fl & !m)
         }),
+        Fast::SelectAll(fl, tr, c) => {
+            let c = g1(c);
+            for ((o, fl), tr) in out.chunks_exact_mut(LANES).zip(g(fl).chunks_exact(LANES)).zip(g(tr).chunks_exact(LANES)) {
+                map3(o, fl, tr, c, |fl, tr, c| {
+                    let m = 0u32.wrapping_sub(u32::from(c != 0));
+                    (tr & m) | (fl & !m)
+                });
+            }
+        }
         // `floor` is exact, so the standard library's (a single instruction where the CPU has one) matches `libm`.
         Fast::Floor(x) => map1(out, g(x), |x| b(f(x).floor())),
+        Fast::Fract(x) => map1(out, g(x), |x| b(f(x) - f(x).floor())),
+        Fast::Sqrt(x) => map1(out, g(x), |x| b(f(x).sqrt())),
+        Fast::FMin(l, r) => map2(out, g(l), g(r), |x, y| b(f(x).min(f(y)))),
+        Fast::FMax(l, r) => map2(out, g(l), g(r), |x, y| b(f(x).max(f(y)))),
+        Fast::FClamp(x, lo, hi) => map3(out, g(x), g(lo), g(hi), |x, lo, hi| {
+            let t = if f(x) < f(lo) { lo } else { x };
+            if f(t) < f(hi) {
+                t
+            } else {
+                hi
+            }
+        }),
+        Fast::SMin(l, r) => map2(out, g(l), g(r), |x, y| (x as i32).min(y as i32) as u32),
+        Fast::SMax(l, r) => map2(out, g(l), g(r), |x, y| (x as i32).max(y as i32) as u32),
+        Fast::UMin(l, r) => map2(out, g(l), g(r), u32::min),
+        Fast::UMax(l, r) => map2(out, g(l), g(r), u32::max),
+        Fast::Dot(x, y, n) => {
+            let (x, y) = (regs.get(x, usize::from(n) * LANES), regs.get(y, usize::from(n) * LANES));
+            dot_lanes(out, x, y, usize::from(n));
+        }
+        Fast::Length(x, n) => {
+            let x = regs.get(x, usize::from(n) * LANES);
+            dot_lanes(out, x, x, usize::from(n));
+            out.iter_mut().for_each(|o| *o = b(f(*o).sqrt()));
+        }
         Fast::Neg(x) => map1(out, g(x), |x| x ^ 0x8000_0000),
         Fast::Abs(x) => map1(out, g(x), |x| x & 0x7fff_ffff),
         Fast::IntToFloat(x) => map1(out, g(x), |x| b(x as i32 as f32)),
@@ -1213,6 +1435,7 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
         // Rust's float-to-integer casts saturate and send NaN to 0, as the language defines.
         Fast::FloatToInt(x) => map1(out, g(x), |x| f(x) as i32 as u32),
         Fast::FloatToUint(x) => map1(out, g(x), |x| f(x) as u32),
+        Fast::Copy(x) => out.copy_from_slice(g(x)),
         Fast::Broadcast(w) => out.fill(w),
         Fast::Swizzle(src, pattern, len) => {
             for (k, &c) in pattern[..len as usize].iter().enumerate() {
@@ -1260,6 +1483,26 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
             out[2 * LANES..3 * LANES].copy_from_slice(g1(d));
             out[3 * LANES..].copy_from_slice(g1(e));
         }
+    }
+}
+
+/// Dot products of the `n`-component float vectors in `x` and `y`, lane by
+/// lane, summed in component order from the first product (one definition for
+/// the fast and general paths, so they agree to the bit).
+#[inline(always)]
+fn dot_lanes(out: &mut [u32], x: &[u32], y: &[u32], n: usize) {
+    let mut acc = [0f32; LANES];
+    for (a, (x, y)) in acc.iter_mut().zip(x[..LANES].iter().zip(&y[..LANES])) {
+        *a = f(*x) * f(*y);
+    }
+    for k in 1..n {
+        let (xs, ys) = (&x[k * LANES..(k + 1) * LANES], &y[k * LANES..(k + 1) * LANES]);
+        for (a, (x, y)) in acc.iter_mut().zip(xs.iter().zip(ys)) {
+            *a += f(*x) * f(*y);
+        }
+    }
+    for (o, a) in out[..LANES].iter_mut().zip(acc) {
+        *o = b(a);
     }
 }
 
@@ -1315,6 +1558,43 @@ fn int_div(a: u32, d: u32, signed: bool) -> u32 {
         }
     } else {
         a.checked_div(d).unwrap_or(a)
+    }
+}
+
+// Division of 32-bit integers through f64, which vectorizes where integer
+// division does not. It is exact: the quotient of integers below 2^32 in
+// magnitude lies at least 1/|d| from the next integer when it is not one
+// itself, more than the f64 spacing there, so truncation gives the integer
+// quotient. A test checks these against `int_div` and `int_rem`.
+
+/// [`int_div`] for `int`, branch-free.
+#[inline(always)]
+fn sdiv_lane(a: u32, d: u32) -> u32 {
+    let (ai, di) = (a as i32, d as i32);
+    let q = (f64::from(ai) / f64::from(di)) as i32 as u32;
+    let special = di == 0 || (ai == i32::MIN && di == -1);
+    if special {
+        a
+    } else {
+        q
+    }
+}
+
+/// All ones where [`int_rem`] for `int` is `a - (a / d) * d`, zero where it is 0.
+#[inline(always)]
+fn rem_mask(a: u32, d: u32) -> u32 {
+    let special = d == 0 || (a as i32 == i32::MIN && d as i32 == -1);
+    0u32.wrapping_sub(u32::from(!special))
+}
+
+/// [`int_div`] for `uint`, branch-free.
+#[inline(always)]
+fn udiv_lane(a: u32, d: u32) -> u32 {
+    let q = (f64::from(a) / f64::from(d)) as u32;
+    if d == 0 {
+        a
+    } else {
+        q
     }
 }
 
@@ -1486,8 +1766,9 @@ fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], re
         };
     }
     // Reductions over the components of vector arguments.
+    // Summed in component order from the first product, as `dot_lanes` does.
     let dot_lane = |x: &[u32], y: &[u32], n: usize, lane: usize| -> f32 {
-        (0..n).map(|k| f(x[k * LANES + lane]) * f(y[k * LANES + lane])).sum()
+        (1..n).fold(f(x[lane]) * f(y[lane]), |acc, k| acc + f(x[k * LANES + lane]) * f(y[k * LANES + lane]))
     };
     match fun {
         Intrinsic::Sin => map1!(x => libm::sinf(x)),
@@ -1505,7 +1786,8 @@ fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], re
         Intrinsic::Exp2 => map1!(x => libm::exp2f(x)),
         Intrinsic::Log => map1!(x => libm::logf(x)),
         Intrinsic::Log2 => map1!(x => libm::log2f(x)),
-        Intrinsic::Sqrt => map1!(x => libm::sqrtf(x)),
+        // Square roots are correctly rounded everywhere; `f32::sqrt` vectorizes, as in the fast path.
+        Intrinsic::Sqrt => map1!(x => x.sqrt()),
         Intrinsic::InverseSqrt => map1!(x => 1.0 / libm::sqrtf(x)),
         Intrinsic::Floor => map1!(x => libm::floorf(x)),
         Intrinsic::Ceil => map1!(x => libm::ceilf(x)),
@@ -1573,7 +1855,7 @@ fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], re
                         continue;
                     }
                     Intrinsic::Dot => dot_lane(a[0], a[1], n, lane),
-                    Intrinsic::Length => libm::sqrtf(dot_lane(a[0], a[0], n, lane)),
+                    Intrinsic::Length => dot_lane(a[0], a[0], n, lane).sqrt(),
                     _ => {
                         let d: f32 = (0..n)
                             .map(|k| {
@@ -1824,6 +2106,35 @@ pub fn format_value(module: &Module, ty: TypeId, words_: &[u32], lane: usize) ->
             let n = words(module, ty) as usize;
             let parts: Vec<String> = (0..n).map(|k| format!("{:?}", f32::from_bits(word(k)))).collect();
             format!("{}[{}]", module.type_name(ty), parts.join(", "))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The vectorizable division lanes agree with the scalar definitions everywhere that matters.
+    #[test]
+    fn division_lanes_match_integer_division() {
+        let mut vals: Vec<u32> = vec![0, 1, 2, 3, 7, 9, 0x7fff_ffff, 0x8000_0000, 0x8000_0001, u32::MAX, u32::MAX - 1];
+        let mut x = 0x9e37_79b9u32;
+        for _ in 0..4000 {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            vals.push(x);
+            vals.push(x >> (x & 31));
+        }
+        for &a in &vals {
+            for &d in vals.iter().step_by(37).chain(&[0, 1, u32::MAX, 3, 0x8000_0000]) {
+                assert_eq!(sdiv_lane(a, d), int_div(a, d, true), "{a} / {d} signed");
+                let srem = a.wrapping_sub(sdiv_lane(a, d).wrapping_mul(d)) & rem_mask(a, d);
+                assert_eq!(srem, int_rem(a, d, true), "{a} % {d} signed");
+                assert_eq!(udiv_lane(a, d), int_div(a, d, false), "{a} / {d}");
+                let keep = 0u32.wrapping_sub(u32::from(d != 0));
+                assert_eq!(a.wrapping_sub(udiv_lane(a, d).wrapping_mul(d)) & keep, int_rem(a, d, false), "{a} % {d}");
+            }
         }
     }
 }

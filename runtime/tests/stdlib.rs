@@ -96,6 +96,15 @@ fn periodic_noises_repeat_and_tile() {
         assert!(v[..3].iter().all(|d| d.abs() < 1e-5), "{v:?}");
         assert_eq!(v[3], 0.0, "period 256 is the plain noise");
     }
+    // 3D Worley repeats along each axis; z = 1 shifts by one period of x.
+    let w3 = check(
+        "use cellular::*;\nvolume t() -> vec4 { let p = position * 6.0 - vec3(2.0, 1.0, 0.0); \
+         let w = worley(p, ivec3(4, 5, 3)); let s = worley(p + vec3(4.0 * floor(position.z), 0.0, 3.0), ivec3(4, 5, 3)); \
+         vec4(w.f1 - s.f1, w.f2 - s.f2, float(w.id) - float(s.id), 0.0) }",
+    );
+    for v in eval_points(&w3, 0, &pts, &[]).unwrap() {
+        assert!(v[0].abs() < 1e-5 && v[1].abs() < 1e-5 && v[2] == 0.0, "{v:?}");
+    }
     // A tileable texture: the column past the right edge continues the left one.
     let tile = check("use noise::*;\ntexture t() -> float { perlin(uv * 4.0, ivec2(4, 4)) }");
     let edge: Vec<[f32; 3]> =
@@ -174,4 +183,100 @@ fn colour_conversions_round_trip() {
         assert!(px[0] < 1e-5 && px[1] < 1e-5, "{px:?}");
         assert!((px[2] - 0.5).abs() < 1e-6, "ramp halfway between stops: {}", px[2]);
     }
+}
+
+/// The cellular module's lattice hash, written again in Rust. Without a
+/// period, cells are taken modulo 2^30, as `worley` does.
+fn cell_hash(c: [i32; 3]) -> i32 {
+    let c = c.map(|x| x.rem_euclid(1 << 30));
+    let (px, py, pz, mix) = (501_125_321i32, 1_136_930_381i32, 1_720_413_743i32, 668_265_261i32);
+    (c[0].wrapping_mul(px) ^ c[1].wrapping_mul(py) ^ c[2].wrapping_mul(pz)).wrapping_mul(mix)
+}
+
+/// F1, F2 and the nearest feature point by brute force over the 5x5x5 cells
+/// around `p`, in f64: the definition `worley` is checked against.
+fn worley_reference(p: [f64; 3], jitter: f64, metric: u32) -> (f64, f64, [f64; 3]) {
+    let unit = jitter / 4_294_967_296.0;
+    let c = p.map(|x| x.floor() as i32);
+    let (mut f1, mut f2, mut best) = (f64::MAX, f64::MAX, [0.0; 3]);
+    for k in -2..=2 {
+        for j in -2..=2 {
+            for i in -2..=2 {
+                let cell = [c[0] + i, c[1] + j, c[2] + k];
+                let h = cell_hash(cell);
+                let mix = [h, h.wrapping_mul(-1_640_531_535), h.wrapping_mul(-2_048_144_777)];
+                let fp: [f64; 3] = std::array::from_fn(|a| f64::from(cell[a]) + 0.5 + f64::from(mix[a]) * unit);
+                let d: [f64; 3] = std::array::from_fn(|a| (fp[a] - p[a]).abs());
+                let dist = match metric {
+                    1 => d[0] + d[1] + d[2],
+                    2 => d[0].max(d[1]).max(d[2]),
+                    _ => (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(),
+                };
+                if dist < f1 {
+                    (f2, f1, best) = (f1, dist, fp);
+                } else if dist < f2 {
+                    f2 = dist;
+                }
+            }
+        }
+    }
+    (f1, f2, best)
+}
+
+#[test]
+fn worley_3d_matches_a_brute_force_search() {
+    // Random points in the 8 cells per axis around the origin (negative coordinates included).
+    let mut x = 12345u32;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        f64::from(x) / 4_294_967_296.0
+    };
+    let pts: Vec<[f32; 3]> = (0..3000).map(|_| [rnd() as f32, rnd() as f32, rnd() as f32]).collect();
+    let mut fast_misses = 0;
+    let mut fast_worst = 0.0f64;
+    for (metric, name) in [(0, "EUCLIDEAN"), (1, "MANHATTAN"), (2, "CHEBYSHEV")] {
+        for jitter in [1.0f64, 0.6] {
+            let src = "use cellular::*;\nvolume t() -> vec4 { let p = position * 8.0 - 4.0; \
+                 let e = worley(p, metric = METRIC, jitter = JITTER); vec4(e.f1, e.f2, e.point.x, worley_fast(p, jitter = JITTER)) }"
+                .replace("METRIC", name)
+                .replace("JITTER", &format!("{jitter:.1}"));
+            let got = eval_points(&check(&src), 0, &pts, &[]).unwrap();
+            let (mut f1_misses, mut f2_misses) = (0, 0);
+            for (q, v) in pts.iter().zip(&got) {
+                let p = q.map(|x| f64::from(x) * 8.0 - 4.0);
+                let (f1, f2, point) = worley_reference(p, jitter, metric);
+                if (f64::from(v[0]) - f1).abs() > 1e-5 {
+                    // Every point outside the 27 cells is at least 1 away in every metric.
+                    assert!(f1 >= 1.0 && f64::from(v[0]) > f1, "{name} jitter {jitter} at {p:?}: F1 {} vs {f1}", v[0]);
+                    f1_misses += 1;
+                    continue;
+                }
+                assert!((f64::from(v[2]) - point[0]).abs() < 1e-5, "{name} at {p:?}: nearest point x {} vs {}", v[2], point[0]);
+                if (f64::from(v[1]) - f2).abs() > 1e-5 {
+                    // Only a point two cells away can be missed, and then only F2 is too large.
+                    assert!(f64::from(v[1]) > f2, "{name} at {p:?}: F2 {} below the true {f2}", v[1]);
+                    f2_misses += 1;
+                }
+                if metric == 0 {
+                    let err = f64::from(v[3]) - f1;
+                    assert!(err > -1e-5, "worley_fast below the true F1 at {p:?}");
+                    if err > 1e-5 {
+                        fast_misses += 1;
+                        fast_worst = fast_worst.max(err);
+                    }
+                }
+            }
+            eprintln!(
+                "{name}, jitter {jitter}: of {} points, F1 too large at {f1_misses} and F2 at {f2_misses}",
+                pts.len()
+            );
+            let f1_allowed = if metric == 1 { pts.len() / 50 } else { 0 };
+            assert!(f1_misses <= f1_allowed, "{name}: F1 wrong at {f1_misses} points");
+            assert!(f2_misses * 20 < pts.len(), "{name}: F2 wrong at {f2_misses} points");
+        }
+    }
+    eprintln!("worley_fast: F1 too large at {fast_misses} of {} points, by at most {fast_worst:.3}", 2 * pts.len());
+    assert!(fast_misses * 20 < 2 * pts.len() && fast_worst < 0.5, "{fast_misses} misses, worst {fast_worst}");
 }
