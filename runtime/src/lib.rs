@@ -7,6 +7,7 @@ pub mod compare;
 pub mod gpu;
 pub mod inline;
 pub mod interp;
+pub mod ktx2_file;
 pub mod render;
 
 pub use api::{Backend, Error, Program, Runtime, Value};

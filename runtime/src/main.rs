@@ -179,6 +179,10 @@ enum ImageFormat {
     Png16,
     /// OpenEXR, 32-bit float, linear: values are written as computed, unclamped.
     Exr,
+    /// KTX2 texture, 32-bit float RGBA, linear; a volume is a 3D texture.
+    Ktx2,
+    /// Bare little-endian f32 RGBA texels, x fastest, then y, then z.
+    Raw,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -599,9 +603,11 @@ fn render(
         None => match output.extension().and_then(|e| e.to_str()) {
             Some("png") => ImageFormat::Png,
             Some("exr") => ImageFormat::Exr,
+            Some("ktx2") => ImageFormat::Ktx2,
+            Some("raw") => ImageFormat::Raw,
             _ => {
                 say_err!(
-                    "error: cannot tell the image format from {}; use a .png or .exr name, or --format",
+                    "error: cannot tell the image format from {}; use a .png, .exr, .ktx2 or .raw name, or --format",
                     output.display()
                 );
                 return ExitCode::from(2);
@@ -644,6 +650,8 @@ fn write_image(image: &patina_runtime::render::Image, output: &Path, format: Ima
         ImageFormat::Png => FileFormat::Png,
         ImageFormat::Png16 => FileFormat::Png16,
         ImageFormat::Exr => FileFormat::Exr,
+        ImageFormat::Ktx2 => FileFormat::Ktx2,
+        ImageFormat::Raw => FileFormat::Raw,
     };
     match image.save(output, f) {
         Ok(()) => ExitCode::SUCCESS,

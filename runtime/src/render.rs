@@ -78,6 +78,12 @@ pub enum FileFormat {
     Png16,
     /// OpenEXR, 32-bit float, linear and unclamped.
     Exr,
+    /// A KTX2 texture of linear 32-bit float RGBA (`R32G32B32A32_SFLOAT`):
+    /// a volume is a true 3D texture, not a sheet of slices.
+    Ktx2,
+    /// Bare little-endian 32-bit floats, RGBA per texel, x fastest, then y
+    /// (from the top), then z: the layout of a 3D texture upload. No header.
+    Raw,
 }
 
 impl Image {
@@ -105,6 +111,11 @@ impl Image {
             }
         });
         (gw, gh, out)
+    }
+
+    /// The texels as little-endian f32 RGBA, slice after slice.
+    pub fn texel_bytes(&self) -> Vec<u8> {
+        self.pixels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()
     }
 
     /// Writes the image; see [`FileFormat`] for what each format stores.
@@ -137,6 +148,17 @@ impl Image {
                 image::Rgba32FImage::from_raw(w, h, v)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::OpenExr)
+            }
+            FileFormat::Ktx2 | FileFormat::Raw => {
+                let bytes = self.texel_bytes();
+                let bytes = if format == FileFormat::Raw {
+                    bytes
+                } else {
+                    let depth = if self.depth > 1 { self.depth } else { 0 };
+                    let size = crate::ktx2_file::Extent { width: self.width, height: self.height, depth };
+                    crate::ktx2_file::encode(ktx2::Format::R32G32B32A32_SFLOAT, size, &[bytes])?
+                };
+                return std::fs::write(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()));
             }
         };
         result.map_err(|e| format!("cannot write {}: {e}", path.display()))

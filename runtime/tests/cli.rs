@@ -309,6 +309,35 @@ fn eval_prints_values_at_points_and_of_expressions() {
 }
 
 #[test]
+fn render_writes_volumes_as_3d_ktx2_textures_and_raw_texels() {
+    let (ktx, raw) = (scratch("volume.ktx2", b""), scratch("volume.raw", b""));
+    for path in [&ktx, &raw] {
+        let out = patina(&["render", &case("ok/volume.ptn"), "--size", "16x8x4", "-o", &path.display().to_string()]);
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let raw = std::fs::read(&raw).expect("raw texels");
+    assert_eq!(raw.len(), 16 * 8 * 4 * 16, "RGBA f32 per texel");
+    // Read back with the `ktx2` crate, which validates the container and its data format descriptor.
+    let bytes = std::fs::read(&ktx).expect("a KTX2 file");
+    let reader = ktx2::Reader::new(&bytes[..]).expect("a valid KTX2 file");
+    let h = reader.header();
+    assert_eq!(h.format, Some(ktx2::Format::R32G32B32A32_SFLOAT));
+    assert_eq!((h.pixel_width, h.pixel_height, h.pixel_depth, h.level_count, h.face_count), (16, 8, 4, 1, 1));
+    assert_eq!(reader.transfer_function(), Some(ktx2::TransferFunction::Linear));
+    assert_eq!(reader.writer().map(|w| w.starts_with("patina")), Some(true));
+    let levels: Vec<_> = reader.levels().collect();
+    assert_eq!(levels.len(), 1);
+    assert_eq!(levels[0].data, &raw[..], "the texture holds the same texels as the raw file");
+    // Texel (x, y, z) = (3, 5, 2) of the slice-by-slice layout agrees with evaluating there.
+    let at = ((2 * 8 + 5) * 16 + 3) * 16;
+    let r = f32::from_le_bytes(raw[at..at + 4].try_into().unwrap());
+    let out = patina(&["eval", &case("ok/volume.ptn"), "--at", "0.21875,0.6875,0.625", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let want = v["value"][0].as_f64().expect("a number") as f32;
+    assert!((r - want).abs() < 1e-6, "texel {r} vs eval {want}: {v}");
+}
+
+#[test]
 fn render_writes_linear_float_exr() {
     let out_path = scratch("ramp.exr", b"");
     let src = scratch("ramp.ptn", b"texture ramp() -> float { uv.x * 4.0 }");

@@ -48,6 +48,7 @@ fn signed_noises_stay_in_range_with_mean_zero_and_are_continuous() {
         "perlin(vec4(uv * 32.0 - 16.0, 0.37, 2.6))",
         "simplex(uv * 32.0 - 16.0)",
         "simplex(vec3(uv * 32.0 - 16.0, 0.37))",
+        "simplex(vec4(uv * 32.0 - 16.0, 0.37, 2.6))",
         "perlin(uv * 32.0 - 16.0, ivec2(8, 8))",
     ] {
         let s = stats(&grid("use noise::*;", body, 128, 128), 128);
