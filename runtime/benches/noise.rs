@@ -201,7 +201,8 @@ fn main() {
             &mut || ours(&worley3_fast, 1),
         ],
     );
-    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3, w3f] = m[..] else {
+    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3, w3f] = m[..]
+    else {
         unreachable!()
     };
     println!("\nMsamples/s on a {N}x{N} grid (medians of 7 interleaved rounds):");

@@ -77,11 +77,7 @@ fn unroll_values(src: &Function, stmt: &Stmt) -> Option<Vec<Literal>> {
     {
         return None;
     }
-    Some(
-        (lo..lo + trips)
-            .map(|v| if signed { Literal::Int(v as i32) } else { Literal::Uint(v as u32) })
-            .collect(),
-    )
+    Some((lo..lo + trips).map(|v| if signed { Literal::Int(v as i32) } else { Literal::Uint(v as u32) }).collect())
 }
 
 /// Whether `f` is `let`s followed by one `return`.
@@ -337,7 +333,11 @@ impl Builder<'_> {
                     }
                     Stmt::If { cond, accept, reject } => {
                         let cond = self.copy(src, *cond, memo, none);
-                        Stmt::If { cond, accept: self.block(src, accept, memo, none), reject: self.block(src, reject, memo, none) }
+                        Stmt::If {
+                            cond,
+                            accept: self.block(src, accept, memo, none),
+                            reject: self.block(src, reject, memo, none),
+                        }
                     }
                     Stmt::For { index, start, end, max_iterations, body } => {
                         let start = self.copy(src, *start, memo, none);

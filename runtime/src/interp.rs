@@ -564,11 +564,7 @@ impl FunctionCompiler<'_> {
 
     /// [`Self::list`], computing the expressions in `pinned` straight into the
     /// registers given there, which are never reused for temporaries.
-    fn list_pinned(
-        &mut self,
-        roots: &[ExprId],
-        pinned: &HashMap<ExprId, (u32, u32)>,
-    ) -> (Vec<Inst>, Vec<(u32, u32)>) {
+    fn list_pinned(&mut self, roots: &[ExprId], pinned: &HashMap<ExprId, (u32, u32)>) -> (Vec<Inst>, Vec<(u32, u32)>) {
         let (f, module) = (self.f, self.module);
         let fixed = std::mem::take(&mut self.fixed);
         let order = schedule(f, roots, &|e| fixed[e.index()].is_some());
@@ -1368,7 +1364,9 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
         Fast::Or(l, r) => map2(out, g(l), g(r), |x, y| x | y),
         Fast::Xor(l, r) => map2(out, g(l), g(r), |x, y| x ^ y),
         Fast::SDiv(l, r) => map2(out, g(l), g(r), sdiv_lane),
-        Fast::SRem(l, r) => map2(out, g(l), g(r), |a, d| a.wrapping_sub(sdiv_lane(a, d).wrapping_mul(d)) & rem_mask(a, d)),
+        Fast::SRem(l, r) => {
+            map2(out, g(l), g(r), |a, d| a.wrapping_sub(sdiv_lane(a, d).wrapping_mul(d)) & rem_mask(a, d))
+        }
         Fast::UDiv(l, r) => map2(out, g(l), g(r), udiv_lane),
         Fast::URem(l, r) => map2(out, g(l), g(r), |a, d| {
             let keep = 0u32.wrapping_sub(u32::from(d != 0));
@@ -1394,7 +1392,9 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
         }),
         Fast::SelectAll(fl, tr, c) => {
             let c = g1(c);
-            for ((o, fl), tr) in out.chunks_exact_mut(LANES).zip(g(fl).chunks_exact(LANES)).zip(g(tr).chunks_exact(LANES)) {
+            for ((o, fl), tr) in
+                out.chunks_exact_mut(LANES).zip(g(fl).chunks_exact(LANES)).zip(g(tr).chunks_exact(LANES))
+            {
                 map3(o, fl, tr, c, |fl, tr, c| {
                     let m = 0u32.wrapping_sub(u32::from(c != 0));
                     (tr & m) | (fl & !m)

@@ -254,7 +254,12 @@ fn worley_3d_matches_a_brute_force_search() {
                     f1_misses += 1;
                     continue;
                 }
-                assert!((f64::from(v[2]) - point[0]).abs() < 1e-5, "{name} at {p:?}: nearest point x {} vs {}", v[2], point[0]);
+                assert!(
+                    (f64::from(v[2]) - point[0]).abs() < 1e-5,
+                    "{name} at {p:?}: nearest point x {} vs {}",
+                    v[2],
+                    point[0]
+                );
                 if (f64::from(v[1]) - f2).abs() > 1e-5 {
                     // Only a point two cells away can be missed, and then only F2 is too large.
                     assert!(f64::from(v[1]) > f2, "{name} at {p:?}: F2 {} below the true {f2}", v[1]);
