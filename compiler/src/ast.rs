@@ -81,6 +81,8 @@ pub struct Param {
     pub ty: TypeExpr,
     pub default: Option<Box<Expr>>,
     pub range: Option<Box<(Expr, Expr)>>,
+    /// `in srgb` or `in linear`: a texture parameter's colour space.
+    pub space: Option<Ident>,
     pub doc: Option<String>,
     pub span: Span,
 }

@@ -6,7 +6,7 @@
 //! against this table; the backends `match` on [`Intrinsic`] with no wildcard
 //! arm, so adding an intrinsic does not compile until every backend has it.
 
-use crate::tir::{Scalar, Type};
+use crate::tir::{Scalar, TextureKind, Type};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Intrinsic {
@@ -65,6 +65,10 @@ pub enum Intrinsic {
     Dx,
     Dy,
     Fwidth,
+    TexelFetch,
+    TextureSize,
+    TextureLevels,
+    TextureLayers,
 }
 
 /// The set of types a type variable `T` may stand for.
@@ -94,6 +98,14 @@ pub enum Class {
     Bits32SV,
     /// `mat2`, `mat3`, `mat4`.
     Mat,
+    /// `texture2d`.
+    Tex2d,
+    /// `texture3d`.
+    Tex3d,
+    /// `texture2d_array`.
+    Tex2dArray,
+    /// Every texture type.
+    AnyTex,
 }
 
 impl Class {
@@ -116,7 +128,16 @@ impl Class {
             Class::AnySV => sv(&[Bool, Int, Uint, Float], true, true),
             Class::AnyVec => sv(&[Bool, Int, Uint, Float], true, false),
             Class::Mat => matches!(t, Type::Matrix { .. }),
+            Class::Tex2d => t == Type::Texture(TextureKind::Texture2d),
+            Class::Tex3d => t == Type::Texture(TextureKind::Texture3d),
+            Class::Tex2dArray => t == Type::Texture(TextureKind::Texture2dArray),
+            Class::AnyTex => matches!(t, Type::Texture(_)),
         }
+    }
+
+    /// Whether the class holds texture types.
+    pub fn is_texture(self) -> bool {
+        matches!(self, Class::Tex2d | Class::Tex3d | Class::Tex2dArray | Class::AnyTex)
     }
 
     pub fn describe(self) -> &'static str {
@@ -133,6 +154,10 @@ impl Class {
             Class::AnyVec => "a vector",
             Class::Bits32SV => "int, uint, float or their vectors",
             Class::Mat => "a matrix",
+            Class::Tex2d => "texture2d",
+            Class::Tex3d => "texture3d",
+            Class::Tex2dArray => "texture2d_array",
+            Class::AnyTex => "a texture",
         }
     }
 }
@@ -152,7 +177,14 @@ pub enum Pat {
     Float,
     /// `T`'s shape with another scalar, for bit casts.
     Shape(Scalar),
+    /// A fixed type.
+    Of(Type),
 }
+
+const INT: Pat = Pat::Of(Type::Scalar(Scalar::Int));
+const IVEC2: Pat = Pat::Of(Type::Vector { size: 2, scalar: Scalar::Int });
+const IVEC3: Pat = Pat::Of(Type::Vector { size: 3, scalar: Scalar::Int });
+const VEC4: Pat = Pat::Of(Type::Vector { size: 4, scalar: Scalar::Float });
 
 #[derive(Clone, Copy, Debug)]
 pub struct Overload {
@@ -244,6 +276,10 @@ table! {
     Dx "dx" UNARY_FLOAT, "derivative along the render's x axis (fine); uniform control flow only";
     Dy "dy" UNARY_FLOAT, "derivative along the render's y axis (fine); uniform control flow only";
     Fwidth "fwidth" UNARY_FLOAT, "abs(dx(x)) + abs(dy(x)); uniform control flow only";
+    TexelFetch "texel_fetch" &[o(Tex2d, &[T, IVEC2, INT], VEC4), o(Tex3d, &[T, IVEC3, INT], VEC4), o(Tex2dArray, &[T, IVEC2, INT, INT], VEC4)], "`texel_fetch(t, texel, level)` (`texel_fetch(t, texel, layer, level)` for an array): one texel, linear RGBA, no filtering; the level, layer and texel are clamped into range";
+    TextureSize "texture_size" &[o(Tex2d, &[T, INT], IVEC2), o(Tex3d, &[T, INT], IVEC3), o(Tex2dArray, &[T, INT], IVEC2)], "`texture_size(t, level)`: the size in texels of a mip level (clamped into range)";
+    TextureLevels "texture_levels" &[o(AnyTex, &[T], INT)], "number of mip levels";
+    TextureLayers "texture_layers" &[o(Tex2dArray, &[T], INT)], "number of layers of an array texture";
 }
 
 impl Intrinsic {
@@ -279,6 +315,7 @@ pub fn instantiate(pat: Pat, t: Type) -> Type {
         Pat::Bool => Type::Scalar(Scalar::Bool),
         Pat::Float => Type::Scalar(Scalar::Float),
         Pat::Shape(s) => shape(s),
+        Pat::Of(fixed) => fixed,
     }
 }
 

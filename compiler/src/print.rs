@@ -30,6 +30,9 @@ pub fn module_to_string(module: &Module, only_module: Option<&str>) -> String {
                 if let Some((lo, hi)) = p.range {
                     let _ = write!(s, " in {}..{}", lo as f32, hi as f32);
                 }
+                if matches!(module.ty(p.ty), crate::tir::Type::Texture(_)) {
+                    let _ = write!(s, " in {}", p.color_space.name());
+                }
                 s
             })
             .collect();

@@ -419,12 +419,34 @@ impl Function {
     }
 }
 
+/// How a texture's image stores its values. An sRGB image is decoded to
+/// linear values when it is bound, before any filtering.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ColorSpace {
+    /// Data (heights, normals, masks) or linear colour, used as stored.
+    #[default]
+    Linear,
+    /// Colour encoded with the sRGB transfer function, as most 8-bit images are.
+    Srgb,
+}
+
+impl ColorSpace {
+    pub fn name(self) -> &'static str {
+        match self {
+            ColorSpace::Linear => "linear",
+            ColorSpace::Srgb => "srgb",
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct EntryParam {
     pub name: String,
     pub ty: TypeId,
     pub default: Option<ConstValue>,
     pub range: Option<(f64, f64)>,
+    /// For a texture: how its image's values are encoded (`in srgb`, or linear by default).
+    pub color_space: ColorSpace,
     pub doc: Option<String>,
     pub span: Span,
 }

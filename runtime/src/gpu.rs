@@ -15,10 +15,11 @@
 //! and reported by the next operation.
 
 use crate::interp;
-use crate::render::{check_size, Image, Request};
+use crate::render::{self, check_size, Image, Request};
+use crate::texture::{Shape, Texture};
 use patina_compiler::back::layout::{ParamBlock, Stored};
 use patina_compiler::back::{self, Built};
-use patina_compiler::tir::{Module, Type};
+use patina_compiler::tir::{Module, TextureKind, Type};
 use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -193,6 +194,8 @@ pub struct Pipeline {
     layout: wgpu::BindGroupLayout,
     params: ParamBlock,
     params_binding: Option<u32>,
+    /// Texture parameters: parameter index, texture binding, sampler binding.
+    textures: Vec<(usize, u32, u32)>,
     /// Seconds the shader module and pipeline took to create.
     pub creation_seconds: f64,
 }
@@ -208,10 +211,6 @@ pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize) -> Result<Pipeline, St
     let built: Built = back::build(module, &[entry], patina_compiler::span::FileId(0))
         .map_err(|d| format!("the compiler could not build the GPU module: {}", d.message))?;
     let res = built.resources.first().ok_or("the GPU module has no entry point")?.clone();
-    if let Some((param, ..)) = res.textures.first() {
-        let name = &module.entry_points[entry].params[*param].name;
-        return Err(format!("texture parameter `{name}` has no image bound"));
-    }
     let started = Instant::now();
     let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
         binding,
@@ -225,6 +224,30 @@ pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize) -> Result<Pipeline, St
     };
     let mut entries = vec![uniform(back::lower::GLOBALS_BINDING)];
     entries.extend(res.params_binding.map(uniform));
+    // Textures are read with `textureLoad` only: unfilterable float views, non-filtering samplers.
+    for &(param, binding, sampler) in &res.textures {
+        let view_dimension = match module.ty(module.entry_points[entry].params[param].ty) {
+            Type::Texture(TextureKind::Texture3d) => wgpu::TextureViewDimension::D3,
+            Type::Texture(TextureKind::Texture2dArray) => wgpu::TextureViewDimension::D2Array,
+            _ => wgpu::TextureViewDimension::D2,
+        };
+        entries.push(wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                view_dimension,
+                multisampled: false,
+            },
+            count: None,
+        });
+        entries.push(wgpu::BindGroupLayoutEntry {
+            binding: sampler,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::NonFiltering),
+            count: None,
+        });
+    }
     let fragment = res.fragment.clone();
     let (pipeline, layout) = gpu.scoped("creating the render pipeline", || {
         let shader = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -271,6 +294,7 @@ pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize) -> Result<Pipeline, St
         layout,
         params: res.params,
         params_binding: res.params_binding,
+        textures: res.textures,
         creation_seconds: started.elapsed().as_secs_f64(),
     })
 }
@@ -329,6 +353,16 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
     if w > max_side {
         return Err(format!("width {w} is more than the GPU's largest texture side, {max_side}"));
     }
+    let bound = render::bound_textures(module, r.entry, &r.textures)?;
+    let uploaded: Vec<(u32, u32, wgpu::TextureView, wgpu::Sampler)> = p
+        .textures
+        .iter()
+        .map(|&(param, binding, sampler)| {
+            let tex = bound.get(param).copied().flatten().ok_or("a texture parameter has no image bound")?;
+            let (view, s) = upload_texture(gpu, tex)?;
+            Ok((binding, sampler, view, s))
+        })
+        .collect::<Result<_, String>>()?;
     let even = |n: u32| n.max(2) & !1;
     let cap_rows = even(((MAX_BAND_PIXELS / u64::from(w)) as u32).min(h.next_multiple_of(2)).min(max_side));
     let dev = &gpu.device;
@@ -359,6 +393,11 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
             vec![wgpu::BindGroupEntry { binding: back::lower::GLOBALS_BINDING, resource: globals.as_entire_binding() }];
         if let (Some(b), Some(buf)) = (p.params_binding, &params) {
             entries.push(wgpu::BindGroupEntry { binding: b, resource: buf.as_entire_binding() });
+        }
+        for (binding, sampler, view, s) in &uploaded {
+            entries
+                .push(wgpu::BindGroupEntry { binding: *binding, resource: wgpu::BindingResource::TextureView(view) });
+            entries.push(wgpu::BindGroupEntry { binding: *sampler, resource: wgpu::BindingResource::Sampler(s) });
         }
         let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("patina"),
@@ -438,6 +477,65 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
         }
     }
     Ok((Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color }, timing))
+}
+
+/// Creates a texture with every mip level of `t` as `Rgba32Float`, and a view
+/// and sampler for it.
+fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sampler), String> {
+    let limits = gpu.device.limits();
+    let (dimension, view_dimension, max) = match t.shape {
+        Shape::D2 => (wgpu::TextureDimension::D2, wgpu::TextureViewDimension::D2, limits.max_texture_dimension_2d),
+        Shape::D2Array => {
+            if t.depth() > limits.max_texture_array_layers {
+                return Err(format!(
+                    "{} layers are more than the GPU's limit of {}",
+                    t.depth(),
+                    limits.max_texture_array_layers
+                ));
+            }
+            (wgpu::TextureDimension::D2, wgpu::TextureViewDimension::D2Array, limits.max_texture_dimension_2d)
+        }
+        Shape::D3 => (wgpu::TextureDimension::D3, wgpu::TextureViewDimension::D3, limits.max_texture_dimension_3d),
+    };
+    let side = t.width().max(t.height()).max(if t.shape == Shape::D3 { t.depth() } else { 1 });
+    if side > max {
+        return Err(format!("a texture side of {side} is more than the GPU's limit of {max}"));
+    }
+    let size = wgpu::Extent3d { width: t.width(), height: t.height(), depth_or_array_layers: t.depth() };
+    gpu.scoped("uploading a texture", || {
+        let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("patina texture"),
+            size,
+            mip_level_count: t.levels.len() as u32,
+            sample_count: 1,
+            dimension,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for (k, level) in t.levels.iter().enumerate() {
+            let bytes: Vec<u8> = level.texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+            gpu.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &texture,
+                    mip_level: k as u32,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                &bytes,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(level.width * BYTES_PER_PIXEL),
+                    rows_per_image: Some(level.height),
+                },
+                wgpu::Extent3d { width: level.width, height: level.height, depth_or_array_layers: level.depth },
+            );
+        }
+        let view =
+            texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(view_dimension), ..Default::default() });
+        let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor::default());
+        (view, sampler)
+    })
 }
 
 /// Bytes per row of the readback buffer: a row of pixels padded to wgpu's copy alignment.

@@ -39,6 +39,7 @@
 // Lane loops index several structure-of-arrays buffers by the same lane.
 #![allow(clippy::needless_range_loop)]
 
+use crate::texture::Texture;
 use patina_compiler::intrinsics::Intrinsic;
 use patina_compiler::tir::{
     self, Access, BinaryOp, BuiltinInput, ConstValue, Expr, ExprId, FunctionId, Literal, LocalId, Module, Scalar, Stmt,
@@ -393,7 +394,8 @@ pub fn words(module: &Module, ty: TypeId) -> u32 {
         Type::Matrix { size } => u32::from(size) * u32::from(size),
         Type::Array { base, len } => words(module, base) * len,
         Type::Struct(s) => module.structs[s].fields.iter().map(|f| words(module, f.ty)).sum(),
-        Type::Texture(_) => 0,
+        // A texture value is the index of the entry point parameter it is bound to.
+        Type::Texture(_) => 1,
     }
 }
 
@@ -803,6 +805,8 @@ struct Machine<'p, 'm> {
     inputs: &'p Inputs,
     /// Flattened words of each entry point parameter.
     uniforms: &'p [Vec<u32>],
+    /// The texture bound to each entry point parameter, by index.
+    textures: &'p [Option<&'p Texture>],
     steps: u64,
     budget: u64,
     /// Frame buffers of finished calls, reused to avoid allocating per call.
@@ -1197,6 +1201,11 @@ impl Machine<'_, '_> {
                 binary(module, *bop, lt, rt, op(0), op(1), out);
             }
             Expr::Call { .. } => {}
+            Expr::Intrinsic { fun, args } if fun.def().overloads.iter().any(|o| o.class.is_texture()) => {
+                let kind = module.ty(func.expr_type(args[0]));
+                let arg = |k: usize| if k < args.len() { op(k) } else { &[][..] };
+                texture_op(self.textures, *fun, kind, [arg(0), arg(1), arg(2), arg(3)], out);
+            }
             Expr::Intrinsic { fun, args } => {
                 // Intrinsics take at most three arguments: no allocation per evaluation.
                 let n = args.len().min(3);
@@ -1272,6 +1281,51 @@ impl Machine<'_, '_> {
             }
         }
         Ok(())
+    }
+}
+
+/// The texture intrinsics, lane by lane: each lane's texture is the bound
+/// texture its first argument names (a missing one reads as zero; renders
+/// check every texture is bound before they start).
+fn texture_op(textures: &[Option<&Texture>], fun: Intrinsic, kind: Type, a: [&[u32]; 4], out: &mut [u32]) {
+    use patina_compiler::tir::TextureKind;
+    let (is3d, arrayed) = match kind {
+        Type::Texture(TextureKind::Texture3d) => (true, false),
+        Type::Texture(TextureKind::Texture2dArray) => (false, true),
+        _ => (false, false),
+    };
+    for lane in 0..LANES {
+        let tex = textures.get(a[0][lane] as usize).copied().flatten();
+        let int = |k: usize, c: usize| a[k].get(c * LANES + lane).map_or(0, |w| *w as i32);
+        match fun {
+            Intrinsic::TexelFetch => {
+                let (x, y) = (int(1, 0), int(1, 1));
+                let (z, level) = if is3d {
+                    (int(1, 2), int(2, 0))
+                } else if arrayed {
+                    (int(2, 0), int(3, 0))
+                } else {
+                    (0, int(2, 0))
+                };
+                let t = tex.map_or([0.0; 4], |t| t.fetch(level, x, y, z));
+                for (c, v) in t.iter().enumerate() {
+                    out[c * LANES + lane] = v.to_bits();
+                }
+            }
+            Intrinsic::TextureSize => {
+                let size = tex.map_or([0, 0, 0], |t| {
+                    let l = &t.levels[int(1, 0).clamp(0, t.levels.len() as i32 - 1) as usize];
+                    [l.width, l.height, l.depth]
+                });
+                let n = if is3d { 3 } else { 2 };
+                for (c, v) in size.iter().take(n).enumerate() {
+                    out[c * LANES + lane] = *v;
+                }
+            }
+            Intrinsic::TextureLevels => out[lane] = tex.map_or(0, |t| t.levels.len() as u32),
+            Intrinsic::TextureLayers => out[lane] = tex.map_or(0, Texture::depth),
+            _ => {}
+        }
     }
 }
 
@@ -2000,6 +2054,10 @@ fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], re
                 }
             }
         }
+        // The machine evaluates these with the bound textures (`texture_op`).
+        Intrinsic::TexelFetch | Intrinsic::TextureSize | Intrinsic::TextureLevels | Intrinsic::TextureLayers => {
+            out.fill(0);
+        }
     }
 }
 
@@ -2028,6 +2086,9 @@ pub fn uniform_words(module: &Module, entry: usize, overrides: &[(usize, ConstVa
         .enumerate()
         .map(|(i, p)| {
             let mut ws = Vec::new();
+            if matches!(module.ty(p.ty), Type::Texture(_)) {
+                return vec![i as u32];
+            }
             match overrides.iter().find(|(k, _)| *k == i) {
                 Some((_, v)) => const_words(v, &mut ws),
                 None => match &p.default {
@@ -2049,10 +2110,12 @@ pub struct Workspace {
 }
 
 /// Evaluates entry point `entry` for one batch: returns `words(output) * LANES` words.
+/// `textures` holds the texture bound to each entry point parameter, by index.
 pub fn eval_batch(
     program: &Program<'_>,
     entry: usize,
     uniforms: &[Vec<u32>],
+    textures: &[Option<&Texture>],
     inputs: &Inputs,
     budget: u64,
     ws: &mut Workspace,
@@ -2060,7 +2123,7 @@ pub fn eval_batch(
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
     let (pool, scratch) = (std::mem::take(&mut ws.pool), std::mem::take(&mut ws.scratch));
-    let mut m = Machine { program, inputs, uniforms, steps: 0, budget, pool, scratch };
+    let mut m = Machine { program, inputs, uniforms, textures, steps: 0, budget, pool, scratch };
     let mut out = vec![0u32; words(module, program.ir[ep.function.index()].ret) as usize * LANES];
     let r = m.call(ep.function, None, &mut out, u64::MAX);
     ws.pool = m.pool;
@@ -2074,6 +2137,7 @@ pub fn eval_function(program: &Program<'_>, function: FunctionId, inputs: &Input
         program,
         inputs,
         uniforms: &[],
+        textures: &[],
         steps: 0,
         budget: STEP_BUDGET,
         pool: Vec::new(),

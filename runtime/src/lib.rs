@@ -9,6 +9,7 @@ pub mod inline;
 pub mod interp;
 pub mod ktx2_file;
 pub mod render;
+pub mod texture;
 
 pub use api::{Backend, Error, Program, Runtime, Value};
 pub use render::{Image, Request};

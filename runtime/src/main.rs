@@ -85,6 +85,9 @@ enum Command {
         /// Set a parameter: NAME=VALUE (repeatable).
         #[arg(long = "set", value_name = "NAME=VALUE")]
         set: Vec<String>,
+        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
+        #[arg(long = "bind", value_name = "NAME=FILE")]
+        bind: Vec<String>,
         /// Seconds, for the built-in input `time`.
         #[arg(long, default_value_t = 0.0)]
         time: f32,
@@ -112,6 +115,9 @@ enum Command {
         /// Set a parameter: NAME=VALUE (repeatable).
         #[arg(long = "set", value_name = "NAME=VALUE")]
         set: Vec<String>,
+        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
+        #[arg(long = "bind", value_name = "NAME=FILE")]
+        bind: Vec<String>,
         /// Seconds, for the built-in input `time`.
         #[arg(long, default_value_t = 0.0)]
         time: f32,
@@ -152,6 +158,9 @@ enum Command {
         /// Set a parameter: NAME=VALUE (repeatable).
         #[arg(long = "set", value_name = "NAME=VALUE")]
         set: Vec<String>,
+        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
+        #[arg(long = "bind", value_name = "NAME=FILE")]
+        bind: Vec<String>,
         /// Evaluate this expression, with the standard library in scope.
         #[arg(short = 'e', long = "expr")]
         expr: Option<String>,
@@ -456,6 +465,44 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), 
 }
 
 /// Parses `--set NAME=VALUE` against the entry point's parameters.
+/// Loads the images of `--bind NAME=FILE` for the texture parameters of entry
+/// point `entry`, each decoded in the colour space its parameter declares.
+fn parse_binds(
+    module: &patina_compiler::tir::Module,
+    entry: usize,
+    binds: &[String],
+) -> Result<Vec<(usize, std::sync::Arc<patina_runtime::texture::Texture>)>, String> {
+    let ep = &module.entry_points[entry];
+    let mut out: Vec<(usize, std::sync::Arc<patina_runtime::texture::Texture>)> = Vec::new();
+    for b in binds {
+        let Some((name, file)) = b.split_once('=') else {
+            return Err(format!("--bind takes NAME=FILE, got `{b}`"));
+        };
+        let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
+            let names: Vec<&str> = ep
+                .params
+                .iter()
+                .filter(|p| matches!(module.ty(p.ty), patina_compiler::tir::Type::Texture(_)))
+                .map(|p| p.name.as_str())
+                .collect();
+            return Err(format!(
+                "--bind: `{}` has no texture parameter `{name}` (its texture parameters: {})",
+                ep.name,
+                if names.is_empty() { "none".to_string() } else { names.join(", ") }
+            ));
+        };
+        let p = &ep.params[i];
+        if !matches!(module.ty(p.ty), patina_compiler::tir::Type::Texture(_)) {
+            return Err(format!("--bind: parameter `{name}` is not a texture; give its value with --set"));
+        }
+        let t = patina_runtime::texture::Texture::load(Path::new(file), p.color_space)
+            .map_err(|e| format!("--bind {name}: {e}"))?;
+        out.retain(|(k, _)| *k != i);
+        out.push((i, std::sync::Arc::new(t)));
+    }
+    Ok(out)
+}
+
 fn parse_sets(
     module: &patina_compiler::tir::Module,
     entry: usize,
@@ -572,7 +619,7 @@ fn render(
     entry: Option<&str>,
     size: &str,
     backend: RenderBackend,
-    sets: &[String],
+    (sets, binds): (&[String], &[String]),
     time: f32,
     format: Option<ImageFormat>,
     output: &Path,
@@ -614,10 +661,18 @@ fn render(
             }
         },
     };
+    let textures = match parse_binds(module, index, binds) {
+        Ok(t) => t,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let request = patina_runtime::render::Request {
         depth,
         time,
         overrides,
+        textures,
         ..patina_runtime::render::Request::new(index, width, height)
     };
     let started = std::time::Instant::now();
@@ -796,7 +851,7 @@ fn diff(
     path: &Path,
     entry: Option<&str>,
     size: &str,
-    sets: &[String],
+    (sets, binds): (&[String], &[String]),
     time: f32,
     heatmap: Option<&Path>,
     json: bool,
@@ -817,10 +872,12 @@ fn diff(
     let volume = module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
     let request = match parse_size(size, volume).and_then(|(w, h, d)| {
         let overrides = parse_sets(module, index, sets)?;
+        let textures = parse_binds(module, index, binds)?;
         Ok(patina_runtime::render::Request {
             depth: d,
             time,
             overrides,
+            textures,
             ..patina_runtime::render::Request::new(index, w, h)
         })
     }) {
@@ -897,7 +954,7 @@ fn eval(
     path: Option<&Path>,
     entry: Option<&str>,
     at: &[String],
-    sets: &[String],
+    (sets, binds): (&[String], &[String]),
     expr: Option<&str>,
     json: bool,
 ) -> ExitCode {
@@ -937,7 +994,14 @@ fn eval(
             }
         }
     }
-    let results = match patina_runtime::render::eval_points(module, index, &points, &overrides) {
+    let textures = match parse_binds(module, index, binds) {
+        Ok(t) => t,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let results = match patina_runtime::render::eval_points_with(module, index, &points, &overrides, &textures) {
         Ok(r) => r,
         Err(e) => {
             say_err!("error: {e}");
@@ -991,17 +1055,17 @@ fn main() -> ExitCode {
         Command::Compile { file, entry, emit, output, color } => {
             compile(&file, entry.as_deref(), emit, output.as_deref(), color)
         }
-        Command::Render { file, entry, size, backend, set, time, format, output, verbose } => {
-            render(&file, entry.as_deref(), &size, backend, &set, time, format, &output, verbose)
+        Command::Render { file, entry, size, backend, set, bind, time, format, output, verbose } => {
+            render(&file, entry.as_deref(), &size, backend, (&set, &bind), time, format, &output, verbose)
         }
-        Command::Diff { file, entry, size, set, time, heatmap, json } => {
-            diff(&file, entry.as_deref(), &size, &set, time, heatmap.as_deref(), json)
+        Command::Diff { file, entry, size, set, bind, time, heatmap, json } => {
+            diff(&file, entry.as_deref(), &size, (&set, &bind), time, heatmap.as_deref(), json)
         }
         Command::Adapters => adapters(),
         Command::Gallery { dir, markdown } => gallery(&dir, markdown),
         Command::Doc { output } => doc(output.as_deref()),
-        Command::Eval { file, entry, at, set, expr, json } => {
-            eval(file.as_deref(), entry.as_deref(), &at, &set, expr.as_deref(), json)
+        Command::Eval { file, entry, at, set, bind, expr, json } => {
+            eval(file.as_deref(), entry.as_deref(), &at, (&set, &bind), expr.as_deref(), json)
         }
     }
 }

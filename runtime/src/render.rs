@@ -9,6 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::interp::{self, EvalError, Inputs, Program, LANES};
+use crate::texture::{Shape, Texture};
 use patina_compiler::ast::EntryKind;
 use patina_compiler::tir::{ConstValue, Module, Scalar, Type};
 use rayon::prelude::*;
@@ -34,6 +35,8 @@ pub struct Request {
     /// Only these slices of a volume, `first..end` within `0..depth`; the
     /// image then holds `end - first` slices. `None` renders all of them.
     pub slices: Option<std::ops::Range<u32>>,
+    /// The texture bound to each texture parameter, by parameter index.
+    pub textures: Vec<(usize, std::sync::Arc<Texture>)>,
 }
 
 impl Request {
@@ -48,6 +51,7 @@ impl Request {
             overrides: Vec::new(),
             step_budget: interp::STEP_BUDGET,
             slices: None,
+            textures: Vec::new(),
         }
     }
 
@@ -165,6 +169,40 @@ impl Image {
     }
 }
 
+/// The texture bound to each parameter of entry point `entry`, by index: an
+/// error names a texture parameter without one, or one bound to a texture of
+/// another shape.
+pub fn bound_textures<'t>(
+    module: &Module,
+    entry: usize,
+    textures: &'t [(usize, std::sync::Arc<Texture>)],
+) -> Result<Vec<Option<&'t Texture>>, String> {
+    use patina_compiler::tir::{TextureKind, Type};
+    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
+    let mut out = vec![None; ep.params.len()];
+    for (i, p) in ep.params.iter().enumerate() {
+        let Type::Texture(kind) = module.ty(p.ty) else { continue };
+        let Some((_, t)) = textures.iter().find(|(k, _)| *k == i) else {
+            return Err(format!("texture parameter `{}` has no image bound", p.name));
+        };
+        let want = match kind {
+            TextureKind::Texture2d => Shape::D2,
+            TextureKind::Texture3d => Shape::D3,
+            TextureKind::Texture2dArray => Shape::D2Array,
+        };
+        if t.shape != want {
+            return Err(format!(
+                "texture parameter `{}` is a {} but the image bound to it is a {:?} texture",
+                p.name,
+                kind.name(),
+                t.shape
+            ));
+        }
+        out[i] = Some(&**t);
+    }
+    Ok(out)
+}
+
 pub fn check_size(r: &Request) -> Result<(), String> {
     for (what, v) in [("width", r.width), ("height", r.height), ("depth", r.depth)] {
         if v == 0 || v > MAX_SIDE {
@@ -196,6 +234,7 @@ pub fn render_cpu_with_progress(
 ) -> Result<Image, String> {
     check_size(r)?;
     let ep = module.entry_points.get(r.entry).ok_or("no such entry point")?;
+    let textures = bound_textures(module, r.entry, &r.textures)?;
     let program = Program::new(module);
     let uniforms = interp::uniform_words(module, r.entry, &r.overrides);
     let out_words = interp::words(module, ep.output) as usize;
@@ -229,7 +268,7 @@ pub fn render_cpu_with_progress(
                     inputs.position[2][lane] = wz;
                     inputs.normal[2][lane] = 1.0;
                 }
-                let out = interp::eval_batch(&program, r.entry, &uniforms, &inputs, r.step_budget, ws)?;
+                let out = interp::eval_batch(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws)?;
                 for lane in 0..LANES {
                     let (q, i) = (lane / 4, lane % 4);
                     let px = x0 + 2 * q as u32 + (i as u32 & 1);
@@ -265,7 +304,19 @@ pub fn eval_points(
     points: &[[f32; 3]],
     overrides: &[(usize, ConstValue)],
 ) -> Result<Vec<Vec<f32>>, String> {
+    eval_points_with(module, entry, points, overrides, &[])
+}
+
+/// [`eval_points`] with textures bound to the entry point's texture parameters.
+pub fn eval_points_with(
+    module: &Module,
+    entry: usize,
+    points: &[[f32; 3]],
+    overrides: &[(usize, ConstValue)],
+    textures: &[(usize, std::sync::Arc<Texture>)],
+) -> Result<Vec<Vec<f32>>, String> {
     let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
+    let bound = bound_textures(module, entry, textures)?;
     let program = Program::new(module);
     let uniforms = interp::uniform_words(module, entry, overrides);
     let n = interp::words(module, ep.output) as usize;
@@ -284,7 +335,7 @@ pub fn eval_points(
                 inputs.normal[2][lane] = 1.0;
             }
         }
-        let out = interp::eval_batch(&program, entry, &uniforms, &inputs, interp::STEP_BUDGET, &mut ws)
+        let out = interp::eval_batch(&program, entry, &uniforms, &bound, &inputs, interp::STEP_BUDGET, &mut ws)
             .map_err(|e| e.to_string())?;
         for q in 0..chunk.len() {
             results.push((0..n).map(|k| f32::from_bits(out[k * LANES + q * 4])).collect());

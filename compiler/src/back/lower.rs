@@ -1129,8 +1129,74 @@ impl<'a> Lowerer<'a> {
             Intrinsic::Dx => deriv(b, naga::DerivativeAxis::X, &a),
             Intrinsic::Dy => deriv(b, naga::DerivativeAxis::Y, &a),
             Intrinsic::Fwidth => deriv(b, naga::DerivativeAxis::Width, &a),
+            Intrinsic::TexelFetch | Intrinsic::TextureSize | Intrinsic::TextureLevels | Intrinsic::TextureLayers => {
+                let kind = self.tir.ty(f.expr_type(args[0]));
+                let arrayed = matches!(kind, Type::Texture(tir::TextureKind::Texture2dArray));
+                let dims = if matches!(kind, Type::Texture(tir::TextureKind::Texture3d)) {
+                    naga::VectorSize::Tri
+                } else {
+                    naga::VectorSize::Bi
+                };
+                texture_access(b, fun, arrayed, dims, &a, sp)
+            }
         }
     }
+}
+
+/// The texture intrinsics. Every index is clamped into range first (the level,
+/// the layer, then the texel within that level), so a load never reads out of
+/// bounds and every backend returns the same texel.
+fn texture_access(
+    b: &mut FnBuilder<'_>,
+    fun: Intrinsic,
+    arrayed: bool,
+    vsize: naga::VectorSize,
+    a: &[Handle<naga::Expression>],
+    sp: Span,
+) -> Handle<naga::Expression> {
+    use naga::{BinaryOperator as B, Expression as E, ImageQuery, MathFunction as M};
+    let image = a[0];
+    let to_int =
+        |b: &mut FnBuilder<'_>, e| b.append(E::As { expr: e, kind: naga::ScalarKind::Sint, convert: Some(4) }, sp);
+    let levels = b.append(E::ImageQuery { image, query: ImageQuery::NumLevels }, sp);
+    let levels = to_int(b, levels);
+    if fun == Intrinsic::TextureLevels {
+        return levels;
+    }
+    if fun == Intrinsic::TextureLayers {
+        let layers = b.append(E::ImageQuery { image, query: ImageQuery::NumLayers }, sp);
+        return to_int(b, layers);
+    }
+    let clamp_below = |b: &mut FnBuilder<'_>, x, count| {
+        let zero = b.literal(naga::Literal::I32(0));
+        let one = b.literal(naga::Literal::I32(1));
+        let last = b.append(E::Binary { op: B::Subtract, left: count, right: one }, sp);
+        b.append(E::Math { fun: M::Clamp, arg: x, arg1: Some(zero), arg2: Some(last), arg3: None }, sp)
+    };
+    let level_arg = if fun == Intrinsic::TextureSize { a[1] } else { a[a.len() - 1] };
+    let level = clamp_below(b, level_arg, levels);
+    let size = b.append(E::ImageQuery { image, query: ImageQuery::Size { level: Some(level) } }, sp);
+    let size = to_int(b, size);
+    if fun == Intrinsic::TextureSize {
+        return size;
+    }
+    // The texel, clamped per component into 0..size.
+    let texel = a[1];
+    let zero = b.literal(naga::Literal::I32(0));
+    let zero = b.append(E::Splat { size: vsize, value: zero }, sp);
+    let one = b.literal(naga::Literal::I32(1));
+    let one = b.append(E::Splat { size: vsize, value: one }, sp);
+    let last = b.append(E::Binary { op: B::Subtract, left: size, right: one }, sp);
+    let coordinate =
+        b.append(E::Math { fun: M::Clamp, arg: texel, arg1: Some(zero), arg2: Some(last), arg3: None }, sp);
+    let array_index = if arrayed {
+        let layers = b.append(E::ImageQuery { image, query: ImageQuery::NumLayers }, sp);
+        let layers = to_int(b, layers);
+        Some(clamp_below(b, a[2], layers))
+    } else {
+        None
+    };
+    b.append(E::ImageLoad { image, coordinate, array_index, sample: None, level: Some(level) }, sp)
 }
 
 /// Functions reachable from `entries`, callees before callers.

@@ -66,6 +66,7 @@ pub fn reflect(module: &tir::Module, built: &Built) -> Value {
                         "group": GROUP,
                         "binding": binding,
                         "sampler_binding": sampler,
+                        "color_space": p.color_space.name(),
                         "doc": p.doc,
                     })
                 })

@@ -1585,6 +1585,11 @@ fn pat_name(p: Pat) -> &'static str {
         Pat::Shape(Scalar::Int) => "int shaped like T",
         Pat::Shape(Scalar::Uint) => "uint shaped like T",
         Pat::Shape(Scalar::Bool) => "bool shaped like T",
+        Pat::Of(Type::Scalar(Scalar::Int)) => "int",
+        Pat::Of(Type::Vector { size: 2, scalar: Scalar::Int }) => "ivec2",
+        Pat::Of(Type::Vector { size: 3, scalar: Scalar::Int }) => "ivec3",
+        Pat::Of(Type::Vector { size: 4, scalar: Scalar::Float }) => "vec4",
+        Pat::Of(_) => "a fixed type",
     }
 }
 

@@ -156,6 +156,7 @@ pub(crate) struct ResolvedParam {
     /// A default was written but could not be evaluated (and was reported).
     pub default_failed: bool,
     pub range: Option<(f64, f64)>,
+    pub color_space: tir::ColorSpace,
 }
 
 /// A function's signature, known before any body is checked.
@@ -1358,8 +1359,41 @@ impl Checker {
                     };
                 }
             }
+            let mut color_space = tir::ColorSpace::Linear;
+            if let Some(space) = &p.space {
+                let is_texture = ty.is_some_and(|t| matches!(self.tir.ty(t), Type::Texture(_)));
+                if !is_entry || !is_texture {
+                    self.error(
+                        Diagnostic::new(
+                            Code::InvalidDefault,
+                            file,
+                            space.span,
+                            "only texture parameters of an entry point have a colour space",
+                        )
+                        .with_label("colour space here")
+                        .with_note("a numeric parameter takes a range instead: `in 0.0..1.0`"),
+                    );
+                } else {
+                    match space.name.as_str() {
+                        "srgb" => color_space = tir::ColorSpace::Srgb,
+                        "linear" => {}
+                        other => self.error(
+                            Diagnostic::new(
+                                Code::InvalidDefault,
+                                file,
+                                space.span,
+                                format!("unknown colour space `{other}`"),
+                            )
+                            .with_label("not a colour space")
+                            .with_note(
+                                "a texture is `in srgb` (8-bit colour images) or `in linear` (data, the default)",
+                            ),
+                        ),
+                    }
+                }
+            }
             let default_failed = p.default.is_some() && default.is_none();
-            out.push(ResolvedParam { name: p.name.name.clone(), ty, default, default_failed, range });
+            out.push(ResolvedParam { name: p.name.name.clone(), ty, default, default_failed, range, color_space });
         }
         out
     }
@@ -1591,7 +1625,7 @@ impl Checker {
         let params = self.resolve_params(m, &e.params, true);
         let mut entry_params = Vec::new();
         let mut invalid_params = Vec::new();
-        for (ResolvedParam { name, ty, default, range, .. }, p) in params.into_iter().zip(&e.params) {
+        for (ResolvedParam { name, ty, default, range, color_space, .. }, p) in params.into_iter().zip(&e.params) {
             let Some(ty) = ty else {
                 invalid_params.push(p.name.clone());
                 continue;
@@ -1615,7 +1649,15 @@ impl Checker {
                 invalid_params.push(p.name.clone());
                 continue;
             }
-            entry_params.push(tir::EntryParam { name, ty, default, range, doc: p.doc.clone(), span: p.span });
+            entry_params.push(tir::EntryParam {
+                name,
+                ty,
+                default,
+                range,
+                color_space,
+                doc: p.doc.clone(),
+                span: p.span,
+            });
         }
         let ret = self.resolve_type(m, &e.ret);
         let is_color =

@@ -1,0 +1,261 @@
+//! Image textures as the interpreter and the GPU executor see them: linear
+//! RGBA float texels in a full chain of mip levels, built when the image is
+//! bound.
+//!
+//! Every value a program reads from a texture comes from [`Texture::fetch`]
+//! (the `texel_fetch` intrinsic) or from the GPU's `textureLoad` of the same
+//! levels, uploaded as `Rgba32Float`; filtering is done by the standard
+//! library's `texture` module in Patina code, so the CPU and the GPU compute
+//! it the same way.
+//!
+//! Mip levels are built in linear space: an sRGB image is decoded first. Each
+//! level halves every side (rounding down, never below 1) with a box filter; an
+//! odd side uses the three-tap filter whose weights make every source texel
+//! count equally, so the mean of each level equals the mean of the image.
+
+use image::ImageReader;
+use patina_compiler::tir::ColorSpace;
+use std::path::Path;
+
+/// The largest side of a bound image, in texels.
+pub const MAX_SIDE: u32 = 16384;
+/// The most texels a bound image's top level may hold (1 GiB of f32 RGBA).
+pub const MAX_TEXELS: u64 = 1 << 26;
+/// The largest image file read, in bytes.
+pub const MAX_FILE_BYTES: u64 = 512 << 20;
+
+/// The shape of a texture, matching the language's texture types.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shape {
+    D2,
+    D3,
+    /// A 2D array; `depth` counts layers, which mip levels do not reduce.
+    D2Array,
+}
+
+/// One mip level: `width x height x depth` texels, x fastest, then y (from the
+/// top), then z or the layer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Level {
+    pub width: u32,
+    pub height: u32,
+    pub depth: u32,
+    pub texels: Vec<[f32; 4]>,
+}
+
+/// A bound texture.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Texture {
+    pub shape: Shape,
+    /// Level 0 first, down to 1 x 1 (x 1).
+    pub levels: Vec<Level>,
+}
+
+/// The sRGB decoding function (IEC 61966-2-1).
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+fn check_size(width: u32, height: u32, depth: u32) -> Result<(), String> {
+    if width == 0 || height == 0 || depth == 0 {
+        return Err(format!("a texture cannot be empty ({width}x{height}x{depth})"));
+    }
+    if width > MAX_SIDE || height > MAX_SIDE || depth > MAX_SIDE {
+        return Err(format!("{width}x{height}x{depth} has a side over the limit of {MAX_SIDE} texels"));
+    }
+    let n = u64::from(width) * u64::from(height) * u64::from(depth);
+    if n > MAX_TEXELS {
+        return Err(format!("{width}x{height}x{depth} is {n} texels, over the limit of {MAX_TEXELS}"));
+    }
+    Ok(())
+}
+
+impl Texture {
+    /// A 2D texture from `width x height` texels, decoded from sRGB first when `space` says so.
+    pub fn from_texels(width: u32, height: u32, texels: Vec<[f32; 4]>, space: ColorSpace) -> Result<Texture, String> {
+        Texture::new(Shape::D2, width, height, 1, texels, space)
+    }
+
+    /// A texture of any shape from its top level's texels.
+    pub fn new(
+        shape: Shape,
+        width: u32,
+        height: u32,
+        depth: u32,
+        mut texels: Vec<[f32; 4]>,
+        space: ColorSpace,
+    ) -> Result<Texture, String> {
+        check_size(width, height, depth)?;
+        if shape == Shape::D2 && depth != 1 {
+            return Err("a 2D texture has depth 1".into());
+        }
+        let n = width as usize * height as usize * depth as usize;
+        if texels.len() != n {
+            return Err(format!("{width}x{height}x{depth} needs {n} texels, not {}", texels.len()));
+        }
+        if space == ColorSpace::Srgb {
+            for t in &mut texels {
+                for c in &mut t[..3] {
+                    *c = srgb_to_linear(*c);
+                }
+            }
+        }
+        let mut levels = vec![Level { width, height, depth, texels }];
+        loop {
+            let last = &levels[levels.len() - 1];
+            let reduce_depth = shape == Shape::D3;
+            if last.width == 1 && last.height == 1 && (!reduce_depth || last.depth == 1) {
+                break;
+            }
+            let next = downsample(last, reduce_depth);
+            levels.push(next);
+        }
+        Ok(Texture { shape, levels })
+    }
+
+    /// Reads an image file (PNG, JPEG, OpenEXR, Radiance HDR) as a 2D texture.
+    /// Sizes, allocations and the file itself are limited, so a broken or
+    /// hostile file is an error, not a crash or an exhausted machine.
+    pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, String> {
+        let shown = path.display();
+        let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
+        if !meta.is_file() {
+            return Err(format!("{shown} is not a file"));
+        }
+        if meta.len() > MAX_FILE_BYTES {
+            return Err(format!("{shown} is {} bytes, over the limit of {MAX_FILE_BYTES}", meta.len()));
+        }
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
+        Texture::decode(&bytes, space).map_err(|e| format!("{shown}: {e}"))
+    }
+
+    /// Decodes an image file's bytes; the format is told from its contents, not its name.
+    pub fn decode(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+        let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| format!("cannot read the image: {e}"))?;
+        if reader.format().is_none() {
+            return Err("not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR)".into());
+        }
+        // The limits are checked from the header, before anything is allocated.
+        let mut limits = image::Limits::default();
+        limits.max_image_width = Some(MAX_SIDE);
+        limits.max_image_height = Some(MAX_SIDE);
+        limits.max_alloc = Some(MAX_TEXELS * 16);
+        reader.limits(limits);
+        let img = reader.decode().map_err(|e| format!("cannot decode the image: {e}"))?;
+        let (w, h) = (img.width(), img.height());
+        check_size(w, h, 1)?;
+        let rgba = img.to_rgba32f();
+        let texels = rgba.pixels().map(|p| p.0).collect();
+        Texture::from_texels(w, h, texels, space)
+    }
+
+    pub fn width(&self) -> u32 {
+        self.levels[0].width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.levels[0].height
+    }
+
+    /// Depth of a 3D texture, layers of an array, 1 for a 2D texture.
+    pub fn depth(&self) -> u32 {
+        self.levels[0].depth
+    }
+
+    /// The texel at `(x, y, z)` of `level` (`z` is the layer of an array), with
+    /// the level, then the layer and the coordinates clamped into range, as the
+    /// generated GPU code clamps them.
+    pub fn fetch(&self, level: i32, x: i32, y: i32, z: i32) -> [f32; 4] {
+        let l = &self.levels[level.clamp(0, self.levels.len() as i32 - 1) as usize];
+        let cx = x.clamp(0, l.width as i32 - 1) as usize;
+        let cy = y.clamp(0, l.height as i32 - 1) as usize;
+        let cz = z.clamp(0, l.depth as i32 - 1) as usize;
+        l.texels[(cz * l.height as usize + cy) * l.width as usize + cx]
+    }
+}
+
+/// Weights of the source texels that make destination texel `i` along a side
+/// of `n` source texels: two halves for an even side, three taps for an odd one.
+fn taps(n: u32, i: u32) -> [(u32, f32); 3] {
+    if n == 1 {
+        return [(0, 1.0), (0, 0.0), (0, 0.0)];
+    }
+    if n % 2 == 0 {
+        return [(2 * i, 0.5), (2 * i + 1, 0.5), (2 * i, 0.0)];
+    }
+    let m = n / 2;
+    let nf = n as f32;
+    [(2 * i, (m - i) as f32 / nf), (2 * i + 1, m as f32 / nf), (2 * i + 2, (i + 1) as f32 / nf)]
+}
+
+/// The next mip level: every side halved (rounding down, at least 1), the
+/// depth too for a 3D texture.
+fn downsample(src: &Level, reduce_depth: bool) -> Level {
+    let half = |n: u32| (n / 2).max(1);
+    let (w, h) = (half(src.width), half(src.height));
+    let d = if reduce_depth { half(src.depth) } else { src.depth };
+    let mut out = Vec::with_capacity(w as usize * h as usize * d as usize);
+    for z in 0..d {
+        let zt = if reduce_depth { taps(src.depth, z) } else { [(z, 1.0), (z, 0.0), (z, 0.0)] };
+        for y in 0..h {
+            let yt = taps(src.height, y);
+            for x in 0..w {
+                let xt = taps(src.width, x);
+                let mut acc = [0.0f32; 4];
+                for &(sz, wz) in &zt {
+                    for &(sy, wy) in &yt {
+                        for &(sx, wx) in &xt {
+                            let wgt = wz * wy * wx;
+                            if wgt == 0.0 {
+                                continue;
+                            }
+                            let t = src.texels[((sz * src.height + sy) * src.width + sx) as usize];
+                            for k in 0..4 {
+                                acc[k] += wgt * t[k];
+                            }
+                        }
+                    }
+                }
+                out.push(acc);
+            }
+        }
+    }
+    Level { width: w, height: h, depth: d, texels: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mip_levels_keep_the_mean_for_odd_and_even_sides() {
+        for (w, h) in [(8, 8), (7, 5), (5, 1), (1, 9), (6, 3)] {
+            let texels: Vec<[f32; 4]> =
+                (0..w * h).map(|i| [(i % 7) as f32, (i * i % 11) as f32, 1.0, (i % 2) as f32]).collect();
+            let t = Texture::from_texels(w, h, texels, ColorSpace::Linear).unwrap();
+            let mean = |l: &Level| l.texels.iter().map(|t| f64::from(t[0])).sum::<f64>() / l.texels.len() as f64;
+            let top = mean(&t.levels[0]);
+            let last = t.levels.last().unwrap();
+            assert_eq!((last.width, last.height), (1, 1), "{w}x{h}");
+            for l in &t.levels {
+                assert!((mean(l) - top).abs() < 1e-5, "{w}x{h} level {}x{}: {} vs {top}", l.width, l.height, mean(l));
+            }
+        }
+    }
+
+    #[test]
+    fn fetch_clamps_level_layer_and_texel() {
+        let t = Texture::new(Shape::D2Array, 2, 2, 3, (0..12).map(|i| [i as f32; 4]).collect(), ColorSpace::Linear)
+            .unwrap();
+        assert_eq!(t.levels.len(), 2, "layers are not reduced");
+        assert_eq!(t.fetch(0, 1, 1, 2)[0], 11.0);
+        assert_eq!(t.fetch(-3, 5, -1, 9)[0], 10.0, "clamped to level 0, texel (1, 0), layer 2");
+        assert_eq!(t.fetch(7, 0, 0, 0)[0], 1.5, "the last level averages layer 0");
+    }
+}
