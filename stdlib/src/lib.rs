@@ -10,6 +10,7 @@ pub const MODULES: &[(&str, &str)] = &[
     ("cellular", include_str!("../cellular.ptn")),
     ("color", include_str!("../color.ptn")),
     ("pattern", include_str!("../pattern.ptn")),
+    ("tex", include_str!("../tex.ptn")),
 ];
 
 /// The source of the module called `name`, if there is one.
