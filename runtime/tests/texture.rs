@@ -1,0 +1,356 @@
+//! Image textures: loading and its limits, the colour space, mip levels, and
+//! the standard library's `tex` filters and wrap modes checked against
+//! references written here in Rust, evaluated by the interpreter.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use patina_compiler::tir::ColorSpace;
+use patina_compiler::NoModules;
+use patina_runtime::render::{eval_points_with, render_cpu, Request};
+use patina_runtime::texture::{Shape, Texture};
+use std::sync::Arc;
+
+fn check(src: &str) -> patina_compiler::tir::Module {
+    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
+    assert!(!c.has_errors(), "{}", c.render());
+    c.module
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("patina-texture-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// A small test image: texel (x, y) has red x / w, green y / h, blue a hash, alpha 1.
+fn test_texels(w: u32, h: u32) -> Vec<[f32; 4]> {
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let hash = (x.wrapping_mul(73_856_093) ^ y.wrapping_mul(19_349_663)) % 97;
+            [x as f32 / w as f32, y as f32 / h as f32, hash as f32 / 97.0, 1.0]
+        })
+        .collect()
+}
+
+fn texture(w: u32, h: u32) -> Arc<Texture> {
+    Arc::new(Texture::from_texels(w, h, test_texels(w, h), ColorSpace::Linear).unwrap())
+}
+
+/// Evaluates `body` (a vec4 expression of `uv` with `t` bound) at points.
+fn eval(body: &str, t: &Arc<Texture>, pts: &[[f32; 3]]) -> Vec<[f32; 4]> {
+    let m = check(&format!("use tex::*;\ntexture s(t: texture2d) -> vec4 {{ {body} }}"));
+    eval_points_with(&m, 0, pts, &[], &[(0, t.clone())])
+        .unwrap()
+        .into_iter()
+        .map(|v| [v[0], v[1], v[2], v[3]])
+        .collect()
+}
+
+fn points(n: usize, lo: f32, hi: f32) -> Vec<[f32; 3]> {
+    let mut x = 0x2545_f491u32;
+    let mut r = move || {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        lo + (hi - lo) * (x as f32 / u32::MAX as f32)
+    };
+    (0..n).map(|_| [r(), r(), 0.0]).collect()
+}
+
+fn close(a: [f32; 4], b: [f32; 4], tol: f32) -> bool {
+    a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= tol)
+}
+
+/// The wrap modes, as the standard library's constants number them.
+fn wrap_ref(i: i32, n: i32, mode: i32) -> i32 {
+    match mode {
+        0 => i.rem_euclid(n),
+        1 => {
+            let m = i.rem_euclid(2 * n);
+            if m >= n {
+                2 * n - 1 - m
+            } else {
+                m
+            }
+        }
+        2 => i.clamp(0, n - 1),
+        3 => {
+            if i < 0 || i >= n {
+                -1
+            } else {
+                i
+            }
+        }
+        _ => (if i < 0 { -1 - i } else { i }).clamp(0, n - 1),
+    }
+}
+
+#[test]
+fn wrap_modes_match_their_definitions() {
+    let m = check(
+        "use tex::*;\ntexture s() -> vec4 { let i = int(floor(uv.x)); let n = int(uv.y); \
+         vec4(float(wrap_index(i, n, REPEAT)), float(wrap_index(i, n, MIRROR)), float(wrap_index(i, n, CLAMP)), \
+         float(wrap_index(i, n, BORDER)) + 100.0 * float(wrap_index(i, n, MIRROR_ONCE))) }",
+    );
+    let mut pts = Vec::new();
+    for n in [1, 2, 5] {
+        for i in -13..14 {
+            pts.push([i as f32 + 0.5, n as f32, 0.0]);
+        }
+    }
+    let got = patina_runtime::render::eval_points(&m, 0, &pts, &[]).unwrap();
+    for (p, v) in pts.iter().zip(got) {
+        let (i, n) = (p[0].floor() as i32, p[1] as i32);
+        let want = [wrap_ref(i, n, 0), wrap_ref(i, n, 1), wrap_ref(i, n, 2)];
+        for k in 0..3 {
+            assert_eq!(v[k] as i32, want[k], "mode {k}, i {i}, n {n}");
+        }
+        assert_eq!(v[3], (wrap_ref(i, n, 3) + 100 * wrap_ref(i, n, 4)) as f32, "border/mirror-once, i {i}, n {n}");
+    }
+}
+
+/// Bilinear filtering of level 0 by the formula of the lecture notes: texel
+/// centres at (i + 0.5) / size, weights (1 - f) and f per axis, repeat wrap.
+fn bilinear_ref(tx: &[[f32; 4]], w: u32, h: u32, u: f32, v: f32, fade: bool) -> [f32; 4] {
+    let (sx, sy) = (u * w as f32 - 0.5, v * h as f32 - 0.5);
+    let (x0, y0) = (sx.floor(), sy.floor());
+    let (mut fx, mut fy) = (sx - x0, sy - y0);
+    if fade {
+        fx = fx * fx * fx * (fx * (fx * 6.0 - 15.0) + 10.0);
+        fy = fy * fy * fy * (fy * (fy * 6.0 - 15.0) + 10.0);
+    }
+    let at = |x: i32, y: i32| tx[(y.rem_euclid(h as i32) * w as i32 + x.rem_euclid(w as i32)) as usize];
+    let (x0, y0) = (x0 as i32, y0 as i32);
+    let mut out = [0.0; 4];
+    for (k, o) in out.iter_mut().enumerate() {
+        let top = at(x0, y0)[k] * (1.0 - fx) + at(x0 + 1, y0)[k] * fx;
+        let bottom = at(x0, y0 + 1)[k] * (1.0 - fx) + at(x0 + 1, y0 + 1)[k] * fx;
+        *o = top * (1.0 - fy) + bottom * fy;
+    }
+    out
+}
+
+#[test]
+fn magnification_filters_match_references() {
+    let (w, h) = (7, 5);
+    let t = texture(w, h);
+    let tx = test_texels(w, h);
+    let pts = points(400, -1.3, 2.2);
+    for (filter, fade) in [("BILINEAR", false), ("QUINTIC", true)] {
+        let got = eval(&format!("sample_level(t, uv, 0.0, filter = {filter})"), &t, &pts);
+        for (p, g) in pts.iter().zip(got) {
+            let want = bilinear_ref(&tx, w, h, p[0], p[1], fade);
+            assert!(close(g, want, 2e-6), "{filter} at {p:?}: {g:?} vs {want:?}");
+        }
+    }
+    // Nearest: the texel the point falls in.
+    let got = eval("sample_level(t, uv, 0.0, filter = NEAREST)", &t, &pts);
+    for (p, g) in pts.iter().zip(got) {
+        let (x, y) = ((p[0] * w as f32).floor() as i32, (p[1] * h as f32).floor() as i32);
+        let want = tx[(y.rem_euclid(h as i32) * w as i32 + x.rem_euclid(w as i32)) as usize];
+        assert!(close(g, want, 0.0), "NEAREST at {p:?}");
+    }
+    // Catmull-Rom interpolates (texel centres give the texels) and, like the
+    // B-spline, reproduces a linear ramp exactly.
+    let centres: Vec<[f32; 3]> =
+        (0..w * h).map(|i| [((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32, 0.0]).collect();
+    let got = eval("sample_level(t, uv, 0.0, filter = BICUBIC)", &t, &centres);
+    for (i, g) in got.iter().enumerate() {
+        assert!(close(*g, tx[i], 2e-6), "BICUBIC at texel {i}: {g:?} vs {:?}", tx[i]);
+    }
+    let ramp: Vec<[f32; 4]> = (0..64).map(|i| [(i % 8) as f32, (i / 8) as f32, 0.0, 1.0]).collect();
+    let rt = Arc::new(Texture::from_texels(8, 8, ramp, ColorSpace::Linear).unwrap());
+    let inner = points(200, 0.25, 0.75);
+    for filter in ["BICUBIC", "BSPLINE"] {
+        let got = eval(&format!("sample_level(t, uv, 0.0, filter = {filter}, wrap = CLAMP)"), &rt, &inner);
+        for (p, g) in inner.iter().zip(got) {
+            let want = [p[0] * 8.0 - 0.5, p[1] * 8.0 - 0.5];
+            assert!((g[0] - want[0]).abs() < 1e-4 && (g[1] - want[1]).abs() < 1e-4, "{filter} ramp at {p:?}: {g:?}");
+        }
+    }
+}
+
+#[test]
+fn border_and_clamp_outside_the_image() {
+    let t = texture(4, 4);
+    let out = [[-0.3, 0.5, 0.0], [1.4, 0.2, 0.0], [0.5, -2.0, 0.0]];
+    let got = eval("sample_level(t, uv, 0.0, wrap = BORDER, border = vec4(9.0))", &t, &out);
+    assert!(got.iter().all(|g| *g == [9.0; 4]), "{got:?}");
+    let got = eval("sample_level(t, uv, 0.0, filter = NEAREST, wrap = CLAMP)", &t, &[[-5.0, -5.0, 0.0]]);
+    assert_eq!(got[0], test_texels(4, 4)[0], "clamp to the corner texel");
+    // Per-axis modes: u repeats while v clamps.
+    let got = eval("sample_level(t, uv, 0.0, filter = NEAREST, wrap = REPEAT, wrap_v = CLAMP)", &t, &[[1.1, 3.0, 0.0]]);
+    assert_eq!(got[0], test_texels(4, 4)[3 * 4], "u = 1.1 repeats to texel 0, v clamps to row 3");
+}
+
+#[test]
+fn srgb_images_are_decoded_before_mip_levels_are_built() {
+    // A black and white checker in sRGB: its half-size level is mid grey in linear light (0.5), not 0.5 in sRGB (0.214).
+    let texels: Vec<[f32; 4]> =
+        (0..16).map(|i| if (i % 4 + i / 4) % 2 == 0 { [1.0, 1.0, 1.0, 1.0] } else { [0.0, 0.0, 0.0, 1.0] }).collect();
+    let t = Texture::from_texels(4, 4, texels, ColorSpace::Srgb).unwrap();
+    assert!((t.levels[1].texels[0][0] - 0.5).abs() < 1e-6, "{:?}", t.levels[1].texels[0]);
+    assert!((patina_runtime::texture::srgb_to_linear(188.0 / 255.0) - 0.5029).abs() < 1e-3);
+    // Loading an 8-bit PNG in each colour space.
+    let path = scratch("grey.png");
+    image::GrayImage::from_pixel(3, 2, image::Luma([188])).save(&path).unwrap();
+    let lin = Texture::load(&path, ColorSpace::Linear).unwrap();
+    let srgb = Texture::load(&path, ColorSpace::Srgb).unwrap();
+    assert_eq!((lin.width(), lin.height()), (3, 2));
+    assert!((lin.levels[0].texels[0][0] - 188.0 / 255.0).abs() < 1e-6);
+    assert!((srgb.levels[0].texels[0][0] - 0.5029).abs() < 1e-3, "{:?}", srgb.levels[0].texels[0]);
+    assert_eq!(srgb.levels[0].texels[0][3], 1.0, "alpha is never decoded");
+}
+
+#[test]
+fn image_formats_load_and_bad_files_are_errors() {
+    let rgba16 = scratch("deep.png");
+    image::ImageBuffer::<image::Rgba<u16>, _>::from_pixel(2, 2, image::Rgba([65535, 32768, 0, 65535]))
+        .save(&rgba16)
+        .unwrap();
+    let t = Texture::load(&rgba16, ColorSpace::Linear).unwrap();
+    assert!((t.levels[0].texels[0][1] - 32768.0 / 65535.0).abs() < 1e-6);
+    let exr = scratch("hdr.exr");
+    image::Rgba32FImage::from_pixel(2, 1, image::Rgba([4.5, -1.0, 0.25, 1.0])).save(&exr).unwrap();
+    assert_eq!(Texture::load(&exr, ColorSpace::Linear).unwrap().levels[0].texels[1], [4.5, -1.0, 0.25, 1.0]);
+    // The format is read from the contents: a PNG named .jpg still loads.
+    let renamed = scratch("really-a-png.jpg");
+    std::fs::copy(&rgba16, &renamed).unwrap();
+    assert!(Texture::load(&renamed, ColorSpace::Linear).is_ok());
+
+    let bytes = std::fs::read(&rgba16).unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated.png", bytes[..bytes.len() / 2].to_vec(), "cannot decode"),
+        ("text.png", b"not an image at all".to_vec(), "not an image"),
+        ("empty.png", Vec::new(), "not an image"),
+        // A PNG header claiming 0 x 0, and one claiming 60000 x 60000 (a decompression bomb).
+        ("zero.png", png_header(0, 0), "cannot"),
+        ("huge.png", png_header(60000, 60000), "cannot"),
+        ("big.png", png_header(16000, 16000), "cannot"),
+    ];
+    for (name, data, expect) in cases {
+        let path = scratch(name);
+        std::fs::write(&path, &data).unwrap();
+        let err = Texture::load(&path, ColorSpace::Linear).expect_err(name);
+        assert!(err.contains(expect), "{name}: {err}");
+    }
+    let missing = Texture::load(std::path::Path::new("/no/such/image.png"), ColorSpace::Linear).unwrap_err();
+    assert!(missing.contains("cannot read"), "{missing}");
+    assert!(Texture::from_texels(0, 4, Vec::new(), ColorSpace::Linear).unwrap_err().contains("empty"));
+    assert!(Texture::new(Shape::D3, 20000, 1, 1, Vec::new(), ColorSpace::Linear).unwrap_err().contains("limit"));
+}
+
+/// The signature and IHDR chunk of a PNG of the given size, with no image data.
+fn png_header(w: u32, h: u32) -> Vec<u8> {
+    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+    let mut ihdr = b"IHDR".to_vec();
+    ihdr.extend_from_slice(&w.to_be_bytes());
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 6, 0, 0, 0]);
+    out.extend_from_slice(&13u32.to_be_bytes());
+    out.extend_from_slice(&ihdr);
+    let crc = crc32(&ihdr);
+    out.extend_from_slice(&crc.to_be_bytes());
+    out
+}
+
+fn crc32(data: &[u8]) -> u32 {
+    let mut c = 0xffff_ffffu32;
+    for &b in data {
+        c ^= u32::from(b);
+        for _ in 0..8 {
+            c = if c & 1 == 1 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+        }
+    }
+    !c
+}
+
+#[test]
+fn atlas_tiles_do_not_bleed_at_any_level() {
+    // A 2x2 atlas of 8x8 tiles, each one solid colour.
+    let colours = [[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0], [1.0, 1.0, 0.0, 1.0]];
+    let texels: Vec<[f32; 4]> = (0..256).map(|i| colours[(i % 16 / 8) + 2 * (i / 16 / 8)]).collect();
+    let t = Arc::new(Texture::from_texels(16, 16, texels, ColorSpace::Linear).unwrap());
+    let mut pts = points(300, -0.2, 1.2);
+    pts.extend([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.999, 0.5, 0.0]]);
+    for lod in ["0.0", "1.0", "2.5", "3.0"] {
+        for (tile, colour) in [("ivec2(1, 0)", colours[1]), ("ivec2(0, 1)", colours[2])] {
+            let got = eval(&format!("sample_atlas(t, uv, {tile}, ivec2(2, 2), lod = {lod})"), &t, &pts);
+            assert!(got.iter().all(|g| close(*g, colour, 1e-6)), "tile {tile} at lod {lod}: {:?}", got[0]);
+        }
+    }
+    // Without the atlas clamp, plain bilinear sampling near the tile edge does bleed.
+    let got = eval("sample_level(t, uv * 0.5 + vec2(0.5, 0.0), 0.0)", &t, &[[0.999, 0.5, 0.0]]);
+    assert!(!close(got[0], colours[1], 1e-3), "the control should bleed: {:?}", got[0]);
+}
+
+/// Root-mean-square error of a checkerboard plane receding to the horizon
+/// rendered with `body` (sampling `t` at `p`) against the checkerboard
+/// integrated over each pixel by 16 x 16 supersampling.
+fn minification_error(body: &str, t: &Arc<Texture>, n: u32) -> f64 {
+    let plane = "let z = 1.0 / max(1.02 - uv.y, 0.02); let p = vec2((uv.x - 0.5) * z, z) * 0.5;";
+    let m = check(&format!("use tex::*;\ntexture s(t: texture2d) -> float {{ {plane} {body}.r }}"));
+    let img = render_cpu(&m, &Request { textures: vec![(0, t.clone())], ..Request::new(0, n, n) }).unwrap();
+    let fine = check(&format!(
+        "texture s() -> float {{ {plane} let c = ivec2(floor(p * 8.0)); float(((c.x + c.y) % 2 + 2) % 2) }}"
+    ));
+    let ss = 16;
+    let reference = render_cpu(&fine, &Request::new(0, n * ss, n * ss)).unwrap();
+    let mut sq = 0.0;
+    for y in 0..n {
+        for x in 0..n {
+            let mut s = 0.0;
+            for j in 0..ss {
+                for i in 0..ss {
+                    s += f64::from(reference.pixels[((y * ss + j) * n * ss + x * ss + i) as usize][0]);
+                }
+            }
+            let e = f64::from(img.pixels[(y * n + x) as usize][0]) - s / f64::from(ss * ss);
+            sq += e * e;
+        }
+    }
+    (sq / f64::from(n * n)).sqrt()
+}
+
+#[test]
+fn minification_filters_alias_less_in_the_expected_order() {
+    // An 8x8 checker of 8x8-texel squares, repeated: 64 x 64 texels with 7 mip levels.
+    let texels: Vec<[f32; 4]> =
+        (0..64 * 64).map(|i| if (i % 64 / 8 + i / 64 / 8) % 2 == 0 { [0.0; 4] } else { [1.0; 4] }).collect();
+    let t = Arc::new(Texture::from_texels(64, 64, texels, ColorSpace::Linear).unwrap());
+    let nearest = minification_error("sample(t, p, filter = NEAREST, mip = MIP_NONE)", &t, 48);
+    let trilinear = minification_error("sample(t, p)", &t, 48);
+    let aniso = minification_error("sample(t, p, aniso = 16)", &t, 48);
+    eprintln!(
+        "checker plane, RMS error against 16x16 supersampling: nearest {nearest:.4}, trilinear {trilinear:.4}, 16x anisotropic {aniso:.4}"
+    );
+    assert!(trilinear < 0.8 * nearest, "trilinear {trilinear} vs nearest {nearest}");
+    assert!(aniso < trilinear, "anisotropic {aniso} vs trilinear {trilinear}");
+}
+
+#[test]
+fn array_layers_and_volumes_are_sampled_trilinearly() {
+    // A 4x4x4 volume whose value is its x index plus 10 times its z index.
+    let texels: Vec<[f32; 4]> = (0..64).map(|i| [(i % 4) as f32 + 10.0 * (i / 16) as f32, 0.0, 0.0, 1.0]).collect();
+    let vol = Arc::new(Texture::new(Shape::D3, 4, 4, 4, texels.clone(), ColorSpace::Linear).unwrap());
+    let m = check("use tex::*;\nvolume s(t: texture3d) -> float { sample_level(t, position, 0.0).r }");
+    let pts = [[0.5, 0.5, 0.5], [0.375, 0.9, 0.625], [0.125, 0.1, 0.125]];
+    let got = eval_points_with(&m, 0, &pts, &[], &[(0, vol)]).unwrap();
+    for (p, g) in pts.iter().zip(got) {
+        // Linear in x and z between texel centres (clamped at the edges).
+        let want = (p[0] * 4.0 - 0.5).clamp(0.0, 3.0) + 10.0 * (p[2] * 4.0 - 0.5).clamp(0.0, 3.0);
+        assert!((g[0] - want).abs() < 1e-5, "{p:?}: {} vs {want}", g[0]);
+    }
+    let arr = Arc::new(Texture::new(Shape::D2Array, 4, 4, 4, texels, ColorSpace::Linear).unwrap());
+    let m = check("use tex::*;\ntexture s(t: texture2d_array) -> float { sample_level(t, uv, 2, 0.0).r + float(texture_layers(t)) * 1000.0 }");
+    let got = eval_points_with(&m, 0, &[[0.375, 0.5, 0.0]], &[], &[(0, arr)]).unwrap();
+    assert!((got[0][0] - (4000.0 + 1.0 + 20.0)).abs() < 1e-4, "layer 2 at x = 1: {}", got[0][0]);
+}
+
+#[test]
+fn a_texture_of_the_wrong_shape_is_an_error() {
+    let m = check("use tex::*;\ntexture s(t: texture3d) -> float { sample_level(t, vec3(uv, 0.5), 0.0).r }");
+    let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) }).unwrap_err();
+    assert!(err.contains("texture parameter `t` is a texture3d"), "{err}");
+}
