@@ -10,10 +10,9 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use patina_compiler::ast::EntryKind;
-use patina_compiler::tir::Type;
 use patina_runtime::compare::{compare, declared_tolerance};
 use patina_runtime::gpu::{self, Gpu};
-use patina_runtime::render::{render_cpu, Request};
+use patina_runtime::render::{bind_declared, render_cpu, Request};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::Path;
 
@@ -39,13 +38,12 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
     let module = &c.module;
     for (i, ep) in module.entry_points.iter().enumerate() {
         let label = format!("{name}::{}", ep.name);
-        if ep.params.iter().any(|p| matches!(module.ty(p.ty), Type::Texture(_))) {
-            report.push_str(&format!("{label}: not rendered (texture parameters need bound images)\n"));
-            continue;
-        }
+        // Images a `// bind:` line names, else generated test patterns.
+        let textures =
+            bind_declared(module, i, &source, path.parent().unwrap(), true).map_err(|e| format!("{label}: {e}"))?;
         let r = match ep.kind {
-            EntryKind::Volume => Request { depth: 4, ..Request::new(i, 32, 32) },
-            _ => Request::new(i, 64, 64),
+            EntryKind::Volume => Request { depth: 4, textures, ..Request::new(i, 32, 32) },
+            _ => Request { textures, ..Request::new(i, 64, 64) },
         };
         let cpu = render_cpu(module, &r).map_err(|e| format!("{label}: CPU: {e}"))?;
         let p = gpu::pipeline(gpu, module, i).map_err(|e| format!("{label}: {e}"))?;

@@ -203,6 +203,48 @@ pub fn bound_textures<'t>(
     Ok(out)
 }
 
+/// The images a source file asks to have bound, from its `// bind: NAME=PATH`
+/// lines (paths relative to the file), as the gallery and the test suites
+/// render examples that read images.
+pub fn declared_bindings(source: &str) -> Vec<(String, String)> {
+    source
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("// bind:"))
+        .filter_map(|b| b.split_once('='))
+        .map(|(n, p)| (n.trim().to_string(), p.trim().to_string()))
+        .collect()
+}
+
+/// Textures for every texture parameter of entry point `entry`: the images
+/// `// bind:` lines name (relative to `dir`), each in its parameter's colour
+/// space, and where none is named, with `generate`, a [`crate::texture::test_pattern`].
+pub fn bind_declared(
+    module: &Module,
+    entry: usize,
+    source: &str,
+    dir: &std::path::Path,
+    generate: bool,
+) -> Result<Vec<(usize, std::sync::Arc<Texture>)>, String> {
+    use patina_compiler::tir::{TextureKind, Type};
+    let declared = declared_bindings(source);
+    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
+    let mut out = Vec::new();
+    for (i, p) in ep.params.iter().enumerate() {
+        let Type::Texture(kind) = module.ty(p.ty) else { continue };
+        let tex = match declared.iter().find(|(n, _)| *n == p.name) {
+            Some((_, path)) => Texture::load(&dir.join(path), p.color_space)?,
+            None if generate => crate::texture::test_pattern(match kind {
+                TextureKind::Texture2d => Shape::D2,
+                TextureKind::Texture3d => Shape::D3,
+                TextureKind::Texture2dArray => Shape::D2Array,
+            }),
+            None => continue,
+        };
+        out.push((i, std::sync::Arc::new(tex)));
+    }
+    Ok(out)
+}
+
 pub fn check_size(r: &Request) -> Result<(), String> {
     for (what, v) in [("width", r.width), ("height", r.height), ("depth", r.depth)] {
         if v == 0 || v > MAX_SIDE {

@@ -1175,7 +1175,17 @@ fn texture_access(
     };
     let level_arg = if fun == Intrinsic::TextureSize { a[1] } else { a[a.len() - 1] };
     let level = clamp_below(b, level_arg, levels);
-    let size = b.append(E::ImageQuery { image, query: ImageQuery::Size { level: Some(level) } }, sp);
+    // A level's size from level 0's, by the mip rule (each side halved, rounded
+    // down, at least 1), rather than a size query at a per-pixel level: on
+    // lavapipe that query returned wrong sizes for array textures (the
+    // agreement test of `tests/cases/ok/textures.ptn` caught it).
+    let size0 = b.append(E::ImageQuery { image, query: ImageQuery::Size { level: None } }, sp);
+    let shift = b.append(E::As { expr: level, kind: naga::ScalarKind::Uint, convert: Some(4) }, sp);
+    let shift = b.append(E::Splat { size: vsize, value: shift }, sp);
+    let shifted = b.append(E::Binary { op: B::ShiftRight, left: size0, right: shift }, sp);
+    let one_u = b.literal(naga::Literal::U32(1));
+    let one_u = b.append(E::Splat { size: vsize, value: one_u }, sp);
+    let size = b.append(E::Math { fun: M::Max, arg: shifted, arg1: Some(one_u), arg2: None, arg3: None }, sp);
     let size = to_int(b, size);
     if fun == Intrinsic::TextureSize {
         return size;

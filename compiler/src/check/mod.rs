@@ -1371,7 +1371,11 @@ impl Checker {
                             "only texture parameters of an entry point have a colour space",
                         )
                         .with_label("colour space here")
-                        .with_note("a numeric parameter takes a range instead: `in 0.0..1.0`"),
+                        .with_note(if is_texture {
+                            "the image's colour space is declared once, on the entry point's texture parameter"
+                        } else {
+                            "a numeric parameter of an entry point takes a range instead: `in 0.0..1.0`"
+                        }),
                     );
                 } else {
                     match space.name.as_str() {
