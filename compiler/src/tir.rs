@@ -419,15 +419,19 @@ impl Function {
     }
 }
 
-/// How a texture's image stores its values. An sRGB image is decoded to
-/// linear values when it is bound, before any filtering.
+/// How a texture's image stores its values, and what the runtime builds from
+/// it when it is bound. An sRGB image is decoded to linear values first.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ColorSpace {
-    /// Data (heights, normals, masks) or linear colour, used as stored.
+    /// Data (heights, normals, masks) or linear colour, used as stored, with mip levels.
     #[default]
     Linear,
     /// Colour encoded with the sRGB transfer function, as most 8-bit images are.
     Srgb,
+    /// Linear values, bound as a summed-area table (`in sat`) instead of mip levels.
+    SummedArea,
+    /// sRGB colour, decoded, then bound as a summed-area table (`in srgb_sat`).
+    SrgbSummedArea,
 }
 
 impl ColorSpace {
@@ -435,7 +439,23 @@ impl ColorSpace {
         match self {
             ColorSpace::Linear => "linear",
             ColorSpace::Srgb => "srgb",
+            ColorSpace::SummedArea => "sat",
+            ColorSpace::SrgbSummedArea => "srgb_sat",
         }
+    }
+
+    pub fn from_name(name: &str) -> Option<ColorSpace> {
+        [ColorSpace::Linear, ColorSpace::Srgb, ColorSpace::SummedArea, ColorSpace::SrgbSummedArea]
+            .into_iter()
+            .find(|c| c.name() == name)
+    }
+
+    pub fn is_srgb(self) -> bool {
+        matches!(self, ColorSpace::Srgb | ColorSpace::SrgbSummedArea)
+    }
+
+    pub fn is_summed_area(self) -> bool {
+        matches!(self, ColorSpace::SummedArea | ColorSpace::SrgbSummedArea)
     }
 }
 

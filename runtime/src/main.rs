@@ -464,16 +464,32 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), 
     }
 }
 
-/// Parses `--set NAME=VALUE` against the entry point's parameters.
-/// Loads the images of `--bind NAME=FILE` for the texture parameters of entry
-/// point `entry`, each decoded in the colour space its parameter declares.
+/// Loads the images for the texture parameters of entry point `entry`: those
+/// the source's `// bind: NAME=PATH` lines name (relative to the source file),
+/// replaced by `--bind NAME=FILE`, each decoded in the colour space its
+/// parameter declares.
 fn parse_binds(
-    module: &patina_compiler::tir::Module,
+    compilation: &patina_compiler::Compilation,
+    source_path: &Path,
     entry: usize,
     binds: &[String],
 ) -> Result<Vec<(usize, std::sync::Arc<patina_runtime::texture::Texture>)>, String> {
+    let module = &compilation.module;
     let ep = &module.entry_points[entry];
+    let source = compilation.sources.get(patina_compiler::span::FileId(0)).map(|s| s.text.clone()).unwrap_or_default();
+    let dir = source_path.parent().unwrap_or(Path::new("."));
+    let named: Vec<&str> = binds.iter().filter_map(|b| b.split_once('=')).map(|(n, _)| n.trim()).collect();
+    let declared: Vec<(String, String)> = patina_runtime::render::declared_bindings(&source)
+        .into_iter()
+        .filter(|(n, _)| !named.contains(&n.as_str()))
+        .collect();
     let mut out: Vec<(usize, std::sync::Arc<patina_runtime::texture::Texture>)> = Vec::new();
+    for (name, file) in &declared {
+        let Some(i) = ep.params.iter().position(|p| p.name == *name) else { continue };
+        let t = patina_runtime::texture::Texture::load(&dir.join(file), ep.params[i].color_space)
+            .map_err(|e| format!("// bind: {name}: {e}"))?;
+        out.push((i, std::sync::Arc::new(t)));
+    }
     for b in binds {
         let Some((name, file)) = b.split_once('=') else {
             return Err(format!("--bind takes NAME=FILE, got `{b}`"));
@@ -503,6 +519,7 @@ fn parse_binds(
     Ok(out)
 }
 
+/// Parses `--set NAME=VALUE` against the entry point's parameters.
 fn parse_sets(
     module: &patina_compiler::tir::Module,
     entry: usize,
@@ -661,7 +678,7 @@ fn render(
             }
         },
     };
-    let textures = match parse_binds(module, index, binds) {
+    let textures = match parse_binds(&compilation, path, index, binds) {
         Ok(t) => t,
         Err(e) => {
             say_err!("error: {e}");
@@ -771,10 +788,22 @@ fn gallery(dir: &Path, markdown_only: bool) -> ExitCode {
         if !markdown_only {
             let module = &compilation.module;
             let volume = module.entry_points[0].kind == patina_compiler::ast::EntryKind::Volume;
+            // Examples that read images name them with `// bind:` lines.
+            let textures = match patina_runtime::render::bind_declared(module, 0, &source, dir, false) {
+                Ok(t) => t,
+                Err(e) => {
+                    say_err!("error: {}: {e}", path.display());
+                    return ExitCode::from(2);
+                }
+            };
             let r = if volume {
-                patina_runtime::render::Request { depth: 16, ..patina_runtime::render::Request::new(0, 64, 64) }
+                patina_runtime::render::Request {
+                    depth: 16,
+                    textures,
+                    ..patina_runtime::render::Request::new(0, 64, 64)
+                }
             } else {
-                patina_runtime::render::Request::new(0, 256, 256)
+                patina_runtime::render::Request { textures, ..patina_runtime::render::Request::new(0, 256, 256) }
             };
             let image = match render_cpu_progress(module, &r) {
                 Ok(i) => i,
@@ -872,7 +901,7 @@ fn diff(
     let volume = module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
     let request = match parse_size(size, volume).and_then(|(w, h, d)| {
         let overrides = parse_sets(module, index, sets)?;
-        let textures = parse_binds(module, index, binds)?;
+        let textures = parse_binds(&compilation, path, index, binds)?;
         Ok(patina_runtime::render::Request {
             depth: d,
             time,
@@ -994,7 +1023,7 @@ fn eval(
             }
         }
     }
-    let textures = match parse_binds(module, index, binds) {
+    let textures = match parse_binds(&compilation, path, index, binds) {
         Ok(t) => t,
         Err(e) => {
             say_err!("error: {e}");

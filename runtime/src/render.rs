@@ -198,6 +198,11 @@ pub fn bound_textures<'t>(
                 t.shape
             ));
         }
+        if t.summed_area != p.color_space.is_summed_area() {
+            let (want, got) =
+                if t.summed_area { ("an image", "a summed-area table") } else { ("a summed-area table", "an image") };
+            return Err(format!("texture parameter `{}` takes {want} but {got} is bound to it", p.name));
+        }
         out[i] = Some(&**t);
     }
     Ok(out)

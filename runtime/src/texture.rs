@@ -47,8 +47,23 @@ pub struct Level {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Texture {
     pub shape: Shape,
-    /// Level 0 first, down to 1 x 1 (x 1).
+    /// Level 0 first, down to 1 x 1 (x 1); a summed-area table has one level.
     pub levels: Vec<Level>,
+    /// This is the summed-area table of an image (see [`Texture::summed_area`]).
+    pub summed_area: bool,
+}
+
+/// An IEEE half-precision float's value.
+fn half_to_f32(h: u16) -> f32 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let exp = i32::from((h >> 10) & 0x1f);
+    let frac = f32::from(h & 0x3ff);
+    sign * match exp {
+        0 => frac * (2.0f32).powi(-24),
+        31 if frac == 0.0 => f32::INFINITY,
+        31 => f32::NAN,
+        e => (1.0 + frac / 1024.0) * (2.0f32).powi(e - 15),
+    }
 }
 
 /// The sRGB decoding function (IEC 61966-2-1).
@@ -97,7 +112,7 @@ impl Texture {
         if texels.len() != n {
             return Err(format!("{width}x{height}x{depth} needs {n} texels, not {}", texels.len()));
         }
-        if space == ColorSpace::Srgb {
+        if space.is_srgb() {
             for t in &mut texels {
                 for c in &mut t[..3] {
                     *c = srgb_to_linear(*c);
@@ -105,6 +120,9 @@ impl Texture {
             }
         }
         let mut levels = vec![Level { width, height, depth, texels }];
+        if space.is_summed_area() {
+            return Texture { shape, levels, summed_area: false }.summed_area();
+        }
         loop {
             let last = &levels[levels.len() - 1];
             let reduce_depth = shape == Shape::D3;
@@ -114,10 +132,54 @@ impl Texture {
             let next = downsample(last, reduce_depth);
             levels.push(next);
         }
-        Ok(Texture { shape, levels })
+        Ok(Texture { shape, levels, summed_area: false })
     }
 
-    /// Reads an image file (PNG, JPEG, OpenEXR, Radiance HDR) as a 2D texture.
+    /// The summed-area table of this 2D texture's level 0, as one level of
+    /// `(w + 1) x (h + 2)` texels: texel `(x, y)` for `y <= h` holds the sum of
+    /// the image's texels left of `x` and above `y`, minus their count times the
+    /// image's mean; texel `(0, h + 1)` holds the mean. Summing deviations from
+    /// the mean keeps the sums near zero, so f32 keeps their precision over
+    /// large images (sums of raw values reach w * h, where an f32 step is
+    /// coarser than one texel's value). The sums are accumulated in f64.
+    pub fn summed_area(&self) -> Result<Texture, String> {
+        if self.shape != Shape::D2 {
+            return Err("a summed-area table is built from a 2D texture".into());
+        }
+        let l = &self.levels[0];
+        let (w, h) = (l.width as usize, l.height as usize);
+        if (w + 1) * (h + 2) > MAX_TEXELS as usize {
+            return Err("the summed-area table would be over the texel limit".into());
+        }
+        let mut mean = [0f64; 4];
+        for t in &l.texels {
+            for c in 0..4 {
+                mean[c] += f64::from(t[c]);
+            }
+        }
+        let n = (w * h) as f64;
+        mean.iter_mut().for_each(|m| *m /= n);
+        let mut sums = vec![[0f64; 4]; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = [0f64; 4];
+            for x in 0..w {
+                let t = l.texels[y * w + x];
+                for c in 0..4 {
+                    row[c] += f64::from(t[c]) - mean[c];
+                    sums[(y + 1) * (w + 1) + x + 1][c] = sums[y * (w + 1) + x + 1][c] + row[c];
+                }
+            }
+        }
+        let mut texels: Vec<[f32; 4]> = sums.iter().map(|s| s.map(|v| v as f32)).collect();
+        let mut extra = vec![[0f32; 4]; w + 1];
+        extra[0] = mean.map(|m| m as f32);
+        texels.extend(extra);
+        let level = Level { width: w as u32 + 1, height: h as u32 + 2, depth: 1, texels };
+        Ok(Texture { shape: Shape::D2, levels: vec![level], summed_area: true })
+    }
+
+    /// Reads an image file: PNG, JPEG, OpenEXR or Radiance HDR as a 2D texture,
+    /// or a KTX2 texture of any shape (see [`Texture::decode_ktx2`]).
     /// Sizes, allocations and the file itself are limited, so a broken or
     /// hostile file is an error, not a crash or an exhausted machine.
     pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, String> {
@@ -133,13 +195,67 @@ impl Texture {
         Texture::decode(&bytes, space).map_err(|e| format!("{shown}: {e}"))
     }
 
+    /// Decodes a KTX2 texture (2D, 3D or a 2D array; `R32G32B32A32_SFLOAT`,
+    /// `R16G16B16A16_SFLOAT`, `R8G8B8A8_UNORM` or `R8G8B8A8_SRGB`, which is
+    /// decoded from sRGB whatever `space` says). Level 0 is read; the mip chain
+    /// is rebuilt, so every texture's levels come from one filter.
+    pub fn decode_ktx2(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+        let reader = ktx2::Reader::new(bytes).map_err(|e| format!("not a valid KTX2 file: {e:?}"))?;
+        let h = reader.header();
+        if h.supercompression_scheme.is_some() {
+            return Err("supercompressed KTX2 files are not read".into());
+        }
+        if h.face_count != 1 {
+            return Err("KTX2 cube maps are not read".into());
+        }
+        let (w, ht) = (h.pixel_width, h.pixel_height.max(1));
+        let (shape, d) = match (h.pixel_depth, h.layer_count) {
+            (0, 0) => (Shape::D2, 1),
+            (d, 0) => (Shape::D3, d),
+            (0, n) => (Shape::D2Array, n),
+            _ => return Err("a KTX2 array of 3D textures is not read".into()),
+        };
+        check_size(w, ht, d)?;
+        let level = reader.levels().next().ok_or("the KTX2 file has no levels")?;
+        let n = w as usize * ht as usize * d as usize;
+        let (texel_bytes, space) = match h.format {
+            Some(ktx2::Format::R32G32B32A32_SFLOAT) => (16, space),
+            Some(ktx2::Format::R16G16B16A16_SFLOAT) => (8, space),
+            Some(ktx2::Format::R8G8B8A8_UNORM) => (4, space),
+            Some(ktx2::Format::R8G8B8A8_SRGB) => (4, ColorSpace::Srgb),
+            other => return Err(format!("KTX2 format {other:?} is not read (RGBA 8-bit, 16- or 32-bit float only)")),
+        };
+        if level.data.len() != n * texel_bytes {
+            return Err(format!(
+                "level 0 holds {} bytes, not the {} of {w}x{ht}x{d} texels",
+                level.data.len(),
+                n * texel_bytes
+            ));
+        }
+        let texels = level
+            .data
+            .chunks_exact(texel_bytes)
+            .map(|t| {
+                std::array::from_fn(|c| match texel_bytes {
+                    16 => f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]),
+                    8 => half_to_f32(u16::from_le_bytes([t[2 * c], t[2 * c + 1]])),
+                    _ => f32::from(t[c]) / 255.0,
+                })
+            })
+            .collect();
+        Texture::new(shape, w, ht, d, texels, space)
+    }
+
     /// Decodes an image file's bytes; the format is told from its contents, not its name.
     pub fn decode(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+        if bytes.starts_with(b"\xABKTX 20\xBB") {
+            return Texture::decode_ktx2(bytes, space);
+        }
         let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| format!("cannot read the image: {e}"))?;
         if reader.format().is_none() {
-            return Err("not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR)".into());
+            return Err("not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR, KTX2)".into());
         }
         // The limits are checked from the header, before anything is allocated.
         let mut limits = image::Limits::default();
@@ -196,7 +312,7 @@ pub fn test_pattern(shape: Shape) -> Texture {
             [x as f32 / w as f32, y as f32 / h as f32, (hash & 255) as f32 / 255.0, ((hash >> 8) & 255) as f32 / 255.0]
         })
         .collect();
-    Texture { shape, levels: vec![] }.with_levels(w, h, d, texels)
+    Texture { shape, levels: vec![], summed_area: false }.with_levels(w, h, d, texels)
 }
 
 impl Texture {
@@ -255,6 +371,7 @@ fn downsample(src: &Level, reduce_depth: bool) -> Level {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

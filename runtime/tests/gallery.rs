@@ -8,7 +8,7 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 use patina_compiler::ast::EntryKind;
-use patina_runtime::render::{render_cpu, FileFormat, Request};
+use patina_runtime::render::{bind_declared, render_cpu, FileFormat, Request};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -50,10 +50,11 @@ fn every_example_matches_its_reference_image() {
         let src = std::fs::read_to_string(&f).unwrap();
         let c = patina_compiler::check(&name, &src, &mut patina_compiler::NoModules);
         assert!(!c.has_errors(), "{}", c.render());
+        let textures = bind_declared(&c.module, 0, &src, f.parent().unwrap(), false).unwrap();
         let r = if c.module.entry_points[0].kind == EntryKind::Volume {
-            Request { depth: 16, ..Request::new(0, 64, 64) }
+            Request { depth: 16, textures, ..Request::new(0, 64, 64) }
         } else {
-            Request::new(0, 256, 256)
+            Request { textures, ..Request::new(0, 256, 256) }
         };
         let img = render_cpu(&c.module, &r).unwrap();
         // Encoded exactly as `patina gallery` writes the reference.

@@ -290,7 +290,8 @@ fn atlas_tiles_do_not_bleed_at_any_level() {
 /// integrated over each pixel by 16 x 16 supersampling.
 fn minification_error(body: &str, t: &Arc<Texture>, n: u32) -> f64 {
     let plane = "let z = 1.0 / max(1.02 - uv.y, 0.02); let p = vec2((uv.x - 0.5) * z, z) * 0.5;";
-    let m = check(&format!("use tex::*;\ntexture s(t: texture2d) -> float {{ {plane} {body}.r }}"));
+    let space = if t.summed_area { " in sat" } else { "" };
+    let m = check(&format!("use tex::*;\ntexture s(t: texture2d{space}) -> float {{ {plane} {body}.r }}"));
     let img = render_cpu(&m, &Request { textures: vec![(0, t.clone())], ..Request::new(0, n, n) }).unwrap();
     let fine = check(&format!(
         "texture s() -> float {{ {plane} let c = ivec2(floor(p * 8.0)); float(((c.x + c.y) % 2 + 2) % 2) }}"
@@ -322,11 +323,15 @@ fn minification_filters_alias_less_in_the_expected_order() {
     let nearest = minification_error("sample(t, p, filter = NEAREST, mip = MIP_NONE)", &t, 48);
     let trilinear = minification_error("sample(t, p)", &t, 48);
     let aniso = minification_error("sample(t, p, aniso = 16)", &t, 48);
+    let sat_tex = Arc::new(t.summed_area().unwrap());
+    let sat = minification_error("sample_sat(t, p)", &sat_tex, 48);
     eprintln!(
-        "checker plane, RMS error against 16x16 supersampling: nearest {nearest:.4}, trilinear {trilinear:.4}, 16x anisotropic {aniso:.4}"
+        "checker plane, RMS error against 16x16 supersampling: nearest {nearest:.4}, trilinear {trilinear:.4}, \
+         16x anisotropic {aniso:.4}, summed-area table {sat:.4}"
     );
     assert!(trilinear < 0.8 * nearest, "trilinear {trilinear} vs nearest {nearest}");
     assert!(aniso < trilinear, "anisotropic {aniso} vs trilinear {trilinear}");
+    assert!(sat < trilinear, "summed-area table {sat} vs trilinear {trilinear}");
 }
 
 #[test]
@@ -353,4 +358,50 @@ fn a_texture_of_the_wrong_shape_is_an_error() {
     let m = check("use tex::*;\ntexture s(t: texture3d) -> float { sample_level(t, vec3(uv, 0.5), 0.0).r }");
     let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) }).unwrap_err();
     assert!(err.contains("texture parameter `t` is a texture3d"), "{err}");
+}
+
+#[test]
+fn summed_area_tables_average_boxes_exactly_and_keep_precision() {
+    // A 512 x 512 image of hashed values in [0, 1]: raw sums would reach 131072,
+    // where an f32 step (1/64) is coarser than a texel's value.
+    let (w, h) = (512u32, 512u32);
+    let texels: Vec<[f32; 4]> = (0..w * h)
+        .map(|i| {
+            let v = (i.wrapping_mul(2_654_435_761) >> 8) as f32 / 16_777_216.0;
+            [v, 1.0 - v, 0.5, 1.0]
+        })
+        .collect();
+    let img = Texture::from_texels(w, h, texels.clone(), ColorSpace::Linear).unwrap();
+    let sat = Arc::new(img.summed_area().unwrap());
+    assert_eq!((sat.width(), sat.height()), (w + 1, h + 2));
+    // Boxes given as centre and half extent in texels, some crossing the image's repeat.
+    let boxes: [(f64, f64, f64, f64); 4] =
+        [(100.5, 200.5, 3.0, 2.0), (256.0, 256.0, 40.25, 17.5), (5.0, 500.0, 9.0, 30.0), (300.3, 12.7, 0.5, 0.5)];
+    let pts: Vec<[f32; 3]> =
+        boxes.iter().map(|b| [(b.0 / f64::from(w)) as f32, (b.1 / f64::from(h)) as f32, 0.0]).collect();
+    for (b, p) in boxes.iter().zip(&pts) {
+        let body = format!(
+            "use tex::*;\ntexture s(t: texture2d in sat) -> vec4 {{ sample_sat(t, uv, vec2({}, 0.0), vec2(0.0, {})) }}",
+            2.0 * b.2 / f64::from(w),
+            2.0 * b.3 / f64::from(h)
+        );
+        let got = eval_points_with(&check(&body), 0, &[*p], &[], &[(0, sat.clone())]).unwrap()[0].clone();
+        // The exact average over the box of the repeated image, with partial texels weighted by coverage.
+        let (x0, x1, y0, y1) = (b.0 - b.2, b.0 + b.2, b.1 - b.3, b.1 + b.3);
+        let mut sum = 0.0f64;
+        for ty in (y0.floor() as i64)..(y1.ceil() as i64) {
+            let cy = (y1.min(ty as f64 + 1.0) - y0.max(ty as f64)).max(0.0);
+            for tx in (x0.floor() as i64)..(x1.ceil() as i64) {
+                let cx = (x1.min(tx as f64 + 1.0) - x0.max(tx as f64)).max(0.0);
+                let t = texels[(ty.rem_euclid(h as i64) * w as i64 + tx.rem_euclid(w as i64)) as usize];
+                sum += cx * cy * f64::from(t[0]);
+            }
+        }
+        let want = sum / ((x1 - x0) * (y1 - y0));
+        assert!((f64::from(got[0]) - want).abs() < 2e-4, "box {b:?}: {} vs {want}", got[0]);
+    }
+    // Binding an image where a table is declared, or the reverse, is an error.
+    let m = check("use tex::*;\ntexture s(t: texture2d in sat) -> vec4 { sample_sat(t, uv) }");
+    let err = render_cpu(&m, &Request { textures: vec![(0, texture(4, 4))], ..Request::new(0, 4, 4) }).unwrap_err();
+    assert!(err.contains("takes a summed-area table"), "{err}");
 }

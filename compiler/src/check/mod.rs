@@ -1378,19 +1378,19 @@ impl Checker {
                         }),
                     );
                 } else {
-                    match space.name.as_str() {
-                        "srgb" => color_space = tir::ColorSpace::Srgb,
-                        "linear" => {}
-                        other => self.error(
+                    match tir::ColorSpace::from_name(&space.name) {
+                        Some(c) => color_space = c,
+                        None => self.error(
                             Diagnostic::new(
                                 Code::InvalidDefault,
                                 file,
                                 space.span,
-                                format!("unknown colour space `{other}`"),
+                                format!("unknown colour space `{}`", space.name),
                             )
                             .with_label("not a colour space")
                             .with_note(
-                                "a texture is `in srgb` (8-bit colour images) or `in linear` (data, the default)",
+                                "a texture is `in srgb` (8-bit colour images) or `in linear` (data, the default); \
+                                 `in sat` and `in srgb_sat` bind a summed-area table instead of mip levels",
                             ),
                         ),
                     }
