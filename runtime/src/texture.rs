@@ -53,6 +53,15 @@ pub struct Texture {
     pub summed_area: bool,
 }
 
+/// `space`, made sRGB when the file says its texels are sRGB-encoded.
+fn with_srgb(space: ColorSpace, srgb: bool) -> ColorSpace {
+    match (srgb, space.is_summed_area()) {
+        (false, _) => space,
+        (true, false) => ColorSpace::Srgb,
+        (true, true) => ColorSpace::SrgbSummedArea,
+    }
+}
+
 /// An IEEE half-precision float's value.
 fn half_to_f32(h: u16) -> f32 {
     let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
@@ -75,7 +84,7 @@ pub fn srgb_to_linear(c: f32) -> f32 {
     }
 }
 
-fn check_size(width: u32, height: u32, depth: u32) -> Result<(), String> {
+pub(crate) fn check_size(width: u32, height: u32, depth: u32) -> Result<(), String> {
     if width == 0 || height == 0 || depth == 0 {
         return Err(format!("a texture cannot be empty ({width}x{height}x{depth})"));
     }
@@ -179,7 +188,8 @@ impl Texture {
     }
 
     /// Reads an image file: PNG, JPEG, OpenEXR or Radiance HDR as a 2D texture,
-    /// or a KTX2 texture of any shape (see [`Texture::decode_ktx2`]).
+    /// a KTX2 texture of any shape (see [`Texture::decode_ktx2`]), or a DDS
+    /// image or array (BC1-BC7 or float; see [`crate::blocks`]).
     /// Sizes, allocations and the file itself are limited, so a broken or
     /// hostile file is an error, not a crash or an exhausted machine.
     pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, String> {
@@ -218,12 +228,18 @@ impl Texture {
         check_size(w, ht, d)?;
         let level = reader.levels().next().ok_or("the KTX2 file has no levels")?;
         let n = w as usize * ht as usize * d as usize;
+        if let Some((block, srgb)) = h.format.and_then(crate::blocks::ktx2_block) {
+            let texels = crate::blocks::decode(block, w, ht, d, level.data)?;
+            return Texture::new(shape, w, ht, d, texels, with_srgb(space, srgb));
+        }
         let (texel_bytes, space) = match h.format {
             Some(ktx2::Format::R32G32B32A32_SFLOAT) => (16, space),
             Some(ktx2::Format::R16G16B16A16_SFLOAT) => (8, space),
             Some(ktx2::Format::R8G8B8A8_UNORM) => (4, space),
-            Some(ktx2::Format::R8G8B8A8_SRGB) => (4, ColorSpace::Srgb),
-            other => return Err(format!("KTX2 format {other:?} is not read (RGBA 8-bit, 16- or 32-bit float only)")),
+            Some(ktx2::Format::R8G8B8A8_SRGB) => (4, with_srgb(space, true)),
+            other => {
+                return Err(format!("KTX2 format {other:?} is not read (RGBA 8-bit, 16- or 32-bit float, BC1-BC7)"))
+            }
         };
         if level.data.len() != n * texel_bytes {
             return Err(format!(
@@ -251,11 +267,16 @@ impl Texture {
         if bytes.starts_with(b"\xABKTX 20\xBB") {
             return Texture::decode_ktx2(bytes, space);
         }
+        if bytes.starts_with(b"DDS ") {
+            let (w, h, layers, texels, file_space) = crate::blocks::read_dds(bytes, space)?;
+            let shape = if layers > 1 { Shape::D2Array } else { Shape::D2 };
+            return Texture::new(shape, w, h, layers, texels, with_srgb(space, file_space.is_srgb()));
+        }
         let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| format!("cannot read the image: {e}"))?;
         if reader.format().is_none() {
-            return Err("not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR, KTX2)".into());
+            return Err("not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR, KTX2, DDS)".into());
         }
         // The limits are checked from the header, before anything is allocated.
         let mut limits = image::Limits::default();

@@ -405,3 +405,70 @@ fn summed_area_tables_average_boxes_exactly_and_keep_precision() {
     let err = render_cpu(&m, &Request { textures: vec![(0, texture(4, 4))], ..Request::new(0, 4, 4) }).unwrap_err();
     assert!(err.contains("takes a summed-area table"), "{err}");
 }
+
+/// One BC1 block: red (colour 0) and blue (colour 1), texel indices by row:
+/// row 0 all colour 0, row 1 all colour 1, rows 2 and 3 the two blends.
+fn bc1_block() -> [u8; 8] {
+    let (c0, c1) = (0xf800u16, 0x001fu16);
+    let rows: u32 = 0b11_11_11_11 << 24 | 0b10_10_10_10 << 16 | 0b01_01_01_01 << 8;
+    let mut b = [0u8; 8];
+    b[..2].copy_from_slice(&c0.to_le_bytes());
+    b[2..4].copy_from_slice(&c1.to_le_bytes());
+    b[4..].copy_from_slice(&rows.to_le_bytes());
+    b
+}
+
+#[test]
+fn block_compressed_dds_and_ktx2_files_are_decoded() {
+    // An 8 x 4 image: two BC1 blocks.
+    let blocks: Vec<u8> = [bc1_block(), bc1_block()].concat();
+    let ktx = patina_runtime::ktx2_file::encode(
+        ktx2::Format::BC1_RGBA_UNORM_BLOCK,
+        patina_runtime::ktx2_file::Extent { width: 8, height: 4, depth: 0 },
+        &[blocks.clone()],
+    )
+    .unwrap();
+    let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
+        height: 4,
+        width: 8,
+        depth: None,
+        format: ddsfile::DxgiFormat::BC1_UNorm,
+        mipmap_levels: None,
+        array_layers: None,
+        caps2: None,
+        is_cubemap: false,
+        resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
+        alpha_mode: ddsfile::AlphaMode::Unknown,
+    })
+    .unwrap();
+    dds.get_mut_data(0).unwrap().copy_from_slice(&blocks);
+    let mut dds_bytes = Vec::new();
+    dds.write(&mut dds_bytes).unwrap();
+    for (what, bytes) in [("KTX2", ktx), ("DDS", dds_bytes)] {
+        let t = Texture::decode(&bytes, ColorSpace::Linear).unwrap();
+        assert_eq!((t.width(), t.height()), (8, 4), "{what}");
+        let at = |x: i32, y: i32| t.fetch(0, x, y, 0);
+        assert_eq!(at(5, 0), [1.0, 0.0, 0.0, 1.0], "{what}: colour 0 is red");
+        assert_eq!(at(2, 1), [0.0, 0.0, 1.0, 1.0], "{what}: colour 1 is blue");
+        // The blends: two thirds of one endpoint and one third of the other, to within 8-bit rounding.
+        assert!(
+            (at(0, 2)[0] - 2.0 / 3.0).abs() < 0.01 && (at(0, 2)[2] - 1.0 / 3.0).abs() < 0.01,
+            "{what}: {:?}",
+            at(0, 2)
+        );
+        assert!(
+            (at(7, 3)[0] - 1.0 / 3.0).abs() < 0.01 && (at(7, 3)[2] - 2.0 / 3.0).abs() < 0.01,
+            "{what}: {:?}",
+            at(7, 3)
+        );
+    }
+    // A truncated block stream is an error, not a panic.
+    let short = patina_runtime::ktx2_file::encode(
+        ktx2::Format::BC1_RGBA_UNORM_BLOCK,
+        patina_runtime::ktx2_file::Extent { width: 8, height: 8, depth: 0 },
+        &[blocks],
+    )
+    .unwrap();
+    let err = Texture::decode(&short, ColorSpace::Linear).unwrap_err();
+    assert!(err.contains("bytes"), "{err}");
+}

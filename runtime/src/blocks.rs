@@ -1,0 +1,192 @@
+//! Block-compressed images (BC1-BC7) in DDS and KTX2 files, decoded on the
+//! CPU with the `bcdec_rs` crate (and DDS headers read with `ddsfile`).
+//!
+//! A decoded image becomes an ordinary texture: linear float texels whose mip
+//! levels are rebuilt by [`crate::texture`], uploaded to the GPU as
+//! `Rgba32Float`. Decoding once, on the CPU, keeps the CPU and the GPU reading
+//! identical texels; a GPU's own BC decoder may round BC1-BC3 colours
+//! differently. The cost is memory: 16 bytes per texel instead of 0.5 to 1.
+
+use patina_compiler::tir::ColorSpace;
+
+/// The block formats, each 4 x 4 texels per block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Block {
+    Bc1,
+    Bc2,
+    Bc3,
+    Bc4 { signed: bool },
+    Bc5 { signed: bool },
+    Bc6h { signed: bool },
+    Bc7,
+}
+
+impl Block {
+    pub fn bytes(self) -> usize {
+        match self {
+            Block::Bc1 | Block::Bc4 { .. } => 8,
+            _ => 16,
+        }
+    }
+}
+
+/// Decodes `layers` images of `w x h` texels stored one after another in
+/// `data`, each as `ceil(w / 4) * ceil(h / 4)` blocks. One-channel formats
+/// give (r, 0, 0, 1), two-channel ones (r, g, 0, 1), BC6H (r, g, b, 1).
+pub fn decode(block: Block, w: u32, h: u32, layers: u32, data: &[u8]) -> Result<Vec<[f32; 4]>, String> {
+    let (bw, bh) = (w.div_ceil(4) as usize, h.div_ceil(4) as usize);
+    let per_layer = bw * bh * block.bytes();
+    let need = per_layer * layers as usize;
+    if data.len() < need {
+        return Err(format!(
+            "the image data holds {} bytes, {need} are needed for {w}x{h}x{layers} {block:?}",
+            data.len()
+        ));
+    }
+    let (w, h) = (w as usize, h as usize);
+    let mut out = vec![[0.0f32, 0.0, 0.0, 1.0]; w * h * layers as usize];
+    for layer in 0..layers as usize {
+        for by in 0..bh {
+            for bx in 0..bw {
+                let at = layer * per_layer + (by * bw + bx) * block.bytes();
+                let src = &data[at..at + block.bytes()];
+                let texels = decode_block(block, src);
+                for (k, t) in texels.iter().enumerate() {
+                    let (x, y) = (bx * 4 + k % 4, by * 4 + k / 4);
+                    if x < w && y < h {
+                        out[(layer * h + y) * w + x] = *t;
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The 16 texels of one block, row by row.
+fn decode_block(block: Block, src: &[u8]) -> [[f32; 4]; 16] {
+    let mut out = [[0.0f32, 0.0, 0.0, 1.0]; 16];
+    match block {
+        Block::Bc1 | Block::Bc2 | Block::Bc3 | Block::Bc7 => {
+            let mut rgba = [0u8; 64];
+            match block {
+                Block::Bc1 => bcdec_rs::bc1(src, &mut rgba, 16),
+                Block::Bc2 => bcdec_rs::bc2(src, &mut rgba, 16),
+                Block::Bc3 => bcdec_rs::bc3(src, &mut rgba, 16),
+                _ => bcdec_rs::bc7(src, &mut rgba, 16),
+            }
+            for (k, t) in out.iter_mut().enumerate() {
+                *t = std::array::from_fn(|c| f32::from(rgba[4 * k + c]) / 255.0);
+            }
+        }
+        Block::Bc4 { signed } => {
+            let mut r = [0.0f32; 16];
+            bcdec_rs::bc4_float(src, &mut r, 4, signed);
+            for (t, v) in out.iter_mut().zip(r) {
+                t[0] = v;
+            }
+        }
+        Block::Bc5 { signed } => {
+            let mut rg = [0.0f32; 32];
+            bcdec_rs::bc5_float(src, &mut rg, 8, signed);
+            for (k, t) in out.iter_mut().enumerate() {
+                t[0] = rg[2 * k];
+                t[1] = rg[2 * k + 1];
+            }
+        }
+        Block::Bc6h { signed } => {
+            let mut rgb = [0.0f32; 48];
+            bcdec_rs::bc6h_float(src, &mut rgb, 12, signed);
+            for (k, t) in out.iter_mut().enumerate() {
+                t[..3].copy_from_slice(&rgb[3 * k..3 * k + 3]);
+            }
+        }
+    }
+    out
+}
+
+/// The block format of a KTX2 `vkFormat`, and whether it is sRGB-encoded.
+pub fn ktx2_block(format: ktx2::Format) -> Option<(Block, bool)> {
+    use ktx2::Format as F;
+    Some(match format {
+        F::BC1_RGB_UNORM_BLOCK | F::BC1_RGBA_UNORM_BLOCK => (Block::Bc1, false),
+        F::BC1_RGB_SRGB_BLOCK | F::BC1_RGBA_SRGB_BLOCK => (Block::Bc1, true),
+        F::BC2_UNORM_BLOCK => (Block::Bc2, false),
+        F::BC2_SRGB_BLOCK => (Block::Bc2, true),
+        F::BC3_UNORM_BLOCK => (Block::Bc3, false),
+        F::BC3_SRGB_BLOCK => (Block::Bc3, true),
+        F::BC4_UNORM_BLOCK => (Block::Bc4 { signed: false }, false),
+        F::BC4_SNORM_BLOCK => (Block::Bc4 { signed: true }, false),
+        F::BC5_UNORM_BLOCK => (Block::Bc5 { signed: false }, false),
+        F::BC5_SNORM_BLOCK => (Block::Bc5 { signed: true }, false),
+        F::BC6H_UFLOAT_BLOCK => (Block::Bc6h { signed: false }, false),
+        F::BC6H_SFLOAT_BLOCK => (Block::Bc6h { signed: true }, false),
+        F::BC7_UNORM_BLOCK => (Block::Bc7, false),
+        F::BC7_SRGB_BLOCK => (Block::Bc7, true),
+        _ => return None,
+    })
+}
+
+/// Reads a DDS file: a 2D image or an array of them, block-compressed (BC1-BC7,
+/// DXT1/3/5) or 32-bit float RGBA. Level 0 of each layer is read.
+/// Returns the size, the layer count, the texels and the colour space the file implies.
+pub fn read_dds(bytes: &[u8], space: ColorSpace) -> Result<(u32, u32, u32, Vec<[f32; 4]>, ColorSpace), String> {
+    use ddsfile::{D3DFormat, DxgiFormat};
+    let dds = ddsfile::Dds::read(bytes).map_err(|e| format!("not a valid DDS file: {e}"))?;
+    let (w, h) = (dds.get_width(), dds.get_height());
+    if dds.get_depth() > 1 {
+        return Err("DDS volume textures are not read; use KTX2 for 3D textures".into());
+    }
+    let layers = dds.get_num_array_layers().max(1);
+    crate::texture::check_size(w, h, layers)?;
+    let srgb = |s: bool| if s { ColorSpace::Srgb } else { space };
+    let block = match (dds.get_dxgi_format(), dds.get_d3d_format()) {
+        (Some(f), _) => match f {
+            DxgiFormat::BC1_UNorm | DxgiFormat::BC1_Typeless => Some((Block::Bc1, false)),
+            DxgiFormat::BC1_UNorm_sRGB => Some((Block::Bc1, true)),
+            DxgiFormat::BC2_UNorm | DxgiFormat::BC2_Typeless => Some((Block::Bc2, false)),
+            DxgiFormat::BC2_UNorm_sRGB => Some((Block::Bc2, true)),
+            DxgiFormat::BC3_UNorm | DxgiFormat::BC3_Typeless => Some((Block::Bc3, false)),
+            DxgiFormat::BC3_UNorm_sRGB => Some((Block::Bc3, true)),
+            DxgiFormat::BC4_UNorm | DxgiFormat::BC4_Typeless => Some((Block::Bc4 { signed: false }, false)),
+            DxgiFormat::BC4_SNorm => Some((Block::Bc4 { signed: true }, false)),
+            DxgiFormat::BC5_UNorm | DxgiFormat::BC5_Typeless => Some((Block::Bc5 { signed: false }, false)),
+            DxgiFormat::BC5_SNorm => Some((Block::Bc5 { signed: true }, false)),
+            DxgiFormat::BC6H_UF16 | DxgiFormat::BC6H_Typeless => Some((Block::Bc6h { signed: false }, false)),
+            DxgiFormat::BC6H_SF16 => Some((Block::Bc6h { signed: true }, false)),
+            DxgiFormat::BC7_UNorm | DxgiFormat::BC7_Typeless => Some((Block::Bc7, false)),
+            DxgiFormat::BC7_UNorm_sRGB => Some((Block::Bc7, true)),
+            DxgiFormat::R32G32B32A32_Float => None,
+            other => return Err(format!("DDS format {other:?} is not read (BC1-BC7 or 32-bit float RGBA)")),
+        },
+        (None, Some(f)) => match f {
+            D3DFormat::DXT1 => Some((Block::Bc1, false)),
+            D3DFormat::DXT3 => Some((Block::Bc2, false)),
+            D3DFormat::DXT5 => Some((Block::Bc3, false)),
+            D3DFormat::A32B32G32R32F => None,
+            other => return Err(format!("DDS format {other:?} is not read (BC1-BC7 or 32-bit float RGBA)")),
+        },
+        (None, None) => return Err("the DDS file's pixel format is not one patina reads".into()),
+    };
+    let mut texels = Vec::new();
+    let mut file_space = space;
+    for layer in 0..layers {
+        let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
+        match block {
+            Some((b, s)) => {
+                texels.extend(decode(b, w, h, 1, data)?);
+                file_space = srgb(s);
+            }
+            None => {
+                let n = w as usize * h as usize;
+                if data.len() < n * 16 {
+                    return Err("the DDS file is truncated".into());
+                }
+                texels.extend(data[..n * 16].chunks_exact(16).map(|t| {
+                    std::array::from_fn(|c| f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]))
+                }));
+            }
+        }
+    }
+    Ok((w, h, layers, texels, file_space))
+}
