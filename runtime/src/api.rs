@@ -16,6 +16,7 @@
 
 use crate::gpu::{self, Gpu, Pipeline};
 use crate::render::{self, Image, Request};
+pub use crate::texture::Texture;
 use patina_compiler::tir::{ConstValue, Module};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -123,6 +124,8 @@ pub struct Program {
     module: Module,
     /// Values set with [`Program::set`]: entry point, parameter, value.
     values: Vec<(usize, usize, ConstValue)>,
+    /// Textures bound with [`Program::bind`]: entry point, parameter, texture.
+    textures: Vec<(usize, usize, Arc<Texture>)>,
     pipelines: Mutex<HashMap<usize, Arc<Pipeline>>>,
 }
 
@@ -226,7 +229,7 @@ impl Program {
 
     /// A program from a module the host checked itself (for example with its own module loader).
     pub fn new(module: Module) -> Program {
-        Program { module, values: Vec::new(), pipelines: Mutex::new(HashMap::new()) }
+        Program { module, values: Vec::new(), textures: Vec::new(), pipelines: Mutex::new(HashMap::new()) }
     }
 
     pub fn module(&self) -> &Module {
@@ -267,6 +270,48 @@ impl Program {
         Ok(())
     }
 
+    /// Binds an image file to texture parameter `name` of every entry point
+    /// that has one: PNG, JPEG, OpenEXR, Radiance HDR, KTX2 or DDS (BC1-BC7),
+    /// decoded in the colour space the parameter declares (`in srgb`,
+    /// `in sat`, ...), with mip levels or a summed-area table built now.
+    pub fn bind(&mut self, name: &str, path: impl AsRef<std::path::Path>) -> Result<(), Error> {
+        let mut found = false;
+        for e in 0..self.module.entry_points.len() {
+            let Some(p) = self.module.entry_points[e].params.iter().position(|p| p.name == name) else { continue };
+            let param = &self.module.entry_points[e].params[p];
+            if !matches!(self.module.ty(param.ty), patina_compiler::tir::Type::Texture(_)) {
+                return Err(Error::Parameter(format!("parameter `{name}` is not a texture; set it with `set`")));
+            }
+            let t = Texture::load(path.as_ref(), param.color_space).map_err(Error::Parameter)?;
+            self.bind_texture_at(e, p, Arc::new(t));
+            found = true;
+        }
+        if !found {
+            return Err(Error::Parameter(format!("no entry point has a texture parameter `{name}`")));
+        }
+        Ok(())
+    }
+
+    /// Binds a texture made in memory (see [`Texture::from_texels`]) to texture parameter `name`.
+    pub fn bind_texture(&mut self, name: &str, texture: Texture) -> Result<(), Error> {
+        let texture = Arc::new(texture);
+        let mut found = false;
+        for e in 0..self.module.entry_points.len() {
+            let Some(p) = self.module.entry_points[e].params.iter().position(|p| p.name == name) else { continue };
+            self.bind_texture_at(e, p, Arc::clone(&texture));
+            found = true;
+        }
+        if !found {
+            return Err(Error::Parameter(format!("no entry point has a texture parameter `{name}`")));
+        }
+        Ok(())
+    }
+
+    fn bind_texture_at(&mut self, e: usize, p: usize, t: Arc<Texture>) {
+        self.textures.retain(|(te, tp, _)| (*te, *tp) != (e, p));
+        self.textures.push((e, p, t));
+    }
+
     /// A request for entry point `entry` at `width` x `height`, with the values set so far.
     pub fn request(&self, entry: &str, width: u32, height: u32) -> Result<Request, Error> {
         let e = self
@@ -277,6 +322,7 @@ impl Program {
             .ok_or_else(|| Error::Request(format!("no entry point `{entry}`")))?;
         let mut r = Request::new(e, width, height);
         r.overrides = self.values.iter().filter(|(ve, ..)| *ve == e).map(|(_, p, v)| (*p, v.clone())).collect();
+        r.textures = self.textures.iter().filter(|(te, ..)| *te == e).map(|(_, p, t)| (*p, Arc::clone(t))).collect();
         Ok(r)
     }
 

@@ -472,3 +472,29 @@ fn block_compressed_dds_and_ktx2_files_are_decoded() {
     let err = Texture::decode(&short, ColorSpace::Linear).unwrap_err();
     assert!(err.contains("bytes"), "{err}");
 }
+
+#[test]
+fn the_embedding_api_binds_images_by_name() {
+    use patina_runtime::{Backend, Program, Runtime};
+    let mut program = Program::compile(
+        "api.ptn",
+        "use tex::*;\ntexture show(img: texture2d in srgb, gain: float = 1.0) -> vec4 { texel_fetch(img, ivec2(0), 0) * gain }",
+    )
+    .unwrap();
+    let request = program.request("show", 2, 2).unwrap();
+    let runtime = Runtime::cpu();
+    let err = program.render(&runtime, Backend::Cpu, &request).unwrap_err().to_string();
+    assert!(err.contains("texture parameter `img` has no image bound"), "{err}");
+    let path = scratch("api.png");
+    image::RgbaImage::from_pixel(2, 2, image::Rgba([255, 188, 0, 128])).save(&path).unwrap();
+    program.bind("img", &path).unwrap();
+    let image = program.render(&runtime, Backend::Cpu, &program.request("show", 2, 2).unwrap()).unwrap();
+    let px = image.pixels[0];
+    assert!((px[0] - 1.0).abs() < 1e-6 && (px[1] - 0.5029).abs() < 1e-3 && (px[3] - 128.0 / 255.0).abs() < 1e-6, "{px:?}");
+    assert!(program.bind("gain", &path).unwrap_err().to_string().contains("not a texture"));
+    assert!(program.bind("nothing", &path).unwrap_err().to_string().contains("no entry point"));
+    assert!(program.bind("img", "/missing.png").unwrap_err().to_string().contains("cannot read"));
+    program.bind_texture("img", Texture::from_texels(1, 1, vec![[0.25; 4]], ColorSpace::Linear).unwrap()).unwrap();
+    let image = program.render(&runtime, Backend::Cpu, &program.request("show", 1, 1).unwrap()).unwrap();
+    assert_eq!(image.pixels[0], [0.25; 4]);
+}
