@@ -490,7 +490,10 @@ fn the_embedding_api_binds_images_by_name() {
     program.bind("img", &path).unwrap();
     let image = program.render(&runtime, Backend::Cpu, &program.request("show", 2, 2).unwrap()).unwrap();
     let px = image.pixels[0];
-    assert!((px[0] - 1.0).abs() < 1e-6 && (px[1] - 0.5029).abs() < 1e-3 && (px[3] - 128.0 / 255.0).abs() < 1e-6, "{px:?}");
+    assert!(
+        (px[0] - 1.0).abs() < 1e-6 && (px[1] - 0.5029).abs() < 1e-3 && (px[3] - 128.0 / 255.0).abs() < 1e-6,
+        "{px:?}"
+    );
     assert!(program.bind("gain", &path).unwrap_err().to_string().contains("not a texture"));
     assert!(program.bind("nothing", &path).unwrap_err().to_string().contains("no entry point"));
     assert!(program.bind("img", "/missing.png").unwrap_err().to_string().contains("cannot read"));
