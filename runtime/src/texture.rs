@@ -418,7 +418,7 @@ mod tests {
             .unwrap();
         assert_eq!(t.levels.len(), 2, "layers are not reduced");
         assert_eq!(t.fetch(0, 1, 1, 2)[0], 11.0);
-        assert_eq!(t.fetch(-3, 5, -1, 9)[0], 10.0, "clamped to level 0, texel (1, 0), layer 2");
+        assert_eq!(t.fetch(-3, 5, -1, 9)[0], 9.0, "clamped to level 0, texel (1, 0), layer 2: 8 + 1");
         assert_eq!(t.fetch(7, 0, 0, 0)[0], 1.5, "the last level averages layer 0");
     }
 }

@@ -99,8 +99,11 @@ fn gpu_errors_are_values() {
         &mut patina_compiler::NoModules,
     );
     assert!(!c.has_errors(), "{}", c.render());
-    let err = patina_runtime::gpu::pipeline(gpu, &c.module, 0).expect_err("no image bound");
-    assert!(err.contains("albedo"), "{err}");
+    // The pipeline does not need the image; rendering without one is an error that names the parameter.
+    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
+    let err = patina_runtime::gpu::render(gpu, &c.module, &p, &patina_runtime::render::Request::new(0, 4, 4))
+        .expect_err("no image bound");
+    assert!(err.contains("texture parameter `albedo` has no image bound"), "{err}");
     let c = patina_compiler::check("t.ptn", "texture t() -> float { 1.0 }", &mut patina_compiler::NoModules);
     let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
     let too_wide = patina_runtime::render::Request::new(0, 20_000, 2);
