@@ -1,13 +1,13 @@
 //! Block-compressed images (BC1-BC7) in DDS and KTX2 files, decoded on the
 //! CPU with the `bcdec_rs` crate (and DDS headers read with `ddsfile`).
 //!
-//! A decoded image becomes an ordinary texture: linear float texels whose mip
-//! levels are rebuilt by [`crate::texture`], uploaded to the GPU as
-//! `Rgba32Float`. Decoding once, on the CPU, keeps the CPU and the GPU reading
-//! identical texels; a GPU's own BC decoder may round BC1-BC3 colours
-//! differently. The cost is memory: 16 bytes per texel instead of 0.5 to 1.
-
-use patina_compiler::tir::ColorSpace;
+//! The CPU decodes every block into linear float texels. A file with a full
+//! mip chain (and whole blocks at level 0) keeps its own levels: the CPU
+//! decodes each, and a GPU with BC support gets the blocks themselves, which
+//! it decodes in hardware (4 to 8 bits a texel instead of 128; its rounding of
+//! BC1-BC3 blends may differ from the CPU's by 1/255, a tolerance the tests
+//! state). Otherwise level 0 is decoded and the chain rebuilt like any image's,
+//! and the GPU gets `Rgba32Float` texels.
 
 /// The block formats, each 4 x 4 texels per block.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -127,10 +127,35 @@ pub fn ktx2_block(format: ktx2::Format) -> Option<(Block, bool)> {
     })
 }
 
+/// What a DDS file holds.
+#[derive(Debug)]
+pub enum DdsContent {
+    /// Block-compressed levels, level 0 first, each with all its layers.
+    Blocks(Block, Vec<Vec<u8>>),
+    /// Level 0 of every layer as float RGBA.
+    Float(Vec<[f32; 4]>),
+}
+
+/// A DDS file read by [`read_dds`].
+#[derive(Debug)]
+pub struct Dds {
+    pub width: u32,
+    pub height: u32,
+    pub layers: u32,
+    /// The format is sRGB-encoded.
+    pub srgb: bool,
+    pub content: DdsContent,
+}
+
+/// Bytes of level `k` of one layer of a `w x h` block-compressed image.
+fn level_bytes(block: Block, w: u32, h: u32, k: u32) -> usize {
+    let (lw, lh) = ((w >> k).max(1), (h >> k).max(1));
+    lw.div_ceil(4) as usize * lh.div_ceil(4) as usize * block.bytes()
+}
+
 /// Reads a DDS file: a 2D image or an array of them, block-compressed (BC1-BC7,
-/// DXT1/3/5) or 32-bit float RGBA. Level 0 of each layer is read.
-/// Returns the size, the layer count, the texels and the colour space the file implies.
-pub fn read_dds(bytes: &[u8], space: ColorSpace) -> Result<(u32, u32, u32, Vec<[f32; 4]>, ColorSpace), String> {
+/// DXT1/3/5, every mip level the file has) or 32-bit float RGBA (level 0).
+pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     use ddsfile::{D3DFormat, DxgiFormat};
     let dds = ddsfile::Dds::read(bytes).map_err(|e| format!("not a valid DDS file: {e}"))?;
     let (w, h) = (dds.get_width(), dds.get_height());
@@ -139,7 +164,6 @@ pub fn read_dds(bytes: &[u8], space: ColorSpace) -> Result<(u32, u32, u32, Vec<[
     }
     let layers = dds.get_num_array_layers().max(1);
     crate::texture::check_size(w, h, layers)?;
-    let srgb = |s: bool| if s { ColorSpace::Srgb } else { space };
     let block = match (dds.get_dxgi_format(), dds.get_d3d_format()) {
         (Some(f), _) => match f {
             DxgiFormat::BC1_UNorm | DxgiFormat::BC1_Typeless => Some((Block::Bc1, false)),
@@ -168,25 +192,34 @@ pub fn read_dds(bytes: &[u8], space: ColorSpace) -> Result<(u32, u32, u32, Vec<[
         },
         (None, None) => return Err("the DDS file's pixel format is not one patina reads".into()),
     };
-    let mut texels = Vec::new();
-    let mut file_space = space;
-    for layer in 0..layers {
-        let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
-        match block {
-            Some((b, s)) => {
-                texels.extend(decode(b, w, h, 1, data)?);
-                file_space = srgb(s);
-            }
-            None => {
-                let n = w as usize * h as usize;
-                if data.len() < n * 16 {
-                    return Err("the DDS file is truncated".into());
+    let mips = dds.get_num_mipmap_levels().max(1).min(crate::texture::full_chain(w, h) as u32);
+    let content = match block {
+        Some((b, _)) => {
+            let mut levels = vec![Vec::new(); mips as usize];
+            for layer in 0..layers {
+                let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
+                let mut at = 0;
+                for (k, level) in levels.iter_mut().enumerate() {
+                    let n = level_bytes(b, w, h, k as u32);
+                    let bytes = data.get(at..at + n).ok_or("the DDS file is truncated")?;
+                    level.extend_from_slice(bytes);
+                    at += n;
                 }
-                texels.extend(data[..n * 16].chunks_exact(16).map(|t| {
+            }
+            DdsContent::Blocks(b, levels)
+        }
+        None => {
+            let n = w as usize * h as usize;
+            let mut texels = Vec::with_capacity(n * layers as usize);
+            for layer in 0..layers {
+                let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
+                let bytes = data.get(..n * 16).ok_or("the DDS file is truncated")?;
+                texels.extend(bytes.chunks_exact(16).map(|t| {
                     std::array::from_fn(|c| f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]))
                 }));
             }
+            DdsContent::Float(texels)
         }
-    }
-    Ok((w, h, layers, texels, file_space))
+    };
+    Ok(Dds { width: w, height: h, layers, srgb: block.is_some_and(|(_, s)| s), content })
 }

@@ -14,9 +14,10 @@
 //! out-of-memory error scopes, and a lost device is recorded by its callback
 //! and reported by the next operation.
 
+use crate::blocks::Block;
 use crate::interp;
 use crate::render::{self, check_size, Image, Request};
-use crate::texture::{Shape, Texture};
+use crate::texture::{Blocks, Shape, Texture};
 use patina_compiler::back::layout::{ParamBlock, Stored};
 use patina_compiler::back::{self, Built};
 use patina_compiler::tir::{Module, TextureKind, Type};
@@ -96,7 +97,8 @@ impl Gpu {
         let info = adapter.get_info();
         let desc = wgpu::DeviceDescriptor {
             label: Some("patina"),
-            required_features: wgpu::Features::empty(),
+            // BC textures are uploaded as they are where the adapter decodes them.
+            required_features: adapter.features() & wgpu::Features::TEXTURE_COMPRESSION_BC,
             required_limits: adapter.limits(),
             ..Default::default()
         };
@@ -127,6 +129,12 @@ impl Gpu {
             }
         });
         Gpu { device, queue, info, uncaptured, lost }
+    }
+
+    /// Whether the device decodes BC1-BC7 textures itself (then files with their
+    /// own full mip chains are uploaded block-compressed).
+    pub fn decodes_bc(&self) -> bool {
+        self.device.features().contains(wgpu::Features::TEXTURE_COMPRESSION_BC)
     }
 
     /// The adapter, when this runtime opened it.
@@ -342,6 +350,8 @@ pub struct Timing {
     pub submissions: u32,
     /// Seconds of the longest submission, readback included.
     pub longest_submission: f64,
+    /// Textures uploaded in their own block-compressed format.
+    pub native_textures: u32,
 }
 
 /// Renders request `r` with a pipeline made for its entry point.
@@ -354,12 +364,14 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
         return Err(format!("width {w} is more than the GPU's largest texture side, {max_side}"));
     }
     let bound = render::bound_textures(module, r.entry, &r.textures)?;
+    let mut native_textures = 0;
     let uploaded: Vec<(u32, u32, wgpu::TextureView, wgpu::Sampler)> = p
         .textures
         .iter()
         .map(|&(param, binding, sampler)| {
             let tex = bound.get(param).copied().flatten().ok_or("a texture parameter has no image bound")?;
-            let (view, s) = upload_texture(gpu, tex)?;
+            let (view, s, native) = upload_texture(gpu, tex)?;
+            native_textures += u32::from(native);
             Ok((binding, sampler, view, s))
         })
         .collect::<Result<_, String>>()?;
@@ -412,7 +424,7 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
     let view = target.create_view(&wgpu::TextureViewDescriptor::default());
     let range = r.slice_range();
     let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * range.len()];
-    let mut timing = Timing::default();
+    let mut timing = Timing { native_textures, ..Timing::default() };
     // The first band is small; later ones are sized from the time the last one took.
     let mut rows = even((16_384 / w).min(cap_rows));
     for (k, z) in range.clone().enumerate() {
@@ -479,9 +491,10 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
     Ok((Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color }, timing))
 }
 
-/// Creates a texture with every mip level of `t` as `Rgba32Float`, and a view
-/// and sampler for it.
-fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sampler), String> {
+/// Creates a texture with every mip level of `t`, and a view and sampler for
+/// it: the file's own blocks where `t` keeps them and the adapter decodes BC
+/// (the flag says so), else `Rgba32Float`.
+fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sampler, bool), String> {
     let limits = gpu.device.limits();
     let (dimension, view_dimension, max) = match t.shape {
         Shape::D2 => (wgpu::TextureDimension::D2, wgpu::TextureViewDimension::D2, limits.max_texture_dimension_2d),
@@ -502,6 +515,11 @@ fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sa
         return Err(format!("a texture side of {side} is more than the GPU's limit of {max}"));
     }
     let size = wgpu::Extent3d { width: t.width(), height: t.height(), depth_or_array_layers: t.depth() };
+    if let Some(blocks) =
+        t.blocks.as_ref().filter(|_| gpu.device.features().contains(wgpu::Features::TEXTURE_COMPRESSION_BC))
+    {
+        return upload_blocks(gpu, t, blocks, dimension, view_dimension, size).map(|(v, s)| (v, s, true));
+    }
     gpu.scoped("uploading a texture", || {
         let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("patina texture"),
@@ -529,6 +547,76 @@ fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sa
                     rows_per_image: Some(level.height),
                 },
                 wgpu::Extent3d { width: level.width, height: level.height, depth_or_array_layers: level.depth },
+            );
+        }
+        let view =
+            texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(view_dimension), ..Default::default() });
+        let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor::default());
+        (view, sampler, false)
+    })
+}
+
+/// The wgpu format of a block format.
+fn block_format(block: Block, srgb: bool) -> wgpu::TextureFormat {
+    use wgpu::TextureFormat as F;
+    match block {
+        Block::Bc1 if srgb => F::Bc1RgbaUnormSrgb,
+        Block::Bc1 => F::Bc1RgbaUnorm,
+        Block::Bc2 if srgb => F::Bc2RgbaUnormSrgb,
+        Block::Bc2 => F::Bc2RgbaUnorm,
+        Block::Bc3 if srgb => F::Bc3RgbaUnormSrgb,
+        Block::Bc3 => F::Bc3RgbaUnorm,
+        Block::Bc4 { signed: true } => F::Bc4RSnorm,
+        Block::Bc4 { signed: false } => F::Bc4RUnorm,
+        Block::Bc5 { signed: true } => F::Bc5RgSnorm,
+        Block::Bc5 { signed: false } => F::Bc5RgUnorm,
+        Block::Bc6h { signed: true } => F::Bc6hRgbFloat,
+        Block::Bc6h { signed: false } => F::Bc6hRgbUfloat,
+        Block::Bc7 if srgb => F::Bc7RgbaUnormSrgb,
+        Block::Bc7 => F::Bc7RgbaUnorm,
+    }
+}
+
+/// Uploads a block-compressed file's own levels. An sRGB format makes the
+/// GPU's loads decode to linear, as the CPU's decoding does.
+fn upload_blocks(
+    gpu: &Gpu,
+    t: &Texture,
+    blocks: &Blocks,
+    dimension: wgpu::TextureDimension,
+    view_dimension: wgpu::TextureViewDimension,
+    size: wgpu::Extent3d,
+) -> Result<(wgpu::TextureView, wgpu::Sampler), String> {
+    let format = block_format(blocks.block, blocks.srgb);
+    gpu.scoped("uploading a block-compressed texture", || {
+        let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("patina texture (BC)"),
+            size,
+            mip_level_count: blocks.levels.len() as u32,
+            sample_count: 1,
+            dimension,
+            format,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for (k, data) in blocks.levels.iter().enumerate() {
+            let (w, h) = ((t.width() >> k).max(1), (t.height() >> k).max(1));
+            let (bw, bh) = (w.div_ceil(4), h.div_ceil(4));
+            gpu.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &texture,
+                    mip_level: k as u32,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                data,
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(bw * blocks.block.bytes() as u32),
+                    rows_per_image: Some(bh),
+                },
+                // The physical size: whole blocks, even where the level is smaller.
+                wgpu::Extent3d { width: bw * 4, height: bh * 4, depth_or_array_layers: t.depth() },
             );
         }
         let view =

@@ -51,6 +51,26 @@ pub struct Texture {
     pub levels: Vec<Level>,
     /// This is the summed-area table of an image (see [`Texture::summed_area`]).
     pub summed_area: bool,
+    /// The block-compressed levels this texture was decoded from, kept for
+    /// GPUs that decode BC formats themselves (see [`Blocks`]).
+    pub blocks: Option<Blocks>,
+}
+
+/// A block-compressed file's own full mip chain, which a GPU with BC support
+/// is given as it is; `Texture::levels` then holds the CPU's decoding of the
+/// same levels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Blocks {
+    pub block: crate::blocks::Block,
+    /// Decoded with the sRGB transfer function (an sRGB format, or `in srgb`).
+    pub srgb: bool,
+    /// Level 0 first; each level's layers one after another.
+    pub levels: Vec<Vec<u8>>,
+}
+
+/// Levels of a full mip chain for a `w x h` image.
+pub fn full_chain(w: u32, h: u32) -> usize {
+    (32 - w.max(h).max(1).leading_zeros()) as usize
 }
 
 /// `space`, made sRGB when the file says its texels are sRGB-encoded.
@@ -130,7 +150,7 @@ impl Texture {
         }
         let mut levels = vec![Level { width, height, depth, texels }];
         if space.is_summed_area() {
-            return Texture { shape, levels, summed_area: false }.summed_area();
+            return Texture { shape, levels, summed_area: false, blocks: None }.summed_area();
         }
         loop {
             let last = &levels[levels.len() - 1];
@@ -141,7 +161,7 @@ impl Texture {
             let next = downsample(last, reduce_depth);
             levels.push(next);
         }
-        Ok(Texture { shape, levels, summed_area: false })
+        Ok(Texture { shape, levels, summed_area: false, blocks: None })
     }
 
     /// The summed-area table of this 2D texture's level 0, as one level of
@@ -184,7 +204,7 @@ impl Texture {
         extra[0] = mean.map(|m| m as f32);
         texels.extend(extra);
         let level = Level { width: w as u32 + 1, height: h as u32 + 2, depth: 1, texels };
-        Ok(Texture { shape: Shape::D2, levels: vec![level], summed_area: true })
+        Ok(Texture { shape: Shape::D2, levels: vec![level], summed_area: true, blocks: None })
     }
 
     /// Reads an image file: PNG, JPEG, OpenEXR or Radiance HDR as a 2D texture,
@@ -229,8 +249,8 @@ impl Texture {
         let level = reader.levels().next().ok_or("the KTX2 file has no levels")?;
         let n = w as usize * ht as usize * d as usize;
         if let Some((block, srgb)) = h.format.and_then(crate::blocks::ktx2_block) {
-            let texels = crate::blocks::decode(block, w, ht, d, level.data)?;
-            return Texture::new(shape, w, ht, d, texels, with_srgb(space, srgb));
+            let levels = reader.levels().map(|l| l.data.to_vec()).collect();
+            return Texture::from_blocks(shape, (w, ht, d), block, levels, with_srgb(space, srgb));
         }
         let (texel_bytes, space) = match h.format {
             Some(ktx2::Format::R32G32B32A32_SFLOAT) => (16, space),
@@ -268,9 +288,16 @@ impl Texture {
             return Texture::decode_ktx2(bytes, space);
         }
         if bytes.starts_with(b"DDS ") {
-            let (w, h, layers, texels, file_space) = crate::blocks::read_dds(bytes, space)?;
-            let shape = if layers > 1 { Shape::D2Array } else { Shape::D2 };
-            return Texture::new(shape, w, h, layers, texels, with_srgb(space, file_space.is_srgb()));
+            let dds = crate::blocks::read_dds(bytes)?;
+            let shape = if dds.layers > 1 { Shape::D2Array } else { Shape::D2 };
+            let space = with_srgb(space, dds.srgb);
+            let size = (dds.width, dds.height, dds.layers);
+            return match dds.content {
+                crate::blocks::DdsContent::Blocks(block, levels) => {
+                    Texture::from_blocks(shape, size, block, levels, space)
+                }
+                crate::blocks::DdsContent::Float(texels) => Texture::new(shape, size.0, size.1, size.2, texels, space),
+            };
         }
         let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
@@ -290,6 +317,49 @@ impl Texture {
         let rgba = img.to_rgba32f();
         let texels = rgba.pixels().map(|p| p.0).collect();
         Texture::from_texels(w, h, texels, space)
+    }
+
+    /// A texture from a block-compressed file's levels (each holding all its
+    /// layers). With a full mip chain, a level 0 of whole blocks, and a 2D
+    /// shape, every level is decoded and the blocks are kept for the GPU;
+    /// otherwise level 0 is decoded and the chain rebuilt, as for any image.
+    pub fn from_blocks(
+        shape: Shape,
+        (w, h, layers): (u32, u32, u32),
+        block: crate::blocks::Block,
+        levels: Vec<Vec<u8>>,
+        space: ColorSpace,
+    ) -> Result<Texture, String> {
+        check_size(w, h, layers)?;
+        let level0 = levels.first().ok_or("the file has no levels")?;
+        let native = shape != Shape::D3
+            && !space.is_summed_area()
+            && levels.len() == full_chain(w, h)
+            && w % 4 == 0
+            && h % 4 == 0;
+        if !native {
+            let texels = crate::blocks::decode(block, w, h, layers, level0)?;
+            return Texture::new(shape, w, h, layers, texels, space);
+        }
+        let mut decoded = Vec::with_capacity(levels.len());
+        for (k, data) in levels.iter().enumerate() {
+            let (lw, lh) = ((w >> k).max(1), (h >> k).max(1));
+            let mut texels = crate::blocks::decode(block, lw, lh, layers, data)?;
+            if space.is_srgb() {
+                for t in &mut texels {
+                    for c in &mut t[..3] {
+                        *c = srgb_to_linear(*c);
+                    }
+                }
+            }
+            decoded.push(Level { width: lw, height: lh, depth: layers, texels });
+        }
+        Ok(Texture {
+            shape,
+            levels: decoded,
+            summed_area: false,
+            blocks: Some(Blocks { block, srgb: space.is_srgb(), levels }),
+        })
     }
 
     pub fn width(&self) -> u32 {
@@ -333,7 +403,7 @@ pub fn test_pattern(shape: Shape) -> Texture {
             [x as f32 / w as f32, y as f32 / h as f32, (hash & 255) as f32 / 255.0, ((hash >> 8) & 255) as f32 / 255.0]
         })
         .collect();
-    Texture { shape, levels: vec![], summed_area: false }.with_levels(w, h, d, texels)
+    Texture { shape, levels: vec![], summed_area: false, blocks: None }.with_levels(w, h, d, texels)
 }
 
 impl Texture {

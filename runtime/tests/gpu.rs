@@ -132,3 +132,61 @@ fn a_slice_range_renders_those_slices_of_the_volume_on_both_backends() {
     let bad = patina_runtime::render::Request { slices: Some(3..5), ..full };
     assert!(patina_runtime::render::render_cpu(&c.module, &bad).is_err());
 }
+
+/// A BC1 block with two endpoint colours and a different index in each texel.
+fn bc1_block(c0: u16, c1: u16, seed: u32) -> [u8; 8] {
+    let mut b = [0u8; 8];
+    b[..2].copy_from_slice(&c0.max(c1).to_le_bytes());
+    b[2..4].copy_from_slice(&c0.min(c1).to_le_bytes());
+    b[4..].copy_from_slice(&seed.wrapping_mul(2_654_435_761).to_le_bytes());
+    b
+}
+
+#[test]
+fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
+    use patina_compiler::tir::ColorSpace;
+    use patina_runtime::ktx2_file::{encode, Extent};
+    use patina_runtime::render::{render_cpu, Request};
+    use patina_runtime::texture::Texture;
+    let Some(gpu) = gpu() else { return };
+    // A 16 x 16 BC1 texture with its full chain: 16 blocks, 4, 1, 1, 1.
+    let level = |blocks: u32, k: u32| -> Vec<u8> {
+        (0..blocks).flat_map(|i| bc1_block(0xf800 ^ (i as u16 * 977), 0x07e0 | (k as u16 * 31), i * 7 + k)).collect()
+    };
+    let levels = vec![level(16, 0), level(4, 1), level(1, 2), level(1, 3), level(1, 4)];
+    for (format, space) in [
+        (ktx2::Format::BC1_RGBA_UNORM_BLOCK, ColorSpace::Linear),
+        (ktx2::Format::BC1_RGBA_SRGB_BLOCK, ColorSpace::Linear),
+        (ktx2::Format::BC1_RGBA_UNORM_BLOCK, ColorSpace::Srgb),
+    ] {
+        let bytes = encode(format, Extent { width: 16, height: 16, depth: 0 }, &levels).unwrap();
+        let t = std::sync::Arc::new(Texture::decode(&bytes, space).unwrap());
+        assert!(t.blocks.is_some(), "a full chain keeps its blocks");
+        assert_eq!(t.levels.len(), 5);
+        let c = patina_compiler::check(
+            "bc.ptn",
+            "use tex::*;\ntexture t(img: texture2d) -> vec4 { let z = 1.0 / max(uv.y + 0.05, 0.05); \
+             sample(img, vec2((uv.x - 0.5) * z, z) * 0.5, filter = NEAREST) * 0.5 + sample_level(img, uv, uv.x * 4.0) * 0.5 }",
+            &mut patina_compiler::NoModules,
+        );
+        assert!(!c.has_errors(), "{}", c.render());
+        let r = Request { textures: vec![(0, t)], ..Request::new(0, 48, 48) };
+        let cpu = render_cpu(&c.module, &r).unwrap();
+        let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
+        let (on_gpu, timing) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+        let bc = gpu.decodes_bc();
+        assert_eq!(timing.native_textures, u32::from(bc), "native upload exactly where the adapter decodes BC");
+        let cmp = compare(&cpu, &on_gpu);
+        eprintln!("{format:?} {space:?}: native {bc}, max abs error {:.2e}", cmp.max_abs);
+        // BC1 decoders may round the 1/3 and 2/3 blends to 8 bits differently:
+        // 1/255 in the stored value, times the sRGB curve's steepest slope
+        // (2.3, near white) for sRGB-encoded texels.
+        let srgb = format == ktx2::Format::BC1_RGBA_SRGB_BLOCK || space == ColorSpace::Srgb;
+        let tolerance = match (bc, srgb) {
+            (false, _) => 1e-4,
+            (true, false) => 1.0 / 255.0 + 1e-6,
+            (true, true) => 2.3 / 255.0,
+        };
+        assert!(cmp.max_abs <= tolerance, "{format:?} {space:?}: {cmp:?}");
+    }
+}

@@ -425,7 +425,7 @@ fn block_compressed_dds_and_ktx2_files_are_decoded() {
     let ktx = patina_runtime::ktx2_file::encode(
         ktx2::Format::BC1_RGBA_UNORM_BLOCK,
         patina_runtime::ktx2_file::Extent { width: 8, height: 4, depth: 0 },
-        &[blocks.clone()],
+        std::slice::from_ref(&blocks),
     )
     .unwrap();
     let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
