@@ -10,10 +10,12 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
-use criterion::{black_box, Criterion};
+mod common;
+use common::medians;
+
+use criterion::Criterion;
 use noise::{MultiFractal, NoiseFn};
 use patina_runtime::render::{render_cpu, Request};
-use std::time::Instant;
 
 #[path = "../reference/perlin_table.rs"]
 mod perlin_table;
@@ -137,25 +139,6 @@ fn fastnoise_3d(kind: fastnoise_lite::NoiseType) -> f32 {
 fn noise_rs_perlin3() -> f32 {
     let p = noise::Perlin::new(0);
     grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
-}
-
-/// Median seconds per task over `rounds` rounds; each round runs every task
-/// once, so a slow spell of a shared machine falls on all of them alike.
-fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64> {
-    let mut t = vec![Vec::new(); tasks.len()];
-    for _ in 0..rounds {
-        for (k, task) in tasks.iter_mut().enumerate() {
-            let s = Instant::now();
-            black_box(task());
-            t[k].push(s.elapsed().as_secs_f64());
-        }
-    }
-    t.iter_mut()
-        .map(|v| {
-            v.sort_by(f64::total_cmp);
-            v[rounds / 2]
-        })
-        .collect()
 }
 
 fn main() {

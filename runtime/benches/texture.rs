@@ -10,12 +10,13 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
-use criterion::black_box;
+mod common;
+use common::medians;
+
 use patina_compiler::tir::ColorSpace;
 use patina_runtime::render::{render_cpu, Request};
 use patina_runtime::texture::Texture;
 use std::sync::Arc;
-use std::time::Instant;
 
 const N: u32 = 1024;
 
@@ -65,23 +66,6 @@ fn hand_bilinear(t: &Texture) -> f32 {
         }
     }
     sum
-}
-
-fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64> {
-    let mut t = vec![Vec::new(); tasks.len()];
-    for _ in 0..rounds {
-        for (k, task) in tasks.iter_mut().enumerate() {
-            let s = Instant::now();
-            black_box(task());
-            t[k].push(s.elapsed().as_secs_f64());
-        }
-    }
-    t.iter_mut()
-        .map(|v| {
-            v.sort_by(f64::total_cmp);
-            v[rounds / 2]
-        })
-        .collect()
 }
 
 fn main() {

@@ -17,7 +17,7 @@
 use crate::blocks::Block;
 use crate::interp;
 use crate::render::{self, check_size, Image, Request};
-use crate::texture::{Blocks, Shape, Texture};
+use crate::texture::{Shape, Texture};
 use patina_compiler::back::layout::{ParamBlock, Stored};
 use patina_compiler::back::{self, Built};
 use patina_compiler::tir::{Module, TextureKind, Type};
@@ -515,24 +515,53 @@ fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sa
         return Err(format!("a texture side of {side} is more than the GPU's limit of {max}"));
     }
     let size = wgpu::Extent3d { width: t.width(), height: t.height(), depth_or_array_layers: t.depth() };
-    if let Some(blocks) =
-        t.blocks.as_ref().filter(|_| gpu.device.features().contains(wgpu::Features::TEXTURE_COMPRESSION_BC))
-    {
-        return upload_blocks(gpu, t, blocks, dimension, view_dimension, size).map(|(v, s)| (v, s, true));
+    if let Some(blocks) = t.blocks.as_ref().filter(|_| gpu.decodes_bc()) {
+        // The file's own levels; an sRGB format makes the GPU's loads decode to linear, as the CPU's decoding does.
+        let levels = blocks.levels.iter().enumerate().map(|(k, data)| {
+            let (bw, bh) = ((t.width() >> k).max(1).div_ceil(4), (t.height() >> k).max(1).div_ceil(4));
+            // The physical size: whole blocks, even where the level is smaller.
+            let extent = wgpu::Extent3d { width: bw * 4, height: bh * 4, depth_or_array_layers: t.depth() };
+            (Cow::Borrowed(&data[..]), bw * blocks.block.bytes() as u32, bh, extent)
+        });
+        let format = block_format(blocks.block, blocks.srgb);
+        let (view, sampler) = create_filled(gpu, size, dimension, view_dimension, format, levels.collect())?;
+        return Ok((view, sampler, true));
     }
+    let levels = t.levels.iter().map(|level| {
+        let bytes: Vec<u8> = level.texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        let extent = wgpu::Extent3d { width: level.width, height: level.height, depth_or_array_layers: level.depth };
+        (Cow::Owned(bytes), level.width * BYTES_PER_PIXEL, level.height, extent)
+    });
+    let (view, sampler) =
+        create_filled(gpu, size, dimension, view_dimension, wgpu::TextureFormat::Rgba32Float, levels.collect())?;
+    Ok((view, sampler, false))
+}
+
+/// One mip level to upload: its bytes, bytes per row (of texels or blocks),
+/// rows per image, and the extent copied.
+type LevelBytes<'a> = (Cow<'a, [u8]>, u32, u32, wgpu::Extent3d);
+
+/// Creates a texture of `format` with `levels`, and a view and a sampler for it.
+fn create_filled(
+    gpu: &Gpu,
+    size: wgpu::Extent3d,
+    dimension: wgpu::TextureDimension,
+    view_dimension: wgpu::TextureViewDimension,
+    format: wgpu::TextureFormat,
+    levels: Vec<LevelBytes<'_>>,
+) -> Result<(wgpu::TextureView, wgpu::Sampler), String> {
     gpu.scoped("uploading a texture", || {
         let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("patina texture"),
             size,
-            mip_level_count: t.levels.len() as u32,
+            mip_level_count: levels.len() as u32,
             sample_count: 1,
             dimension,
-            format: wgpu::TextureFormat::Rgba32Float,
+            format,
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        for (k, level) in t.levels.iter().enumerate() {
-            let bytes: Vec<u8> = level.texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        for (k, (bytes, bytes_per_row, rows, extent)) in levels.iter().enumerate() {
             gpu.queue.write_texture(
                 wgpu::TexelCopyTextureInfo {
                     texture: &texture,
@@ -540,19 +569,19 @@ fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sa
                     origin: wgpu::Origin3d::ZERO,
                     aspect: wgpu::TextureAspect::All,
                 },
-                &bytes,
+                bytes,
                 wgpu::TexelCopyBufferLayout {
                     offset: 0,
-                    bytes_per_row: Some(level.width * BYTES_PER_PIXEL),
-                    rows_per_image: Some(level.height),
+                    bytes_per_row: Some(*bytes_per_row),
+                    rows_per_image: Some(*rows),
                 },
-                wgpu::Extent3d { width: level.width, height: level.height, depth_or_array_layers: level.depth },
+                *extent,
             );
         }
         let view =
             texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(view_dimension), ..Default::default() });
         let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor::default());
-        (view, sampler, false)
+        (view, sampler)
     })
 }
 
@@ -575,55 +604,6 @@ fn block_format(block: Block, srgb: bool) -> wgpu::TextureFormat {
         Block::Bc7 if srgb => F::Bc7RgbaUnormSrgb,
         Block::Bc7 => F::Bc7RgbaUnorm,
     }
-}
-
-/// Uploads a block-compressed file's own levels. An sRGB format makes the
-/// GPU's loads decode to linear, as the CPU's decoding does.
-fn upload_blocks(
-    gpu: &Gpu,
-    t: &Texture,
-    blocks: &Blocks,
-    dimension: wgpu::TextureDimension,
-    view_dimension: wgpu::TextureViewDimension,
-    size: wgpu::Extent3d,
-) -> Result<(wgpu::TextureView, wgpu::Sampler), String> {
-    let format = block_format(blocks.block, blocks.srgb);
-    gpu.scoped("uploading a block-compressed texture", || {
-        let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("patina texture (BC)"),
-            size,
-            mip_level_count: blocks.levels.len() as u32,
-            sample_count: 1,
-            dimension,
-            format,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        for (k, data) in blocks.levels.iter().enumerate() {
-            let (w, h) = ((t.width() >> k).max(1), (t.height() >> k).max(1));
-            let (bw, bh) = (w.div_ceil(4), h.div_ceil(4));
-            gpu.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &texture,
-                    mip_level: k as u32,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
-                },
-                data,
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(bw * blocks.block.bytes() as u32),
-                    rows_per_image: Some(bh),
-                },
-                // The physical size: whole blocks, even where the level is smaller.
-                wgpu::Extent3d { width: bw * 4, height: bh * 4, depth_or_array_layers: t.depth() },
-            );
-        }
-        let view =
-            texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(view_dimension), ..Default::default() });
-        let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor::default());
-        (view, sampler)
-    })
 }
 
 /// Bytes per row of the readback buffer: a row of pixels padded to wgpu's copy alignment.

@@ -412,6 +412,15 @@ pub fn const_words(v: &ConstValue, out: &mut Vec<u32>) {
 
 /// The expressions statements use directly: values, conditions, loop bounds, store indices.
 fn statement_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
+    roots_of(b, true, out);
+}
+
+/// [`statement_roots`], leaving out the blocks of `if` statements.
+fn unconditional_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
+    roots_of(b, false, out);
+}
+
+fn roots_of(b: &tir::Block, into_ifs: bool, out: &mut Vec<ExprId>) {
     for s in &b.stmts {
         match &s.kind {
             Stmt::Init { value, .. } | Stmt::Return(value) => out.push(*value),
@@ -421,31 +430,14 @@ fn statement_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
             }
             Stmt::If { cond, accept, reject } => {
                 out.push(*cond);
-                statement_roots(accept, out);
-                statement_roots(reject, out);
+                if into_ifs {
+                    roots_of(accept, into_ifs, out);
+                    roots_of(reject, into_ifs, out);
+                }
             }
             Stmt::For { start, end, body, .. } => {
                 out.extend([*start, *end]);
-                statement_roots(body, out);
-            }
-            Stmt::Break | Stmt::Continue => {}
-        }
-    }
-}
-
-/// [`statement_roots`], leaving out the blocks of `if` statements.
-fn unconditional_roots(b: &tir::Block, out: &mut Vec<ExprId>) {
-    for s in &b.stmts {
-        match &s.kind {
-            Stmt::Init { value, .. } | Stmt::Return(value) => out.push(*value),
-            Stmt::Store { place, value } => {
-                out.push(*value);
-                out.extend(store_indices(place));
-            }
-            Stmt::If { cond, .. } => out.push(*cond),
-            Stmt::For { start, end, body, .. } => {
-                out.extend([*start, *end]);
-                unconditional_roots(body, out);
+                roots_of(body, into_ifs, out);
             }
             Stmt::Break | Stmt::Continue => {}
         }

@@ -1,0 +1,24 @@
+//! What the benchmarks share.
+
+use criterion::black_box;
+use std::time::Instant;
+
+/// Runs every task `rounds` times, interleaved (task 1, task 2, ..., then again),
+/// so a slower or faster phase of a busy machine affects all alike; returns
+/// each task's median time in seconds.
+pub fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64> {
+    let mut t = vec![Vec::new(); tasks.len()];
+    for _ in 0..rounds {
+        for (k, task) in tasks.iter_mut().enumerate() {
+            let s = Instant::now();
+            black_box(task());
+            t[k].push(s.elapsed().as_secs_f64());
+        }
+    }
+    t.iter_mut()
+        .map(|v| {
+            v.sort_by(f64::total_cmp);
+            v[rounds / 2]
+        })
+        .collect()
+}
