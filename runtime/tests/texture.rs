@@ -214,6 +214,16 @@ fn image_formats_load_and_bad_files_are_errors() {
     let exr = scratch("hdr.exr");
     image::Rgba32FImage::from_pixel(2, 1, image::Rgba([4.5, -1.0, 0.25, 1.0])).save(&exr).unwrap();
     assert_eq!(Texture::load(&exr, ColorSpace::Linear).unwrap().levels[0].texels[1], [4.5, -1.0, 0.25, 1.0]);
+    // JPEG (lossy: close to the grey written) and Radiance HDR (float).
+    let jpeg = scratch("grey.jpg");
+    image::RgbImage::from_pixel(8, 8, image::Rgb([100, 100, 100])).save(&jpeg).unwrap();
+    let t = Texture::load(&jpeg, ColorSpace::Linear).unwrap();
+    assert!((t.levels[0].texels[9][1] - 100.0 / 255.0).abs() < 0.02, "{:?}", t.levels[0].texels[9]);
+    let hdr = scratch("bright.hdr");
+    image::Rgb32FImage::from_pixel(4, 2, image::Rgb([6.0, 0.5, 0.125])).save(&hdr).unwrap();
+    let t = Texture::load(&hdr, ColorSpace::Linear).unwrap();
+    let px = t.levels[0].texels[5];
+    assert!((px[0] - 6.0).abs() < 0.05 && (px[2] - 0.125).abs() < 0.01 && px[3] == 1.0, "{px:?}");
     // The format is read from the contents: a PNG named .jpg still loads.
     let renamed = scratch("really-a-png.jpg");
     std::fs::copy(&rgba16, &renamed).unwrap();
