@@ -11,6 +11,7 @@ pub const MODULES: &[(&str, &str)] = &[
     ("color", include_str!("../color.ptn")),
     ("pattern", include_str!("../pattern.ptn")),
     ("tex", include_str!("../tex.ptn")),
+    ("surface", include_str!("../surface.ptn")),
 ];
 
 /// The source of the module called `name`, if there is one.
