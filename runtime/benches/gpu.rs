@@ -8,17 +8,14 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
+mod common;
+use common::checked;
+
 use patina_runtime::gpu::{self, Gpu};
 use patina_runtime::render::{render_cpu, Request};
 use std::time::Instant;
 
 const N: u32 = 1024;
-
-fn checked(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
 
 fn median(runs: usize, mut f: impl FnMut()) -> f64 {
     let mut t: Vec<f64> = (0..runs)

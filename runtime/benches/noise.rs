@@ -11,7 +11,7 @@
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
 mod common;
-use common::medians;
+use common::{checked, medians};
 
 use criterion::Criterion;
 use noise::{MultiFractal, NoiseFn};
@@ -26,13 +26,6 @@ const SCALE: f32 = 16.0;
 
 fn coord(i: u32) -> f32 {
     (i as f32 + 0.5) / N as f32 * SCALE
-}
-
-/// A checked program; checking is outside the timed region, as building a peer's noise object is.
-fn checked(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
 }
 
 /// Renders a checked program on a pool of 1 or 2 threads (compiling it for the interpreter included).

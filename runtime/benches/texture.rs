@@ -11,7 +11,7 @@
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
 mod common;
-use common::medians;
+use common::{checked, medians};
 
 use patina_compiler::tir::ColorSpace;
 use patina_runtime::render::{render_cpu, Request};
@@ -19,12 +19,6 @@ use patina_runtime::texture::Texture;
 use std::sync::Arc;
 
 const N: u32 = 1024;
-
-fn checked(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
 
 fn texels(n: u32) -> Vec<[f32; 4]> {
     (0..n * n)

@@ -1,4 +1,6 @@
-//! What the benchmarks share.
+//! What the benchmarks share; each uses some of it.
+
+#![allow(dead_code)]
 
 use criterion::black_box;
 use std::time::Instant;
@@ -21,4 +23,11 @@ pub fn medians(rounds: usize, tasks: &mut [&mut dyn FnMut() -> f32]) -> Vec<f64>
             v[rounds / 2]
         })
         .collect()
+}
+
+/// A checked program; checking is outside the timed region, as building a peer's noise object is.
+pub fn checked(src: &str) -> patina_compiler::tir::Module {
+    let c = patina_compiler::check("bench.ptn", src, &mut patina_compiler::NoModules);
+    assert!(!c.has_errors(), "{}", c.render());
+    c.module
 }
