@@ -432,6 +432,11 @@ pub enum ColorSpace {
     SummedArea,
     /// sRGB colour, decoded, then bound as a summed-area table (`in srgb_sat`).
     SrgbSummedArea,
+    /// Linear values whose alpha is tested against 0.5 (`in cutout`): each
+    /// mip level's alpha is rescaled to keep level 0's coverage.
+    Cutout,
+    /// sRGB colour with a tested alpha (`in srgb_cutout`).
+    SrgbCutout,
 }
 
 impl ColorSpace {
@@ -441,17 +446,31 @@ impl ColorSpace {
             ColorSpace::Srgb => "srgb",
             ColorSpace::SummedArea => "sat",
             ColorSpace::SrgbSummedArea => "srgb_sat",
+            ColorSpace::Cutout => "cutout",
+            ColorSpace::SrgbCutout => "srgb_cutout",
         }
     }
 
     pub fn from_name(name: &str) -> Option<ColorSpace> {
-        [ColorSpace::Linear, ColorSpace::Srgb, ColorSpace::SummedArea, ColorSpace::SrgbSummedArea]
-            .into_iter()
-            .find(|c| c.name() == name)
+        [
+            ColorSpace::Linear,
+            ColorSpace::Srgb,
+            ColorSpace::SummedArea,
+            ColorSpace::SrgbSummedArea,
+            ColorSpace::Cutout,
+            ColorSpace::SrgbCutout,
+        ]
+        .into_iter()
+        .find(|c| c.name() == name)
     }
 
     pub fn is_srgb(self) -> bool {
-        matches!(self, ColorSpace::Srgb | ColorSpace::SrgbSummedArea)
+        matches!(self, ColorSpace::Srgb | ColorSpace::SrgbSummedArea | ColorSpace::SrgbCutout)
+    }
+
+    /// Alpha is tested against this threshold, and mip levels keep its coverage.
+    pub fn cutout_threshold(self) -> Option<f32> {
+        matches!(self, ColorSpace::Cutout | ColorSpace::SrgbCutout).then_some(0.5)
     }
 
     pub fn is_summed_area(self) -> bool {

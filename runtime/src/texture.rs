@@ -75,10 +75,12 @@ pub fn full_chain(w: u32, h: u32) -> usize {
 
 /// `space`, made sRGB when the file says its texels are sRGB-encoded.
 fn with_srgb(space: ColorSpace, srgb: bool) -> ColorSpace {
-    match (srgb, space.is_summed_area()) {
+    match (srgb, space) {
         (false, _) => space,
-        (true, false) => ColorSpace::Srgb,
-        (true, true) => ColorSpace::SrgbSummedArea,
+        (true, ColorSpace::SummedArea) => ColorSpace::SrgbSummedArea,
+        (true, ColorSpace::Cutout) => ColorSpace::SrgbCutout,
+        (true, ColorSpace::Linear) => ColorSpace::Srgb,
+        (true, other) => other,
     }
 }
 
@@ -160,6 +162,9 @@ impl Texture {
             }
             let next = downsample(last, reduce_depth);
             levels.push(next);
+        }
+        if let Some(threshold) = space.cutout_threshold() {
+            preserve_coverage(&mut levels, threshold);
         }
         Ok(Texture { shape, levels, summed_area: false, blocks: None })
     }
@@ -409,6 +414,41 @@ pub fn test_pattern(shape: Shape) -> Texture {
 impl Texture {
     fn with_levels(self, w: u32, h: u32, d: u32, texels: Vec<[f32; 4]>) -> Texture {
         Texture::new(self.shape, w, h, d, texels, ColorSpace::Linear).unwrap_or(self)
+    }
+}
+
+/// The share of a level's texels whose alpha reaches `threshold`.
+pub fn coverage(level: &Level, threshold: f32) -> f32 {
+    level.texels.iter().filter(|t| t[3] >= threshold).count() as f32 / level.texels.len() as f32
+}
+
+/// Coverage-preserving mip levels for alpha-tested textures: averaging
+/// shrinks alpha where thin features meet transparency, so more texels fall
+/// below the test threshold at each level and foliage thins out with
+/// distance. For each level, a binary search finds the threshold whose
+/// coverage equals level 0's, and the level's alpha is scaled so that
+/// threshold lands on the real one (the method of the lecture notes).
+fn preserve_coverage(levels: &mut [Level], threshold: f32) {
+    let Some((top, rest)) = levels.split_first_mut() else { return };
+    let want = coverage(top, threshold);
+    for level in rest {
+        let (mut lo, mut hi) = (0.0f32, 1.0f32);
+        for _ in 0..20 {
+            let mid = 0.5 * (lo + hi);
+            if coverage(level, mid) > want {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        // Coverage is a step function of the threshold: take the side of the step nearer the target.
+        let found = if (coverage(level, lo) - want).abs() < (coverage(level, hi) - want).abs() { lo } else { hi };
+        if found > 0.0 {
+            let scale = threshold / found;
+            for t in &mut level.texels {
+                t[3] = (t[3] * scale).min(1.0);
+            }
+        }
     }
 }
 

@@ -511,3 +511,33 @@ fn the_embedding_api_binds_images_by_name() {
     let image = program.render(&runtime, Backend::Cpu, &program.request("show", 1, 1).unwrap()).unwrap();
     assert_eq!(image.pixels[0], [0.25; 4]);
 }
+
+#[test]
+fn alpha_tested_textures_keep_their_coverage_in_every_mip_level() {
+    // Foliage-like alpha: thin soft-edged strands over transparency, a few texels wide, in a 256 x 256 image.
+    let (w, h) = (256u32, 256u32);
+    let texels: Vec<[f32; 4]> = (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f32, (i / w) as f32);
+            let v = (x * 0.9 + (y * 0.05).sin() * 6.0).sin() * (y * 0.21 + x * 0.03).sin();
+            [0.2, 0.6, 0.1, ((v - 0.55) * 4.0).clamp(0.0, 1.0)]
+        })
+        .collect();
+    let plain = Texture::from_texels(w, h, texels.clone(), ColorSpace::Linear).unwrap();
+    let kept = Texture::from_texels(w, h, texels, ColorSpace::Cutout).unwrap();
+    let cov = |t: &Texture| t.levels.iter().map(|l| patina_runtime::texture::coverage(l, 0.5)).collect::<Vec<f32>>();
+    let (before, after) = (cov(&plain), cov(&kept));
+    eprintln!("coverage per level at alpha >= 0.5, plain box mips: {before:.3?}");
+    eprintln!("coverage per level, coverage-preserving mips:       {after:.3?}");
+    let want = before[0];
+    // Levels of at least 8 x 8 texels can match the top's coverage closely; the smallest cannot, having few texels.
+    for (k, l) in kept.levels.iter().enumerate().filter(|(_, l)| l.width >= 8) {
+        assert!((after[k] - want).abs() < 0.02, "level {k} ({}x{}): {} vs {want}", l.width, l.height, after[k]);
+    }
+    // Without the correction the cutout thins out with distance.
+    assert!(before[2] < 0.5 * want && before[4] < 0.05, "{before:?}");
+    // Colour is untouched; only alpha is rescaled.
+    assert_eq!(kept.levels[3].texels[5][..3], plain.levels[3].texels[5][..3]);
+    let m = check("use surface::*;\ntexture s(leaf: texture2d in srgb_cutout) -> float { alpha_test(texel_fetch(leaf, ivec2(0), 2).a) }");
+    assert_eq!(m.entry_points[0].params[0].color_space, ColorSpace::SrgbCutout);
+}

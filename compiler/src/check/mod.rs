@@ -1390,7 +1390,8 @@ impl Checker {
                             .with_label("not a colour space")
                             .with_note(
                                 "a texture is `in srgb` (8-bit colour images) or `in linear` (data, the default); \
-                                 `in sat` and `in srgb_sat` bind a summed-area table instead of mip levels",
+                                 `in sat` and `in srgb_sat` bind a summed-area table instead of mip levels, \
+                                 `in cutout` and `in srgb_cutout` keep alpha coverage in every mip level",
                             ),
                         ),
                     }
