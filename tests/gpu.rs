@@ -39,8 +39,8 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
     for (i, ep) in module.entry_points.iter().enumerate() {
         let label = format!("{name}::{}", ep.name);
         // Images a `// bind:` line names, else generated test patterns.
-        let textures =
-            bind_declared(module, i, &source, path.parent().unwrap(), true).map_err(|e| format!("{label}: {e}"))?;
+        let textures = bind_declared(module, i, &source, path.parent().unwrap(), true, &[])
+            .map_err(|e| format!("{label}: {e}"))?;
         let r = match ep.kind {
             EntryKind::Volume => Request { depth: 4, textures, ..Request::new(i, 32, 32) },
             _ => Request { textures, ..Request::new(i, 64, 64) },

@@ -135,11 +135,6 @@ impl Class {
         }
     }
 
-    /// Whether the class holds texture types.
-    pub fn is_texture(self) -> bool {
-        matches!(self, Class::Tex2d | Class::Tex3d | Class::Tex2dArray | Class::AnyTex)
-    }
-
     pub fn describe(self) -> &'static str {
         match self {
             Class::FloatSV => "float or a float vector",
@@ -296,6 +291,14 @@ impl Intrinsic {
         TABLE.iter().find(|d| d.name == name).map(|d| d.fun)
     }
 
+    /// The intrinsics that read a bound texture.
+    pub fn is_texture(self) -> bool {
+        matches!(
+            self,
+            Intrinsic::TexelFetch | Intrinsic::TextureSize | Intrinsic::TextureLevels | Intrinsic::TextureLayers
+        )
+    }
+
     /// Derivatives need uniform control flow.
     pub fn is_derivative(self) -> bool {
         matches!(self, Intrinsic::Dx | Intrinsic::Dy | Intrinsic::Fwidth)
@@ -322,6 +325,14 @@ pub fn instantiate(pat: Pat, t: Type) -> Type {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn texture_intrinsics_are_those_taking_textures() {
+        for d in TABLE {
+            let takes = d.overloads.iter().any(|o| matches!(o.class, Tex2d | Tex3d | Tex2dArray | AnyTex));
+            assert_eq!(d.fun.is_texture(), takes, "{}", d.name);
+        }
+    }
 
     #[test]
     fn table_order_matches_enum() {

@@ -39,23 +39,12 @@ fn statement_count(b: &Block) -> usize {
         .sum()
 }
 
-/// Whether `b` leaves its loop early (a `break` or `continue` outside nested
-/// loops) or assigns to `index`.
-fn exits_or_assigns(b: &Block, index: LocalId) -> bool {
+/// Whether `b` leaves its loop early: a `break` or `continue` outside nested
+/// loops. (A loop index is never assigned: the checker refuses it, E0208.)
+fn exits_early(b: &Block) -> bool {
     b.stmts.iter().any(|s| match &s.kind {
         Stmt::Break | Stmt::Continue => true,
-        Stmt::Store { place, .. } => place.local == index,
-        Stmt::If { accept, reject, .. } => exits_or_assigns(accept, index) || exits_or_assigns(reject, index),
-        Stmt::For { body, .. } => has_store(body, index),
-        _ => false,
-    })
-}
-
-fn has_store(b: &Block, index: LocalId) -> bool {
-    b.stmts.iter().any(|s| match &s.kind {
-        Stmt::Store { place, .. } => place.local == index,
-        Stmt::If { accept, reject, .. } => has_store(accept, index) || has_store(reject, index),
-        Stmt::For { body, .. } => has_store(body, index),
+        Stmt::If { accept, reject, .. } => exits_early(accept) || exits_early(reject),
         _ => false,
     })
 }
@@ -63,7 +52,7 @@ fn has_store(b: &Block, index: LocalId) -> bool {
 /// The values of the index of a loop worth unrolling: literal integer bounds,
 /// a handful of iterations, a body that runs to its end.
 fn unroll_values(src: &Function, stmt: &Stmt) -> Option<Vec<Literal>> {
-    let Stmt::For { index, start, end, max_iterations, body } = stmt else { return None };
+    let Stmt::For { start, end, max_iterations, body, .. } = stmt else { return None };
     let bound = |e: ExprId| match src.exprs[e] {
         Expr::Literal(Literal::Int(v)) => Some((i64::from(v), true)),
         Expr::Literal(Literal::Uint(v)) => Some((i64::from(v), false)),
@@ -71,10 +60,7 @@ fn unroll_values(src: &Function, stmt: &Stmt) -> Option<Vec<Literal>> {
     };
     let ((lo, signed), (hi, _)) = (bound(*start)?, bound(*end)?);
     let trips = (hi - lo).clamp(0, i64::from(max_iterations.unwrap_or(u32::MAX)));
-    if trips > MAX_UNROLL_TRIPS
-        || statement_count(body) * trips as usize > MAX_UNROLL_STATEMENTS
-        || exits_or_assigns(body, *index)
-    {
+    if trips > MAX_UNROLL_TRIPS || statement_count(body) * trips as usize > MAX_UNROLL_STATEMENTS || exits_early(body) {
         return None;
     }
     Some((lo..lo + trips).map(|v| if signed { Literal::Int(v as i32) } else { Literal::Uint(v as u32) }).collect())
@@ -181,6 +167,16 @@ impl Builder<'_> {
                     | Expr::Uniform(_)
                     | Expr::Builtin(_) => {}
                 }
+                // `select(f, t, c)` with a known condition is one of its operands, already built.
+                if let Expr::Intrinsic { fun: patina_compiler::intrinsics::Intrinsic::Select, args } = &e2 {
+                    if let [f, t, c] = args[..] {
+                        if let Expr::Literal(Literal::Bool(c)) = self.exprs[c] {
+                            let chosen = if c { t } else { f };
+                            memo.insert(e, chosen);
+                            return chosen;
+                        }
+                    }
+                }
                 let e2 = self.fold(e2);
                 self.push(e2, src, e)
             }
@@ -206,15 +202,6 @@ impl Builder<'_> {
     /// the language defines), so an unrolled loop's `i + 1` is a known index.
     fn fold(&self, e: Expr) -> Expr {
         use patina_compiler::ast::BinaryOp;
-        // `select(f, t, c)` with a known condition is one of its operands.
-        if let Expr::Intrinsic { fun: patina_compiler::intrinsics::Intrinsic::Select, args } = &e {
-            if let [f, t, c] = args[..] {
-                if let Expr::Literal(Literal::Bool(c)) = self.exprs[c] {
-                    return self.exprs[if c { t } else { f }].clone();
-                }
-            }
-            return e;
-        }
         // `float(3)` of an integer literal is a float literal (exact for the small indices of unrolled loops).
         if let Expr::Convert { value, to: patina_compiler::tir::Scalar::Float } = &e {
             return match self.exprs[*value] {

@@ -1193,7 +1193,7 @@ impl Machine<'_, '_> {
                 binary(module, *bop, lt, rt, op(0), op(1), out);
             }
             Expr::Call { .. } => {}
-            Expr::Intrinsic { fun, args } if fun.def().overloads.iter().any(|o| o.class.is_texture()) => {
+            Expr::Intrinsic { fun, args } if fun.is_texture() => {
                 let kind = module.ty(func.expr_type(args[0]));
                 let arg = |k: usize| if k < args.len() { op(k) } else { &[][..] };
                 texture_op(self.textures, *fun, kind, [arg(0), arg(1), arg(2), arg(3)], out);

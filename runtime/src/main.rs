@@ -479,17 +479,7 @@ fn parse_binds(
     let source = compilation.sources.get(patina_compiler::span::FileId(0)).map(|s| s.text.clone()).unwrap_or_default();
     let dir = source_path.parent().unwrap_or(Path::new("."));
     let named: Vec<&str> = binds.iter().filter_map(|b| b.split_once('=')).map(|(n, _)| n.trim()).collect();
-    let declared: Vec<(String, String)> = patina_runtime::render::declared_bindings(&source)
-        .into_iter()
-        .filter(|(n, _)| !named.contains(&n.as_str()))
-        .collect();
-    let mut out: Vec<(usize, std::sync::Arc<patina_runtime::texture::Texture>)> = Vec::new();
-    for (name, file) in &declared {
-        let Some(i) = ep.params.iter().position(|p| p.name == *name) else { continue };
-        let t = patina_runtime::texture::Texture::load(&dir.join(file), ep.params[i].color_space)
-            .map_err(|e| format!("// bind: {name}: {e}"))?;
-        out.push((i, std::sync::Arc::new(t)));
-    }
+    let mut out = patina_runtime::render::bind_declared(module, entry, &source, dir, false, &named)?;
     for b in binds {
         let Some((name, file)) = b.split_once('=') else {
             return Err(format!("--bind takes NAME=FILE, got `{b}`"));
@@ -789,7 +779,7 @@ fn gallery(dir: &Path, markdown_only: bool) -> ExitCode {
             let module = &compilation.module;
             let volume = module.entry_points[0].kind == patina_compiler::ast::EntryKind::Volume;
             // Examples that read images name them with `// bind:` lines.
-            let textures = match patina_runtime::render::bind_declared(module, 0, &source, dir, false) {
+            let textures = match patina_runtime::render::bind_declared(module, 0, &source, dir, false, &[]) {
                 Ok(t) => t,
                 Err(e) => {
                     say_err!("error: {}: {e}", path.display());

@@ -220,15 +220,17 @@ pub fn declared_bindings(source: &str) -> Vec<(String, String)> {
         .collect()
 }
 
-/// Textures for every texture parameter of entry point `entry`: the images
-/// `// bind:` lines name (relative to `dir`), each in its parameter's colour
-/// space, and where none is named, with `generate`, a [`crate::texture::test_pattern`].
+/// Textures for the texture parameters of entry point `entry`, except those
+/// named in `except` (bound some other way): the images `// bind:` lines name
+/// (relative to `dir`), each in its parameter's colour space, and where none
+/// is named, with `generate`, a [`crate::texture::test_pattern`].
 pub fn bind_declared(
     module: &Module,
     entry: usize,
     source: &str,
     dir: &std::path::Path,
     generate: bool,
+    except: &[&str],
 ) -> Result<Vec<(usize, std::sync::Arc<Texture>)>, String> {
     use patina_compiler::tir::{TextureKind, Type};
     let declared = declared_bindings(source);
@@ -236,13 +238,18 @@ pub fn bind_declared(
     let mut out = Vec::new();
     for (i, p) in ep.params.iter().enumerate() {
         let Type::Texture(kind) = module.ty(p.ty) else { continue };
+        if except.contains(&p.name.as_str()) {
+            continue;
+        }
         let tex = match declared.iter().find(|(n, _)| *n == p.name) {
-            Some((_, path)) => Texture::load(&dir.join(path), p.color_space)?,
+            Some((_, path)) => {
+                Texture::load(&dir.join(path), p.color_space).map_err(|e| format!("// bind: {}: {e}", p.name))?
+            }
             None if generate => crate::texture::test_pattern(match kind {
                 TextureKind::Texture2d => Shape::D2,
                 TextureKind::Texture3d => Shape::D3,
                 TextureKind::Texture2dArray => Shape::D2Array,
-            }),
+            })?,
             None => continue,
         };
         out.push((i, std::sync::Arc::new(tex)));

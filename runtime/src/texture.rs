@@ -395,7 +395,7 @@ impl Texture {
 /// A deterministic test image for a texture parameter no image is bound to
 /// in the test suites: hashed colours over a gradient, on odd sizes (13 x 11,
 /// a 9 x 7 x 5 volume, 3 layers of 8 x 6) so odd mip levels are exercised.
-pub fn test_pattern(shape: Shape) -> Texture {
+pub fn test_pattern(shape: Shape) -> Result<Texture, String> {
     let (w, h, d) = match shape {
         Shape::D2 => (13, 11, 1),
         Shape::D3 => (9, 7, 5),
@@ -408,13 +408,7 @@ pub fn test_pattern(shape: Shape) -> Texture {
             [x as f32 / w as f32, y as f32 / h as f32, (hash & 255) as f32 / 255.0, ((hash >> 8) & 255) as f32 / 255.0]
         })
         .collect();
-    Texture { shape, levels: vec![], summed_area: false, blocks: None }.with_levels(w, h, d, texels)
-}
-
-impl Texture {
-    fn with_levels(self, w: u32, h: u32, d: u32, texels: Vec<[f32; 4]>) -> Texture {
-        Texture::new(self.shape, w, h, d, texels, ColorSpace::Linear).unwrap_or(self)
-    }
+    Texture::new(shape, w, h, d, texels, ColorSpace::Linear)
 }
 
 /// The share of a level's texels whose alpha reaches `threshold`.

@@ -50,7 +50,7 @@ fn every_example_matches_its_reference_image() {
         let src = std::fs::read_to_string(&f).unwrap();
         let c = patina_compiler::check(&name, &src, &mut patina_compiler::NoModules);
         assert!(!c.has_errors(), "{}", c.render());
-        let textures = bind_declared(&c.module, 0, &src, f.parent().unwrap(), false).unwrap();
+        let textures = bind_declared(&c.module, 0, &src, f.parent().unwrap(), false, &[]).unwrap();
         let r = if c.module.entry_points[0].kind == EntryKind::Volume {
             Request { depth: 16, textures, ..Request::new(0, 64, 64) }
         } else {

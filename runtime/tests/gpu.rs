@@ -11,6 +11,13 @@ use patina_runtime::compare::compare;
 use patina_runtime::gpu::Gpu;
 use patina_runtime::{Backend, Program, Runtime};
 
+/// A program checked without errors.
+fn checked(src: &str) -> patina_compiler::Compilation {
+    let c = patina_compiler::check("t.ptn", src, &mut patina_compiler::NoModules);
+    assert!(!c.has_errors(), "{}", c.render());
+    c
+}
+
 fn gpu() -> Option<&'static Gpu> {
     patina_runtime::gpu::gpu_for_tests()
 }
@@ -76,11 +83,7 @@ fn the_api_renders_the_same_request_on_both_backends() {
 #[test]
 fn tall_images_are_rendered_in_bands_that_match_the_interpreter() {
     let Some(gpu) = gpu() else { return };
-    let c = patina_compiler::check(
-        "t.ptn",
-        "texture t() -> vec4 { vec4(uv, fwidth(uv.x * 50.0), dy(uv.y * uv.y * 300.0)) }",
-        &mut patina_compiler::NoModules,
-    );
+    let c = checked("texture t() -> vec4 { vec4(uv, fwidth(uv.x * 50.0), dy(uv.y * uv.y * 300.0)) }");
     let r = patina_runtime::render::Request::new(0, 16, 8001);
     let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
     let (img, timing) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).expect("renders");
@@ -93,18 +96,13 @@ fn tall_images_are_rendered_in_bands_that_match_the_interpreter() {
 #[test]
 fn gpu_errors_are_values() {
     let Some(gpu) = gpu() else { return };
-    let c = patina_compiler::check(
-        "t.ptn",
-        "texture t(albedo: texture2d) -> float { 1.0 }",
-        &mut patina_compiler::NoModules,
-    );
-    assert!(!c.has_errors(), "{}", c.render());
+    let c = checked("texture t(albedo: texture2d) -> float { 1.0 }");
     // The pipeline does not need the image; rendering without one is an error that names the parameter.
     let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
     let err = patina_runtime::gpu::render(gpu, &c.module, &p, &patina_runtime::render::Request::new(0, 4, 4))
         .expect_err("no image bound");
     assert!(err.contains("texture parameter `albedo` has no image bound"), "{err}");
-    let c = patina_compiler::check("t.ptn", "texture t() -> float { 1.0 }", &mut patina_compiler::NoModules);
+    let c = checked("texture t() -> float { 1.0 }");
     let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
     let too_wide = patina_runtime::render::Request::new(0, 20_000, 2);
     assert!(patina_runtime::gpu::render(gpu, &c.module, &p, &too_wide).is_err());
@@ -113,11 +111,7 @@ fn gpu_errors_are_values() {
 #[test]
 fn a_slice_range_renders_those_slices_of_the_volume_on_both_backends() {
     let Some(gpu) = gpu() else { return };
-    let c = patina_compiler::check(
-        "v.ptn",
-        "use noise::{perlin};\nvolume v() -> float { perlin(position * 6.0) }",
-        &mut patina_compiler::NoModules,
-    );
+    let c = checked("use noise::{perlin};\nvolume v() -> float { perlin(position * 6.0) }");
     let full = patina_runtime::render::Request { depth: 4, ..patina_runtime::render::Request::new(0, 16, 12) };
     let part = patina_runtime::render::Request { slices: Some(1..3), ..full.clone() };
     let all = patina_runtime::render::render_cpu(&c.module, &full).unwrap();
@@ -163,13 +157,10 @@ fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
         let t = std::sync::Arc::new(Texture::decode(&bytes, space).unwrap());
         assert!(t.blocks.is_some(), "a full chain keeps its blocks");
         assert_eq!(t.levels.len(), 5);
-        let c = patina_compiler::check(
-            "bc.ptn",
+        let c = checked(
             "use tex::*;\ntexture t(img: texture2d) -> vec4 { let z = 1.0 / max(uv.y + 0.05, 0.05); \
              sample(img, vec2((uv.x - 0.5) * z, z) * 0.5, filter = NEAREST) * 0.5 + sample_level(img, uv, uv.x * 4.0) * 0.5 }",
-            &mut patina_compiler::NoModules,
         );
-        assert!(!c.has_errors(), "{}", c.render());
         let r = Request { textures: vec![(0, t)], ..Request::new(0, 48, 48) };
         let cpu = render_cpu(&c.module, &r).unwrap();
         let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
