@@ -102,6 +102,8 @@ pub struct FnDecl {
 pub enum EntryKind {
     Texture,
     Volume,
+    /// Returns `surface::Surface`: the channels a renderer shades with.
+    Material,
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -67,6 +67,8 @@ pub enum Tok<'a> {
     Texture,
     #[token("volume")]
     Volume,
+    #[token("material")]
+    Material,
     #[token("true")]
     True,
     #[token("false")]
@@ -214,6 +216,7 @@ impl Tok<'_> {
             Tok::Loop => "loop",
             Tok::Texture => "texture",
             Tok::Volume => "volume",
+            Tok::Material => "material",
             Tok::True => "true",
             Tok::False => "false",
             Tok::LParen => "(",

@@ -18,6 +18,7 @@ pub mod intrinsics;
 pub mod lexer;
 pub mod parser;
 pub mod print;
+pub mod scene;
 pub mod span;
 pub mod tir;
 pub mod uniformity;

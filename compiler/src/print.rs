@@ -18,6 +18,7 @@ pub fn module_to_string(module: &Module, only_module: Option<&str>) -> String {
         let kind = match ep.kind {
             crate::ast::EntryKind::Texture => "texture",
             crate::ast::EntryKind::Volume => "volume",
+            crate::ast::EntryKind::Material => "material",
         };
         let params: Vec<String> = ep
             .params
@@ -179,9 +180,12 @@ pub fn expr(m: &Module, f: &Function, e: ExprId) -> String {
         Expr::Builtin(b) => b.name().to_string(),
         Expr::Unary { op, arg } => format!("({}{})", op.symbol(), expr(m, f, *arg)),
         Expr::Binary { op, left, right } => format!("({} {} {})", expr(m, f, *left), op.symbol(), expr(m, f, *right)),
-        Expr::Call { function, args } => {
+        Expr::Call { function, args, inputs } => {
             let callee = &m.functions[*function];
-            format!("{}::{}#{}({})", callee.module, callee.name, function.index(), list(args))
+            let with: String =
+                inputs.iter().map(|(b, e)| format!(" {} = {}", b.name(), expr(m, f, *e))).collect::<Vec<_>>().join(",");
+            let with = if with.is_empty() { String::new() } else { format!(" with{with}") };
+            format!("{}::{}#{}({}){with}", callee.module, callee.name, function.index(), list(args))
         }
         Expr::Intrinsic { fun, args } => format!("{}({})", fun.name(), list(args)),
         Expr::Compose { ty, components } => format!("{}({})", m.type_name(*ty), list(components)),

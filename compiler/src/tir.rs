@@ -194,11 +194,31 @@ pub enum BuiltinInput {
     Normal,
     /// `float`: seconds since the start of an animation; uniform over a render.
     Time,
+    /// `vec3`: the surface's tangent, the direction `uv.x` grows along it.
+    Tangent,
+    /// `vec3`: the surface's bitangent, the direction of the image's up
+    /// (`uv.y` falling): tangent-space normal maps of OpenGL's convention read
+    /// `n.x * tangent + n.y * bitangent + n.z * normal`.
+    Bitangent,
+    /// `vec3`: the unit direction from the shading point toward the eye.
+    View,
+    /// `vec3`: the unit direction from the shading point toward the scene's
+    /// first light, for effects such as parallax self-shadowing.
+    Light,
 }
 
 impl BuiltinInput {
-    pub const ALL: [BuiltinInput; 4] =
-        [BuiltinInput::Uv, BuiltinInput::Position, BuiltinInput::Normal, BuiltinInput::Time];
+    /// Every input, in the order the callable functions of entry points take them.
+    pub const ALL: [BuiltinInput; 8] = [
+        BuiltinInput::Uv,
+        BuiltinInput::Position,
+        BuiltinInput::Normal,
+        BuiltinInput::Time,
+        BuiltinInput::Tangent,
+        BuiltinInput::Bitangent,
+        BuiltinInput::View,
+        BuiltinInput::Light,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -206,6 +226,10 @@ impl BuiltinInput {
             BuiltinInput::Position => "position",
             BuiltinInput::Normal => "normal",
             BuiltinInput::Time => "time",
+            BuiltinInput::Tangent => "tangent",
+            BuiltinInput::Bitangent => "bitangent",
+            BuiltinInput::View => "view",
+            BuiltinInput::Light => "light",
         }
     }
 
@@ -216,7 +240,12 @@ impl BuiltinInput {
     pub fn ty(self) -> Type {
         match self {
             BuiltinInput::Uv => Type::Vector { size: 2, scalar: Scalar::Float },
-            BuiltinInput::Position | BuiltinInput::Normal => Type::Vector { size: 3, scalar: Scalar::Float },
+            BuiltinInput::Position
+            | BuiltinInput::Normal
+            | BuiltinInput::Tangent
+            | BuiltinInput::Bitangent
+            | BuiltinInput::View
+            | BuiltinInput::Light => Type::Vector { size: 3, scalar: Scalar::Float },
             BuiltinInput::Time => Type::Scalar(Scalar::Float),
         }
     }
@@ -224,6 +253,19 @@ impl BuiltinInput {
     /// Whether the value is the same for every pixel of a render.
     pub fn is_uniform(self) -> bool {
         self == BuiltinInput::Time
+    }
+
+    /// The value in a flat render (and in a volume), where the surface is the
+    /// image plane seen from straight above: `uv` and `position` vary, the
+    /// frame is fixed. `None` for the inputs that vary or are set per render.
+    pub fn flat_value(self) -> Option<[f32; 3]> {
+        match self {
+            BuiltinInput::Uv | BuiltinInput::Position | BuiltinInput::Time => None,
+            BuiltinInput::Normal | BuiltinInput::View | BuiltinInput::Light => Some([0.0, 0.0, 1.0]),
+            BuiltinInput::Tangent => Some([1.0, 0.0, 0.0]),
+            // Row 0 is the top of the image, so the image's up is -y.
+            BuiltinInput::Bitangent => Some([0.0, -1.0, 0.0]),
+        }
     }
 }
 
@@ -258,9 +300,13 @@ pub enum Expr {
         left: ExprId,
         right: ExprId,
     },
+    /// A call. `inputs` replace built-in inputs for the callee and everything
+    /// it calls: the scene renderer calls a material with the hit point's
+    /// `position`, `normal` and `uv` (see `scene`). Source calls have none.
     Call {
         function: FunctionId,
         args: Vec<ExprId>,
+        inputs: Vec<(BuiltinInput, ExprId)>,
     },
     Intrinsic {
         fun: Intrinsic,
@@ -313,7 +359,8 @@ impl Expr {
             | Expr::Builtin(_) => Vec::new(),
             Expr::Unary { arg, .. } => vec![*arg],
             Expr::Binary { left, right, .. } => vec![*left, *right],
-            Expr::Call { args, .. } | Expr::Intrinsic { args, .. } => args.clone(),
+            Expr::Call { args, inputs, .. } => args.iter().copied().chain(inputs.iter().map(|i| i.1)).collect(),
+            Expr::Intrinsic { args, .. } => args.clone(),
             Expr::Compose { components, .. } => components.clone(),
             Expr::Splat { value, .. } | Expr::Convert { value, .. } => vec![*value],
             Expr::Swizzle { vector, .. } => vec![*vector],

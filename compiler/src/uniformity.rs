@@ -83,7 +83,10 @@ impl Walker<'_> {
             Expr::Local(l) => self.uniform_local[l.index()],
             Expr::Unary { arg, .. } => self.uniform(*arg),
             Expr::Binary { left, right, .. } => self.uniform(*left) && self.uniform(*right),
-            Expr::Call { function, args } => !self.facts.varying[function.index()] && all(args),
+            // A call with inputs replaced is taken as varying: the scene renderer makes them, per pixel.
+            Expr::Call { function, args, inputs } => {
+                !self.facts.varying[function.index()] && all(args) && inputs.is_empty()
+            }
             Expr::Intrinsic { args, .. } => all(args),
             Expr::Compose { components, .. } => all(components),
             Expr::Splat { value, .. } | Expr::Convert { value, .. } => self.uniform(*value),
@@ -105,11 +108,12 @@ impl Walker<'_> {
                     first(args)
                 }
             }
-            Expr::Call { function, args } => {
+            Expr::Call { function, args, inputs } => {
                 if self.facts.needs_uniform[function.index()] {
                     Some((e, "a call to a function that takes a derivative".to_string()))
                 } else {
-                    first(args)
+                    let inputs: Vec<ExprId> = inputs.iter().map(|i| i.1).collect();
+                    first(args).or_else(|| first(&inputs))
                 }
             }
             Expr::Literal(_)

@@ -97,7 +97,14 @@ impl Validator<'_> {
                 }
             }
             Expr::Binary { op, left, right } => self.binary(e, *op, *left, *right),
-            Expr::Call { function, args } => self.call(e, *function, args),
+            Expr::Call { function, args, inputs } => {
+                self.call(e, *function, args);
+                for (b, v) in inputs {
+                    if self.ty(*v) != b.ty() {
+                        self.fail(Some(e), format!("input `{}` replaced by a {}", b.name(), name(f.expr_type(*v))));
+                    }
+                }
+            }
             Expr::Intrinsic { fun, args } => {
                 let arg_types: Vec<Type> = args.iter().map(|a| self.ty(*a)).collect();
                 let matched = fun.def().overloads.iter().any(|ov| {

@@ -1,8 +1,9 @@
 //! Comparing a CPU render with a GPU render of the same request.
 //!
 //! The interpreter defines the semantics; the GPU must match it within a
-//! tolerance. The default, [`DEFAULT_TOLERANCE`], is a maximum absolute error
-//! of 1e-4 per channel: f32 arithmetic is the same on both sides, but GPU
+//! tolerance. The default, [`DEFAULT_TOLERANCE`], is a maximum error of 1e-4
+//! per channel, absolute for values up to 1 and relative to the CPU's value
+//! above (HDR results such as specular highlights): f32 arithmetic is the same on both sides, but GPU
 //! drivers compute `sin`, `exp`, `pow` and friends with their own
 //! approximations (WGSL allows a few ULP, and absolute errors around 1e-4 for
 //! `sin`/`cos` of large arguments), and they may fuse `a * b + c`.
@@ -118,7 +119,9 @@ pub fn compare(cpu: &Image, gpu: &Image) -> Comparison {
                 nans += usize::from(x.is_nan() != y.is_nan());
                 continue;
             }
-            let e = if x == y { 0.0 } else { (x - y).abs() };
+            // Absolute up to 1, relative above: a lit scene's highlights reach 5 or 10,
+            // where f32 holds the same digits as 1e-4 does near 1.
+            let e = if x == y { 0.0 } else { (x - y).abs() / x.abs().max(1.0) };
             let e = if e.is_nan() { f32::INFINITY } else { e };
             if e > max_abs || worst.is_none() {
                 if e > max_abs {

@@ -131,7 +131,8 @@ impl Builder<'_> {
         let mut map = |b: &mut Builder<'_>, x: ExprId| b.copy(src, x, memo, locals);
         let new = match &src.exprs[e] {
             Expr::Local(l) if locals.contains_key(l) => locals[l],
-            Expr::Call { function, args } if self.inline[function.index()] => {
+            // A call that replaces built-in inputs keeps its frame: the callee reads them there.
+            Expr::Call { function, args, inputs } if self.inline[function.index()] && inputs.is_empty() => {
                 let args: Vec<ExprId> = args.iter().map(|a| map(self, *a)).collect();
                 self.splice(*function, &args)
             }
@@ -143,7 +144,15 @@ impl Builder<'_> {
                         *left = map(self, *left);
                         *right = map(self, *right);
                     }
-                    Expr::Call { args, .. } | Expr::Intrinsic { args, .. } => {
+                    Expr::Call { args, inputs, .. } => {
+                        for a in args.iter_mut() {
+                            *a = map(self, *a);
+                        }
+                        for (_, v) in inputs.iter_mut() {
+                            *v = map(self, *v);
+                        }
+                    }
+                    Expr::Intrinsic { args, .. } => {
                         for a in args.iter_mut() {
                             *a = map(self, *a);
                         }

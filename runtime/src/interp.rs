@@ -783,18 +783,64 @@ pub struct Inputs {
     pub position: [[f32; LANES]; 3],
     pub normal: [[f32; LANES]; 3],
     pub time: f32,
+    /// `tangent`, `bitangent`, `view` and `light` per lane.
+    pub tangent: [[f32; LANES]; 3],
+    pub bitangent: [[f32; LANES]; 3],
+    pub view: [[f32; LANES]; 3],
+    pub light: [[f32; LANES]; 3],
 }
 
 impl Default for Inputs {
+    /// Zero `uv` and `position`, and the fixed frame of a flat render.
     fn default() -> Inputs {
-        Inputs { uv: [[0.0; LANES]; 2], position: [[0.0; LANES]; 3], normal: [[0.0; LANES]; 3], time: 0.0 }
+        let flat = |b: BuiltinInput| b.flat_value().unwrap_or_default().map(|c| [c; LANES]);
+        Inputs {
+            uv: [[0.0; LANES]; 2],
+            position: [[0.0; LANES]; 3],
+            normal: flat(BuiltinInput::Normal),
+            time: 0.0,
+            tangent: flat(BuiltinInput::Tangent),
+            bitangent: flat(BuiltinInput::Bitangent),
+            view: flat(BuiltinInput::View),
+            light: flat(BuiltinInput::Light),
+        }
+    }
+}
+
+impl Inputs {
+    /// The per-lane components of a built-in input; empty for `time`.
+    fn lanes(&self, b: BuiltinInput) -> &[[f32; LANES]] {
+        match b {
+            BuiltinInput::Uv => &self.uv,
+            BuiltinInput::Position => &self.position,
+            BuiltinInput::Normal => &self.normal,
+            BuiltinInput::Tangent => &self.tangent,
+            BuiltinInput::Bitangent => &self.bitangent,
+            BuiltinInput::View => &self.view,
+            BuiltinInput::Light => &self.light,
+            BuiltinInput::Time => &[],
+        }
+    }
+
+    fn lanes_mut(&mut self, b: BuiltinInput) -> &mut [[f32; LANES]] {
+        match b {
+            BuiltinInput::Uv => &mut self.uv,
+            BuiltinInput::Position => &mut self.position,
+            BuiltinInput::Normal => &mut self.normal,
+            BuiltinInput::Tangent => &mut self.tangent,
+            BuiltinInput::Bitangent => &mut self.bitangent,
+            BuiltinInput::View => &mut self.view,
+            BuiltinInput::Light => &mut self.light,
+            BuiltinInput::Time => &mut [],
+        }
     }
 }
 
 /// Interpreter state for one batch.
 struct Machine<'p, 'm> {
     program: &'p Program<'m>,
-    inputs: &'p Inputs,
+    /// The caller's inputs, or those a call replaced them with.
+    inputs: std::borrow::Cow<'p, Inputs>,
     /// Flattened words of each entry point parameter.
     uniforms: &'p [Vec<u32>],
     /// The texture bound to each entry point parameter, by index.
@@ -1129,11 +1175,29 @@ impl Machine<'_, '_> {
         let ty = func.expr_type(e);
         let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         // A call needs the whole caller frame for its arguments: it goes through a scratch buffer.
-        if let Expr::Call { function, .. } = &func.exprs[e] {
+        if let Expr::Call { function, args, inputs } = &func.exprs[e] {
             let n = inst.words as usize * LANES;
             let mut out = std::mem::take(&mut self.scratch);
             out.resize(n, 0);
+            // Replaced inputs hold for the callee and everything it calls, then the caller's return.
+            let saved = if inputs.is_empty() {
+                None
+            } else {
+                let mut replaced = self.inputs.as_ref().clone();
+                for ((b, _), slot) in inputs.iter().zip(&ops[args.len()..]) {
+                    let words = frame.slice(*slot);
+                    for (w, part) in replaced.lanes_mut(*b).iter_mut().enumerate() {
+                        for l in 0..LANES {
+                            part[l] = f32::from_bits(words[w * LANES + l]);
+                        }
+                    }
+                }
+                Some(std::mem::replace(&mut self.inputs, std::borrow::Cow::Owned(replaced)))
+            };
             let r = self.call(*function, Some((frame, ops)), &mut out[..n], u64::MAX);
+            if let Some(saved) = saved {
+                self.inputs = saved;
+            }
             frame.slice_mut((inst.dst, inst.words)).copy_from_slice(&out[..n]);
             self.scratch = out;
             return r;
@@ -1159,12 +1223,7 @@ impl Machine<'_, '_> {
                 }
             }
             Expr::Builtin(bi) => {
-                let parts: &[[f32; LANES]] = match bi {
-                    BuiltinInput::Uv => &self.inputs.uv,
-                    BuiltinInput::Position => &self.inputs.position,
-                    BuiltinInput::Normal => &self.inputs.normal,
-                    BuiltinInput::Time => &[],
-                };
+                let parts = self.inputs.lanes(*bi);
                 if *bi == BuiltinInput::Time {
                     out.fill(self.inputs.time.to_bits());
                 } else {
@@ -2115,6 +2174,7 @@ pub fn eval_batch(
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
     let (pool, scratch) = (std::mem::take(&mut ws.pool), std::mem::take(&mut ws.scratch));
+    let inputs = std::borrow::Cow::Borrowed(inputs);
     let mut m = Machine { program, inputs, uniforms, textures, steps: 0, budget, pool, scratch };
     let mut out = vec![0u32; words(module, program.ir[ep.function.index()].ret) as usize * LANES];
     let r = m.call(ep.function, None, &mut out, u64::MAX);
@@ -2127,7 +2187,7 @@ pub fn eval_batch(
 pub fn eval_function(program: &Program<'_>, function: FunctionId, inputs: &Inputs) -> Result<Vec<u32>, EvalError> {
     let mut m = Machine {
         program,
-        inputs,
+        inputs: std::borrow::Cow::Borrowed(inputs),
         uniforms: &[],
         textures: &[],
         steps: 0,

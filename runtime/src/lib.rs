@@ -10,6 +10,7 @@ pub mod inline;
 pub mod interp;
 pub mod ktx2_file;
 pub mod render;
+pub mod scene;
 pub mod texture;
 
 pub use api::{Backend, Error, Program, Runtime, Value};

@@ -94,6 +94,8 @@ enum Command {
         /// Image format; default: from the output's extension.
         #[arg(long, value_enum)]
         format: Option<ImageFormat>,
+        #[command(flatten)]
+        scene: SceneArgs,
         /// Output image.
         #[arg(short, long)]
         output: PathBuf,
@@ -121,6 +123,8 @@ enum Command {
         /// Seconds, for the built-in input `time`.
         #[arg(long, default_value_t = 0.0)]
         time: f32,
+        #[command(flatten)]
+        scene: SceneArgs,
         /// Write the error as an image (PNG).
         #[arg(long, value_name = "OUT.png")]
         heatmap: Option<PathBuf>,
@@ -446,6 +450,10 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), 
     let index = match entry {
         Some(name) => eps.iter().position(|e| e.name == name),
         None if eps.len() == 1 => Some(0),
+        // A material with the entry points that filter its lights.
+        None if eps.iter().filter(|e| e.kind == patina_compiler::ast::EntryKind::Material).count() == 1 => {
+            eps.iter().position(|e| e.kind == patina_compiler::ast::EntryKind::Material)
+        }
         None => None,
     };
     match index {
@@ -468,6 +476,58 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), 
 /// the source's `// bind: NAME=PATH` lines name (relative to the source file),
 /// replaced by `--bind NAME=FILE`, each decoded in the colour space its
 /// parameter declares.
+/// The scene renderer's options (see `patina_runtime::scene`).
+#[derive(clap::Args, Debug, Clone, Default)]
+struct SceneArgs {
+    /// Render a material on a shape: sphere, plane, cube, torus, quad (or flat).
+    #[arg(long)]
+    scene: Option<String>,
+    /// The camera: EYE as X,Y,Z, or eye=X,Y,Z:target=X,Y,Z:fov=DEGREES.
+    #[arg(long)]
+    camera: Option<String>,
+    /// A light (repeatable): KIND[:pos=X,Y,Z][:dir=X,Y,Z][:color=R,G,B][:intensity=I][:cone=IN,OUT][:filter=ENTRY],
+    /// KIND directional, point or spot.
+    #[arg(long = "light", value_name = "KIND:KEY=VALUE...")]
+    lights: Vec<String>,
+    /// Ambient light, R,G,B.
+    #[arg(long)]
+    ambient: Option<String>,
+    /// Where rays miss the shape, R,G,B.
+    #[arg(long)]
+    background: Option<String>,
+    /// Bake one channel of a material flat: base_color, alpha, metallic, roughness, normal, emission, occlusion, shadow.
+    #[arg(long)]
+    channel: Option<String>,
+}
+
+/// Wraps a material in the scene or channel bake its source's `// scene:`
+/// lines and the command line ask for; other entry points stay as they are.
+fn apply_scene(
+    compilation: &mut Compilation,
+    index: &mut usize,
+    args: &SceneArgs,
+    (width, height): (u32, u32),
+) -> Result<(), String> {
+    use patina_runtime::scene::{prepare, SceneOptions};
+    let source = compilation.sources.get(patina_compiler::span::FileId(0)).map(|s| s.text.as_str()).unwrap_or("");
+    let given = SceneOptions {
+        scene: args.scene.clone(),
+        camera: args.camera.clone(),
+        lights: args.lights.clone(),
+        ambient: args.ambient.clone(),
+        background: args.background.clone(),
+        channel: args.channel.clone(),
+    };
+    let is_material = compilation.module.entry_points[*index].kind == patina_compiler::ast::EntryKind::Material;
+    // Declared options belong to the file's material; given ones are checked whatever the entry.
+    let options = if is_material { SceneOptions::declared(source).overridden_by(&given) } else { given };
+    if let Some((module, i)) = prepare(&compilation.module, *index, &options, width, height)? {
+        compilation.module = module;
+        *index = i;
+    }
+    Ok(())
+}
+
 fn parse_binds(
     compilation: &patina_compiler::Compilation,
     source_path: &Path,
@@ -626,18 +686,17 @@ fn render(
     entry: Option<&str>,
     size: &str,
     backend: RenderBackend,
-    (sets, binds): (&[String], &[String]),
+    (sets, binds, scene): (&[String], &[String], &SceneArgs),
     time: f32,
     format: Option<ImageFormat>,
     output: &Path,
     verbose: bool,
 ) -> ExitCode {
-    let (compilation, index) = match load_entry(path, entry) {
+    let (mut compilation, mut index) = match load_entry(path, entry) {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let module = &compilation.module;
-    let volume = module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
+    let volume = compilation.module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
     let (width, height, depth) = match parse_size(size, volume) {
         Ok(s) => s,
         Err(e) => {
@@ -645,6 +704,11 @@ fn render(
             return ExitCode::from(2);
         }
     };
+    if let Err(e) = apply_scene(&mut compilation, &mut index, scene, (width, height)) {
+        say_err!("error: {e}");
+        return ExitCode::from(2);
+    }
+    let module = &compilation.module;
     let overrides = match parse_sets(module, index, sets) {
         Ok(o) => o,
         Err(e) => {
@@ -870,12 +934,12 @@ fn diff(
     path: &Path,
     entry: Option<&str>,
     size: &str,
-    (sets, binds): (&[String], &[String]),
+    (sets, binds, scene): (&[String], &[String], &SceneArgs),
     time: f32,
     heatmap: Option<&Path>,
     json: bool,
 ) -> ExitCode {
-    let (compilation, index) = match load_entry(path, entry) {
+    let (mut compilation, mut index) = match load_entry(path, entry) {
         Ok(x) => x,
         Err(code) => return code,
     };
@@ -887,9 +951,10 @@ fn diff(
             return ExitCode::from(2);
         }
     };
-    let module = &compilation.module;
-    let volume = module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
+    let volume = compilation.module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
     let request = match parse_size(size, volume).and_then(|(w, h, d)| {
+        apply_scene(&mut compilation, &mut index, scene, (w, h))?;
+        let module = &compilation.module;
         let overrides = parse_sets(module, index, sets)?;
         let textures = parse_binds(&compilation, path, index, binds)?;
         Ok(patina_runtime::render::Request {
@@ -910,6 +975,7 @@ fn diff(
         Ok(Some(g)) => g,
         Ok(None) | Err(_) => return ExitCode::from(2),
     };
+    let module = &compilation.module;
     let (cpu, gpu_image) = match (render_cpu_progress(module, &request), render_gpu(&gpu, module, &request, false)) {
         (Ok(c), Ok(g)) => (c, g),
         (Err(e), _) | (_, Err(e)) => {
@@ -1074,11 +1140,11 @@ fn main() -> ExitCode {
         Command::Compile { file, entry, emit, output, color } => {
             compile(&file, entry.as_deref(), emit, output.as_deref(), color)
         }
-        Command::Render { file, entry, size, backend, set, bind, time, format, output, verbose } => {
-            render(&file, entry.as_deref(), &size, backend, (&set, &bind), time, format, &output, verbose)
+        Command::Render { file, entry, size, backend, set, bind, time, format, scene, output, verbose } => {
+            render(&file, entry.as_deref(), &size, backend, (&set, &bind, &scene), time, format, &output, verbose)
         }
-        Command::Diff { file, entry, size, set, bind, time, heatmap, json } => {
-            diff(&file, entry.as_deref(), &size, (&set, &bind), time, heatmap.as_deref(), json)
+        Command::Diff { file, entry, size, set, bind, time, scene, heatmap, json } => {
+            diff(&file, entry.as_deref(), &size, (&set, &bind, &scene), time, heatmap.as_deref(), json)
         }
         Command::Adapters => adapters(),
         Command::Gallery { dir, markdown } => gallery(&dir, markdown),

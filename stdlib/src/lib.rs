@@ -12,6 +12,7 @@ pub const MODULES: &[(&str, &str)] = &[
     ("pattern", include_str!("../pattern.ptn")),
     ("tex", include_str!("../tex.ptn")),
     ("surface", include_str!("../surface.ptn")),
+    ("scene", include_str!("../scene.ptn")),
 ];
 
 /// The source of the module called `name`, if there is one.

@@ -779,10 +779,16 @@ impl<'a> Lowerer<'a> {
                 b.append(naga::Expression::Unary { op, expr: a }, sp)
             }
             Expr::Binary { op, left, right } => self.binary(b, env, *op, *left, *right, sp),
-            Expr::Call { function, args } => {
+            Expr::Call { function, args, inputs } => {
                 let mut arguments: Vec<Handle<naga::Expression>> = args.iter().map(|a| self.expr(b, env, *a)).collect();
+                let replaced: Vec<(BuiltinInput, Handle<naga::Expression>)> =
+                    inputs.iter().map(|(bi, v)| (*bi, self.expr(b, env, *v))).collect();
                 let callee_builtins = self.builtins[function.index()].clone();
                 for bi in callee_builtins {
+                    if let Some(&(_, h)) = replaced.iter().find(|r| r.0 == bi) {
+                        arguments.push(h);
+                        continue;
+                    }
                     let h = match env.builtin_args.get(&bi) {
                         Some(&arg) => b.append(naga::Expression::FunctionArgument(arg), sp),
                         None => {
@@ -1247,8 +1253,14 @@ fn builtin_uses(tir: &tir::Module) -> Vec<BTreeSet<BuiltinInput>> {
     loop {
         let mut changed = false;
         for (h, f) in tir.functions.iter() {
-            for (callee, _) in f.calls() {
-                let add: Vec<BuiltinInput> = uses[callee.index()].iter().copied().collect();
+            for (callee, call) in f.calls() {
+                // Inputs a call replaces come from the caller's arguments, not its own inputs.
+                let replaced: Vec<BuiltinInput> = match &f.exprs[call] {
+                    Expr::Call { inputs, .. } => inputs.iter().map(|i| i.0).collect(),
+                    _ => Vec::new(),
+                };
+                let add: Vec<BuiltinInput> =
+                    uses[callee.index()].iter().copied().filter(|b| !replaced.contains(b)).collect();
                 for b in add {
                     changed |= uses[h.index()].insert(b);
                 }
@@ -1425,7 +1437,7 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
             textures.insert(i, g);
             texture_bindings.push((i, tb, tb + 1));
         }
-        let all = [BuiltinInput::Uv, BuiltinInput::Position, BuiltinInput::Normal, BuiltinInput::Time];
+        let all = BuiltinInput::ALL;
         let env = FnEnv {
             builtin_args: all.iter().enumerate().map(|(i, b)| (*b, i as u32)).collect(),
             uniforms: Some(UniformEnv { params_global: params_global.map(|p| p.0), block: block.clone(), textures }),
@@ -1520,7 +1532,7 @@ fn fragment_entry(
     let half = exprs.append(naga::Expression::Literal(naga::Literal::F32(0.5)), sp);
     let start = exprs.len();
     let w = match ep.kind {
-        crate::ast::EntryKind::Texture => zero,
+        crate::ast::EntryKind::Texture | crate::ast::EntryKind::Material => zero,
         crate::ast::EntryKind::Volume => {
             // The slice's centre in the unit cube.
             let slice = member(&mut exprs, 3);
@@ -1531,16 +1543,36 @@ fn fragment_entry(
         }
     };
     let position = exprs.append(naga::Expression::Compose { ty: vec3_ty, components: vec![uv, w] }, sp);
-    let normal = exprs.append(naga::Expression::Compose { ty: vec3_ty, components: vec![zero, zero, one] }, sp);
     named.insert(position, "position".into());
     emit(&mut exprs, &mut body, start);
+    // The fixed frame of a flat render: the same values the interpreter's renderer uses.
+    let mut arguments = Vec::new();
+    for bi in BuiltinInput::ALL {
+        let value = match (bi, bi.flat_value()) {
+            (BuiltinInput::Uv, _) => uv,
+            (BuiltinInput::Position, _) => position,
+            (BuiltinInput::Time, _) => time,
+            (_, Some(v)) => {
+                let lit = v.map(|c| exprs.append(naga::Expression::Literal(naga::Literal::F32(c)), sp));
+                let start = exprs.len();
+                let h = exprs.append(naga::Expression::Compose { ty: vec3_ty, components: lit.to_vec() }, sp);
+                emit(&mut exprs, &mut body, start);
+                h
+            }
+            (_, None) => zero,
+        };
+        arguments.push(value);
+    }
     let result = exprs.append(naga::Expression::CallResult(callable), sp);
-    body.push(
-        naga::Statement::Call { function: callable, arguments: vec![uv, position, normal, time], result: Some(result) },
-        sp,
-    );
+    body.push(naga::Statement::Call { function: callable, arguments, result: Some(result) }, sp);
     let start = exprs.len();
     let out = match l.tir.ty(ep.output) {
+        // A material's flat preview: its base colour (field 0) and alpha (field 1).
+        Type::Struct(_) => {
+            let base = exprs.append(naga::Expression::AccessIndex { base: result, index: 0 }, sp);
+            let alpha = exprs.append(naga::Expression::AccessIndex { base: result, index: 1 }, sp);
+            exprs.append(naga::Expression::Compose { ty: vec4_ty, components: vec![base, alpha] }, sp)
+        }
         Type::Scalar(_) => {
             exprs.append(naga::Expression::Compose { ty: vec4_ty, components: vec![result, result, result, one] }, sp)
         }

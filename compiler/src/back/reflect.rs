@@ -9,6 +9,7 @@ fn kind_name(k: crate::ast::EntryKind) -> &'static str {
     match k {
         crate::ast::EntryKind::Texture => "texture",
         crate::ast::EntryKind::Volume => "volume",
+        crate::ast::EntryKind::Material => "material",
     }
 }
 

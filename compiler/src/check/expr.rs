@@ -1232,7 +1232,7 @@ impl Checker {
             };
             final_args.push(id);
         }
-        let id = self.push_expr(Expr::Call { function: f, args: final_args }, sig.ret, span);
+        let id = self.push_expr(Expr::Call { function: f, args: final_args, inputs: Vec::new() }, sig.ret, span);
         Some(Typed { id, ty: sig.ret, abs: None, span })
     }
 

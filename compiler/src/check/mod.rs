@@ -439,6 +439,16 @@ impl Checker {
     fn run(&mut self, root_name: &str, root_text: &str, loader: &mut dyn ModuleLoader) {
         let root = self.add_module("main".to_string(), root_name, root_text, false);
         self.module_keys.insert("local::main".to_string(), root);
+        // The scene renderer (`crate::scene`) wraps a material in calls to `std::scene`.
+        let has_material = self.modules[root]
+            .ast
+            .items
+            .iter()
+            .any(|i| matches!(i, Item::Entry(e) if e.kind == ast::EntryKind::Material));
+        if has_material {
+            let seg = |name: &str| ast::Ident { name: name.to_string(), span: Span::default() };
+            self.ensure_module(&[seg("std"), seg("scene")], loader);
+        }
         self.load_imports(loader);
         for m in 0..self.modules.len() {
             self.declare_items(m);
@@ -1667,7 +1677,26 @@ impl Checker {
         let ret = self.resolve_type(m, &e.ret);
         let is_color =
             matches!(&e.ret.kind, TypeExprKind::Named(p) if p.segments.len() == 1 && p.segments[0].name == "color");
+        let is_color = is_color || e.kind == ast::EntryKind::Material;
         let ret = ret.filter(|&r| {
+            if e.kind == ast::EntryKind::Material {
+                let ok = matches!(self.tir.ty(r), Type::Struct(s)
+                    if self.tir.structs[s].name == "Surface" && self.tir.structs[s].module == "std::surface");
+                if !ok {
+                    let tn = self.type_name(r);
+                    self.error(
+                        Diagnostic::new(
+                            Code::InvalidEntryPoint,
+                            file,
+                            e.ret.span,
+                            format!("a material cannot return `{tn}`"),
+                        )
+                        .with_label("not `surface::Surface`")
+                        .with_note("a material returns the standard library's `Surface`: `use surface::Surface;`"),
+                    );
+                }
+                return ok;
+            }
             let ok = matches!(self.tir.ty(r), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
             if !ok {
                 let tn = self.type_name(r);

@@ -1,0 +1,229 @@
+//! The scene renderer's options, as the command line and example headers
+//! give them, turned into the entry point to render (see
+//! `patina_compiler::scene`, which builds it).
+//!
+//! - `--scene sphere|plane|cube|torus|quad` renders a material on a shape;
+//! - `--camera EYE` or `--camera eye=X,Y,Z:target=X,Y,Z:fov=DEG`;
+//! - `--light KIND[:key=value]...` (repeatable), KIND `directional`, `point`
+//!   or `spot`; keys `pos`, `dir`, `color` (a colour or `#rrggbb`),
+//!   `intensity` (multiplies the colour), `cone=INNER,OUTER` (degrees) and
+//!   `filter=ENTRY` (a gobo for a spot, a cube map for a point light);
+//! - `--ambient R,G,B`, `--background R,G,B`;
+//! - `--channel NAME` bakes one channel of a material flat instead;
+//!   `--scene flat` renders the material's flat preview (base colour and
+//!   alpha), as with no options.
+//!
+//! An example declares the same in comment lines: `// scene: sphere`,
+//! `// camera: ...`, `// light: ...` (one per light), `// ambient: ...`,
+//! `// background: ...`, `// channel: ...`. Options given on the command line
+//! replace the declared ones of the same kind.
+
+use patina_compiler::ast::EntryKind;
+use patina_compiler::scene::{compose_channel, compose_scene, Camera, Light, LightKind, Scene, Shape};
+use patina_compiler::tir::Module;
+
+/// How to render a material; all empty for a flat preview.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SceneOptions {
+    pub scene: Option<String>,
+    pub camera: Option<String>,
+    pub lights: Vec<String>,
+    pub ambient: Option<String>,
+    pub background: Option<String>,
+    pub channel: Option<String>,
+}
+
+impl SceneOptions {
+    /// The options an example's `// scene:` (and related) comment lines declare.
+    pub fn declared(source: &str) -> SceneOptions {
+        let mut o = SceneOptions::default();
+        for line in source.lines() {
+            let Some(rest) = line.trim().strip_prefix("//") else { continue };
+            let Some((key, value)) = rest.trim().split_once(':') else { continue };
+            let value = value.trim().to_string();
+            match key.trim() {
+                "scene" => o.scene = Some(value),
+                "camera" => o.camera = Some(value),
+                "light" => o.lights.push(value),
+                "ambient" => o.ambient = Some(value),
+                "background" => o.background = Some(value),
+                "channel" => o.channel = Some(value),
+                _ => {}
+            }
+        }
+        o
+    }
+
+    /// These options, with those of `over` replacing them where given.
+    pub fn overridden_by(&self, over: &SceneOptions) -> SceneOptions {
+        SceneOptions {
+            scene: over.scene.clone().or_else(|| self.scene.clone()),
+            camera: over.camera.clone().or_else(|| self.camera.clone()),
+            lights: if over.lights.is_empty() { self.lights.clone() } else { over.lights.clone() },
+            ambient: over.ambient.clone().or_else(|| self.ambient.clone()),
+            background: over.background.clone().or_else(|| self.background.clone()),
+            channel: over.channel.clone().or_else(|| self.channel.clone()),
+        }
+    }
+
+    /// Whether these options render the entry as it is: no channel, and no
+    /// scene or the scene `flat`.
+    fn is_flat(&self) -> bool {
+        self.channel.is_none() && self.scene.as_deref().is_none_or(|s| s == "flat")
+    }
+}
+
+fn vec3(text: &str, what: &str) -> Result<[f32; 3], String> {
+    let t = text.trim();
+    if let Some(hex) = t.strip_prefix('#') {
+        if hex.len() == 6 && hex.chars().all(|c| c.is_ascii_hexdigit()) {
+            let c = |i: usize| {
+                let v = f32::from(u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0)) / 255.0;
+                patina_compiler::check::srgb_to_linear(v)
+            };
+            return Ok([c(0), c(1), c(2)]);
+        }
+    }
+    let parts: Vec<f32> = t
+        .split(',')
+        .map(|p| p.trim().parse::<f32>().ok().filter(|v| v.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("{what}: `{t}` is not three comma-separated numbers"))?;
+    match parts[..] {
+        [x, y, z] => Ok([x, y, z]),
+        _ => Err(format!("{what}: `{t}` is not three comma-separated numbers")),
+    }
+}
+
+fn number(text: &str, what: &str) -> Result<f32, String> {
+    text.trim().parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("{what}: `{text}` is not a number"))
+}
+
+/// `key=value` fields separated by `:`.
+fn fields(text: &str) -> impl Iterator<Item = Result<(&str, &str), String>> {
+    text.split(':')
+        .filter(|f| !f.trim().is_empty())
+        .map(|f| f.split_once('=').map(|(k, v)| (k.trim(), v.trim())).ok_or_else(|| format!("`{f}` is not KEY=VALUE")))
+}
+
+/// `EYE` or `eye=X,Y,Z:target=X,Y,Z:fov=DEG`, over the shape's default camera.
+pub fn parse_camera(text: &str, default: Camera) -> Result<Camera, String> {
+    let mut c = default;
+    if !text.contains('=') {
+        c.eye = vec3(text, "camera")?;
+        return Ok(c);
+    }
+    for f in fields(text) {
+        let (k, v) = f.map_err(|e| format!("camera: {e}"))?;
+        match k {
+            "eye" => c.eye = vec3(v, "camera eye")?,
+            "target" => c.target = vec3(v, "camera target")?,
+            "fov" => {
+                c.fov = number(v, "camera fov")?;
+                if !(1.0..=170.0).contains(&c.fov) {
+                    return Err(format!("camera fov: {} degrees is outside 1..170", c.fov));
+                }
+            }
+            _ => return Err(format!("camera: unknown key `{k}`; the keys are eye, target, fov")),
+        }
+    }
+    if c.eye == c.target {
+        return Err("camera: the eye and the target are the same point".into());
+    }
+    Ok(c)
+}
+
+/// `KIND[:key=value]...`: see the module documentation.
+pub fn parse_light(text: &str) -> Result<Light, String> {
+    let (kind, rest) = text.split_once(':').unwrap_or((text, ""));
+    let kind = match kind.trim() {
+        "directional" | "sun" => LightKind::Directional,
+        "point" => LightKind::Point,
+        "spot" => LightKind::Spot,
+        other => return Err(format!("light: unknown kind `{other}`; the kinds are directional, point, spot")),
+    };
+    let mut l = Light {
+        kind,
+        position: [0.0, 2.0, 2.0],
+        direction: [0.0, -1.0, -1.0],
+        color: [1.0; 3],
+        cone: [20.0, 30.0],
+        filter: None,
+    };
+    let mut intensity = 1.0;
+    for f in fields(rest) {
+        let (k, v) = f.map_err(|e| format!("light: {e}"))?;
+        match k {
+            "pos" | "position" => l.position = vec3(v, "light position")?,
+            "dir" | "direction" => l.direction = vec3(v, "light direction")?,
+            "color" | "colour" => l.color = vec3(v, "light color")?,
+            "intensity" => intensity = number(v, "light intensity")?,
+            "cone" => {
+                let c: Vec<&str> = v.split(',').collect();
+                let [inner, outer] = c[..] else { return Err(format!("light cone: `{v}` is not INNER,OUTER")) };
+                l.cone = [number(inner, "light cone")?, number(outer, "light cone")?];
+                if !(0.0 <= l.cone[0] && l.cone[0] < l.cone[1] && l.cone[1] < 90.0) {
+                    return Err(format!("light cone: need 0 <= inner < outer < 90 degrees, got {v}"));
+                }
+            }
+            "filter" | "gobo" | "cube" => l.filter = Some(v.to_string()),
+            _ => {
+                return Err(format!("light: unknown key `{k}`; the keys are pos, dir, color, intensity, cone, filter"))
+            }
+        }
+    }
+    if l.kind != LightKind::Point && l.direction.iter().all(|c| *c == 0.0) {
+        return Err("light: the direction is zero".into());
+    }
+    l.color = l.color.map(|c| c * intensity);
+    Ok(l)
+}
+
+/// The entry point to render for entry `entry` of `module` at `width` x
+/// `height`: a material wrapped in a scene or a channel bake as `options`
+/// say (a new module and index), or `None` to render the entry as it is.
+/// Scene and channel options on an entry that is not a material are an error.
+pub fn prepare(
+    module: &Module,
+    entry: usize,
+    options: &SceneOptions,
+    width: u32,
+    height: u32,
+) -> Result<Option<(Module, usize)>, String> {
+    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
+    if options.is_flat() {
+        return Ok(None);
+    }
+    if ep.kind != EntryKind::Material {
+        return Err(format!("`{}` is not a material: --scene and --channel render materials", ep.name));
+    }
+    if let Some(channel) = &options.channel {
+        if options.scene.is_some() {
+            return Err("choose --scene or --channel, not both".into());
+        }
+        return compose_channel(module, &ep.name, channel).map(Some);
+    }
+    let shape_name = options.scene.as_deref().unwrap_or_default();
+    let shape = Shape::from_name(shape_name).ok_or_else(|| {
+        let names: Vec<&str> = Shape::ALL.iter().map(|s| s.name()).collect();
+        format!("unknown scene `{shape_name}`; the shapes are: {}", names.join(", "))
+    })?;
+    let mut scene = Scene::new(shape);
+    if let Some(c) = &options.camera {
+        scene.camera = parse_camera(c, scene.camera.clone())?;
+    }
+    if !options.lights.is_empty() {
+        scene.lights = options.lights.iter().map(|l| parse_light(l)).collect::<Result<_, _>>()?;
+    }
+    if scene.lights.len() > 8 {
+        return Err(format!("{} lights is more than the limit of 8", scene.lights.len()));
+    }
+    if let Some(a) = &options.ambient {
+        scene.ambient = vec3(a, "ambient")?;
+    }
+    if let Some(b) = &options.background {
+        scene.background = vec3(b, "background")?;
+    }
+    scene.aspect = width as f32 / height.max(1) as f32;
+    compose_scene(module, &ep.name, &scene).map(Some)
+}
