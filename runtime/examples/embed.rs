@@ -2,7 +2,7 @@
 //!
 //! This program does not use the runtime's renderer. It compiles the marble
 //! example to WGSL, takes the generated *function* `marble(uv, position,
-//! normal, time)`, and calls it from a compute shader it writes itself, which
+//! normal, time, tangent, bitangent, view, light)`, and calls it from a compute shader it writes itself, which
 //! maps the texture twice across a rotated square. The uniform block the
 //! function reads is filled from the JSON `reflect` output alone: offsets,
 //! types and storage forms, as `docs/EMBEDDING.md` describes.
@@ -26,7 +26,9 @@ fn host_main(@builtin(global_invocation_id) id: vec3<u32>) {
     let n = host_size.x;
     if (id.x >= n || id.y >= n) { return; }
     let uv = host_uv(vec2<f32>(f32(id.x), f32(id.y)), f32(n));
-    let c = marble(uv, vec3<f32>(uv, 0.0), vec3<f32>(0.0, 0.0, 1.0), 0.0);
+    let z = vec3<f32>(0.0, 0.0, 1.0);
+    // uv, position, normal, time, then the frame: tangent, bitangent, view, light.
+    let c = marble(uv, vec3<f32>(uv, 0.0), z, 0.0, vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, -1.0, 0.0), z, z);
     host_out[id.y * n + id.x] = vec4<f32>(c, 1.0);
 }
 

@@ -166,7 +166,7 @@ fn every_example_checks_cleanly() {
 fn compile_emits_every_text_target() {
     let marble = repo().join("examples/marble.ptn").display().to_string();
     for (kind, needle) in [
-        ("wgsl", "fn marble(uv: vec2<f32>, position: vec3<f32>, normal: vec3<f32>, time: f32) -> vec3<f32>"),
+        ("wgsl", "fn marble(uv: vec2<f32>, position: vec3<f32>, normal: vec3<f32>, time: f32, tangent: vec3<f32>, bitangent: vec3<f32>, view: vec3<f32>, light: vec3<f32>) -> vec3<f32>"),
         ("glsl", "#version 450 core"),
         ("msl", "#include <metal_stdlib>"),
         ("hlsl", "float3 marble("),

@@ -92,7 +92,8 @@ fn parallax_occlusion_finds_the_height_field() {
     );
     let got = eval_points_with(&m, 0, &[[0.4, 0.6, 0.0]], &[], &[(0, flat)]).unwrap()[0].clone();
     let v = [0.3f32, -0.2, 1.0];
-    let want = [0.4 - v[0] / v[2] * 0.1 * 0.5, 0.6 - v[1] / v[2] * 0.1 * 0.5];
+    // Tangent-space y is the image's up: the march moves uv.y the other way.
+    let want = [0.4 - v[0] / v[2] * 0.1 * 0.5, 0.6 + v[1] / v[2] * 0.1 * 0.5];
     assert!((got[0] - want[0]).abs() < 1e-4 && (got[1] - want[1]).abs() < 1e-4, "{got:?} vs {want:?}");
     assert!((got[2] - 0.5).abs() < 1e-4, "depth {}", got[2]);
     assert!(got[3] > 0.999, "nothing above a flat field casts a shadow: {}", got[3]);
