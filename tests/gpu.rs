@@ -35,12 +35,38 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
     let dir = path.parent().and_then(Path::file_name).map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
     let name = format!("{dir}/{}", path.file_stem().unwrap().to_string_lossy());
     let tolerance = declared_tolerance(&source).map_err(|e| format!("{name}: {e}"))?;
-    let module = &c.module;
-    for (i, ep) in module.entry_points.iter().enumerate() {
+    // Every entry point, and each material in the scene its `// scene:` lines declare.
+    let mut modules = vec![(c.module.clone(), (0..c.module.entry_points.len()).collect::<Vec<_>>())];
+    for i in 0..c.module.entry_points.len() {
+        if let Some((m, e)) = patina_runtime::scene::prepare_declared(&c.module, i, &source, 64, 64)
+            .map_err(|e| format!("{name}: {e}"))?
+        {
+            modules.push((m, vec![e]));
+        }
+    }
+    for (module, entries) in &modules {
+        agree_entries(gpu, module, entries, &source, path, &name, &tolerance, report)?;
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn agree_entries(
+    gpu: &Gpu,
+    module: &patina_compiler::tir::Module,
+    entries: &[usize],
+    source: &str,
+    path: &Path,
+    name: &str,
+    tolerance: &patina_runtime::compare::Tolerance,
+    report: &mut String,
+) -> Result<(), String> {
+    for &i in entries {
+        let ep = &module.entry_points[i];
         let label = format!("{name}::{}", ep.name);
         // Images a `// bind:` line names, else generated test patterns.
-        let textures = bind_declared(module, i, &source, path.parent().unwrap(), true, &[])
-            .map_err(|e| format!("{label}: {e}"))?;
+        let textures =
+            bind_declared(module, i, source, path.parent().unwrap(), true, &[]).map_err(|e| format!("{label}: {e}"))?;
         let r = match ep.kind {
             EntryKind::Volume => Request { depth: 4, textures, ..Request::new(i, 32, 32) },
             _ => Request { textures, ..Request::new(i, 64, 64) },
@@ -61,7 +87,7 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
         if inexact > 0 {
             return Err(format!("{label}: {inexact} whole-number results differ on the GPU"));
         }
-        if !cmp.passes(&tolerance) {
+        if !cmp.passes(tolerance) {
             return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
         }
         let why =

@@ -833,17 +833,29 @@ fn gallery(dir: &Path, markdown_only: bool) -> ExitCode {
     };
     let mut sources = Vec::new();
     for path in &files {
-        let (compilation, _) = match load_entry(path, None) {
+        let (compilation, entry) = match load_entry(path, None) {
             Ok(x) => x,
             Err(code) => return code,
         };
         let source =
             compilation.sources.get(patina_compiler::span::FileId(0)).map(|s| s.text.clone()).unwrap_or_default();
         if !markdown_only {
-            let module = &compilation.module;
-            let volume = module.entry_points[0].kind == patina_compiler::ast::EntryKind::Volume;
+            // A material is shown in the scene its `// scene:` lines declare.
+            let prepared = match patina_runtime::scene::prepare_declared(&compilation.module, entry, &source, 256, 256)
+            {
+                Ok(p) => p,
+                Err(e) => {
+                    say_err!("error: {}: {e}", path.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let (module, entry) = match &prepared {
+                Some((m, i)) => (m, *i),
+                None => (&compilation.module, entry),
+            };
+            let volume = module.entry_points[entry].kind == patina_compiler::ast::EntryKind::Volume;
             // Examples that read images name them with `// bind:` lines.
-            let textures = match patina_runtime::render::bind_declared(module, 0, &source, dir, false, &[]) {
+            let textures = match patina_runtime::render::bind_declared(module, entry, &source, dir, false, &[]) {
                 Ok(t) => t,
                 Err(e) => {
                     say_err!("error: {}: {e}", path.display());
@@ -854,10 +866,10 @@ fn gallery(dir: &Path, markdown_only: bool) -> ExitCode {
                 patina_runtime::render::Request {
                     depth: 16,
                     textures,
-                    ..patina_runtime::render::Request::new(0, 64, 64)
+                    ..patina_runtime::render::Request::new(entry, 64, 64)
                 }
             } else {
-                patina_runtime::render::Request { textures, ..patina_runtime::render::Request::new(0, 256, 256) }
+                patina_runtime::render::Request { textures, ..patina_runtime::render::Request::new(entry, 256, 256) }
             };
             let image = match render_cpu_progress(module, &r) {
                 Ok(i) => i,

@@ -227,3 +227,24 @@ pub fn prepare(
     scene.aspect = width as f32 / height.max(1) as f32;
     compose_scene(module, &ep.name, &scene).map(Some)
 }
+
+/// The entry point an example shows: its material if it has one (its other
+/// entry points filter the material's lights), else its first.
+pub fn example_entry(module: &Module) -> usize {
+    module.entry_points.iter().position(|e| e.kind == EntryKind::Material).unwrap_or(0)
+}
+
+/// Entry point `entry` prepared as the source's `// scene:` lines declare
+/// (see [`prepare`]): a new module and index, or `None` to render it as it is.
+pub fn prepare_declared(
+    module: &Module,
+    entry: usize,
+    source: &str,
+    width: u32,
+    height: u32,
+) -> Result<Option<(Module, usize)>, String> {
+    if module.entry_points.get(entry).is_none_or(|e| e.kind != EntryKind::Material) {
+        return Ok(None);
+    }
+    prepare(module, entry, &SceneOptions::declared(source), width, height)
+}

@@ -50,13 +50,20 @@ fn every_example_matches_its_reference_image() {
         let src = std::fs::read_to_string(&f).unwrap();
         let c = patina_compiler::check(&name, &src, &mut patina_compiler::NoModules);
         assert!(!c.has_errors(), "{}", c.render());
-        let textures = bind_declared(&c.module, 0, &src, f.parent().unwrap(), false, &[]).unwrap();
-        let r = if c.module.entry_points[0].kind == EntryKind::Volume {
-            Request { depth: 16, textures, ..Request::new(0, 64, 64) }
-        } else {
-            Request { textures, ..Request::new(0, 256, 256) }
+        // As `patina gallery` renders it: a material in its declared scene.
+        let entry = patina_runtime::scene::example_entry(&c.module);
+        let prepared = patina_runtime::scene::prepare_declared(&c.module, entry, &src, 256, 256).unwrap();
+        let (module, entry) = match &prepared {
+            Some((m, i)) => (m, *i),
+            None => (&c.module, entry),
         };
-        let img = render_cpu(&c.module, &r).unwrap();
+        let textures = bind_declared(module, entry, &src, f.parent().unwrap(), false, &[]).unwrap();
+        let r = if module.entry_points[entry].kind == EntryKind::Volume {
+            Request { depth: 16, textures, ..Request::new(entry, 64, 64) }
+        } else {
+            Request { textures, ..Request::new(entry, 256, 256) }
+        };
+        let img = render_cpu(module, &r).unwrap();
         // Encoded exactly as `patina gallery` writes the reference.
         let tmp = std::env::temp_dir().join(format!("patina-gallery-{}-{name}.png", std::process::id()));
         img.save(&tmp, FileFormat::Png).unwrap();
