@@ -181,3 +181,63 @@ fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
         assert!(cmp.max_abs <= tolerance, "{format:?} {space:?}: {cmp:?}");
     }
 }
+
+#[test]
+fn every_scene_shape_renders_the_same_on_both_backends() {
+    use patina_compiler::scene::{compose_scene, Light, LightKind, Scene, Shape};
+    let Some(gpu) = gpu() else { return };
+    // A textured, bump-mapped, partly metallic material under a spot with a gobo and a point light with a
+    // cube map: every path of the scene renderer, and derivatives of the hit point's inputs.
+    let c = checked(
+        "use surface::*;\nuse noise::fbm;\nuse tex::*;\n\
+         material m(img: texture2d in srgb) -> Surface { \
+           let h = fbm(position * 6.0, 4); \
+           let albedo = sample(img, uv * 2.0, wrap = REPEAT).rgb; \
+           surface(albedo * (0.6 + 0.4 * h), roughness = 0.25 + 0.5 * h, metallic = smoothstep(0.3, 0.7, h), \
+                   n = bump(normal, position, h, 0.03)) }\n\
+         texture slats() -> float { select(0.2, 1.0, fract(uv.x * 6.0) < 0.5) }\n\
+         texture bands() -> color { color(0.5 + 0.5 * sin(position.y * 20.0), 1.0, 0.8) }\n",
+    );
+    let img = std::sync::Arc::new(patina_runtime::texture::test_pattern(patina_runtime::texture::Shape::D2).unwrap());
+    let lights = vec![
+        Light {
+            kind: LightKind::Spot,
+            position: [1.5, 2.0, 2.0],
+            direction: [-1.5, -2.0, -2.0],
+            color: [6.0, 5.5, 5.0],
+            cone: [15.0, 30.0],
+            filter: Some("slats".into()),
+        },
+        Light {
+            kind: LightKind::Point,
+            position: [-1.5, 1.5, 1.5],
+            direction: [0.0; 3],
+            color: [3.0, 3.0, 4.0],
+            cone: [0.0, 1.0],
+            filter: Some("bands".into()),
+        },
+    ];
+    let mut report = Vec::new();
+    for shape in Shape::ALL {
+        let scene = Scene { lights: lights.clone(), ..Scene::new(shape) };
+        let (module, entry) = compose_scene(&c.module, "m", &scene).unwrap();
+        let r =
+            patina_runtime::Request { textures: vec![(0, img.clone())], ..patina_runtime::Request::new(entry, 64, 64) };
+        let cpu = patina_runtime::render::render_cpu(&module, &r).unwrap();
+        let p = patina_runtime::gpu::pipeline(gpu, &module, entry).unwrap();
+        let (on_gpu, _) = patina_runtime::gpu::render(gpu, &module, &p, &r).unwrap();
+        let cmp = patina_runtime::compare::compare(&cpu, &on_gpu);
+        // Lit pixels, not only background, are compared.
+        let lit = cpu.pixels.iter().filter(|p| p[0] > 0.1).count();
+        assert!(lit > 200, "{}: only {lit} lit pixels", shape.name());
+        // At silhouettes a quad's screen derivatives of uv (from atan2 and acos on the sphere and torus, a few
+        // ULP apart between libm and the GPU, and from neighbours that miss) choose the image's mip level:
+        // measured up to 1.5e-3 there, 1e-5 elsewhere (as examples/projectors.ptn states).
+        let tolerance =
+            patina_runtime::compare::Tolerance { max_abs: 2e-3, reason: "mip selection at silhouettes".into() };
+        assert!(cmp.passes(&tolerance), "{}: {cmp:?}", shape.name());
+        assert!(cmp.mean_abs < 1e-4, "{}: {cmp:?}", shape.name());
+        report.push(format!("{} {:.1e}", shape.name(), cmp.max_abs));
+    }
+    println!("scene agreement: {}", report.join(", "));
+}
