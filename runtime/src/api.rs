@@ -312,6 +312,38 @@ impl Program {
         self.textures.push((e, p, t));
     }
 
+    /// Adds an entry point that renders material `material` in `scene` (see
+    /// [`patina_compiler::scene::compose_scene`]) and returns its name,
+    /// `<material>_scene`. Values and textures set for the material so far
+    /// carry over; the scene's own values are parameters too (`camera_eye`,
+    /// `light0_color`, ...), so `set` changes them.
+    pub fn add_scene(&mut self, material: &str, scene: &patina_compiler::scene::Scene) -> Result<String, Error> {
+        let (module, entry) =
+            patina_compiler::scene::compose_scene(&self.module, material, scene).map_err(Error::Request)?;
+        Ok(self.adopt(module, material, entry))
+    }
+
+    /// Adds an entry point that bakes channel `channel` of material `material`
+    /// flat (see [`patina_compiler::scene::compose_channel`]) and returns its name.
+    pub fn add_channel(&mut self, material: &str, channel: &str) -> Result<String, Error> {
+        let (module, entry) =
+            patina_compiler::scene::compose_channel(&self.module, material, channel).map_err(Error::Request)?;
+        Ok(self.adopt(module, material, entry))
+    }
+
+    /// Takes a module that extends this one by entry point `entry`, wrapped
+    /// around `material`, whose parameters lead the new one's.
+    fn adopt(&mut self, module: Module, material: &str, entry: usize) -> String {
+        let m = self.module.entry_points.iter().position(|e| e.name == material).unwrap_or(0);
+        let values: Vec<_> = self.values.iter().filter(|v| v.0 == m).map(|(_, p, v)| (entry, *p, v.clone())).collect();
+        let textures: Vec<_> =
+            self.textures.iter().filter(|t| t.0 == m).map(|(_, p, t)| (entry, *p, Arc::clone(t))).collect();
+        self.module = module;
+        self.values.extend(values);
+        self.textures.extend(textures);
+        self.module.entry_points[entry].name.clone()
+    }
+
     /// A request for entry point `entry` at `width` x `height`, with the values set so far.
     pub fn request(&self, entry: &str, width: u32, height: u32) -> Result<Request, Error> {
         let e = self

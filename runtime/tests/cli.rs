@@ -453,3 +453,64 @@ fn the_stdlib_reference_is_current_and_complete() {
         assert!(text.contains(&format!("pub fn {name}(")), "{name} is not in the reference");
     }
 }
+
+#[test]
+fn materials_render_in_scenes_and_bake_channels_from_the_command_line() {
+    let dir = std::env::temp_dir().join(format!("patina-cli-scene-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = dir.join("m.ptn");
+    std::fs::write(
+        &src,
+        "use surface::*;\nmaterial m() -> Surface { surface(color(0.8, 0.4, 0.2), roughness = uv.x) }\n",
+    )
+    .unwrap();
+    let src = src.to_string_lossy().into_owned();
+    let out = |name: &str| dir.join(name).to_string_lossy().into_owned();
+    let lit = out("lit.png");
+    let o = patina(&[
+        "render",
+        &src,
+        "--scene",
+        "torus",
+        "--size",
+        "32",
+        "--camera",
+        "eye=0,2,2:fov=45",
+        "--light",
+        "spot:pos=0,2,1:dir=0,-2,-1:cone=20,35:intensity=6",
+        "--light",
+        "point:pos=1,1,1",
+        "-o",
+        &lit,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(image::open(&lit).unwrap().width(), 32);
+    let rough = out("rough.exr");
+    let o = patina(&["render", &src, "--channel", "roughness", "--size", "8", "-o", &rough]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(&rough).unwrap().to_rgba32f();
+    assert!((img.get_pixel(3, 0)[0] - 3.5 / 8.0).abs() < 1e-6);
+    // Mistakes are errors with exit code 2 that say what is accepted.
+    for (args, says) in [
+        (vec!["--scene", "teapot"], "sphere, plane, cube, torus, quad"),
+        (vec!["--scene", "sphere", "--light", "laser:pos=0,0,0"], "directional, point, spot"),
+        (vec!["--scene", "sphere", "--light", "spot:cone=40,30"], "inner < outer"),
+        (vec!["--scene", "sphere", "--light", "point:filter=nothing"], "no entry point `nothing`"),
+        (vec!["--scene", "sphere", "--camera", "eye=0,0,0:target=0,0,0"], "same point"),
+        (vec!["--channel", "gloss"], "base_color, alpha"),
+        (vec!["--scene", "sphere", "--channel", "alpha"], "not both"),
+    ] {
+        let mut a = vec!["render", src.as_str(), "--size", "8", "-o"];
+        let o_path = out("bad.png");
+        a.push(&o_path);
+        a.extend(args.iter().copied());
+        let o = patina(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    // A scene needs a material.
+    let o = patina(&["render", &case("ok/marble.ptn"), "--scene", "sphere", "-o", &out("x.png")]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a material"));
+}

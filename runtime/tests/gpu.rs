@@ -241,3 +241,31 @@ fn every_scene_shape_renders_the_same_on_both_backends() {
     }
     println!("scene agreement: {}", report.join(", "));
 }
+
+#[test]
+fn the_api_renders_a_material_in_a_scene_on_both_backends() {
+    use patina_compiler::scene::{Scene, Shape};
+    let Some(_) = gpu() else { return };
+    let runtime = Runtime::new().unwrap();
+    let mut program = Program::compile(
+        "m.ptn",
+        "use surface::*;\nmaterial m(tint: color = color(0.5)) -> Surface { surface(tint, roughness = 0.4) }",
+    )
+    .unwrap();
+    program.set("tint", [0.9, 0.2, 0.1]).unwrap();
+    let name = program.add_scene("m", &Scene::new(Shape::Torus)).unwrap();
+    assert_eq!(name, "m_scene");
+    // The scene's values are parameters like any other.
+    program.set("light0_color", [2.0, 2.0, 2.0]).unwrap();
+    let r = program.request(&name, 48, 48).unwrap();
+    let cpu = program.render(&runtime, Backend::Cpu, &r).unwrap();
+    let on_gpu = program.render(&runtime, Backend::Gpu, &r).unwrap();
+    let c = compare(&cpu, &on_gpu);
+    assert!(c.max_abs < 1e-4, "{c:?}");
+    // The tint set before the scene was added carries over: red dominates where the torus is lit.
+    let brightest = cpu.pixels.iter().max_by(|a, b| a[0].total_cmp(&b[0])).unwrap();
+    assert!(brightest[0] > 2.0 * brightest[1], "{brightest:?}");
+    let roughness = program.add_channel("m", "roughness").unwrap();
+    let img = program.render(&runtime, Backend::Cpu, &program.request(&roughness, 4, 4).unwrap()).unwrap();
+    assert!((img.pixels[0][0] - 0.4).abs() < 1e-6);
+}

@@ -309,3 +309,34 @@ fn scenes_need_materials_and_check_their_names() {
     let err = compose_scene(&clash, "m", &Scene::new(Shape::Sphere)).unwrap_err();
     assert!(err.contains("`ambient`"), "{err}");
 }
+
+#[test]
+fn coverage_preserving_mips_keep_distant_leaves_that_plain_mips_lose() {
+    // The leaf_card example: both halves of the ground hold the same fronds; the left half's image is
+    // bound `in srgb_cutout`, the right half's `in srgb`. Count frond pixels per band of rows, far to near.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    let src = std::fs::read_to_string(dir.join("leaf_card.ptn")).unwrap();
+    let module = check(&src);
+    let n = 128u32;
+    let (m, i) = patina_runtime::scene::prepare_declared(&module, 0, &src, n, n).unwrap().unwrap();
+    let textures = patina_runtime::render::bind_declared(&m, i, &src, &dir, false, &[]).unwrap();
+    let img = render_cpu(&m, &Request { textures, ..Request::new(i, n, n) }).unwrap();
+    let sky = img.pixels[0];
+    let band = |rows: std::ops::Range<u32>, left: bool| {
+        rows.flat_map(|y| (0..n / 2).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let p = img.pixels[(y * n + if left { x } else { x + n / 2 }) as usize];
+                (p[1] - sky[1]).abs() > 0.02
+            })
+            .count()
+    };
+    let mut report = Vec::new();
+    for rows in [48..64, 64..80, 80..96, 96..112, 112..128] {
+        report.push((rows.start, band(rows.clone(), true), band(rows, false)));
+    }
+    // Near the camera the two halves match; far away plain mips lose most of the fronds, corrected ones keep them.
+    let (_, near_l, near_r) = report[4];
+    assert!(near_l.abs_diff(near_r) * 10 <= near_l, "{report:?}");
+    let (far_l, far_r) = (report[0].1 + report[1].1, report[0].2 + report[1].2);
+    assert!(far_l > 40 && far_r * 4 < far_l, "{report:?}");
+}
