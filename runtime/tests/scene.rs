@@ -149,7 +149,9 @@ fn brdf(base: [f64; 3], metallic: f64, roughness: f64, n: [f64; 3], v: [f64; 3],
 
 #[test]
 fn the_shading_model_is_lambert_plus_ggx() {
-    let cases: [([f64; 3], f64, f64, [f64; 3], [f64; 3]); 5] = [
+    // Base colour, metallic, roughness, and the view and light directions in tangent space.
+    type Case = ([f64; 3], f64, f64, [f64; 3], [f64; 3]);
+    let cases: [Case; 5] = [
         ([1.0, 1.0, 1.0], 0.0, 1.0, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]),
         ([0.8, 0.5, 0.2], 0.0, 0.3, [0.3, 0.2, 0.9], [-0.4, 0.1, 0.8]),
         ([0.9, 0.7, 0.3], 1.0, 0.2, [0.1, 0.0, 1.0], [0.0, 0.3, 0.9]),
