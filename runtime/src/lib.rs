@@ -3,6 +3,7 @@
 //! The `patina` command line is built on it.
 
 pub mod api;
+pub mod bake;
 pub mod blocks;
 pub mod compare;
 pub mod gpu;

@@ -132,6 +132,49 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Bake an entry point (or a material's channel) into a texture file: a
+    /// mip chain, uncompressed or BC1-BC7, as DDS, KTX2, PNG or EXR.
+    Bake {
+        /// Source file (`.ptn`).
+        file: PathBuf,
+        /// The entry point; default: the only one (or the material).
+        #[arg(long)]
+        entry: Option<String>,
+        /// Bake this channel of a material: base_color, roughness, normal, ...
+        #[arg(long)]
+        channel: Option<String>,
+        /// N, WxH, or WxHxD for a volume.
+        #[arg(long, default_value = "512")]
+        size: String,
+        /// Build and store the full mip chain (in linear light).
+        #[arg(long)]
+        mips: bool,
+        /// rgba8, rgba8-srgb, rgba16f, rgba32f, bc1, bc1-srgb, bc3, bc3-srgb, bc4, bc5, bc6h, bc7, bc7-srgb;
+        /// default: from the output and the content (colour bc7-srgb, one channel bc4, normals bc5).
+        #[arg(long)]
+        format: Option<String>,
+        /// Store colour as YCoCg in BC3, luma in alpha (decode with `tex::decode_ycocg`).
+        #[arg(long)]
+        ycocg: bool,
+        /// Alpha-tested content: every mip level keeps level 0's coverage at alpha 0.5.
+        #[arg(long)]
+        cutout: bool,
+        /// Print PSNR, size and bits per texel of every level.
+        #[arg(long)]
+        report: bool,
+        /// Where to render.
+        #[arg(long, value_enum, default_value_t = RenderBackend::Cpu)]
+        backend: RenderBackend,
+        /// Set a parameter: NAME=VALUE (repeatable).
+        #[arg(long = "set", value_name = "NAME=VALUE")]
+        set: Vec<String>,
+        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
+        #[arg(long = "bind", value_name = "NAME=FILE")]
+        bind: Vec<String>,
+        /// Output: .dds or .ktx2 (every level), .png or .exr (level 0, decoded).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// List the GPU adapters wgpu can see, best first.
     Adapters,
     /// Render every example in a directory to `DIR/ref/NAME.png` (256x256; a volume
@@ -769,6 +812,160 @@ fn render(
     write_image(&image, output, format)
 }
 
+/// The options of `patina bake` beyond those it shares with `render`.
+struct BakeArgs {
+    channel: Option<String>,
+    mips: bool,
+    format: Option<String>,
+    ycocg: bool,
+    cutout: bool,
+    report: bool,
+    backend: RenderBackend,
+}
+
+fn bake(
+    path: &Path,
+    entry: Option<&str>,
+    size: &str,
+    (sets, binds): (&[String], &[String]),
+    args: &BakeArgs,
+    output: &Path,
+) -> ExitCode {
+    use patina_runtime::bake::{Format, Options};
+    let (mut compilation, mut index) = match load_entry(path, entry) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let volume = compilation.module.entry_points[index].kind == patina_compiler::ast::EntryKind::Volume;
+    let ext = output.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let result = (|| -> Result<(patina_runtime::render::Request, Format), String> {
+        if !["dds", "ktx2", "png", "exr"].contains(&ext.as_str()) {
+            return Err(format!("cannot tell the file type from {}; use .dds, .ktx2, .png or .exr", output.display()));
+        }
+        let (w, h, d) = parse_size(size, volume)?;
+        // Only the channel: a bake is flat, whatever scene the source declares.
+        let scene = SceneArgs { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneArgs::default() };
+        apply_scene(&mut compilation, &mut index, &scene, (w, h))?;
+        let module = &compilation.module;
+        let ep = &module.entry_points[index];
+        let format = match &args.format {
+            Some(f) => Format::from_name(f)?,
+            None if args.ycocg => Format::Bc3,
+            None => match ext.as_str() {
+                "exr" => Format::Rgba32f,
+                "png" if ep.output_is_color => Format::Rgba8Srgb,
+                "png" => Format::Rgba8,
+                _ if args.channel.as_deref() == Some("normal") => Format::Bc5,
+                _ if patina_runtime::interp::words(module, ep.output) == 1 => Format::Bc4,
+                _ if ep.output_is_color => Format::Bc7Srgb,
+                _ => Format::Bc7,
+            },
+        };
+        if ext == "png" && !matches!(format, Format::Rgba8 | Format::Rgba8Srgb) && format.block().is_none() {
+            return Err(format!("a PNG holds 8-bit texels, not {}", format.name()));
+        }
+        let overrides = parse_sets(module, index, sets)?;
+        let textures = parse_binds(&compilation, path, index, binds)?;
+        let request = patina_runtime::render::Request {
+            depth: d,
+            overrides,
+            textures,
+            ..patina_runtime::render::Request::new(index, w, h)
+        };
+        Ok((request, format))
+    })();
+    let (request, format) = match result {
+        Ok(x) => x,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let module = &compilation.module;
+    let gpu = match open_gpu(args.backend, false) {
+        Ok(g) => g,
+        Err(code) => return code,
+    };
+    let image = match &gpu {
+        Some(gpu) => render_gpu(gpu, module, &request, false),
+        None => render_cpu_progress(module, &request),
+    };
+    let image = match image {
+        Ok(i) => i,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let progress = |done: usize, total: usize| {
+        if show {
+            let _ = write!(std::io::stderr(), "\rencoding level {done}/{total}");
+            if done == total {
+                say_err!("");
+            }
+        }
+    };
+    let options = Options { format, mips: args.mips, ycocg: args.ycocg, cutout: args.cutout };
+    let baked = match patina_runtime::bake::bake(&image, &options, &progress) {
+        Ok(b) => b,
+        Err(e) => {
+            say_err!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if args.report {
+        match patina_runtime::bake::report(&baked) {
+            Ok(rows) => {
+                let mut out = std::io::stdout().lock();
+                let what = if args.ycocg { "YCoCg in bc3, PSNR of the RGB it decodes to" } else { format.name() };
+                let _ = writeln!(out, "level  size            bytes  bits/texel  PSNR dB  ({what})");
+                for r in rows {
+                    let size = if r.depth > 1 {
+                        format!("{}x{}x{}", r.width, r.height, r.depth)
+                    } else {
+                        format!("{}x{}", r.width, r.height)
+                    };
+                    let psnr = if r.psnr.is_finite() { format!("{:.2}", r.psnr) } else { "exact".into() };
+                    let _ = writeln!(
+                        out,
+                        "{:>5}  {size:<12} {:>8}  {:>10.2}  {psnr:>7}",
+                        r.level, r.bytes, r.bits_per_texel
+                    );
+                }
+            }
+            Err(e) => {
+                say_err!("error: {e}");
+                return ExitCode::from(1);
+            }
+        }
+    }
+    let bytes = match ext.as_str() {
+        "dds" => patina_runtime::bake::to_dds(&baked),
+        "ktx2" => patina_runtime::bake::to_ktx2(&baked),
+        _ => {
+            // Level 0 as a texture bound from the baked file would read it.
+            let pixels = match patina_runtime::bake::level0_linear(&baked) {
+                Ok(p) => p,
+                Err(e) => {
+                    say_err!("error: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            let img = patina_runtime::render::Image { pixels, depth: image.depth, ..image.clone() };
+            let f = if ext == "png" { ImageFormat::Png } else { ImageFormat::Exr };
+            return write_image(&img, output, f);
+        }
+    };
+    match bytes.and_then(|b| std::fs::write(output, b).map_err(|e| format!("cannot write {}: {e}", output.display()))) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            say_err!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 /// Writes an image: a volume as a grid of slices, row by row from the top-left.
 fn write_image(image: &patina_runtime::render::Image, output: &Path, format: ImageFormat) -> ExitCode {
     use patina_runtime::render::FileFormat;
@@ -1157,6 +1354,24 @@ fn main() -> ExitCode {
         }
         Command::Diff { file, entry, size, set, bind, time, scene, heatmap, json } => {
             diff(&file, entry.as_deref(), &size, (&set, &bind, &scene), time, heatmap.as_deref(), json)
+        }
+        Command::Bake {
+            file,
+            entry,
+            channel,
+            size,
+            mips,
+            format,
+            ycocg,
+            cutout,
+            report,
+            backend,
+            set,
+            bind,
+            output,
+        } => {
+            let options = BakeArgs { channel, mips, format, ycocg, cutout, report, backend };
+            bake(&file, entry.as_deref(), &size, (&set, &bind), &options, &output)
         }
         Command::Adapters => adapters(),
         Command::Gallery { dir, markdown } => gallery(&dir, markdown),

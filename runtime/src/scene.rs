@@ -198,7 +198,7 @@ pub fn prepare(
         return Err(format!("`{}` is not a material: --scene and --channel render materials", ep.name));
     }
     if let Some(channel) = &options.channel {
-        if options.scene.is_some() {
+        if options.scene.as_deref().is_some_and(|s| s != "flat") {
             return Err("choose --scene or --channel, not both".into());
         }
         return compose_channel(module, &ep.name, channel).map(Some);
