@@ -153,8 +153,17 @@ fn level_bytes(block: Block, w: u32, h: u32, k: u32) -> usize {
     lw.div_ceil(4) as usize * lh.div_ceil(4) as usize * block.bytes()
 }
 
+/// The uncompressed RGBA texel formats [`read_dds`] reads: bytes per texel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Plain {
+    F32,
+    F16,
+    Unorm8,
+}
+
 /// Reads a DDS file: a 2D image or an array of them, block-compressed (BC1-BC7,
-/// DXT1/3/5, every mip level the file has) or 32-bit float RGBA (level 0).
+/// DXT1/3/5, every mip level the file has) or RGBA in 32-bit or 16-bit floats
+/// or 8-bit unorm (level 0).
 pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     use ddsfile::{D3DFormat, DxgiFormat};
     let dds = ddsfile::Dds::read(bytes).map_err(|e| format!("not a valid DDS file: {e}"))?;
@@ -164,6 +173,8 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     }
     let layers = dds.get_num_array_layers().max(1);
     crate::texture::check_size(w, h, layers)?;
+    let mut plain = Plain::F32;
+    let mut plain_srgb = false;
     let block = match (dds.get_dxgi_format(), dds.get_d3d_format()) {
         (Some(f), _) => match f {
             DxgiFormat::BC1_UNorm | DxgiFormat::BC1_Typeless => Some((Block::Bc1, false)),
@@ -181,14 +192,23 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
             DxgiFormat::BC7_UNorm | DxgiFormat::BC7_Typeless => Some((Block::Bc7, false)),
             DxgiFormat::BC7_UNorm_sRGB => Some((Block::Bc7, true)),
             DxgiFormat::R32G32B32A32_Float => None,
-            other => return Err(format!("DDS format {other:?} is not read (BC1-BC7 or 32-bit float RGBA)")),
+            DxgiFormat::R16G16B16A16_Float => {
+                plain = Plain::F16;
+                None
+            }
+            DxgiFormat::R8G8B8A8_UNorm | DxgiFormat::R8G8B8A8_UNorm_sRGB => {
+                plain = Plain::Unorm8;
+                plain_srgb = f == DxgiFormat::R8G8B8A8_UNorm_sRGB;
+                None
+            }
+            other => return Err(format!("DDS format {other:?} is not read (BC1-BC7, or RGBA in f32, f16 or 8 bits)")),
         },
         (None, Some(f)) => match f {
             D3DFormat::DXT1 => Some((Block::Bc1, false)),
             D3DFormat::DXT3 => Some((Block::Bc2, false)),
             D3DFormat::DXT5 => Some((Block::Bc3, false)),
             D3DFormat::A32B32G32R32F => None,
-            other => return Err(format!("DDS format {other:?} is not read (BC1-BC7 or 32-bit float RGBA)")),
+            other => return Err(format!("DDS format {other:?} is not read (BC1-BC7, or RGBA in f32, f16 or 8 bits)")),
         },
         (None, None) => return Err("the DDS file's pixel format is not one patina reads".into()),
     };
@@ -213,13 +233,22 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
             let mut texels = Vec::with_capacity(n * layers as usize);
             for layer in 0..layers {
                 let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
-                let bytes = data.get(..n * 16).ok_or("the DDS file is truncated")?;
-                texels.extend(bytes.chunks_exact(16).map(|t| {
-                    std::array::from_fn(|c| f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]))
+                let size = match plain {
+                    Plain::F32 => 16,
+                    Plain::F16 => 8,
+                    Plain::Unorm8 => 4,
+                };
+                let bytes = data.get(..n * size).ok_or("the DDS file is truncated")?;
+                texels.extend(bytes.chunks_exact(size).map(|t| -> [f32; 4] {
+                    std::array::from_fn(|c| match plain {
+                        Plain::F32 => f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]),
+                        Plain::F16 => half::f16::from_le_bytes([t[2 * c], t[2 * c + 1]]).to_f32(),
+                        Plain::Unorm8 => f32::from(t[c]) / 255.0,
+                    })
                 }));
             }
             DdsContent::Float(texels)
         }
     };
-    Ok(Dds { width: w, height: h, layers, srgb: block.is_some_and(|(_, s)| s), content })
+    Ok(Dds { width: w, height: h, layers, srgb: block.is_some_and(|(_, s)| s) || plain_srgb, content })
 }
