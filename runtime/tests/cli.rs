@@ -514,3 +514,52 @@ fn materials_render_in_scenes_and_bake_channels_from_the_command_line() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a material"));
 }
+
+#[test]
+fn bake_writes_textures_reports_their_quality_and_refuses_bad_options() {
+    let dir = std::env::temp_dir().join(format!("patina-cli-bake-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = |name: &str| dir.join(name).to_string_lossy().into_owned();
+    let marble = repo().join("examples/marble.ptn").to_string_lossy().into_owned();
+    // The default for colour in a DDS is BC7 with sRGB; the report has a line per level.
+    let dds = out("m.dds");
+    let o = patina(&["bake", &marble, "--size", "64", "--mips", "--report", "-o", &dds]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(report.contains("(bc7-srgb)") && report.lines().count() == 8, "{report}");
+    let f = ddsfile::Dds::read(&mut &std::fs::read(&dds).unwrap()[..]).unwrap();
+    assert_eq!((f.get_width(), f.get_num_mipmap_levels()), (64, 7));
+    // A one-channel volume becomes a BC4 3D KTX2; it binds back.
+    let smoke = repo().join("examples/smoke.ptn").to_string_lossy().into_owned();
+    let ktx = out("s.ktx2");
+    let o = patina(&["bake", &smoke, "--size", "16x16x8", "--mips", "-o", &ktx]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&ktx).unwrap();
+    let r = ktx2::Reader::new(&bytes[..]).unwrap();
+    assert_eq!((r.header().format, r.header().pixel_depth), (Some(ktx2::Format::BC4_UNORM_BLOCK), 8));
+    // A PNG of a compressed bake shows what the blocks decode to.
+    let png = out("m_bc1.png");
+    let o = patina(&["bake", &marble, "--size", "32", "--format", "bc1-srgb", "-o", &png]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(image::open(&png).unwrap().width(), 32);
+    for (args, says) in [
+        (vec!["--format", "bc9"], "bc1, bc1-srgb"),
+        (vec!["--format", "bc7", "--ycocg"], "bc3"),
+        (vec!["--format", "rgba16f", "-o", "x.png"], "8-bit"),
+        (vec!["-o", "x.tga"], ".dds, .ktx2, .png or .exr"),
+        (vec!["--channel", "roughness"], "not a material"),
+    ] {
+        let mut a = vec!["bake", marble.as_str(), "--size", "8"];
+        let default_out = out("bad.dds");
+        if !args.contains(&"-o") {
+            a.extend(["-o", default_out.as_str()]);
+        }
+        let joined: Vec<String> =
+            args.iter().map(|s| if s.starts_with("x.") { out(s) } else { s.to_string() }).collect();
+        a.extend(joined.iter().map(String::as_str));
+        let o = patina(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

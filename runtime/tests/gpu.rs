@@ -269,3 +269,35 @@ fn the_api_renders_a_material_in_a_scene_on_both_backends() {
     let img = program.render(&runtime, Backend::Cpu, &program.request(&roughness, 4, 4).unwrap()).unwrap();
     assert!((img.pixels[0][0] - 0.4).abs() < 1e-6);
 }
+
+#[test]
+fn baked_textures_bind_back_and_sample_alike_on_both_backends() {
+    use patina_runtime::bake::{bake, to_ktx2, Format, Options};
+    let Some(gpu) = gpu() else { return };
+    let marble = checked(include_str!("../../examples/marble.ptn"));
+    let r = patina_runtime::Request::new(0, 64, 64);
+    // The render that is baked is the GPU's here: it matches the interpreter's.
+    let p = patina_runtime::gpu::pipeline(gpu, &marble.module, 0).unwrap();
+    let (image, _) = patina_runtime::gpu::render(gpu, &marble.module, &p, &r).unwrap();
+    let on_cpu = patina_runtime::render::render_cpu(&marble.module, &r).unwrap();
+    assert!(compare(&on_cpu, &image).max_abs < 1e-4);
+    let sampler =
+        checked("use tex::*;\ntexture t(img: texture2d in srgb) -> color { sample(img, uv * 1.5 + 0.1).rgb }");
+    for format in [Format::Bc7Srgb, Format::Bc1Srgb, Format::Rgba8Srgb] {
+        let baked = bake(&image, &Options { format, mips: true, ycocg: false, cutout: false }, &|_, _| {}).unwrap();
+        let path = std::env::temp_dir().join(format!("patina-gpu-bake-{}-{}.ktx2", std::process::id(), format.name()));
+        std::fs::write(&path, to_ktx2(&baked).unwrap()).unwrap();
+        let t = patina_runtime::texture::Texture::load(&path, patina_compiler::tir::ColorSpace::Srgb).unwrap();
+        let req = patina_runtime::Request {
+            textures: vec![(0, std::sync::Arc::new(t))],
+            ..patina_runtime::Request::new(0, 48, 48)
+        };
+        let cpu = patina_runtime::render::render_cpu(&sampler.module, &req).unwrap();
+        let p = patina_runtime::gpu::pipeline(gpu, &sampler.module, 0).unwrap();
+        let (g, timing) = patina_runtime::gpu::render(gpu, &sampler.module, &p, &req).unwrap();
+        let c = compare(&cpu, &g);
+        // Blocks the GPU decodes itself may round blends by 1/255 (2.3/255 once sRGB-decoded), as stated for BC files.
+        let tolerance = if format.block().is_some() && timing.native_textures > 0 { 2.5 / 255.0 } else { 1e-4 };
+        assert!(c.max_abs <= tolerance, "{format:?}: {c:?}");
+    }
+}
