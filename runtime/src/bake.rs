@@ -188,6 +188,9 @@ pub struct LevelReport {
     pub bits_per_texel: f64,
     /// Against the level before encoding; infinite when equal.
     pub psnr: f64,
+    /// Mean SSIM over 8 x 8 windows (the `image-compare` crate) of the 8-bit
+    /// stored values, the lowest of the channels; for 2D levels of 8 x 8 and up.
+    pub ssim: Option<f64>,
 }
 
 fn srgb_encode(c: f32) -> f32 {
@@ -399,6 +402,11 @@ pub fn report(baked: &Baked) -> Result<Vec<LevelReport>, String> {
             }
         }
         let count = (reference.len() * channels.len()) as f64;
+        let ssim = if r.depth == 1 && r.width >= 8 && r.height >= 8 {
+            ssim(r.width, r.height, &reference, &decoded, channels.len())
+        } else {
+            None
+        };
         let mse = sq / count;
         let texels = r.width as usize * r.height as usize * r.depth as usize;
         out.push(LevelReport {
@@ -409,9 +417,27 @@ pub fn report(baked: &Baked) -> Result<Vec<LevelReport>, String> {
             bytes: baked.levels[i].len(),
             bits_per_texel: baked.levels[i].len() as f64 * 8.0 / texels as f64,
             psnr: if mse == 0.0 { f64::INFINITY } else { 10.0 * (1.0 / mse).log10() },
+            ssim,
         });
     }
     Ok(out)
+}
+
+/// SSIM of two images' first `channels` channels, quantized to 8 bits: grey
+/// for one channel, else the lowest of red, green and blue (blue is zero in
+/// both for two channels).
+fn ssim(w: u32, h: u32, a: &[[f32; 4]], b: &[[f32; 4]], channels: usize) -> Option<f64> {
+    use image_compare::Algorithm;
+    if channels == 1 {
+        let grey = |t: &[[f32; 4]]| image::GrayImage::from_raw(w, h, t.iter().map(|p| unorm8(p[0])).collect());
+        let (x, y) = (grey(a)?, grey(b)?);
+        return image_compare::gray_similarity_structure(&Algorithm::MSSIMSimple, &x, &y).ok().map(|s| s.score);
+    }
+    let rgb = |t: &[[f32; 4]]| {
+        image::RgbImage::from_raw(w, h, t.iter().flat_map(|p| [0, 1, 2].map(|k| unorm8(p[k]))).collect())
+    };
+    let (x, y) = (rgb(a)?, rgb(b)?);
+    image_compare::rgb_similarity_structure(&Algorithm::MSSIMSimple, &x, &y).ok().map(|s| s.score)
 }
 
 /// The baked texture as a DDS file (DX10 header; a volume as a 3D texture).

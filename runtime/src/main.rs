@@ -919,7 +919,7 @@ fn bake(
             Ok(rows) => {
                 let mut out = std::io::stdout().lock();
                 let what = if args.ycocg { "YCoCg in bc3, PSNR of the RGB it decodes to" } else { format.name() };
-                let _ = writeln!(out, "level  size            bytes  bits/texel  PSNR dB  ({what})");
+                let _ = writeln!(out, "level  size            bytes  bits/texel  PSNR dB    SSIM  ({what})");
                 for r in rows {
                     let size = if r.depth > 1 {
                         format!("{}x{}x{}", r.width, r.height, r.depth)
@@ -927,9 +927,10 @@ fn bake(
                         format!("{}x{}", r.width, r.height)
                     };
                     let psnr = if r.psnr.is_finite() { format!("{:.2}", r.psnr) } else { "exact".into() };
+                    let ssim = r.ssim.map_or("-".to_string(), |s| format!("{s:.4}"));
                     let _ = writeln!(
                         out,
-                        "{:>5}  {size:<12} {:>8}  {:>10.2}  {psnr:>7}",
+                        "{:>5}  {size:<12} {:>8}  {:>10.2}  {psnr:>7}  {ssim:>6}",
                         r.level, r.bytes, r.bits_per_texel
                     );
                 }

@@ -89,18 +89,21 @@ fn every_format_is_written_as_dds_and_ktx2_and_read_back() {
 #[test]
 fn compressed_marble_keeps_its_quality_floors() {
     // Floors set from measurement (`patina bake examples/marble.ptn --size 512 --format F --report`), 2-3 dB
-    // below what was measured: BC7 56.1 dB, BC1 41.5, BC3 42.8, YCoCg in BC3 43.5, rgba8 62.2 (sRGB formats).
+    // below what was measured: BC7 56.1 dB, BC1 41.5, BC3 42.8, YCoCg in BC3 43.5, rgba8 62.2 (sRGB formats);
+    // SSIM measured 0.996, 0.909, 0.909, 0.979, 1.000.
     let image = example("marble.ptn", 512, 512, 1);
-    for (format, ycocg, floor) in [
-        (Format::Bc7Srgb, false, 53.0),
-        (Format::Bc1Srgb, false, 39.0),
-        (Format::Bc3Srgb, false, 40.0),
-        (Format::Bc3, true, 41.0),
-        (Format::Rgba8Srgb, false, 58.0),
+    for (format, ycocg, floor, ssim_floor) in [
+        (Format::Bc7Srgb, false, 53.0, 0.99),
+        (Format::Bc1Srgb, false, 39.0, 0.88),
+        (Format::Bc3Srgb, false, 40.0, 0.88),
+        (Format::Bc3, true, 41.0, 0.96),
+        (Format::Rgba8Srgb, false, 58.0, 0.999),
     ] {
         let b = bake(&image, &Options { format, mips: true, ycocg, cutout: false }, &|_, _| {}).unwrap();
         let r = report(&b).unwrap();
         assert!(r[0].psnr > floor, "{format:?} ycocg {ycocg}: {:.2} dB at level 0, floor {floor}", r[0].psnr);
+        let ssim = r[0].ssim.unwrap();
+        assert!(ssim > ssim_floor, "{format:?} ycocg {ycocg}: SSIM {ssim:.4}, floor {ssim_floor}");
         // Smaller levels are still compressed reasonably (they are smoother, but have fewer texels per block).
         assert!(r[3].psnr > floor - 6.0, "{format:?}: level 3 {:.2} dB", r[3].psnr);
         let bits = if format == Format::Bc1Srgb {
