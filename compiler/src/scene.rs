@@ -194,6 +194,7 @@ pub fn compose_channel(module: &Module, material: &str, channel: &str) -> Result
 pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(Module, usize), String> {
     use crate::tir::BinaryOp;
     let mi = material_index(module, material)?;
+    check_scene(scene)?;
     let mut out = module.clone();
     let ep = out.entry_points[mi].clone();
     let types: Vec<TypeId> = ep.params.iter().map(|p| p.ty).collect();
@@ -243,6 +244,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     let mut filters: Vec<(String, FunctionId, u32, usize)> = Vec::new();
     for l in &scene.lights {
         let Some(name) = &l.filter else { continue };
+        if l.kind == LightKind::Directional {
+            return Err(format!("the filter `{name}` needs a spot light (a gobo) or a point light (a cube map)"));
+        }
         if filters.iter().any(|f| &f.0 == name) {
             continue;
         }
@@ -255,8 +259,13 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
         if fe.kind != EntryKind::Texture {
             return Err(format!("the light filter `{name}` must be a `texture` entry point"));
         }
-        if l.kind == LightKind::Directional {
-            return Err(format!("the filter `{name}` needs a spot light (a gobo) or a point light (a cube map)"));
+        let size = match out.ty(fe.output) {
+            Type::Scalar(_) => 1,
+            Type::Vector { size, .. } => size,
+            _ => 0,
+        };
+        if size == 2 {
+            return Err(format!("the light filter `{name}` returns a vec2; a filter returns float, color or vec4"));
         }
         let offset = params.len() as u32;
         for p in &fe.params {
@@ -360,6 +369,33 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     b.ret(pixel);
     let f = b.f;
     finish(out, f, params, v3t, true, ep.doc.clone())
+}
+
+/// Refuses scenes whose shading would divide by zero or normalize a zero vector.
+fn check_scene(scene: &Scene) -> Result<(), String> {
+    let finite = |v: &[f32]| v.iter().all(|c| c.is_finite());
+    let c = &scene.camera;
+    if !finite(&c.eye) || !finite(&c.target) || c.eye == c.target {
+        return Err("the camera's eye and target must be two different, finite points".into());
+    }
+    if !(1.0..=170.0).contains(&c.fov) {
+        return Err(format!("the camera's field of view must be 1 to 170 degrees, not {}", c.fov));
+    }
+    if !(scene.aspect.is_finite() && scene.aspect > 0.0) {
+        return Err(format!("the aspect ratio must be positive, not {}", scene.aspect));
+    }
+    for (i, l) in scene.lights.iter().enumerate() {
+        if !finite(&l.position) || !finite(&l.direction) || !finite(&l.color) {
+            return Err(format!("light {i} has a value that is not finite"));
+        }
+        if l.kind != LightKind::Point && l.direction.iter().all(|c| *c == 0.0) {
+            return Err(format!("light {i} has no direction"));
+        }
+        if l.kind == LightKind::Spot && !(0.0 <= l.cone[0] && l.cone[0] < l.cone[1] && l.cone[1] < 90.0) {
+            return Err(format!("spot light {i} needs 0 <= inner < outer < 90 degrees, got {:?}", l.cone));
+        }
+    }
+    Ok(())
 }
 
 /// Adds the built function as entry point `name` and checks the module again.

@@ -99,7 +99,10 @@ impl Validator<'_> {
             Expr::Binary { op, left, right } => self.binary(e, *op, *left, *right),
             Expr::Call { function, args, inputs } => {
                 self.call(e, *function, args);
-                for (b, v) in inputs {
+                for (k, (b, v)) in inputs.iter().enumerate() {
+                    if b.is_uniform() || inputs[..k].iter().any(|(c, _)| c == b) {
+                        self.fail(Some(e), format!("input `{}` replaced twice, or a uniform input replaced", b.name()));
+                    }
                     if self.ty(*v) != b.ty() {
                         self.fail(Some(e), format!("input `{}` replaced by a {}", b.name(), name(f.expr_type(*v))));
                     }

@@ -424,8 +424,8 @@ pub fn report(baked: &Baked) -> Result<Vec<LevelReport>, String> {
 }
 
 /// SSIM of two images' first `channels` channels, quantized to 8 bits: grey
-/// for one channel, else the lowest of red, green and blue (blue is zero in
-/// both for two channels).
+/// for one channel, else the lowest of red, green and blue (channels the
+/// format does not keep are set to zero in both).
 fn ssim(w: u32, h: u32, a: &[[f32; 4]], b: &[[f32; 4]], channels: usize) -> Option<f64> {
     use image_compare::Algorithm;
     if channels == 1 {
@@ -434,7 +434,8 @@ fn ssim(w: u32, h: u32, a: &[[f32; 4]], b: &[[f32; 4]], channels: usize) -> Opti
         return image_compare::gray_similarity_structure(&Algorithm::MSSIMSimple, &x, &y).ok().map(|s| s.score);
     }
     let rgb = |t: &[[f32; 4]]| {
-        image::RgbImage::from_raw(w, h, t.iter().flat_map(|p| [0, 1, 2].map(|k| unorm8(p[k]))).collect())
+        let kept = |p: &[f32; 4], k: usize| if k < channels { unorm8(p[k]) } else { 0 };
+        image::RgbImage::from_raw(w, h, t.iter().flat_map(|p| [0, 1, 2].map(|k| kept(p, k))).collect())
     };
     let (x, y) = (rgb(a)?, rgb(b)?);
     image_compare::rgb_similarity_structure(&Algorithm::MSSIMSimple, &x, &y).ok().map(|s| s.score)

@@ -515,10 +515,6 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), 
     }
 }
 
-/// Loads the images for the texture parameters of entry point `entry`: those
-/// the source's `// bind: NAME=PATH` lines name (relative to the source file),
-/// replaced by `--bind NAME=FILE`, each decoded in the colour space its
-/// parameter declares.
 /// The scene renderer's options (see `patina_runtime::scene`).
 #[derive(clap::Args, Debug, Clone, Default)]
 struct SceneArgs {
@@ -563,7 +559,11 @@ fn apply_scene(
     };
     let is_material = compilation.module.entry_points[*index].kind == patina_compiler::ast::EntryKind::Material;
     // Declared options belong to the file's material; given ones are checked whatever the entry.
-    let options = if is_material { SceneOptions::declared(source).overridden_by(&given) } else { given };
+    let options = if is_material { SceneOptions::declared(source).overridden_by(&given) } else { given.clone() };
+    let lit = options.channel.is_none() && options.scene.as_deref().is_some_and(|s| s != "flat");
+    if given.has_scene_details() && !lit {
+        return Err("--camera, --light, --ambient and --background need a --scene".into());
+    }
     if let Some((module, i)) = prepare(&compilation.module, *index, &options, width, height)? {
         compilation.module = module;
         *index = i;
@@ -571,6 +571,10 @@ fn apply_scene(
     Ok(())
 }
 
+/// Loads the images for the texture parameters of entry point `entry`: those
+/// the source's `// bind: NAME=PATH` lines name (relative to the source file),
+/// replaced by `--bind NAME=FILE`, each decoded in the colour space its
+/// parameter declares.
 fn parse_binds(
     compilation: &patina_compiler::Compilation,
     source_path: &Path,
@@ -846,6 +850,8 @@ fn bake(
         // Only the channel: a bake is flat, whatever scene the source declares.
         let scene = SceneArgs { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneArgs::default() };
         apply_scene(&mut compilation, &mut index, &scene, (w, h))?;
+        // Only the command line's channel counts: a bake ignores a source's declared preview.
+        let normal_map = args.channel.as_deref() == Some("normal");
         let module = &compilation.module;
         let ep = &module.entry_points[index];
         let format = match &args.format {
@@ -855,7 +861,7 @@ fn bake(
                 "exr" => Format::Rgba32f,
                 "png" if ep.output_is_color => Format::Rgba8Srgb,
                 "png" => Format::Rgba8,
-                _ if args.channel.as_deref() == Some("normal") => Format::Bc5,
+                _ if normal_map => Format::Bc5,
                 _ if patina_runtime::interp::words(module, ep.output) == 1 => Format::Bc4,
                 _ if ep.output_is_color => Format::Bc7Srgb,
                 _ => Format::Bc7,

@@ -54,16 +54,27 @@ impl SceneOptions {
         o
     }
 
-    /// These options, with those of `over` replacing them where given.
+    /// These options, with those of `over` replacing them where given. A
+    /// scene given replaces a declared channel and a channel given a declared
+    /// scene: they are two ways of rendering a material.
     pub fn overridden_by(&self, over: &SceneOptions) -> SceneOptions {
+        let (scene, channel) = match (&over.scene, &over.channel) {
+            (None, None) => (self.scene.clone(), self.channel.clone()),
+            (s, c) => (s.clone(), c.clone()),
+        };
         SceneOptions {
-            scene: over.scene.clone().or_else(|| self.scene.clone()),
+            scene,
             camera: over.camera.clone().or_else(|| self.camera.clone()),
             lights: if over.lights.is_empty() { self.lights.clone() } else { over.lights.clone() },
             ambient: over.ambient.clone().or_else(|| self.ambient.clone()),
             background: over.background.clone().or_else(|| self.background.clone()),
-            channel: over.channel.clone().or_else(|| self.channel.clone()),
+            channel,
         }
+    }
+
+    /// Whether any option other than the scene and the channel is given.
+    pub fn has_scene_details(&self) -> bool {
+        self.camera.is_some() || !self.lights.is_empty() || self.ambient.is_some() || self.background.is_some()
     }
 
     /// Whether these options render the entry as it is: no channel, and no
@@ -109,11 +120,11 @@ fn fields(text: &str) -> impl Iterator<Item = Result<(&str, &str), String>> {
 /// `EYE` or `eye=X,Y,Z:target=X,Y,Z:fov=DEG`, over the shape's default camera.
 pub fn parse_camera(text: &str, default: Camera) -> Result<Camera, String> {
     let mut c = default;
-    if !text.contains('=') {
+    let shorthand = !text.contains('=');
+    if shorthand {
         c.eye = vec3(text, "camera")?;
-        return Ok(c);
     }
-    for f in fields(text) {
+    for f in fields(text).filter(|_| !shorthand) {
         let (k, v) = f.map_err(|e| format!("camera: {e}"))?;
         match k {
             "eye" => c.eye = vec3(v, "camera eye")?,

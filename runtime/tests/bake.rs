@@ -148,6 +148,9 @@ fn ycocg_and_two_channel_normals_decode_in_patina_code() {
     );
     let normals = render_cpu(&m, &Request::new(0, 64, 64)).unwrap();
     let b = baked(&normals, Format::Bc5, false);
+    // The report compares the two channels BC5 keeps.
+    let r = report(&b).unwrap();
+    assert!(r[0].psnr > 40.0 && r[0].ssim.unwrap() > 0.95, "{r:?}");
     let texels = patina_runtime::bake::decode_level(&b, 0).unwrap();
     assert!(texels.iter().all(|t| t[2] == 0.0), "BC5 keeps two channels");
     let t = std::sync::Arc::new(Texture::from_texels(64, 64, texels, ColorSpace::Linear).unwrap());

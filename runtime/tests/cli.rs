@@ -509,6 +509,13 @@ fn materials_render_in_scenes_and_bake_channels_from_the_command_line() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(says), "{args:?}: {err}");
     }
+    // A material example that declares a scene still bakes a channel flat, and scene details need a scene.
+    let bricks = repo().join("examples/metal_bricks.ptn").to_string_lossy().into_owned();
+    let o = patina(&["render", &bricks, "--channel", "roughness", "--size", "8", "-o", &out("r.png")]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = patina(&["render", &src, "--light", "point:pos=0,1,1", "--size", "8", "-o", &out("l.png")]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("need a --scene"));
     // A scene needs a material.
     let o = patina(&["render", &case("ok/marble.ptn"), "--scene", "sphere", "-o", &out("x.png")]);
     assert_eq!(o.status.code(), Some(2));

@@ -342,3 +342,20 @@ fn coverage_preserving_mips_keep_distant_leaves_that_plain_mips_lose() {
     let (far_l, far_r) = (report[0].1 + report[1].1, report[0].2 + report[1].2);
     assert!(far_l > 40 && far_r * 4 < far_l, "{report:?}");
 }
+
+#[test]
+fn scenes_that_would_shade_nan_are_refused() {
+    let m = check("use surface::*;\nmaterial m() -> Surface { surface(color(1.0)) }\ntexture g() -> float { uv.x }\n");
+    let mut s = Scene::new(Shape::Sphere);
+    s.camera.eye = s.camera.target;
+    assert!(compose_scene(&m, "m", &s).unwrap_err().contains("eye and target"));
+    let spot = light(LightKind::Spot, [0.0, 2.0, 2.0], [0.0, -1.0, -1.0], [20.0, 20.0]);
+    let s = Scene { lights: vec![spot.clone()], ..Scene::new(Shape::Sphere) };
+    assert!(compose_scene(&m, "m", &s).unwrap_err().contains("inner < outer"));
+    // A directional light may not take a filter, even one a spot already uses.
+    let gobo = Light { filter: Some("g".into()), cone: [10.0, 20.0], ..spot };
+    let sun =
+        Light { filter: Some("g".into()), ..light(LightKind::Directional, [0.0; 3], [0.0, -1.0, 0.0], [0.0, 1.0]) };
+    let s = Scene { lights: vec![gobo, sun], ..Scene::new(Shape::Sphere) };
+    assert!(compose_scene(&m, "m", &s).unwrap_err().contains("spot light"));
+}
