@@ -331,13 +331,24 @@ impl Program {
         Ok(self.adopt(module, material, entry))
     }
 
-    /// Takes a module that extends this one by entry point `entry`, wrapped
-    /// around `material`, whose parameters lead the new one's.
+    /// Takes a module that extends this one by entry point `entry`, built
+    /// around `material` (and, for a scene, the entry points filtering its
+    /// lights): values and textures set on those carry over by parameter name.
     fn adopt(&mut self, module: Module, material: &str, entry: usize) -> String {
+        let new = &module.entry_points[entry];
         let m = self.module.entry_points.iter().position(|e| e.name == material).unwrap_or(0);
-        let values: Vec<_> = self.values.iter().filter(|v| v.0 == m).map(|(_, p, v)| (entry, *p, v.clone())).collect();
+        // The material's own parameters first: they lead the new entry point's, in order.
+        let target = |e: usize, p: usize| -> Option<usize> {
+            if e == m {
+                return Some(p);
+            }
+            let param = &self.module.entry_points[e].params[p];
+            new.params.iter().position(|q| q.name == param.name && q.ty == param.ty)
+        };
+        let values: Vec<_> =
+            self.values.iter().filter_map(|(e, p, v)| target(*e, *p).map(|q| (entry, q, v.clone()))).collect();
         let textures: Vec<_> =
-            self.textures.iter().filter(|t| t.0 == m).map(|(_, p, t)| (entry, *p, Arc::clone(t))).collect();
+            self.textures.iter().filter_map(|(e, p, t)| target(*e, *p).map(|q| (entry, q, Arc::clone(t)))).collect();
         self.module = module;
         self.values.extend(values);
         self.textures.extend(textures);
