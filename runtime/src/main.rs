@@ -847,6 +847,14 @@ fn bake(
             return Err(format!("cannot tell the file type from {}; use .dds, .ktx2, .png or .exr", output.display()));
         }
         let (w, h, d) = parse_size(size, volume)?;
+        // Refused before rendering: a texture holds at most this many texels.
+        let texels = u64::from(w) * u64::from(h) * u64::from(d);
+        if texels > patina_runtime::texture::MAX_TEXELS {
+            return Err(format!(
+                "{w}x{h}x{d} is {texels} texels; a baked texture holds at most {} (8192 x 8192)",
+                patina_runtime::texture::MAX_TEXELS
+            ));
+        }
         // Only the channel: a bake is flat, whatever scene the source declares.
         let scene = SceneArgs { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneArgs::default() };
         apply_scene(&mut compilation, &mut index, &scene, (w, h))?;

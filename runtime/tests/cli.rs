@@ -555,8 +555,12 @@ fn bake_writes_textures_reports_their_quality_and_refuses_bad_options() {
         (vec!["--format", "rgba16f", "-o", "x.png"], "8-bit"),
         (vec!["-o", "x.tga"], ".dds, .ktx2, .png or .exr"),
         (vec!["--channel", "roughness"], "not a material"),
+        (vec!["--size", "16384"], "at most 67108864"),
     ] {
-        let mut a = vec!["bake", marble.as_str(), "--size", "8"];
+        let mut a = vec!["bake", marble.as_str()];
+        if !args.contains(&"--size") {
+            a.extend(["--size", "8"]);
+        }
         let default_out = out("bad.dds");
         if !args.contains(&"-o") {
             a.extend(["-o", default_out.as_str()]);
