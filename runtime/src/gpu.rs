@@ -38,6 +38,18 @@ pub struct Gpu {
     info: Option<wgpu::AdapterInfo>,
     uncaptured: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
+    /// Textures already on the GPU, by the bound texture they hold: an entry
+    /// lives while its texture does, so renders that bind the same `Arc`
+    /// again upload nothing.
+    uploads: Mutex<Vec<Upload>>,
+}
+
+/// A texture uploaded for a bound [`Texture`].
+struct Upload {
+    texture: std::sync::Weak<Texture>,
+    view: wgpu::TextureView,
+    sampler: wgpu::Sampler,
+    native: bool,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -128,7 +140,7 @@ impl Gpu {
                 *l = Some(format!("{reason:?}: {message}"));
             }
         });
-        Gpu { device, queue, info, uncaptured, lost }
+        Gpu { device, queue, info, uncaptured, lost, uploads: Mutex::new(Vec::new()) }
     }
 
     /// Whether the device decodes BC1-BC7 textures itself (then files with their
@@ -352,6 +364,8 @@ pub struct Timing {
     pub longest_submission: f64,
     /// Textures uploaded in their own block-compressed format.
     pub native_textures: u32,
+    /// Textures uploaded by this render; those bound before (the same `Arc`) are reused.
+    pub uploaded_textures: u32,
 }
 
 /// Renders request `r` with a pipeline made for its entry point.
@@ -363,15 +377,22 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
     if w > max_side {
         return Err(format!("width {w} is more than the GPU's largest texture side, {max_side}"));
     }
-    let bound = render::bound_textures(module, r.entry, &r.textures)?;
-    let mut native_textures = 0;
+    // Checks the bindings (kinds and shapes) before anything is uploaded.
+    render::bound_textures(module, r.entry, &r.textures)?;
+    let (mut native_textures, mut uploaded_textures) = (0, 0);
     let uploaded: Vec<(u32, u32, wgpu::TextureView, wgpu::Sampler)> = p
         .textures
         .iter()
         .map(|&(param, binding, sampler)| {
-            let tex = bound.get(param).copied().flatten().ok_or("a texture parameter has no image bound")?;
-            let (view, s, native) = upload_texture(gpu, tex)?;
+            let tex = r
+                .textures
+                .iter()
+                .find(|(i, _)| *i == param)
+                .map(|(_, t)| t)
+                .ok_or("a texture parameter has no image bound")?;
+            let (view, s, native, fresh) = upload_cached(gpu, tex)?;
             native_textures += u32::from(native);
+            uploaded_textures += u32::from(fresh);
             Ok((binding, sampler, view, s))
         })
         .collect::<Result<_, String>>()?;
@@ -424,7 +445,7 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
     let view = target.create_view(&wgpu::TextureViewDescriptor::default());
     let range = r.slice_range();
     let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * range.len()];
-    let mut timing = Timing { native_textures, ..Timing::default() };
+    let mut timing = Timing { native_textures, uploaded_textures, ..Timing::default() };
     // The first band is small; later ones are sized from the time the last one took.
     let mut rows = even((16_384 / w).min(cap_rows));
     for (k, z) in range.clone().enumerate() {
@@ -489,6 +510,24 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
         }
     }
     Ok((Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color }, timing))
+}
+
+/// The GPU texture for bound texture `t`: the one uploaded before while `t`
+/// lives, else a new upload (the last flag says which).
+fn upload_cached(gpu: &Gpu, t: &Arc<Texture>) -> Result<(wgpu::TextureView, wgpu::Sampler, bool, bool), String> {
+    if let Ok(mut cache) = gpu.uploads.lock() {
+        // Entries whose texture is gone free their GPU memory here.
+        cache.retain(|u| u.texture.strong_count() > 0);
+        if let Some(u) = cache.iter().find(|u| std::ptr::eq(u.texture.as_ptr(), Arc::as_ptr(t))) {
+            return Ok((u.view.clone(), u.sampler.clone(), u.native, false));
+        }
+    }
+    let (view, sampler, native) = upload_texture(gpu, t)?;
+    if let Ok(mut cache) = gpu.uploads.lock() {
+        let texture = Arc::downgrade(t);
+        cache.push(Upload { texture, view: view.clone(), sampler: sampler.clone(), native });
+    }
+    Ok((view, sampler, native, true))
 }
 
 /// Creates a texture with every mip level of `t`, and a view and sampler for

@@ -301,3 +301,21 @@ fn baked_textures_bind_back_and_sample_alike_on_both_backends() {
         assert!(c.max_abs <= tolerance, "{format:?}: {c:?}");
     }
 }
+
+#[test]
+fn a_texture_bound_again_is_not_uploaded_again() {
+    let Some(gpu) = gpu() else { return };
+    let c = checked("use tex::*;\ntexture t(img: texture2d) -> vec4 { sample(img, uv) }");
+    let img = std::sync::Arc::new(patina_runtime::texture::test_pattern(patina_runtime::texture::Shape::D2).unwrap());
+    let r = patina_runtime::Request { textures: vec![(0, img.clone())], ..patina_runtime::Request::new(0, 16, 16) };
+    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
+    let (first, t1) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+    let (second, t2) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+    assert_eq!((t1.uploaded_textures, t2.uploaded_textures), (1, 0));
+    assert_eq!(first.pixels, second.pixels);
+    // A different texture (even with equal texels) is uploaded.
+    let other = std::sync::Arc::new((*img).clone());
+    let r = patina_runtime::Request { textures: vec![(0, other)], ..r };
+    let (_, t3) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+    assert_eq!(t3.uploaded_textures, 1);
+}
