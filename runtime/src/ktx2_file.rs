@@ -25,7 +25,7 @@ fn key_value(out: &mut Vec<u8>, key: &str, value: &str) {
     out.push(0);
     out.extend_from_slice(value.as_bytes());
     out.push(0);
-    while out.len() % 4 != 0 {
+    while !out.len().is_multiple_of(4) {
         out.push(0);
     }
 }
@@ -56,7 +56,7 @@ pub fn encode(format: Format, size: Extent, levels: &[Vec<u8>]) -> Result<Vec<u8
     let align = if block_bytes % 4 == 0 { block_bytes } else { block_bytes * 4 / gcd(block_bytes, 4) };
     let mut index = vec![LevelIndex { byte_offset: 0, byte_length: 0, uncompressed_byte_length: 0 }; levels.len()];
     for (i, data) in levels.iter().enumerate().rev() {
-        while out.len() % align != 0 {
+        while !out.len().is_multiple_of(align) {
             out.push(0);
         }
         let n = data.len() as u64;

@@ -452,7 +452,7 @@ fn taps(n: u32, i: u32) -> [(u32, f32); 3] {
     if n == 1 {
         return [(0, 1.0), (0, 0.0), (0, 0.0)];
     }
-    if n % 2 == 0 {
+    if n.is_multiple_of(2) {
         return [(2 * i, 0.5), (2 * i + 1, 0.5), (2 * i, 0.0)];
     }
     let m = n / 2;

@@ -4,7 +4,7 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_compiler::tir::ColorSpace;
+use patina_compiler::tir::{ColorSpace, ConstValue};
 use patina_compiler::NoModules;
 use patina_runtime::render::{eval_points_with, render_cpu, Request};
 use patina_runtime::texture::{Shape, Texture};
@@ -540,4 +540,35 @@ fn alpha_tested_textures_keep_their_coverage_in_every_mip_level() {
     assert_eq!(kept.levels[3].texels[5][..3], plain.levels[3].texels[5][..3]);
     let m = check("use surface::*;\ntexture s(leaf: texture2d in srgb_cutout) -> float { alpha_test(texel_fetch(leaf, ivec2(0), 2).a) }");
     assert_eq!(m.entry_points[0].params[0].color_space, ColorSpace::SrgbCutout);
+}
+
+#[test]
+fn cube_maps_are_looked_up_by_direction_on_six_array_layers() {
+    // Six 4x4 faces: each layer's red is its index, green the texel's column, blue its row.
+    let texels: Vec<[f32; 4]> =
+        (0..6 * 16).map(|i| [(i / 16) as f32, (i % 4) as f32, (i % 16 / 4) as f32, 1.0]).collect();
+    let cube = Arc::new(Texture::new(Shape::D2Array, 4, 4, 6, texels, ColorSpace::Linear).unwrap());
+    let m = check("use tex::*;\ntexture t(cube: texture2d_array, d: vec3) -> vec4 { sample_cube(cube, d) }");
+    let at = |d: [f32; 3]| {
+        let v =
+            ConstValue::Composite(m.entry_points[0].params[1].ty, d.iter().map(|&x| ConstValue::Float(x)).collect());
+        eval_points_with(&m, 0, &[[0.0; 3]], &[(1, v)], &[(0, cube.clone())]).unwrap()[0].clone()
+    };
+    // The six axes land on the centres of faces +x, -x, +y, -y, +z, -z (layers 0 to 5).
+    for (face, d) in
+        [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]
+            .iter()
+            .enumerate()
+    {
+        let v = at(*d);
+        // The centre of a 4x4 face is between texels 1 and 2: bilinear gives 1.5 in column and row.
+        assert_eq!(v, vec![face as f32, 1.5, 1.5, 1.0], "face {face}");
+    }
+    // Orientation as Direct3D and Vulkan define it, seen from inside: on +x, -z runs to the right and -y down.
+    let v = at([1.0, -0.75, -0.75]);
+    assert!(v[1] > 2.5 && v[2] > 2.5, "toward the bottom right of +x: {v:?}");
+    let v = at([-0.75, 0.75, 1.0]);
+    assert!(v[0] == 4.0 && v[1] < 0.5 && v[2] < 0.5, "toward the top left of +z: {v:?}");
+    let v = at([0.75, 1.0, 0.75]);
+    assert!(v[0] == 2.0 && v[1] > 2.5 && v[2] > 2.5, "+y: +x right, +z down: {v:?}");
 }
