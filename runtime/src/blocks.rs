@@ -142,6 +142,8 @@ pub struct Dds {
     pub width: u32,
     pub height: u32,
     pub layers: u32,
+    /// Slices of a volume texture; 1 otherwise. A volume's level 0 alone is read.
+    pub depth: u32,
     /// The format is sRGB-encoded.
     pub srgb: bool,
     pub content: DdsContent,
@@ -161,18 +163,19 @@ enum Plain {
     Unorm8,
 }
 
-/// Reads a DDS file: a 2D image or an array of them, block-compressed (BC1-BC7,
-/// DXT1/3/5, every mip level the file has) or RGBA in 32-bit or 16-bit floats
-/// or 8-bit unorm (level 0).
+/// Reads a DDS file: a 2D image, an array of them or a volume, block-compressed
+/// (BC1-BC7, DXT1/3/5; every mip level the file has, a volume's level 0) or RGBA
+/// in 32-bit or 16-bit floats or 8-bit unorm (level 0).
 pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     use ddsfile::{D3DFormat, DxgiFormat};
     let dds = ddsfile::Dds::read(bytes).map_err(|e| format!("not a valid DDS file: {e}"))?;
     let (w, h) = (dds.get_width(), dds.get_height());
-    if dds.get_depth() > 1 {
-        return Err("DDS volume textures are not read; use KTX2 for 3D textures".into());
-    }
+    let depth = dds.get_depth().max(1);
     let layers = dds.get_num_array_layers().max(1);
-    crate::texture::check_size(w, h, layers)?;
+    if depth > 1 && layers > 1 {
+        return Err("DDS arrays of volume textures are not read".into());
+    }
+    crate::texture::check_size(w, h, layers.max(depth))?;
     let mut plain = Plain::F32;
     let mut plain_srgb = false;
     let block = match (dds.get_dxgi_format(), dds.get_d3d_format()) {
@@ -212,7 +215,9 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
         },
         (None, None) => return Err("the DDS file's pixel format is not one patina reads".into()),
     };
-    let mips = dds.get_num_mipmap_levels().max(1).min(crate::texture::full_chain(w, h) as u32);
+    // A volume's levels halve its depth too; only level 0 is read, and the chain is rebuilt.
+    let mips =
+        if depth > 1 { 1 } else { dds.get_num_mipmap_levels().max(1).min(crate::texture::full_chain(w, h) as u32) };
     let content = match block {
         Some((b, _)) => {
             let mut levels = vec![Vec::new(); mips as usize];
@@ -220,7 +225,7 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
                 let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
                 let mut at = 0;
                 for (k, level) in levels.iter_mut().enumerate() {
-                    let n = level_bytes(b, w, h, k as u32);
+                    let n = level_bytes(b, w, h, k as u32) * depth as usize;
                     let bytes = data.get(at..at + n).ok_or("the DDS file is truncated")?;
                     level.extend_from_slice(bytes);
                     at += n;
@@ -229,7 +234,7 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
             DdsContent::Blocks(b, levels)
         }
         None => {
-            let n = w as usize * h as usize;
+            let n = w as usize * h as usize * depth as usize;
             let mut texels = Vec::with_capacity(n * layers as usize);
             for layer in 0..layers {
                 let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
@@ -250,5 +255,5 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
             DdsContent::Float(texels)
         }
     };
-    Ok(Dds { width: w, height: h, layers, srgb: block.is_some_and(|(_, s)| s) || plain_srgb, content })
+    Ok(Dds { width: w, height: h, layers, depth, srgb: block.is_some_and(|(_, s)| s) || plain_srgb, content })
 }

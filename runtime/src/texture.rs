@@ -294,9 +294,13 @@ impl Texture {
         }
         if bytes.starts_with(b"DDS ") {
             let dds = crate::blocks::read_dds(bytes)?;
-            let shape = if dds.layers > 1 { Shape::D2Array } else { Shape::D2 };
+            let shape = match (dds.depth > 1, dds.layers > 1) {
+                (true, _) => Shape::D3,
+                (false, true) => Shape::D2Array,
+                (false, false) => Shape::D2,
+            };
             let space = with_srgb(space, dds.srgb);
-            let size = (dds.width, dds.height, dds.layers);
+            let size = (dds.width, dds.height, dds.layers.max(dds.depth));
             return match dds.content {
                 crate::blocks::DdsContent::Blocks(block, levels) => {
                     Texture::from_blocks(shape, size, block, levels, space)

@@ -181,9 +181,12 @@ fn volumes_bake_to_3d_textures_whose_levels_halve_the_depth() {
     let dds_bytes = to_dds(&b).unwrap();
     let dds = ddsfile::Dds::read(&mut &dds_bytes[..]).unwrap();
     assert_eq!((dds.get_depth(), dds.get_num_mipmap_levels()), (8, 5));
-    // The KTX2 file binds back as a 3D texture.
+    // Both files bind back as 3D textures holding the same texels.
     let t = Texture::decode_ktx2(&ktx, ColorSpace::Linear).unwrap();
     assert_eq!((t.width(), t.height(), t.depth(), t.levels.len()), (16, 16, 8, 5));
+    let from_dds = Texture::decode(&dds_bytes, ColorSpace::Linear).unwrap();
+    assert_eq!((from_dds.width(), from_dds.height(), from_dds.depth()), (16, 16, 8));
+    assert_eq!(from_dds.levels[0].texels, t.levels[0].texels);
 }
 
 #[test]
