@@ -371,6 +371,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     finish(out, f, params, v3t, true, ep.doc.clone())
 }
 
+/// Most lights in a scene (each adds five parameters and a call per pixel).
+pub const MAX_LIGHTS: usize = 8;
+
 /// Refuses scenes whose shading would divide by zero or normalize a zero vector.
 fn check_scene(scene: &Scene) -> Result<(), String> {
     let finite = |v: &[f32]| v.iter().all(|c| c.is_finite());
@@ -383,6 +386,9 @@ fn check_scene(scene: &Scene) -> Result<(), String> {
     }
     if !(scene.aspect.is_finite() && scene.aspect > 0.0) {
         return Err(format!("the aspect ratio must be positive, not {}", scene.aspect));
+    }
+    if scene.lights.len() > MAX_LIGHTS {
+        return Err(format!("{} lights is more than the limit of {MAX_LIGHTS}", scene.lights.len()));
     }
     for (i, l) in scene.lights.iter().enumerate() {
         if !finite(&l.position) || !finite(&l.direction) || !finite(&l.color) {
@@ -462,22 +468,7 @@ struct Builder<'m> {
 
 impl<'m> Builder<'m> {
     fn new(module: &'m Module, name: &str, ret: TypeId) -> Builder<'m> {
-        let f = Function {
-            name: name.to_string(),
-            module: "main".to_string(),
-            is_pub: false,
-            doc: None,
-            params: Vec::new(),
-            defaults: Vec::new(),
-            ret,
-            locals: Default::default(),
-            exprs: Default::default(),
-            expr_types: Vec::new(),
-            body: Default::default(),
-            file: crate::span::FileId::default(),
-            span: Span::default(),
-            entry_point: None,
-        };
+        let f = Function::new(name, "main", ret, crate::span::FileId::default(), Span::default());
         Builder { module, f }
     }
 

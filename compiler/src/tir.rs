@@ -453,6 +453,26 @@ pub struct Function {
 }
 
 impl Function {
+    /// A private function with no parameters and an empty body.
+    pub fn new(name: &str, module: &str, ret: TypeId, file: FileId, span: Span) -> Function {
+        Function {
+            name: name.to_string(),
+            module: module.to_string(),
+            is_pub: false,
+            doc: None,
+            params: Vec::new(),
+            defaults: Vec::new(),
+            ret,
+            locals: Default::default(),
+            exprs: Default::default(),
+            expr_types: Vec::new(),
+            body: Block::default(),
+            file,
+            span,
+            entry_point: None,
+        }
+    }
+
     pub fn expr_type(&self, e: ExprId) -> TypeId {
         self.expr_types[e.index()]
     }

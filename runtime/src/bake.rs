@@ -193,15 +193,6 @@ pub struct LevelReport {
     pub ssim: Option<f64>,
 }
 
-fn srgb_encode(c: f32) -> f32 {
-    let c = c.clamp(0.0, 1.0);
-    if c <= 0.003_130_8 {
-        c * 12.92
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    }
-}
-
 /// sRGB-encoded RGB to `(Co + 0.5, Cg + 0.5, 0, Y)`.
 pub fn to_ycocg(rgb: [f32; 3]) -> [f32; 4] {
     let [r, g, b] = rgb;
@@ -238,7 +229,8 @@ pub fn bake(image: &Image, opts: &Options, progress: &dyn Fn(usize, usize)) -> R
                 .texels
                 .iter()
                 .map(|t| {
-                    let rgb = if srgb { [0, 1, 2].map(|k| srgb_encode(t[k])) } else { [t[0], t[1], t[2]] };
+                    let rgb =
+                        if srgb { [0, 1, 2].map(|k| crate::compare::linear_to_srgb(t[k])) } else { [t[0], t[1], t[2]] };
                     if opts.ycocg {
                         to_ycocg(rgb)
                     } else {
@@ -271,19 +263,23 @@ fn unorm8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }
 
-/// One slice of `l` (or all of a 2D level) padded by repeating its last row
-/// and column to whole 4 x 4 blocks, `components` bytes a texel.
-fn padded_slice(l: &Level, z: u32, components: usize) -> (u32, u32, Vec<u8>) {
+/// Slice `z` of `l` (all of a 2D level) padded by repeating its last row and
+/// column to whole 4 x 4 blocks, each texel's bytes written by `texel`.
+fn padded_slice(l: &Level, z: u32, texel: impl Fn(&[f32; 4], &mut Vec<u8>)) -> (u32, u32, Vec<u8>) {
     let (pw, ph) = (l.width.div_ceil(4) * 4, l.height.div_ceil(4) * 4);
-    let mut out = Vec::with_capacity(pw as usize * ph as usize * components);
+    let mut out = Vec::new();
     for y in 0..ph {
         for x in 0..pw {
             let (sx, sy) = (x.min(l.width - 1), y.min(l.height - 1));
-            let t = l.texels[((z * l.height + sy) * l.width + sx) as usize];
-            out.extend(t[..components].iter().map(|&c| unorm8(c)));
+            texel(&l.texels[((z * l.height + sy) * l.width + sx) as usize], &mut out);
         }
     }
     (pw, ph, out)
+}
+
+/// A texel's first `n` channels as 8-bit unorm bytes.
+fn unorm8_channels(n: usize) -> impl Fn(&[f32; 4], &mut Vec<u8>) {
+    move |t, out| out.extend(t[..n].iter().map(|&c| unorm8(c)))
 }
 
 fn encode_level(format: Format, l: &Level) -> Result<Vec<u8>, String> {
@@ -303,31 +299,25 @@ fn encode_level(format: Format, l: &Level) -> Result<Vec<u8>, String> {
             for z in 0..l.depth {
                 let blocks = match format {
                     Format::Bc4 => {
-                        let (w, h, data) = padded_slice(l, z, 1);
+                        let (w, h, data) = padded_slice(l, z, unorm8_channels(1));
                         bc4::compress_blocks(&RSurface { data: &data, width: w, height: h, stride: w })
                     }
                     Format::Bc5 => {
-                        let (w, h, data) = padded_slice(l, z, 2);
+                        let (w, h, data) = padded_slice(l, z, unorm8_channels(2));
                         bc5::compress_blocks(&RgSurface { data: &data, width: w, height: h, stride: w * 2 })
                     }
                     Format::Bc6h => {
                         // Half floats, 8 bytes a texel; BC6H's unsigned variant keeps values from 0 up.
-                        let (pw, ph) = (l.width.div_ceil(4) * 4, l.height.div_ceil(4) * 4);
-                        let mut data = Vec::with_capacity(pw as usize * ph as usize * 8);
-                        for y in 0..ph {
-                            for x in 0..pw {
-                                let (sx, sy) = (x.min(l.width - 1), y.min(l.height - 1));
-                                let t = l.texels[((z * l.height + sy) * l.width + sx) as usize];
-                                for c in t {
-                                    data.extend_from_slice(&half::f16::from_f32(c.max(0.0)).to_le_bytes());
-                                }
+                        let (w, h, data) = padded_slice(l, z, |t, out| {
+                            for c in t {
+                                out.extend_from_slice(&half::f16::from_f32(c.max(0.0)).to_le_bytes());
                             }
-                        }
-                        let s = RgbaSurface { data: &data, width: pw, height: ph, stride: pw * 8 };
+                        });
+                        let s = RgbaSurface { data: &data, width: w, height: h, stride: w * 8 };
                         bc6h::compress_blocks(&bc6h::basic_settings(), &s)
                     }
                     _ => {
-                        let (w, h, data) = padded_slice(l, z, 4);
+                        let (w, h, data) = padded_slice(l, z, unorm8_channels(4));
                         let s = RgbaSurface { data: &data, width: w, height: h, stride: w * 4 };
                         match format {
                             Format::Bc1 | Format::Bc1Srgb => bc1::compress_blocks(&s),

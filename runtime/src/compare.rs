@@ -39,19 +39,16 @@ impl Default for Tolerance {
 
 /// Finds a `// tolerance: NUMBER REASON` comment in `source`.
 pub fn declared_tolerance(source: &str) -> Result<Tolerance, String> {
-    for (n, line) in source.lines().enumerate() {
-        let Some(rest) = line.trim_start().strip_prefix("//").map(str::trim_start) else { continue };
-        let Some(rest) = rest.strip_prefix("tolerance:") else { continue };
-        let rest = rest.trim();
+    if let Some((n, rest)) = crate::render::directives(source, "tolerance").next() {
         let (num, reason) = rest.split_once(char::is_whitespace).unwrap_or((rest, ""));
         let max_abs = num
             .parse::<f32>()
             .ok()
             .filter(|v| v.is_finite() && *v > 0.0)
-            .ok_or_else(|| format!("line {}: `{num}` is not a positive tolerance", n + 1))?;
+            .ok_or_else(|| format!("line {n}: `{num}` is not a positive tolerance"))?;
         let reason = reason.trim();
         if reason.is_empty() {
-            return Err(format!("line {}: a tolerance needs a reason after the number", n + 1));
+            return Err(format!("line {n}: a tolerance needs a reason after the number"));
         }
         return Ok(Tolerance { max_abs, reason: reason.to_string() });
     }

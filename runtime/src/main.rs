@@ -24,6 +24,7 @@ macro_rules! say_out {
 use patina_compiler::diagnostic;
 use patina_compiler::parser::MAX_SOURCE_LEN;
 use patina_compiler::{Compilation, ModuleLoader};
+use patina_runtime::scene::SceneOptions;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -95,7 +96,7 @@ enum Command {
         #[arg(long, value_enum)]
         format: Option<ImageFormat>,
         #[command(flatten)]
-        scene: SceneArgs,
+        scene: SceneOptions,
         /// Output image.
         #[arg(short, long)]
         output: PathBuf,
@@ -124,7 +125,7 @@ enum Command {
         #[arg(long, default_value_t = 0.0)]
         time: f32,
         #[command(flatten)]
-        scene: SceneArgs,
+        scene: SceneOptions,
         /// Write the error as an image (PNG).
         #[arg(long, value_name = "OUT.png")]
         heatmap: Option<PathBuf>,
@@ -515,51 +516,20 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Compilation, usize), 
     }
 }
 
-/// The scene renderer's options (see `patina_runtime::scene`).
-#[derive(clap::Args, Debug, Clone, Default)]
-struct SceneArgs {
-    /// Render a material on a shape: sphere, plane, cube, torus, quad (or flat).
-    #[arg(long)]
-    scene: Option<String>,
-    /// The camera: EYE as X,Y,Z, or eye=X,Y,Z:target=X,Y,Z:fov=DEGREES.
-    #[arg(long)]
-    camera: Option<String>,
-    /// A light (repeatable): KIND[:pos=X,Y,Z][:dir=X,Y,Z][:color=R,G,B][:intensity=I][:cone=IN,OUT][:filter=ENTRY],
-    /// KIND directional, point or spot.
-    #[arg(long = "light", value_name = "KIND:KEY=VALUE...")]
-    lights: Vec<String>,
-    /// Ambient light, R,G,B.
-    #[arg(long)]
-    ambient: Option<String>,
-    /// Where rays miss the shape, R,G,B.
-    #[arg(long)]
-    background: Option<String>,
-    /// Bake one channel of a material flat: base_color, alpha, metallic, roughness, normal, emission, occlusion, shadow.
-    #[arg(long)]
-    channel: Option<String>,
-}
-
 /// Wraps a material in the scene or channel bake its source's `// scene:`
 /// lines and the command line ask for; other entry points stay as they are.
 fn apply_scene(
     compilation: &mut Compilation,
     index: &mut usize,
-    args: &SceneArgs,
+    args: &SceneOptions,
     (width, height): (u32, u32),
 ) -> Result<(), String> {
-    use patina_runtime::scene::{prepare, SceneOptions};
+    use patina_runtime::scene::prepare;
     let source = compilation.sources.get(patina_compiler::span::FileId(0)).map(|s| s.text.as_str()).unwrap_or("");
-    let given = SceneOptions {
-        scene: args.scene.clone(),
-        camera: args.camera.clone(),
-        lights: args.lights.clone(),
-        ambient: args.ambient.clone(),
-        background: args.background.clone(),
-        channel: args.channel.clone(),
-    };
+    let given = args;
     let is_material = compilation.module.entry_points[*index].kind == patina_compiler::ast::EntryKind::Material;
     // Declared options belong to the file's material; given ones are checked whatever the entry.
-    let options = if is_material { SceneOptions::declared(source).overridden_by(&given) } else { given.clone() };
+    let options = if is_material { SceneOptions::declared(source).overridden_by(given) } else { given.clone() };
     let lit = options.channel.is_none() && options.scene.as_deref().is_some_and(|s| s != "flat");
     if given.has_scene_details() && !lit {
         return Err("--camera, --light, --ambient and --background need a --scene".into());
@@ -701,6 +671,26 @@ fn render_gpu(
     })
 }
 
+/// Renders `request` where `backend` says: the image and whether the GPU made
+/// it. An error has been printed; its exit code is returned (2 when no GPU
+/// opens for `--backend gpu`, 1 when the render fails).
+fn render_on(
+    backend: RenderBackend,
+    verbose: bool,
+    module: &patina_compiler::tir::Module,
+    request: &patina_runtime::render::Request,
+) -> Result<(patina_runtime::render::Image, bool), ExitCode> {
+    let gpu = open_gpu(backend, verbose)?;
+    let result = match &gpu {
+        Some(gpu) => render_gpu(gpu, module, request, verbose),
+        None => render_cpu_progress(module, request),
+    };
+    result.map(|image| (image, gpu.is_some())).map_err(|e| {
+        say_err!("error: {e}");
+        ExitCode::from(1)
+    })
+}
+
 /// Renders on the CPU with a progress line on a terminal, once a render has taken more than half a second.
 fn render_cpu_progress(
     module: &patina_compiler::tir::Module,
@@ -733,7 +723,7 @@ fn render(
     entry: Option<&str>,
     size: &str,
     backend: RenderBackend,
-    (sets, binds, scene): (&[String], &[String], &SceneArgs),
+    (sets, binds, scene): (&[String], &[String], &SceneOptions),
     time: f32,
     format: Option<ImageFormat>,
     output: &Path,
@@ -794,23 +784,12 @@ fn render(
         ..patina_runtime::render::Request::new(index, width, height)
     };
     let started = std::time::Instant::now();
-    let gpu = match open_gpu(backend, verbose) {
-        Ok(g) => g,
+    let (image, on_gpu) = match render_on(backend, verbose, module, &request) {
+        Ok(x) => x,
         Err(code) => return code,
     };
-    let result = match &gpu {
-        Some(gpu) => render_gpu(gpu, module, &request, verbose),
-        None => render_cpu_progress(module, &request),
-    };
-    let image = match result {
-        Ok(i) => i,
-        Err(e) => {
-            say_err!("error: {e}");
-            return ExitCode::from(1);
-        }
-    };
     if verbose {
-        let on = if gpu.is_some() { "the GPU" } else { "the CPU" };
+        let on = if on_gpu { "the GPU" } else { "the CPU" };
         say_err!("rendered {width}x{height}x{depth} on {on} in {:.1} ms", started.elapsed().as_secs_f64() * 1e3);
     }
     write_image(&image, output, format)
@@ -856,7 +835,8 @@ fn bake(
             ));
         }
         // Only the channel: a bake is flat, whatever scene the source declares.
-        let scene = SceneArgs { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneArgs::default() };
+        let scene =
+            SceneOptions { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneOptions::default() };
         apply_scene(&mut compilation, &mut index, &scene, (w, h))?;
         // Only the command line's channel counts: a bake ignores a source's declared preview.
         let normal_map = args.channel.as_deref() == Some("normal");
@@ -895,21 +875,9 @@ fn bake(
             return ExitCode::from(2);
         }
     };
-    let module = &compilation.module;
-    let gpu = match open_gpu(args.backend, false) {
-        Ok(g) => g,
+    let (image, _) = match render_on(args.backend, false, &compilation.module, &request) {
+        Ok(x) => x,
         Err(code) => return code,
-    };
-    let image = match &gpu {
-        Some(gpu) => render_gpu(gpu, module, &request, false),
-        None => render_cpu_progress(module, &request),
-    };
-    let image = match image {
-        Ok(i) => i,
-        Err(e) => {
-            say_err!("error: {e}");
-            return ExitCode::from(1);
-        }
     };
     let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let progress = |done: usize, total: usize| {
@@ -967,7 +935,7 @@ fn bake(
                     return ExitCode::from(1);
                 }
             };
-            let img = patina_runtime::render::Image { pixels, depth: image.depth, ..image.clone() };
+            let img = patina_runtime::render::Image { pixels, ..image };
             let f = if ext == "png" { ImageFormat::Png } else { ImageFormat::Exr };
             return write_image(&img, output, f);
         }
@@ -1158,7 +1126,7 @@ fn diff(
     path: &Path,
     entry: Option<&str>,
     size: &str,
-    (sets, binds, scene): (&[String], &[String], &SceneArgs),
+    (sets, binds, scene): (&[String], &[String], &SceneOptions),
     time: f32,
     heatmap: Option<&Path>,
     json: bool,

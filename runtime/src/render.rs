@@ -208,14 +208,23 @@ pub fn bound_textures<'t>(
     Ok(out)
 }
 
+/// The values of a source's `// KEY: VALUE` comment lines (`// bind:`,
+/// `// tolerance:`, `// scene:`, ...), with their line numbers from 1, in
+/// order. Doc comments (`///`) are not directives.
+pub fn directives<'s>(source: &'s str, key: &'s str) -> impl Iterator<Item = (usize, &'s str)> + 's {
+    source.lines().enumerate().filter_map(move |(n, line)| {
+        let rest = line.trim().strip_prefix("//")?.trim_start();
+        let value = rest.strip_prefix(key)?.strip_prefix(':')?;
+        Some((n + 1, value.trim()))
+    })
+}
+
 /// The images a source file asks to have bound, from its `// bind: NAME=PATH`
 /// lines (paths relative to the file), as the gallery and the test suites
 /// render examples that read images.
 pub fn declared_bindings(source: &str) -> Vec<(String, String)> {
-    source
-        .lines()
-        .filter_map(|l| l.trim().strip_prefix("// bind:"))
-        .filter_map(|b| b.split_once('='))
+    directives(source, "bind")
+        .filter_map(|(_, b)| b.split_once('='))
         .map(|(n, p)| (n.trim().to_string(), p.trim().to_string()))
         .collect()
 }
@@ -421,6 +430,43 @@ pub fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Res
     Ok((i, v))
 }
 
+/// `n` floats written as `0.1,0.2,0.3` or, for 3 or 4 components, as a colour
+/// `#rrggbb` / `#rrggbbaa` whose colour digits are sRGB-encoded (decoded here to
+/// linear; alpha stays linear), as Patina's colour literals are.
+pub fn parse_floats(text: &str, n: usize) -> Result<Vec<f32>, String> {
+    let text = text.trim();
+    if let Some(hex) = text.strip_prefix('#') {
+        let digits = hex.len() / 2;
+        if (hex.len() == 6 || hex.len() == 8) && n == digits && hex.chars().all(|c| c.is_ascii_hexdigit()) {
+            return Ok((0..digits)
+                .map(|i| {
+                    let v = f32::from(u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0)) / 255.0;
+                    if i < 3 {
+                        patina_compiler::check::srgb_to_linear(v)
+                    } else {
+                        v
+                    }
+                })
+                .collect());
+        }
+        return Err(format!("`{text}` is not a colour for a {n}-component vector"));
+    }
+    let parts: Vec<&str> = text.split(',').collect();
+    if parts.len() != n {
+        return Err(format!("expected {n} comma-separated components, got {}", parts.len()));
+    }
+    parts
+        .iter()
+        .map(|p| {
+            p.trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("`{}` is not a float", p.trim()))
+        })
+        .collect()
+}
+
 /// Parses a parameter value written on the command line for a parameter of
 /// type `ty`: `8`, `0.5`, `true`, `#e8e0d0`, `0.1,0.2`.
 pub fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, text: &str) -> Result<ConstValue, String> {
@@ -446,22 +492,12 @@ pub fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, text: &str
     };
     match module.ty(ty) {
         Type::Scalar(s) => scalar(s, text),
+        Type::Vector { size, scalar: Scalar::Float } => {
+            let parts = parse_floats(text, usize::from(size))?;
+            Ok(ConstValue::Composite(ty, parts.into_iter().map(ConstValue::Float).collect()))
+        }
         Type::Vector { size, scalar: s } => {
-            if let Some(hex) = text.strip_prefix('#') {
-                let digits = hex.len() / 2;
-                if s == Scalar::Float
-                    && (hex.len() == 6 || hex.len() == 8)
-                    && usize::from(size) == digits
-                    && hex.chars().all(|c| c.is_ascii_hexdigit())
-                {
-                    let parts = (0..digits)
-                        .map(|i| {
-                            let v = f32::from(u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0)) / 255.0;
-                            ConstValue::Float(if i < 3 { patina_compiler::check::srgb_to_linear(v) } else { v })
-                        })
-                        .collect();
-                    return Ok(ConstValue::Composite(ty, parts));
-                }
+            if text.trim_start().starts_with('#') {
                 return Err(format!("`{text}` is not a colour for a {size}-component vector"));
             }
             let parts: Vec<&str> = text.split(',').collect();

@@ -22,36 +22,45 @@ use patina_compiler::ast::EntryKind;
 use patina_compiler::scene::{compose_channel, compose_scene, Camera, Light, LightKind, Scene, Shape};
 use patina_compiler::tir::Module;
 
-/// How to render a material; all empty for a flat preview.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// How to render a material; all empty for a flat preview. These are also the
+/// command line's options (`patina render`, `patina diff`).
+#[derive(clap::Args, Clone, Debug, Default, PartialEq)]
 pub struct SceneOptions {
+    /// Render a material on a shape: sphere, plane, cube, torus, quad (or flat).
+    #[arg(long)]
     pub scene: Option<String>,
+    /// The camera: EYE as X,Y,Z, or eye=X,Y,Z:target=X,Y,Z:fov=DEGREES.
+    #[arg(long)]
     pub camera: Option<String>,
+    /// A light (repeatable): KIND[:pos=X,Y,Z][:dir=X,Y,Z][:color=R,G,B][:intensity=I][:cone=IN,OUT][:filter=ENTRY],
+    /// KIND directional, point or spot.
+    #[arg(long = "light", value_name = "KIND:KEY=VALUE...")]
     pub lights: Vec<String>,
+    /// Ambient light, R,G,B.
+    #[arg(long)]
     pub ambient: Option<String>,
+    /// Where rays miss the shape, R,G,B.
+    #[arg(long)]
     pub background: Option<String>,
+    /// Bake one channel of a material flat: base_color, alpha, metallic, roughness, normal, emission, occlusion, shadow.
+    #[arg(long)]
     pub channel: Option<String>,
 }
 
 impl SceneOptions {
     /// The options an example's `// scene:` (and related) comment lines declare.
     pub fn declared(source: &str) -> SceneOptions {
-        let mut o = SceneOptions::default();
-        for line in source.lines() {
-            let Some(rest) = line.trim().strip_prefix("//") else { continue };
-            let Some((key, value)) = rest.trim().split_once(':') else { continue };
-            let value = value.trim().to_string();
-            match key.trim() {
-                "scene" => o.scene = Some(value),
-                "camera" => o.camera = Some(value),
-                "light" => o.lights.push(value),
-                "ambient" => o.ambient = Some(value),
-                "background" => o.background = Some(value),
-                "channel" => o.channel = Some(value),
-                _ => {}
-            }
+        use crate::render::directives;
+        // A key given twice takes its last value; every `// light:` line is a light.
+        let last = |key| directives(source, key).last().map(|(_, v)| v.to_string());
+        SceneOptions {
+            scene: last("scene"),
+            camera: last("camera"),
+            lights: directives(source, "light").map(|(_, v)| v.to_string()).collect(),
+            ambient: last("ambient"),
+            background: last("background"),
+            channel: last("channel"),
         }
-        o
     }
 
     /// These options, with those of `over` replacing them where given. A
@@ -84,25 +93,11 @@ impl SceneOptions {
     }
 }
 
+/// Three numbers `X,Y,Z` or a colour `#rrggbb` (see [`crate::render::parse_floats`]).
 fn vec3(text: &str, what: &str) -> Result<[f32; 3], String> {
-    let t = text.trim();
-    if let Some(hex) = t.strip_prefix('#') {
-        if hex.len() == 6 && hex.chars().all(|c| c.is_ascii_hexdigit()) {
-            let c = |i: usize| {
-                let v = f32::from(u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0)) / 255.0;
-                patina_compiler::check::srgb_to_linear(v)
-            };
-            return Ok([c(0), c(1), c(2)]);
-        }
-    }
-    let parts: Vec<f32> = t
-        .split(',')
-        .map(|p| p.trim().parse::<f32>().ok().filter(|v| v.is_finite()))
-        .collect::<Option<_>>()
-        .ok_or_else(|| format!("{what}: `{t}` is not three comma-separated numbers"))?;
-    match parts[..] {
+    match crate::render::parse_floats(text, 3).map_err(|e| format!("{what}: {e}"))?[..] {
         [x, y, z] => Ok([x, y, z]),
-        _ => Err(format!("{what}: `{t}` is not three comma-separated numbers")),
+        _ => Err(format!("{what}: `{text}` is not three numbers")),
     }
 }
 
@@ -129,18 +124,11 @@ pub fn parse_camera(text: &str, default: Camera) -> Result<Camera, String> {
         match k {
             "eye" => c.eye = vec3(v, "camera eye")?,
             "target" => c.target = vec3(v, "camera target")?,
-            "fov" => {
-                c.fov = number(v, "camera fov")?;
-                if !(1.0..=170.0).contains(&c.fov) {
-                    return Err(format!("camera fov: {} degrees is outside 1..170", c.fov));
-                }
-            }
+            "fov" => c.fov = number(v, "camera fov")?,
             _ => return Err(format!("camera: unknown key `{k}`; the keys are eye, target, fov")),
         }
     }
-    if c.eye == c.target {
-        return Err("camera: the eye and the target are the same point".into());
-    }
+    // The scene's values are checked where every scene is built, `compose_scene`.
     Ok(c)
 }
 
@@ -173,18 +161,12 @@ pub fn parse_light(text: &str) -> Result<Light, String> {
                 let c: Vec<&str> = v.split(',').collect();
                 let [inner, outer] = c[..] else { return Err(format!("light cone: `{v}` is not INNER,OUTER")) };
                 l.cone = [number(inner, "light cone")?, number(outer, "light cone")?];
-                if !(0.0 <= l.cone[0] && l.cone[0] < l.cone[1] && l.cone[1] < 90.0) {
-                    return Err(format!("light cone: need 0 <= inner < outer < 90 degrees, got {v}"));
-                }
             }
             "filter" | "gobo" | "cube" => l.filter = Some(v.to_string()),
             _ => {
                 return Err(format!("light: unknown key `{k}`; the keys are pos, dir, color, intensity, cone, filter"))
             }
         }
-    }
-    if l.kind != LightKind::Point && l.direction.iter().all(|c| *c == 0.0) {
-        return Err("light: the direction is zero".into());
     }
     l.color = l.color.map(|c| c * intensity);
     Ok(l)
@@ -225,9 +207,6 @@ pub fn prepare(
     }
     if !options.lights.is_empty() {
         scene.lights = options.lights.iter().map(|l| parse_light(l)).collect::<Result<_, _>>()?;
-    }
-    if scene.lights.len() > 8 {
-        return Err(format!("{} lights is more than the limit of 8", scene.lights.len()));
     }
     if let Some(a) = &options.ambient {
         scene.ambient = vec3(a, "ambient")?;

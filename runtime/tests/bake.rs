@@ -5,18 +5,14 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
+use common::check;
+
 use patina_compiler::tir::ColorSpace;
-use patina_compiler::NoModules;
 use patina_runtime::bake::{bake, report, to_dds, to_ktx2, Baked, Format, Options};
 use patina_runtime::render::{render_cpu, Image, Request};
 use patina_runtime::texture::Texture;
 use std::path::Path;
-
-fn check(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
 
 fn example(name: &str, w: u32, h: u32, d: u32) -> Image {
     let src = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples").join(name)).unwrap();

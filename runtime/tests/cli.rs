@@ -496,7 +496,7 @@ fn materials_render_in_scenes_and_bake_channels_from_the_command_line() {
         (vec!["--scene", "sphere", "--light", "laser:pos=0,0,0"], "directional, point, spot"),
         (vec!["--scene", "sphere", "--light", "spot:cone=40,30"], "inner < outer"),
         (vec!["--scene", "sphere", "--light", "point:filter=nothing"], "no entry point `nothing`"),
-        (vec!["--scene", "sphere", "--camera", "eye=0,0,0:target=0,0,0"], "same point"),
+        (vec!["--scene", "sphere", "--camera", "eye=0,0,0:target=0,0,0"], "two different"),
         (vec!["--channel", "gloss"], "base_color, alpha"),
         (vec!["--scene", "sphere", "--channel", "alpha"], "not both"),
     ] {

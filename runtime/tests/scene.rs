@@ -6,15 +6,11 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_compiler::scene::{compose_channel, compose_scene, Light, LightKind, Scene, Shape};
-use patina_compiler::NoModules;
-use patina_runtime::render::{eval_points, render_cpu, Image, Request};
+mod common;
+use common::check;
 
-fn check(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
+use patina_compiler::scene::{compose_channel, compose_scene, Light, LightKind, Scene, Shape};
+use patina_runtime::render::{eval_points, render_cpu, Image, Request};
 
 /// A material that emits `expr` and reflects nothing: with no ambient light
 /// the rendered pixel is `expr` exactly where the ray meets the shape.
@@ -233,9 +229,19 @@ fn gobos_and_cube_maps_filter_their_lights() {
     // The image's left half passes light, its right half none, and outside the frustum nothing reaches.
     assert!(mid[n as usize / 2 - 3] > 0.1, "{mid:?}");
     assert_eq!(mid[n as usize / 2 + 3], 0.0, "{mid:?}");
-    // The frustum's half-width at distance 2 is 2 tan 30 = 1.15: the quad's left edge (x = -1) is inside, so
-    // light reaches it; the cone's smooth edge (25 to 30 degrees) dims it.
-    assert!(mid[1] >= 0.0);
+    // The frustum's half-width at distance 2 is 2 tan 30 = 1.15: the quad's visible left edge (x = -0.92, 25
+    // degrees off the axis) is inside it and lit.
+    assert!(mid[1] > 0.1, "{mid:?}");
+    // Points outside the frustum (beside it, or behind the light) fall outside the gobo's image.
+    let uv = check(
+        "use scene::spot_uv;
+texture t() -> vec3 { \
+         let a = spot_uv(vec3(1.4, 0.0, 0.0), vec3(0.0, 0.0, 2.0), vec3(0.0, 0.0, -1.0), vec2(25.0, 30.0)); \
+         let b = spot_uv(vec3(0.0, 0.0, 3.0), vec3(0.0, 0.0, 2.0), vec3(0.0, 0.0, -1.0), vec2(25.0, 30.0)); \
+         let c = spot_uv(vec3(0.5, 0.0, 0.0), vec3(0.0, 0.0, 2.0), vec3(0.0, 0.0, -1.0), vec2(25.0, 30.0)); \
+         vec3(a.z, b.z, c.z) }",
+    );
+    assert_eq!(eval_points(&uv, 0, &[[0.5, 0.5, 0.0]], &[]).unwrap()[0], vec![0.0, 0.0, 1.0]);
     // A point light above the quad, its cube map passing only directions toward -x.
     let point = Light { filter: Some("west".into()), ..light(LightKind::Point, [0.0, 0.0, 1.0], [0.0; 3], [0.0, 1.0]) };
     let scene = Scene { lights: vec![point], ..scene };

@@ -5,14 +5,10 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_compiler::NoModules;
-use patina_runtime::render::{eval_points, render_cpu, Request};
+mod common;
+use common::check;
 
-fn check(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
+use patina_runtime::render::{eval_points, render_cpu, Request};
 
 /// The red channel of `body` (a float expression of `uv`) over a w x h grid.
 fn grid(uses: &str, body: &str, w: u32, h: u32) -> Vec<f32> {

@@ -5,17 +5,13 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
+use common::check;
+
 use patina_compiler::tir::ColorSpace;
-use patina_compiler::NoModules;
 use patina_runtime::render::{eval_points_with, render_cpu, Request};
 use patina_runtime::texture::Texture;
 use std::sync::Arc;
-
-fn check(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
 
 #[test]
 fn bump_follows_the_analytic_normal_of_a_height_field() {

@@ -4,17 +4,13 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
+use common::check;
+
 use patina_compiler::tir::{ColorSpace, ConstValue};
-use patina_compiler::NoModules;
 use patina_runtime::render::{eval_points_with, render_cpu, Request};
 use patina_runtime::texture::{Shape, Texture};
 use std::sync::Arc;
-
-fn check(src: &str) -> patina_compiler::tir::Module {
-    let c = patina_compiler::check("t.ptn", src, &mut NoModules);
-    assert!(!c.has_errors(), "{}", c.render());
-    c.module
-}
 
 fn scratch(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("patina-texture-{}", std::process::id()));

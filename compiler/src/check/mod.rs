@@ -315,7 +315,7 @@ pub(crate) fn is_builtin_name(name: &str) -> bool {
 
 impl FnState {
     fn empty(t: &CommonTypes) -> FnState {
-        FnState::new(0, new_function("", "", t.float, FileId(0), Span::default()))
+        FnState::new(0, tir::Function::new("", "", t.float, FileId(0), Span::default()))
     }
 
     fn new(module: ModIdx, func: tir::Function) -> FnState {
@@ -332,25 +332,6 @@ impl FnState {
             abstract_arrays: HashMap::default(),
             is_const: false,
         }
-    }
-}
-
-pub(crate) fn new_function(name: &str, module: &str, ret: TypeId, file: FileId, span: Span) -> tir::Function {
-    tir::Function {
-        name: name.to_string(),
-        module: module.to_string(),
-        is_pub: false,
-        doc: None,
-        params: Vec::new(),
-        defaults: Vec::new(),
-        ret,
-        locals: Default::default(),
-        exprs: Default::default(),
-        expr_types: Vec::new(),
-        body: tir::Block::default(),
-        file,
-        span,
-        entry_point: None,
     }
 }
 
@@ -679,7 +660,7 @@ impl Checker {
                     self.define(m, &s.name, Def::Struct(id), s.is_pub);
                 }
                 Item::Fn(f) => {
-                    let mut func = new_function(&f.name.name, &module_name, self.t.float, file, f.span);
+                    let mut func = tir::Function::new(&f.name.name, &module_name, self.t.float, file, f.span);
                     func.is_pub = f.is_pub;
                     func.doc = f.doc.clone();
                     let id = self.tir.functions.append(func, f.span);
@@ -1040,7 +1021,7 @@ impl Checker {
         code: Code,
     ) -> Option<(ConstValue, TypeId)> {
         let file = self.file_of(m);
-        let scratch = new_function("<const>", "", self.t.float, file, e.span);
+        let scratch = tir::Function::new("<const>", "", self.t.float, file, e.span);
         let mut state = FnState::new(m, scratch);
         state.is_const = true;
         let saved = std::mem::replace(&mut self.cur, state);
@@ -1534,7 +1515,7 @@ impl Checker {
         let file = self.file_of(m);
         let want = decl.ty.as_ref().and_then(|t| self.resolve_type(m, t));
         // An untyped constant holding a plain number literal stays abstract, like a literal.
-        let scratch = new_function("<const>", "", self.t.float, file, decl.span);
+        let scratch = tir::Function::new("<const>", "", self.t.float, file, decl.span);
         let mut state = FnState::new(m, scratch);
         state.is_const = true;
         let saved = std::mem::replace(&mut self.cur, state);
@@ -1595,7 +1576,7 @@ impl Checker {
 
     fn check_function(&mut self, m: ModIdx, id: FunctionId, f: &ast::FnDecl) {
         let sig = self.sigs[id.index()].clone();
-        let placeholder = new_function("", "", self.t.float, sig.file, sig.span);
+        let placeholder = tir::Function::new("", "", self.t.float, sig.file, sig.span);
         let mut func = std::mem::replace(&mut self.tir.functions[id], placeholder);
         func.ret = sig.ret;
         func.defaults = sig.defaults.clone();
@@ -1679,43 +1660,31 @@ impl Checker {
             matches!(&e.ret.kind, TypeExprKind::Named(p) if p.segments.len() == 1 && p.segments[0].name == "color");
         let is_color = is_color || e.kind == ast::EntryKind::Material;
         let ret = ret.filter(|&r| {
-            if e.kind == ast::EntryKind::Material {
+            // What each kind of entry point may return, and what the diagnostic says otherwise.
+            let (ok, what, label, note) = if e.kind == ast::EntryKind::Material {
                 let ok = matches!(self.tir.ty(r), Type::Struct(s)
                     if self.tir.structs[s].name == "Surface" && self.tir.structs[s].module == "std::surface");
-                if !ok {
-                    let tn = self.type_name(r);
-                    self.error(
-                        Diagnostic::new(
-                            Code::InvalidEntryPoint,
-                            file,
-                            e.ret.span,
-                            format!("a material cannot return `{tn}`"),
-                        )
-                        .with_label("not `surface::Surface`")
-                        .with_note("a material returns the standard library's `Surface`: `use surface::Surface;`"),
-                    );
-                }
-                return ok;
-            }
-            let ok = matches!(self.tir.ty(r), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
+                let note = "a material returns the standard library's `Surface`: `use surface::Surface;`";
+                (ok, "a material", "not `surface::Surface`", note)
+            } else {
+                let ok =
+                    matches!(self.tir.ty(r), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. });
+                let note = "an entry point returns `float`, `vec2`, `vec3`, `vec4` or `color`";
+                (ok, "entry point", "invalid output type", note)
+            };
             if !ok {
                 let tn = self.type_name(r);
                 self.error(
-                    Diagnostic::new(
-                        Code::InvalidEntryPoint,
-                        file,
-                        e.ret.span,
-                        format!("entry point cannot return `{tn}`"),
-                    )
-                    .with_label("invalid output type")
-                    .with_note("an entry point returns `float`, `vec2`, `vec3`, `vec4` or `color`"),
+                    Diagnostic::new(Code::InvalidEntryPoint, file, e.ret.span, format!("{what} cannot return `{tn}`"))
+                        .with_label(label)
+                        .with_note(note),
                 );
             }
             ok
         });
         let Some(ret) = ret else { return };
         let index = self.tir.entry_points.len();
-        let mut func = new_function(&e.name.name, &self.modules[m].name, ret, file, e.span);
+        let mut func = tir::Function::new(&e.name.name, &self.modules[m].name, ret, file, e.span);
         func.entry_point = Some(index);
         func.doc = e.doc.clone();
         self.cur = FnState::new(m, func);
