@@ -1,6 +1,9 @@
 //! Runs one compile phase of the benchmark program many times, for profilers:
 //! `parse_profile [parse|check|build]`.
 
+// A profiling program reads its arguments; the no-IO rule is for the library.
+#![allow(clippy::disallowed_methods)]
+
 fn main() {
     let src = include_str!("../benches/bench.ptn");
     let phase = std::env::args().nth(1).unwrap_or_else(|| "parse".into());

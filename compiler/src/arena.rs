@@ -25,7 +25,12 @@ impl<T> Handle<T> {
 
     /// Builds a handle from a raw index. Only meaningful for the arena that gave out `index`.
     pub fn from_index(index: usize) -> Handle<T> {
-        Handle { index: u32::try_from(index).unwrap_or(u32::MAX), marker: PhantomData }
+        // Arenas are bounded by the source size limit, far below 2^32 entries;
+        // an index past that is a bug, never a handle to some other entry.
+        match u32::try_from(index) {
+            Ok(index) => Handle { index, marker: PhantomData },
+            Err(_) => panic!("arena index {index} does not fit a 32-bit handle"),
+        }
     }
 }
 

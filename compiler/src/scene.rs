@@ -138,12 +138,36 @@ impl Scene {
     }
 }
 
+/// Why a material could not be wrapped in a scene or a channel bake.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ComposeError {
+    /// The request is refused: an unknown material or channel, a scene that
+    /// cannot be rendered, a name the scene needs taken by the program.
+    Refused(String),
+    /// A compiler bug (E9999): the composed program broke an invariant.
+    Internal(String),
+}
+
+impl std::fmt::Display for ComposeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ComposeError::Refused(m) => f.write_str(m),
+            ComposeError::Internal(m) => write!(f, "internal error (E9999): {m}"),
+        }
+    }
+}
+
+impl std::error::Error for ComposeError {}
+
 /// The index of the entry point called `name`, if it is a material.
-fn material_index(module: &Module, name: &str) -> Result<usize, String> {
-    let i =
-        module.entry_points.iter().position(|e| e.name == name).ok_or_else(|| format!("no entry point `{name}`"))?;
+fn material_index(module: &Module, name: &str) -> Result<usize, ComposeError> {
+    let i = module
+        .entry_points
+        .iter()
+        .position(|e| e.name == name)
+        .ok_or_else(|| ComposeError::Refused(format!("no entry point `{name}`")))?;
     if module.entry_points[i].kind != EntryKind::Material {
-        return Err(format!("`{name}` is not a material"));
+        return Err(ComposeError::Refused(format!("`{name}` is not a material")));
     }
     Ok(i)
 }
@@ -152,12 +176,14 @@ fn material_index(module: &Module, name: &str) -> Result<usize, String> {
 /// of material `material`'s surface: `float` channels as they are, `color`s
 /// as colour, and the normal in tangent space encoded as `n * 0.5 + 0.5`,
 /// a normal map of OpenGL's convention. Returns the module and its index.
-pub fn compose_channel(module: &Module, material: &str, channel: &str) -> Result<(Module, usize), String> {
+pub fn compose_channel(module: &Module, material: &str, channel: &str) -> Result<(Module, usize), ComposeError> {
     let mi = material_index(module, material)?;
     let field = CHANNELS
         .iter()
         .position(|c| *c == channel)
-        .ok_or_else(|| format!("a surface has no channel `{channel}`; the channels are: {}", CHANNELS.join(", ")))?;
+        .ok_or_else(|| {
+            ComposeError::Refused(format!("a surface has no channel `{channel}`; the channels are: {}", CHANNELS.join(", ")))
+        })?;
     let mut out = module.clone();
     let ep = out.entry_points[mi].clone();
     let types: Vec<TypeId> = ep.params.iter().map(|p| p.ty).collect();
@@ -182,6 +208,9 @@ pub fn compose_channel(module: &Module, material: &str, channel: &str) -> Result
     let ret = b.f.expr_type(value);
     b.f.ret = ret;
     b.ret(value);
+    if let Some(breach) = b.breach {
+        return Err(ComposeError::Internal(breach));
+    }
     let f = b.f;
     finish(out, f, ep.params.clone(), ret, is_color, ep.doc.clone())
 }
@@ -191,7 +220,7 @@ pub fn compose_channel(module: &Module, material: &str, channel: &str) -> Result
 /// its index. Parameters of the scene are named `camera_eye`,
 /// `camera_target`, `camera_fov`, `aspect`, `ambient`, `background`, and
 /// per light `light<i>_kind`, `_position`, `_direction`, `_color`, `_cone`.
-pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(Module, usize), String> {
+pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(Module, usize), ComposeError> {
     use crate::tir::BinaryOp;
     let mi = material_index(module, material)?;
     check_scene(scene)?;
@@ -208,7 +237,7 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     let vec = |t: TypeId, v: &[f32]| ConstValue::Composite(t, v.iter().map(|&c| ConstValue::Float(c)).collect());
     let add = |params: &mut Vec<EntryParam>, name: String, ty: TypeId, v: ConstValue, doc: &str| {
         if params.iter().any(|p| p.name == name) {
-            return Err(format!("the material has a parameter `{name}`, which the scene renderer needs; rename it"));
+            return Err(ComposeError::Refused(format!("the material has a parameter `{name}`, which the scene renderer needs; rename it")));
         }
         params.push(EntryParam {
             name,
@@ -245,7 +274,7 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     for l in &scene.lights {
         let Some(name) = &l.filter else { continue };
         if l.kind == LightKind::Directional {
-            return Err(format!("the filter `{name}` needs a spot light (a gobo) or a point light (a cube map)"));
+            return Err(ComposeError::Refused(format!("the filter `{name}` needs a spot light (a gobo) or a point light (a cube map)")));
         }
         if filters.iter().any(|f| &f.0 == name) {
             continue;
@@ -255,9 +284,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
             .iter()
             .find(|e| &e.name == name)
             .cloned()
-            .ok_or_else(|| format!("no entry point `{name}` to filter a light with"))?;
+            .ok_or_else(|| ComposeError::Refused(format!("no entry point `{name}` to filter a light with")))?;
         if fe.kind != EntryKind::Texture {
-            return Err(format!("the light filter `{name}` must be a `texture` entry point"));
+            return Err(ComposeError::Refused(format!("the light filter `{name}` must be a `texture` entry point")));
         }
         let size = match out.ty(fe.output) {
             Type::Scalar(_) => 1,
@@ -265,15 +294,15 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
             _ => 0,
         };
         if size == 2 {
-            return Err(format!("the light filter `{name}` returns a vec2; a filter returns float, color or vec4"));
+            return Err(ComposeError::Refused(format!("the light filter `{name}` returns a vec2; a filter returns float, color or vec4")));
         }
         let offset = params.len() as u32;
         for p in &fe.params {
             if params.iter().any(|q| q.name == p.name) {
-                return Err(format!(
+                return Err(ComposeError::Refused(format!(
                     "the filter `{name}` has a parameter `{}` that another one has; rename it",
                     p.name
-                ));
+                )));
             }
             params.push(p.clone());
         }
@@ -329,7 +358,7 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
             None => b.vec3([1.0; 3]),
             Some(name) => {
                 let Some(&(_, fid, first, count)) = filters.iter().find(|f| &f.0 == name) else {
-                    return Err(format!("internal error: the filter `{name}` was not prepared"));
+                    return Err(ComposeError::Internal(format!("the filter `{name}` was not prepared")));
                 };
                 let hp = b.field(hit, "position");
                 let lp = b.uniform(position, &params);
@@ -367,6 +396,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     let (sv, hv, bg) = (b.get(s), b.get(hit), b.uniform(background, &params));
     let pixel = b.call("std::scene", "finish", vec![lit, sv, hv, bg])?;
     b.ret(pixel);
+    if let Some(breach) = b.breach {
+        return Err(ComposeError::Internal(breach));
+    }
     let f = b.f;
     finish(out, f, params, v3t, true, ep.doc.clone())
 }
@@ -375,30 +407,30 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
 pub const MAX_LIGHTS: usize = 8;
 
 /// Refuses scenes whose shading would divide by zero or normalize a zero vector.
-fn check_scene(scene: &Scene) -> Result<(), String> {
+fn check_scene(scene: &Scene) -> Result<(), ComposeError> {
     let finite = |v: &[f32]| v.iter().all(|c| c.is_finite());
     let c = &scene.camera;
     if !finite(&c.eye) || !finite(&c.target) || c.eye == c.target {
-        return Err("the camera's eye and target must be two different, finite points".into());
+        return Err(ComposeError::Refused("the camera's eye and target must be two different, finite points".into()));
     }
     if !(1.0..=170.0).contains(&c.fov) {
-        return Err(format!("the camera's field of view must be 1 to 170 degrees, not {}", c.fov));
+        return Err(ComposeError::Refused(format!("the camera's field of view must be 1 to 170 degrees, not {}", c.fov)));
     }
     if !(scene.aspect.is_finite() && scene.aspect > 0.0) {
-        return Err(format!("the aspect ratio must be positive, not {}", scene.aspect));
+        return Err(ComposeError::Refused(format!("the aspect ratio must be positive, not {}", scene.aspect)));
     }
     if scene.lights.len() > MAX_LIGHTS {
-        return Err(format!("{} lights is more than the limit of {MAX_LIGHTS}", scene.lights.len()));
+        return Err(ComposeError::Refused(format!("{} lights is more than the limit of {MAX_LIGHTS}", scene.lights.len())));
     }
     for (i, l) in scene.lights.iter().enumerate() {
         if !finite(&l.position) || !finite(&l.direction) || !finite(&l.color) {
-            return Err(format!("light {i} has a value that is not finite"));
+            return Err(ComposeError::Refused(format!("light {i} has a value that is not finite")));
         }
         if l.kind != LightKind::Point && l.direction.iter().all(|c| *c == 0.0) {
-            return Err(format!("light {i} has no direction"));
+            return Err(ComposeError::Refused(format!("light {i} has no direction")));
         }
         if l.kind == LightKind::Spot && !(0.0 <= l.cone[0] && l.cone[0] < l.cone[1] && l.cone[1] < 90.0) {
-            return Err(format!("spot light {i} needs 0 <= inner < outer < 90 degrees, got {:?}", l.cone));
+            return Err(ComposeError::Refused(format!("spot light {i} needs 0 <= inner < outer < 90 degrees, got {:?}", l.cone)));
         }
     }
     Ok(())
@@ -412,10 +444,10 @@ fn finish(
     ret: TypeId,
     is_color: bool,
     doc: Option<String>,
-) -> Result<(Module, usize), String> {
+) -> Result<(Module, usize), ComposeError> {
     let name = f.name.clone();
     if out.entry_points.iter().any(|e| e.name == name) {
-        return Err(format!("the program already has an entry point `{name}`"));
+        return Err(ComposeError::Refused(format!("the program already has an entry point `{name}`")));
     }
     let index = out.entry_points.len();
     f.entry_point = Some(index);
@@ -432,7 +464,7 @@ fn finish(
     });
     let errors = crate::valid::validate(&out);
     if let Some(e) = errors.first() {
-        return Err(format!("internal error: the composed entry point is invalid: {}", e.message));
+        return Err(ComposeError::Internal(format!("the composed entry point is invalid: {}", e.message)));
     }
     Ok((out, index))
 }
@@ -464,12 +496,16 @@ fn callable_copy(out: &mut Module, function: FunctionId, params: &[TypeId]) -> F
 struct Builder<'m> {
     module: &'m Module,
     f: Function,
+    /// The first invariant the builder found broken (a field or type the
+    /// standard library's scene module should have): the composition fails
+    /// with it as an internal error instead of using a made-up value.
+    breach: Option<String>,
 }
 
 impl<'m> Builder<'m> {
     fn new(module: &'m Module, name: &str, ret: TypeId) -> Builder<'m> {
         let f = Function::new(name, "main", ret, crate::span::FileId::default(), Span::default());
-        Builder { module, f }
+        Builder { module, f, breach: None }
     }
 
     fn push(&mut self, e: Expr, ty: TypeId) -> ExprId {
@@ -482,8 +518,14 @@ impl<'m> Builder<'m> {
     }
 
     /// A type that the module already has (every type used here is).
-    fn existing(&self, t: Type) -> TypeId {
-        self.module.types.iter().find(|(_, ty)| **ty == t).map(|(h, _)| h).unwrap_or(TypeId::from_index(0))
+    fn existing(&mut self, t: Type) -> TypeId {
+        match self.module.types.iter().find(|(_, ty)| **ty == t) {
+            Some((h, _)) => h,
+            None => {
+                self.breach.get_or_insert_with(|| format!("the module has no type {t:?}"));
+                TypeId::from_index(0)
+            }
+        }
     }
 
     fn float(&mut self, v: f32) -> ExprId {
@@ -527,9 +569,15 @@ impl<'m> Builder<'m> {
     /// Field `name` of the struct held by local `l`.
     fn field(&mut self, l: LocalId, name: &str) -> ExprId {
         let base = self.get(l);
-        let Type::Struct(s) = self.module.ty(self.ty_of(base)) else { return base };
+        let Type::Struct(s) = self.module.ty(self.ty_of(base)) else {
+            self.breach.get_or_insert_with(|| format!("field `{name}` of a value that is not a struct"));
+            return base;
+        };
         let def = &self.module.structs[s];
-        let index = def.fields.iter().position(|f| f.name == name).unwrap_or(0);
+        let Some(index) = def.fields.iter().position(|f| f.name == name) else {
+            self.breach.get_or_insert_with(|| format!("struct `{}` has no field `{name}`", def.name));
+            return base;
+        };
         let ty = def.fields[index].ty;
         self.push(Expr::Field { base, index: index as u32 }, ty)
     }
@@ -540,7 +588,7 @@ impl<'m> Builder<'m> {
     }
 
     /// A call to `module::name`, the overload whose parameters take `args`.
-    fn call(&mut self, module: &str, name: &str, args: Vec<ExprId>) -> Result<ExprId, String> {
+    fn call(&mut self, module: &str, name: &str, args: Vec<ExprId>) -> Result<ExprId, ComposeError> {
         let types: Vec<TypeId> = args.iter().map(|a| self.ty_of(*a)).collect();
         let found = self.module.functions.iter().find(|(_, f)| {
             f.module == module
@@ -549,7 +597,7 @@ impl<'m> Builder<'m> {
                 && f.params.iter().map(|p| f.locals[*p].ty).eq(types.iter().copied())
         });
         let Some((fid, _)) = found else {
-            return Err(format!("internal error: `{module}::{name}` with these arguments is missing"));
+            return Err(ComposeError::Internal(format!("`{module}::{name}` with these arguments is missing")));
         };
         Ok(self.call_fn(fid, args, Vec::new()))
     }

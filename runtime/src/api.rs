@@ -14,11 +14,18 @@
 //! assert_eq!(image.pixels.len(), 64 * 64);
 //! ```
 
-use crate::gpu::{self, Gpu, Pipeline};
+use crate::error::{Diagnostics, Error};
+use crate::gpu::{self, Gpu, Pipeline, Timing};
 use crate::render::{self, Image, Request};
-pub use crate::texture::Texture;
-use patina_compiler::tir::{ConstValue, Module};
+use crate::scene::SceneOptions;
+use crate::texture::{Shape, Texture};
+use patina_compiler::ast::EntryKind;
+use patina_compiler::directives::Directives;
+use patina_compiler::span::{FileId, SourceMap};
+use patina_compiler::tir::{ConstValue, Module, Scalar, TextureKind, Type, TypeId};
+use patina_compiler::{Compilation, Diagnostic};
 use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 /// Where to render.
@@ -31,38 +38,6 @@ pub enum Backend {
     /// The GPU when the runtime has one, else the CPU.
     Auto,
 }
-
-/// What went wrong, with the whole message a user needs.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Error {
-    /// The source has errors: the diagnostics, rendered.
-    Compile(String),
-    /// No GPU adapter could be opened.
-    NoAdapter(String),
-    /// A parameter name, type or value was refused.
-    Parameter(String),
-    /// A request the backends cannot serve (size, entry point).
-    Request(String),
-    /// The GPU reported an error (validation, out of memory, device lost).
-    Gpu(String),
-    /// The interpreter stopped (step budget).
-    Eval(String),
-}
-
-impl std::fmt::Display for Error {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Error::Compile(s)
-            | Error::NoAdapter(s)
-            | Error::Parameter(s)
-            | Error::Request(s)
-            | Error::Gpu(s)
-            | Error::Eval(s) => f.write_str(s),
-        }
-    }
-}
-
-impl std::error::Error for Error {}
 
 /// The devices a program can render on: always the CPU, and a GPU when one was opened.
 #[derive(Debug)]
@@ -91,13 +66,30 @@ impl Runtime {
         Runtime { gpu: None, no_gpu: Some("the runtime was created for the CPU only".into()) }
     }
 
-    /// Renders on the host application's device.
+    /// Renders on the host application's device. Its uncaptured-error handler
+    /// and device-lost callback are replaced by this runtime's.
     pub fn with_device(device: wgpu::Device, queue: wgpu::Queue) -> Runtime {
         Runtime { gpu: Some(Gpu::with_device(device, queue)), no_gpu: None }
     }
 
-    pub fn gpu(&self) -> Option<&Gpu> {
+    pub(crate) fn gpu(&self) -> Option<&Gpu> {
         self.gpu.as_ref()
+    }
+
+    /// Whether this runtime has a GPU.
+    pub fn has_gpu(&self) -> bool {
+        self.gpu.is_some()
+    }
+
+    /// The GPU adapter, when this runtime opened one itself.
+    pub fn adapter(&self) -> Option<&wgpu::AdapterInfo> {
+        self.gpu.as_ref().and_then(Gpu::adapter_info)
+    }
+
+    /// Whether the GPU decodes BC1-BC7 textures itself (then files with their
+    /// own full mip chains are uploaded block-compressed).
+    pub fn decodes_bc(&self) -> bool {
+        self.gpu.as_ref().is_some_and(Gpu::decodes_bc)
     }
 
     /// Why this runtime has no GPU, when it has none.
@@ -105,7 +97,7 @@ impl Runtime {
         self.no_gpu.as_deref()
     }
 
-    /// The backend `b` resolves to on this runtime.
+    /// The backend `b` resolves to on this runtime: [`Backend::Cpu`] or [`Backend::Gpu`].
     pub fn resolve(&self, b: Backend) -> Result<Backend, Error> {
         match (b, &self.gpu) {
             (Backend::Cpu, _) | (Backend::Auto, None) => Ok(Backend::Cpu),
@@ -117,11 +109,153 @@ impl Runtime {
     }
 }
 
-/// A checked program: parameter values set by name, GPU pipelines made on
-/// first use and kept per entry point.
+/// Every GPU adapter [`Runtime::new`] chooses from, best first.
+pub fn adapters() -> Vec<wgpu::AdapterInfo> {
+    gpu::adapters()
+}
+
+/// A parameter value for [`Program::set`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// A `float` (or an `int`/`uint` written as a whole number).
+    Float(f64),
+    /// An `int` or `uint` (or a `float`).
+    Int(i64),
+    /// A `bool`.
+    Bool(bool),
+    /// Components of a float vector (or colour, in linear RGB).
+    Floats(Vec<f64>),
+    /// Components of an integer vector.
+    Ints(Vec<i64>),
+    /// Components of a bool vector.
+    Bools(Vec<bool>),
+}
+
+macro_rules! value_from {
+    ($($t:ty => $v:ident($conv:expr)),* $(,)?) => {
+        $(impl From<$t> for Value {
+            fn from(v: $t) -> Value {
+                Value::$v($conv(v))
+            }
+        })*
+    };
+}
+value_from!(f32 => Float(f64::from), f64 => Float(|v| v), i32 => Int(i64::from), u32 => Int(i64::from), bool => Bool(|v| v));
+
+macro_rules! value_from_array {
+    ($($t:ty => $v:ident($conv:expr)),* $(,)?) => {
+        $(impl<const N: usize> From<[$t; N]> for Value {
+            fn from(v: [$t; N]) -> Value {
+                Value::$v(v.iter().map(|x| $conv(*x)).collect())
+            }
+        })*
+    };
+}
+value_from_array!(
+    f32 => Floats(f64::from), f64 => Floats(|v| v), i32 => Ints(i64::from), u32 => Ints(i64::from), bool => Bools(|v| v),
+);
+
+/// A value for a parameter of type `ty`: the IR constant, or why the value does not fit.
+fn const_of(module: &Module, ty: TypeId, value: &Value) -> Result<ConstValue, String> {
+    let scalar = |s: Scalar, v: &Value| -> Result<ConstValue, String> {
+        match (s, v) {
+            (Scalar::Float, Value::Float(x)) => {
+                let f = *x as f32;
+                if f.is_finite() {
+                    Ok(ConstValue::Float(f))
+                } else {
+                    Err(format!("{x} is not a finite float"))
+                }
+            }
+            (Scalar::Float, Value::Int(i)) => Ok(ConstValue::Float(*i as f32)),
+            (Scalar::Int, Value::Int(i)) => {
+                i32::try_from(*i).map(ConstValue::Int).map_err(|_| format!("{i} does not fit an int"))
+            }
+            (Scalar::Uint, Value::Int(i)) => {
+                u32::try_from(*i).map(ConstValue::Uint).map_err(|_| format!("{i} does not fit a uint"))
+            }
+            (Scalar::Int | Scalar::Uint, Value::Float(x)) if x.fract() == 0.0 => {
+                scalar_int(s, *x as i64).ok_or_else(|| format!("{x} does not fit {}", s.name()))
+            }
+            (Scalar::Bool, Value::Bool(b)) => Ok(ConstValue::Bool(*b)),
+            (s, v) => Err(format!("{} is not a value of type `{}`", describe(v), s.name())),
+        }
+    };
+    match module.ty(ty) {
+        Type::Scalar(s) => scalar(s, value),
+        Type::Vector { size, scalar: s } => {
+            let parts: Vec<Value> = match value {
+                Value::Floats(v) => v.iter().map(|x| Value::Float(*x)).collect(),
+                Value::Ints(v) => v.iter().map(|x| Value::Int(*x)).collect(),
+                Value::Bools(v) => v.iter().map(|x| Value::Bool(*x)).collect(),
+                other => return Err(format!("{} is not a value of type `{}`", describe(other), module.type_name(ty))),
+            };
+            if parts.len() != usize::from(size) {
+                return Err(format!("`{}` has {size} components, the value {}", module.type_name(ty), parts.len()));
+            }
+            Ok(ConstValue::Composite(ty, parts.iter().map(|p| scalar(s, p)).collect::<Result<_, _>>()?))
+        }
+        _ => Err(format!("parameters of type `{}` cannot be set", module.type_name(ty))),
+    }
+}
+
+fn scalar_int(s: Scalar, i: i64) -> Option<ConstValue> {
+    match s {
+        Scalar::Int => i32::try_from(i).ok().map(ConstValue::Int),
+        _ => u32::try_from(i).ok().map(ConstValue::Uint),
+    }
+}
+
+fn describe(v: &Value) -> String {
+    match v {
+        Value::Float(x) => format!("the float {x}"),
+        Value::Int(i) => format!("the integer {i}"),
+        Value::Bool(b) => format!("the bool {b}"),
+        Value::Floats(v) => format!("{} floats", v.len()),
+        Value::Ints(v) => format!("{} integers", v.len()),
+        Value::Bools(v) => format!("{} bools", v.len()),
+    }
+}
+
+/// A finished render: the image, where it ran, and what the GPU measured.
+#[derive(Clone, Debug)]
+pub struct Rendered {
+    /// The image.
+    pub image: Image,
+    /// [`Backend::Cpu`] or [`Backend::Gpu`].
+    pub backend: Backend,
+    /// The GPU's timings; `None` on the CPU.
+    pub timing: Option<Timing>,
+}
+
+/// What [`Program::emit`] wrote.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Emitted {
+    /// Shader text (WGSL, GLSL, MSL, HLSL) or naga's IR, debug-printed.
+    Text(String),
+    /// A SPIR-V module, as words.
+    Spirv(Vec<u32>),
+}
+
+/// What [`Program::emit`] writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Emit {
+    /// A shader language through naga's writers.
+    Shader(patina_compiler::back::Target),
+    /// naga's IR, debug-printed.
+    Naga,
+}
+
+/// A checked program: parameter values set by name, textures bound, GPU
+/// pipelines made on first use and kept per entry point.
 #[derive(Debug)]
 pub struct Program {
     module: Module,
+    sources: SourceMap,
+    warnings: Vec<Diagnostic>,
+    directives: Directives,
+    /// The directory `// bind:` paths are relative to.
+    dir: Option<PathBuf>,
     /// Values set with [`Program::set`]: entry point, parameter, value.
     values: Vec<(usize, usize, ConstValue)>,
     /// Textures bound with [`Program::bind`]: entry point, parameter, texture.
@@ -129,120 +263,64 @@ pub struct Program {
     pipelines: Mutex<HashMap<usize, Arc<Pipeline>>>,
 }
 
-/// A parameter value for [`Program::set`].
-#[derive(Clone, Debug, PartialEq)]
-pub enum Value {
-    Float(f64),
-    Int(i64),
-    Bool(bool),
-    /// Components of a vector (or colour).
-    Floats(Vec<f64>),
-    Ints(Vec<i64>),
-    Bools(Vec<bool>),
-    /// Written as on the command line: `8`, `#e8e0d0`, `0.1,0.2`.
-    Text(String),
-}
-
-impl From<f32> for Value {
-    fn from(v: f32) -> Value {
-        Value::Float(f64::from(v))
-    }
-}
-impl From<f64> for Value {
-    fn from(v: f64) -> Value {
-        Value::Float(v)
-    }
-}
-impl From<i32> for Value {
-    fn from(v: i32) -> Value {
-        Value::Int(i64::from(v))
-    }
-}
-impl From<u32> for Value {
-    fn from(v: u32) -> Value {
-        Value::Int(i64::from(v))
-    }
-}
-impl From<bool> for Value {
-    fn from(v: bool) -> Value {
-        Value::Bool(v)
-    }
-}
-impl<const N: usize> From<[f32; N]> for Value {
-    fn from(v: [f32; N]) -> Value {
-        Value::Floats(v.iter().map(|x| f64::from(*x)).collect())
-    }
-}
-impl<const N: usize> From<[f64; N]> for Value {
-    fn from(v: [f64; N]) -> Value {
-        Value::Floats(v.to_vec())
-    }
-}
-impl<const N: usize> From<[i32; N]> for Value {
-    fn from(v: [i32; N]) -> Value {
-        Value::Ints(v.iter().map(|x| i64::from(*x)).collect())
-    }
-}
-impl<const N: usize> From<[u32; N]> for Value {
-    fn from(v: [u32; N]) -> Value {
-        Value::Ints(v.iter().map(|x| i64::from(*x)).collect())
-    }
-}
-impl<const N: usize> From<[bool; N]> for Value {
-    fn from(v: [bool; N]) -> Value {
-        Value::Bools(v.to_vec())
-    }
-}
-impl From<&str> for Value {
-    fn from(v: &str) -> Value {
-        Value::Text(v.to_string())
-    }
-}
-
-impl Value {
-    /// The value as the command line writes it; parsing that text applies the
-    /// parameter's type and range, so the API and `--set` accept the same values.
-    fn text(&self) -> String {
-        let join = |v: Vec<String>| v.join(",");
-        match self {
-            // f32's display form reads back to the same f32.
-            Value::Float(x) => format!("{}", *x as f32),
-            Value::Int(i) => i.to_string(),
-            Value::Bool(b) => b.to_string(),
-            Value::Floats(v) => join(v.iter().map(|x| format!("{}", *x as f32)).collect()),
-            Value::Ints(v) => join(v.iter().map(i64::to_string).collect()),
-            Value::Bools(v) => join(v.iter().map(bool::to_string).collect()),
-            Value::Text(t) => t.clone(),
-        }
-    }
-}
-
 impl Program {
     /// Checks a source file with the standard library available (user modules are not).
     pub fn compile(name: &str, source: &str) -> Result<Program, Error> {
         let c = patina_compiler::check(name, source, &mut patina_compiler::NoModules);
+        Program::from_compilation(c, None)
+    }
+
+    /// Reads and checks the source file at `path`, with user modules from its
+    /// directory (see [`crate::check_file`]); `// bind:` paths are relative to it.
+    pub fn load(path: &Path) -> Result<Program, Error> {
+        let c = crate::source::check_file(path)?;
+        Program::from_compilation(c, Some(path.parent().map(Path::to_path_buf).unwrap_or_default()))
+    }
+
+    /// A program from a compilation; its errors are [`Error::Compile`]. The
+    /// root file's directives are read; `dir` is where its `// bind:` paths
+    /// are relative to.
+    pub fn from_compilation(c: Compilation, dir: Option<PathBuf>) -> Result<Program, Error> {
         if c.has_errors() {
-            return Err(Error::Compile(c.render()));
+            return Err(Error::Compile(Box::new(Diagnostics { sources: c.sources, list: c.diagnostics })));
         }
-        Ok(Program::new(c.module))
+        let text = c.sources.get(FileId(0)).map(|s| s.text.as_str()).unwrap_or("");
+        let directives = Directives::parse(text)?;
+        let mut p = Program::new(c.module);
+        p.sources = c.sources;
+        p.warnings = c.diagnostics;
+        p.directives = directives;
+        p.dir = dir;
+        Ok(p)
     }
 
     /// A program from a module the host checked itself (for example with its own module loader).
     pub fn new(module: Module) -> Program {
-        Program { module, values: Vec::new(), textures: Vec::new(), pipelines: Mutex::new(HashMap::new()) }
+        Program {
+            module,
+            sources: SourceMap::new(),
+            warnings: Vec::new(),
+            directives: Directives::default(),
+            dir: None,
+            values: Vec::new(),
+            textures: Vec::new(),
+            pipelines: Mutex::new(HashMap::new()),
+        }
     }
 
+    /// The typed IR.
     pub fn module(&self) -> &Module {
         &self.module
     }
 
-    /// The interface of every entry point as `patina compile --emit reflect`
-    /// prints it: bindings, the parameter block's layout, defaults, ranges, docs.
-    pub fn reflection(&self) -> Result<serde_json::Value, Error> {
-        let all: Vec<usize> = (0..self.module.entry_points.len()).collect();
-        let built = patina_compiler::back::build(&self.module, &all, patina_compiler::span::FileId(0))
-            .map_err(|d| Error::Gpu(format!("the compiler could not build the GPU module: {}", d.message)))?;
-        Ok(patina_compiler::back::reflect::reflect(&self.module, &built))
+    /// The warnings the compiler reported, with their sources.
+    pub fn warnings(&self) -> Diagnostics {
+        Diagnostics { sources: self.sources.clone(), list: self.warnings.clone() }
+    }
+
+    /// The root source file's `// KEY: value` directives (see [`Directives`]).
+    pub fn directives(&self) -> &Directives {
+        &self.directives
     }
 
     /// Names of the entry points, in source order.
@@ -250,23 +328,141 @@ impl Program {
         self.module.entry_points.iter().map(|e| e.name.as_str()).collect()
     }
 
+    /// The index of entry point `name` (as [`Request::entry`] holds it).
+    pub fn entry_index(&self, name: &str) -> Result<usize, Error> {
+        self.module.entry_points.iter().position(|e| e.name == name).ok_or_else(|| {
+            Error::Request(format!("no entry point `{name}`; the file has: {}", self.entry_points().join(", ")))
+        })
+    }
+
+    /// The entry point a tool runs when none is named: the only one, else the
+    /// only material (a material's other entry points filter its lights).
+    /// Anything else must be named.
+    pub fn default_entry(&self) -> Result<usize, Error> {
+        let eps = &self.module.entry_points;
+        let materials: Vec<usize> = (0..eps.len()).filter(|i| eps[*i].kind == EntryKind::Material).collect();
+        match (eps.len(), materials.as_slice()) {
+            (1, _) => Ok(0),
+            (_, [m]) => Ok(*m),
+            (0, _) => Err(Error::Request("the file has no `texture`, `volume` or `material` entry point".into())),
+            _ => Err(Error::Request(format!(
+                "the file has several entry points ({}); choose one with --entry",
+                self.entry_points().join(", ")
+            ))),
+        }
+    }
+
+    /// Whether entry point `entry` is a volume (rendered slice by slice).
+    pub fn is_volume(&self, entry: usize) -> bool {
+        self.module.entry_points.get(entry).is_some_and(|e| e.kind == EntryKind::Volume)
+    }
+
+    /// Whether entry point `entry` is a material.
+    pub fn is_material(&self, entry: usize) -> bool {
+        self.module.entry_points.get(entry).is_some_and(|e| e.kind == EntryKind::Material)
+    }
+
+    /// Whether entry point `entry` returns colour (linear RGB) rather than data.
+    pub fn output_is_color(&self, entry: usize) -> bool {
+        self.module.entry_points.get(entry).is_some_and(|e| e.output_is_color)
+    }
+
+    /// The number of components entry point `entry` returns (1 to 4).
+    pub fn output_components(&self, entry: usize) -> u32 {
+        self.module.entry_points.get(entry).map_or(0, |e| crate::interp::words(&self.module, e.output))
+    }
+
+    /// The interface of every entry point as `patina compile --emit reflect`
+    /// prints it: bindings, the parameter block's layout, defaults, ranges, docs.
+    pub fn reflection(&self) -> Result<serde_json::Value, Error> {
+        self.reflection_for(None)
+    }
+
+    /// The interface of entry point `entry` only, or of all of them.
+    pub fn reflection_for(&self, entry: Option<&str>) -> Result<serde_json::Value, Error> {
+        let entries = patina_compiler::back::select_entries(&self.module, entry).map_err(Error::Request)?;
+        let built = self.build(&entries)?;
+        Ok(patina_compiler::back::reflect::reflect(&self.module, &built))
+    }
+
+    fn compile_error(&self, d: Diagnostic) -> Error {
+        Error::Compile(Box::new(Diagnostics { sources: self.sources.clone(), list: vec![d] }))
+    }
+
+    fn build(&self, entries: &[usize]) -> Result<patina_compiler::back::Built, Error> {
+        patina_compiler::back::build(&self.module, entries, FileId(0)).map_err(|d| self.compile_error(d))
+    }
+
+    /// The GPU code of entry point `entry`, or of all of them: a shader
+    /// language or naga's IR. GLSL holds one entry point, so it needs one.
+    pub fn emit(&self, what: Emit, entry: Option<&str>) -> Result<Emitted, Error> {
+        use patina_compiler::back::{self, Output, Target};
+        let entries = back::select_entries(&self.module, entry).map_err(Error::Request)?;
+        if what == Emit::Shader(Target::Glsl) && entries.len() > 1 {
+            return Err(Error::Request("GLSL holds one entry point per file; choose one with --entry".into()));
+        }
+        let built = self.build(&entries)?;
+        match what {
+            Emit::Naga => Ok(Emitted::Text(format!("{:#?}\n", built.module))),
+            Emit::Shader(t) => match back::write(&built, t, entry, FileId(0)).map_err(|d| self.compile_error(d))? {
+                Output::Text(t) => Ok(Emitted::Text(t)),
+                Output::Binary(words) => Ok(Emitted::Spirv(words)),
+            },
+        }
+    }
+
+    /// The entry points that have parameter `name`, with its index.
+    fn parameter(&self, name: &str) -> Vec<(usize, usize)> {
+        let eps = &self.module.entry_points;
+        (0..eps.len()).filter_map(|e| eps[e].params.iter().position(|p| p.name == name).map(|p| (e, p))).collect()
+    }
+
+    /// Checks `v` against parameter `p` of entry point `e`: its type and declared range.
+    fn value_for(&self, e: usize, p: usize, v: &Value) -> Result<ConstValue, Error> {
+        let param = &self.module.entry_points[e].params[p];
+        let c = const_of(&self.module, param.ty, v).map_err(|m| Error::Parameter(format!("{}: {m}", param.name)))?;
+        check_range(param, &c)?;
+        Ok(c)
+    }
+
     /// Sets parameter `name` of every entry point that has one by that name.
     /// The value must suit the parameter's type and declared range.
     pub fn set(&mut self, name: &str, value: impl Into<Value>) -> Result<(), Error> {
-        let text = value.into().text();
-        let mut found = false;
-        for e in 0..self.module.entry_points.len() {
-            if !self.module.entry_points[e].params.iter().any(|p| p.name == name) {
-                continue;
-            }
-            let (p, v) = render::param_value(&self.module, e, name, &text).map_err(Error::Parameter)?;
-            self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
-            self.values.push((e, p, v));
-            found = true;
-        }
-        if !found {
+        let value = value.into();
+        let found = self.parameter(name);
+        if found.is_empty() {
             return Err(Error::Parameter(format!("no entry point has a parameter `{name}`")));
         }
+        for (e, p) in found {
+            let c = self.value_for(e, p, &value)?;
+            self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
+            self.values.push((e, p, c));
+        }
+        Ok(())
+    }
+
+    /// Sets parameter `name` from its command-line form (`8`, `0.5`, `true`,
+    /// `#e8e0d0`, `0.1,0.2`; see docs/CLI.md), for every entry point that has it.
+    pub fn set_text(&mut self, name: &str, text: &str) -> Result<(), Error> {
+        let found = self.parameter(name);
+        if found.is_empty() {
+            return Err(Error::Parameter(format!("no entry point has a parameter `{name}`")));
+        }
+        for (e, _) in found {
+            let (p, c) = render::param_value(&self.module, e, name, text).map_err(Error::Parameter)?;
+            self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
+            self.values.push((e, p, c));
+        }
+        Ok(())
+    }
+
+    /// Sets parameter `name` for `request` only, from its command-line form;
+    /// an error names the request's entry point's parameters when it has no
+    /// parameter `name`.
+    pub fn set_text_for(&self, request: &mut Request, name: &str, text: &str) -> Result<(), Error> {
+        let (p, c) = render::param_value(&self.module, request.entry, name, text).map_err(Error::Parameter)?;
+        request.overrides.retain(|(q, _)| *q != p);
+        request.overrides.push((p, c));
         Ok(())
     }
 
@@ -274,40 +470,108 @@ impl Program {
     /// that has one: PNG, JPEG, OpenEXR, Radiance HDR, KTX2 or DDS (BC1-BC7),
     /// decoded in the colour space the parameter declares (`in srgb`,
     /// `in sat`, ...), with mip levels or a summed-area table built now.
-    pub fn bind(&mut self, name: &str, path: impl AsRef<std::path::Path>) -> Result<(), Error> {
-        let mut found = false;
-        for e in 0..self.module.entry_points.len() {
-            let Some(p) = self.module.entry_points[e].params.iter().position(|p| p.name == name) else { continue };
-            let param = &self.module.entry_points[e].params[p];
-            if !matches!(self.module.ty(param.ty), patina_compiler::tir::Type::Texture(_)) {
-                return Err(Error::Parameter(format!("parameter `{name}` is not a texture; set it with `set`")));
-            }
-            let t = Texture::load(path.as_ref(), param.color_space).map_err(Error::Parameter)?;
-            self.bind_texture_at(e, p, Arc::new(t));
-            found = true;
-        }
-        if !found {
+    pub fn bind(&mut self, name: &str, path: impl AsRef<Path>) -> Result<(), Error> {
+        let found = self.parameter(name);
+        if found.is_empty() {
             return Err(Error::Parameter(format!("no entry point has a texture parameter `{name}`")));
         }
+        for (e, p) in found {
+            let param = &self.module.entry_points[e].params[p];
+            if !matches!(self.module.ty(param.ty), Type::Texture(_)) {
+                return Err(Error::Parameter(format!("parameter `{name}` is not a texture; set it with `set`")));
+            }
+            let t = Texture::load(path.as_ref(), param.color_space)?;
+            self.bind_at(e, p, Arc::new(t));
+        }
+        Ok(())
+    }
+
+    /// Binds an image file to texture parameter `name` for `request` only;
+    /// an error names the request's entry point's texture parameters when it
+    /// has no texture parameter `name`.
+    pub fn bind_for(&self, request: &mut Request, name: &str, path: &Path) -> Result<(), Error> {
+        let ep = &self.module.entry_points[request.entry];
+        let is_texture = |ty| matches!(self.module.ty(ty), Type::Texture(_));
+        let Some(i) = ep.params.iter().position(|p| p.name == name) else {
+            let names: Vec<&str> = ep.params.iter().filter(|p| is_texture(p.ty)).map(|p| p.name.as_str()).collect();
+            return Err(Error::Parameter(format!(
+                "`{}` has no texture parameter `{name}` (its texture parameters: {})",
+                ep.name,
+                if names.is_empty() { "none".to_string() } else { names.join(", ") }
+            )));
+        };
+        let p = &ep.params[i];
+        if !is_texture(p.ty) {
+            return Err(Error::Parameter(format!("parameter `{name}` is not a texture; give its value with --set")));
+        }
+        let t = Texture::load(path, p.color_space).map_err(|e| Error::Image(format!("{name}: {e}")))?;
+        request.textures.retain(|(k, _)| *k != i);
+        request.textures.push((i, Arc::new(t)));
         Ok(())
     }
 
     /// Binds a texture made in memory (see [`Texture::from_texels`]) to texture parameter `name`.
     pub fn bind_texture(&mut self, name: &str, texture: Texture) -> Result<(), Error> {
         let texture = Arc::new(texture);
-        let mut found = false;
-        for e in 0..self.module.entry_points.len() {
-            let Some(p) = self.module.entry_points[e].params.iter().position(|p| p.name == name) else { continue };
-            self.bind_texture_at(e, p, Arc::clone(&texture));
-            found = true;
-        }
-        if !found {
+        let found = self.parameter(name);
+        if found.is_empty() {
             return Err(Error::Parameter(format!("no entry point has a texture parameter `{name}`")));
+        }
+        for (e, p) in found {
+            self.bind_at(e, p, Arc::clone(&texture));
         }
         Ok(())
     }
 
-    fn bind_texture_at(&mut self, e: usize, p: usize, t: Arc<Texture>) {
+    /// Binds the images the source's `// bind: NAME=PATH` lines name (paths
+    /// relative to the source file) to the texture parameters of every
+    /// entry point, each in its parameter's colour space.
+    pub fn bind_declared(&mut self) -> Result<(), Error> {
+        self.bind_declared_except(&[])
+    }
+
+    /// [`Program::bind_declared`], except for the parameters named in
+    /// `except` (bound some other way, so their files are not read).
+    pub fn bind_declared_except(&mut self, except: &[String]) -> Result<(), Error> {
+        let dir = self.dir.clone().unwrap_or_default();
+        let bindings = self.directives.bindings.clone();
+        for b in bindings.into_iter().filter(|b| !except.contains(&b.parameter)) {
+            for (e, p) in self.parameter(&b.parameter) {
+                let param = &self.module.entry_points[e].params[p];
+                if !matches!(self.module.ty(param.ty), Type::Texture(_)) {
+                    return Err(Error::Directive {
+                        line: b.line,
+                        message: format!("`{}` is not a texture parameter", b.parameter),
+                    });
+                }
+                let t = Texture::load(&dir.join(&b.path), param.color_space)
+                    .map_err(|e| Error::Image(format!("// bind: {}: {e}", b.parameter)))?;
+                self.bind_at(e, p, Arc::new(t));
+            }
+        }
+        Ok(())
+    }
+
+    /// Binds [`Texture::test_pattern`] to every texture parameter that has
+    /// nothing bound, as the test suites render programs that read images.
+    pub fn bind_test_patterns(&mut self) {
+        for (e, ep) in self.module.entry_points.iter().enumerate() {
+            for (p, param) in ep.params.iter().enumerate() {
+                let Type::Texture(kind) = self.module.ty(param.ty) else { continue };
+                if self.textures.iter().any(|(te, tp, _)| (*te, *tp) == (e, p)) {
+                    continue;
+                }
+                let shape = match kind {
+                    TextureKind::Texture2d => Shape::D2,
+                    TextureKind::Texture3d => Shape::D3,
+                    TextureKind::Texture2dArray => Shape::D2Array,
+                };
+                self.textures.push((e, p, Arc::new(Texture::test_pattern(shape))));
+            }
+        }
+    }
+
+    fn bind_at(&mut self, e: usize, p: usize, t: Arc<Texture>) {
         self.textures.retain(|(te, tp, _)| (*te, *tp) != (e, p));
         self.textures.push((e, p, t));
     }
@@ -318,25 +582,55 @@ impl Program {
     /// carry over; the scene's own values are parameters too (`camera_eye`,
     /// `light0_color`, ...), so `set` changes them.
     pub fn add_scene(&mut self, material: &str, scene: &patina_compiler::scene::Scene) -> Result<String, Error> {
-        let (module, entry) =
-            patina_compiler::scene::compose_scene(&self.module, material, scene).map_err(Error::Request)?;
-        Ok(self.adopt(module, material, entry))
+        let (module, entry) = patina_compiler::scene::compose_scene(&self.module, material, scene)?;
+        self.adopt(module, material, entry)
     }
 
     /// Adds an entry point that bakes channel `channel` of material `material`
     /// flat (see [`patina_compiler::scene::compose_channel`]) and returns its name.
     pub fn add_channel(&mut self, material: &str, channel: &str) -> Result<String, Error> {
-        let (module, entry) =
-            patina_compiler::scene::compose_channel(&self.module, material, channel).map_err(Error::Request)?;
-        Ok(self.adopt(module, material, entry))
+        let (module, entry) = patina_compiler::scene::compose_channel(&self.module, material, channel)?;
+        self.adopt(module, material, entry)
+    }
+
+    /// The entry point that shows entry point `entry` at `width` x `height`
+    /// as the source's scene directives and then `given` say (the given
+    /// options replace the declared ones of the same kind; see
+    /// [`SceneOptions`]): the entry itself, or a scene or channel bake of a
+    /// material added with [`Program::add_scene`] or [`Program::add_channel`].
+    /// Returns its index. A non-material with scene options is an error.
+    pub fn prepare(&mut self, entry: usize, given: &SceneOptions, width: u32, height: u32) -> Result<usize, Error> {
+        let Some(ep) = self.module.entry_points.get(entry) else {
+            return Err(Error::Request(format!("no entry point number {entry}")));
+        };
+        // Declared options belong to the file's material; given ones are checked whatever the entry.
+        let options = if ep.kind == EntryKind::Material {
+            SceneOptions::from_directives(&self.directives.scene).overridden_by(given)
+        } else {
+            given.clone()
+        };
+        let lit = options.channel.is_none() && options.scene.as_deref().is_some_and(|s| s != "flat");
+        if given.has_scene_details() && !lit {
+            return Err(Error::Request("--camera, --light, --ambient and --background need a --scene".into()));
+        }
+        let material = ep.name.clone();
+        match crate::scene::prepare(&self.module, entry, &options, width, height)? {
+            None => Ok(entry),
+            Some((module, index)) => {
+                let name = self.adopt(module, &material, index)?;
+                self.entry_index(&name)
+            }
+        }
     }
 
     /// Takes a module that extends this one by entry point `entry`, built
     /// around `material` (and, for a scene, the entry points filtering its
     /// lights): values and textures set on those carry over by parameter name.
-    fn adopt(&mut self, module: Module, material: &str, entry: usize) -> String {
+    fn adopt(&mut self, module: Module, material: &str, entry: usize) -> Result<String, Error> {
         let new = &module.entry_points[entry];
-        let m = self.module.entry_points.iter().position(|e| e.name == material).unwrap_or(0);
+        let m = self.module.entry_points.iter().position(|e| e.name == material).ok_or_else(|| {
+            Error::Internal(format!("the composed entry point's material `{material}` is not in the program"))
+        })?;
         // The material's own parameters first: they lead the new entry point's, in order.
         let target = |e: usize, p: usize| -> Option<usize> {
             if e == m {
@@ -352,49 +646,134 @@ impl Program {
         self.module = module;
         self.values.extend(values);
         self.textures.extend(textures);
-        self.module.entry_points[entry].name.clone()
+        Ok(self.module.entry_points[entry].name.clone())
     }
 
-    /// A request for entry point `entry` at `width` x `height`, with the values set so far.
+    /// A request for entry point `entry` at `width` x `height`, with the
+    /// values set and textures bound so far.
     pub fn request(&self, entry: &str, width: u32, height: u32) -> Result<Request, Error> {
-        let e = self
-            .module
-            .entry_points
-            .iter()
-            .position(|p| p.name == entry)
-            .ok_or_else(|| Error::Request(format!("no entry point `{entry}`")))?;
-        let mut r = Request::new(e, width, height);
-        r.overrides = self.values.iter().filter(|(ve, ..)| *ve == e).map(|(_, p, v)| (*p, v.clone())).collect();
-        r.textures = self.textures.iter().filter(|(te, ..)| *te == e).map(|(_, p, t)| (*p, Arc::clone(t))).collect();
-        Ok(r)
+        let e = self.entry_index(entry)?;
+        Ok(self.request_at(e, width, height))
+    }
+
+    /// [`Program::request`] by entry point index.
+    pub fn request_at(&self, entry: usize, width: u32, height: u32) -> Request {
+        let mut r = Request::new(entry, width, height);
+        r.overrides = self.values.iter().filter(|(ve, ..)| *ve == entry).map(|(_, p, v)| (*p, v.clone())).collect();
+        r.textures =
+            self.textures.iter().filter(|(te, ..)| *te == entry).map(|(_, p, t)| (*p, Arc::clone(t))).collect();
+        r
     }
 
     /// The GPU pipeline of entry point `entry`, made on first use.
-    pub fn pipeline(&self, gpu: &Gpu, entry: usize) -> Result<Arc<Pipeline>, Error> {
-        let mut cache = self.pipelines.lock().map_err(|_| Error::Gpu("the pipeline cache was poisoned".into()))?;
+    fn pipeline(&self, gpu: &Gpu, entry: usize) -> Result<Arc<Pipeline>, Error> {
+        let mut cache = self.pipelines.lock().map_err(|_| Error::Internal("the pipeline cache was poisoned".into()))?;
         if let Some(p) = cache.get(&entry) {
             return Ok(Arc::clone(p));
         }
-        let p = Arc::new(gpu::pipeline(gpu, &self.module, entry).map_err(Error::Gpu)?);
+        let built = self.build(&[entry])?;
+        let p = Arc::new(gpu::pipeline(gpu, &self.module, entry, &built).map_err(Error::Gpu)?);
         cache.insert(entry, Arc::clone(&p));
         Ok(p)
+    }
+
+    /// Checks `request` before either backend runs it: its entry point, size
+    /// and textures.
+    fn check_request(&self, request: &Request) -> Result<(), Error> {
+        let Some(ep) = self.module.entry_points.get(request.entry) else {
+            return Err(Error::Request(format!("no entry point number {}", request.entry)));
+        };
+        render::check_size(request).map_err(Error::Request)?;
+        for (i, p) in ep.params.iter().enumerate() {
+            if matches!(self.module.ty(p.ty), Type::Texture(_)) && !request.textures.iter().any(|(k, _)| *k == i) {
+                return Err(Error::UnboundTexture { entry: ep.name.clone(), parameter: p.name.clone() });
+            }
+        }
+        render::bound_textures(&self.module, request.entry, &request.textures).map_err(Error::Parameter)?;
+        Ok(())
     }
 
     /// Renders `request` on `backend`. Both backends take the same request and
     /// give the same image layout, so their results can be compared.
     pub fn render(&self, runtime: &Runtime, backend: Backend, request: &Request) -> Result<Image, Error> {
-        if request.entry >= self.module.entry_points.len() {
-            return Err(Error::Request(format!("no entry point number {}", request.entry)));
-        }
-        render::check_size(request).map_err(Error::Request)?;
+        self.render_with(runtime, backend, request, &|_, _| {}).map(|r| r.image)
+    }
+
+    /// [`Program::render`], calling `progress(done, total)` as strips of
+    /// pixels finish on the CPU (from worker threads, in no particular order),
+    /// and saying where it ran and what the GPU measured.
+    pub fn render_with(
+        &self,
+        runtime: &Runtime,
+        backend: Backend,
+        request: &Request,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<Rendered, Error> {
+        self.check_request(request)?;
         match runtime.resolve(backend)? {
             Backend::Gpu => {
                 let gpu = runtime.gpu().ok_or_else(|| Error::NoAdapter("no GPU adapter".into()))?;
                 let p = self.pipeline(gpu, request.entry)?;
-                gpu::render(gpu, &self.module, &p, request).map(|(img, _)| img).map_err(Error::Gpu)
+                let (image, mut timing) = gpu::render(gpu, &self.module, &p, request).map_err(Error::Gpu)?;
+                timing.pipeline_seconds = p.creation_seconds;
+                Ok(Rendered { image, backend: Backend::Gpu, timing: Some(timing) })
             }
-            // The request was checked, so what the interpreter can still report is a stop.
-            _ => render::render_cpu(&self.module, request).map_err(Error::Eval),
+            _ => {
+                let image = render::render_cpu_with_progress(&self.module, request, progress)?;
+                Ok(Rendered { image, backend: Backend::Cpu, timing: None })
+            }
         }
     }
+
+    /// Evaluates `request`'s entry point on the CPU at `points`: `(u, v, 0)`
+    /// for a texture, `(u, v, w)` positions for a volume, with the request's
+    /// values and textures. Each point fills a quad of its own, so
+    /// derivatives at an isolated point are zero; render an image to see them.
+    /// Each result holds the output's components.
+    pub fn eval_points(&self, request: &Request, points: &[[f32; 3]]) -> Result<Vec<Vec<f32>>, Error> {
+        self.check_request(&Request { width: 1, height: 1, depth: 1, slices: None, ..request.clone() })?;
+        Ok(render::eval_points_with(&self.module, request.entry, points, &request.overrides, &request.textures)?)
+    }
+
+    /// An output value of entry point `entry`, as its type prints (`vec3(0.5, 0.25, 1.0)`).
+    pub fn format_output(&self, entry: usize, value: &[f32]) -> String {
+        let Some(ep) = self.module.entry_points.get(entry) else { return String::new() };
+        let lanes = crate::interp::LANES;
+        let mut words = vec![0u32; value.len() * lanes];
+        for (k, v) in value.iter().enumerate() {
+            words[k * lanes] = v.to_bits();
+        }
+        crate::interp::format_value(&self.module, ep.output, &words, 0)
+    }
+}
+
+/// Refuses a value outside parameter `p`'s declared range.
+fn check_range(p: &patina_compiler::tir::EntryParam, c: &ConstValue) -> Result<(), Error> {
+    if let (Some((lo, hi)), Some(x)) = (p.range, c.as_f64()) {
+        if x < lo || x > hi {
+            return Err(Error::Parameter(format!(
+                "{}: {x} is outside the parameter's range {}..{}",
+                p.name, lo as f32, hi as f32
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The value of an expression with the standard library in scope, as
+/// `(type, text)`: `eval_expression("mix(1.0, 3.0, 0.25)")` is
+/// `("float", "1.5")`.
+pub fn eval_expression(expr: &str) -> Result<(String, String), Error> {
+    render::eval_expression(expr)
+}
+
+/// The standard library's reference (Markdown), as `docs/STDLIB.md` holds it.
+pub fn stdlib_reference() -> String {
+    patina_compiler::doc::markdown(
+        "The Patina standard library",
+        "Modules written in Patina itself (`stdlib/*.ptn`), embedded in the compiler. Import them with `use`, for \
+         example `use noise::{fbm};`. Every function states its range and sign convention. This file is generated \
+         by `patina doc -o docs/STDLIB.md` from the doc comments; a test keeps it current.",
+        patina_stdlib::MODULES,
+    )
 }

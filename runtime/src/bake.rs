@@ -17,24 +17,38 @@
 
 use crate::blocks::Block;
 use crate::render::Image;
+use crate::error::Error;
 use crate::texture::{srgb_to_linear, Level, Shape, Texture};
 use patina_compiler::tir::ColorSpace;
 
 /// How a baked texture stores its texels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
+    /// 8 bits per channel, as computed (clamped to 0..1).
     Rgba8,
+    /// 8 bits per channel, colour sRGB-encoded.
     Rgba8Srgb,
+    /// Half floats, linear.
     Rgba16f,
+    /// 32-bit floats, linear.
     Rgba32f,
+    /// BC1: RGB at 4 bits a texel.
     Bc1,
+    /// BC1 with sRGB-encoded colour.
     Bc1Srgb,
+    /// BC3: RGBA at 8 bits a texel.
     Bc3,
+    /// BC3 with sRGB-encoded colour.
     Bc3Srgb,
+    /// BC4: one channel at 4 bits a texel.
     Bc4,
+    /// BC5: two channels (a normal map's x and y) at 8 bits a texel.
     Bc5,
+    /// BC6H: unsigned half-float RGB at 8 bits a texel.
     Bc6h,
+    /// BC7: RGBA at 8 bits a texel.
     Bc7,
+    /// BC7 with sRGB-encoded colour.
     Bc7Srgb,
 }
 
@@ -55,15 +69,21 @@ const NAMES: [(Format, &str); 13] = [
 ];
 
 impl Format {
-    pub fn from_name(name: &str) -> Result<Format, String> {
+    pub(crate) fn parse_name(name: &str) -> Result<Format, String> {
         NAMES.iter().find(|(_, n)| *n == name).map(|(f, _)| *f).ok_or_else(|| {
             let all: Vec<&str> = NAMES.iter().map(|(_, n)| *n).collect();
             format!("unknown format `{name}`; the formats are: {}", all.join(", "))
         })
     }
 
+    /// The format's name as `patina bake --format` takes it.
     pub fn name(self) -> &'static str {
         NAMES.iter().find(|(f, _)| *f == self).map_or("?", |(_, n)| n)
+    }
+
+    /// Whether the format is block-compressed (BC1-BC7).
+    pub fn is_compressed(self) -> bool {
+        self.block().is_some()
     }
 
     /// Whether colour is stored sRGB-encoded (and decoded by the GPU's sampler).
@@ -72,7 +92,7 @@ impl Format {
     }
 
     /// The block compression, if any.
-    pub fn block(self) -> Option<Block> {
+    pub(crate) fn block(self) -> Option<Block> {
         match self {
             Format::Bc1 | Format::Bc1Srgb => Some(Block::Bc1),
             Format::Bc3 | Format::Bc3Srgb => Some(Block::Bc3),
@@ -110,7 +130,7 @@ impl Format {
         }
     }
 
-    pub fn ktx2(self) -> ktx2::Format {
+    pub(crate) fn ktx2(self) -> ktx2::Format {
         use ktx2::Format as K;
         match self {
             Format::Rgba8 => K::R8G8B8A8_UNORM,
@@ -129,7 +149,7 @@ impl Format {
         }
     }
 
-    pub fn dxgi(self) -> ddsfile::DxgiFormat {
+    pub(crate) fn dxgi(self) -> ddsfile::DxgiFormat {
         use ddsfile::DxgiFormat as D;
         match self {
             Format::Rgba8 => D::R8G8B8A8_UNorm,
@@ -152,6 +172,7 @@ impl Format {
 /// What to bake.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Options {
+    /// How the texels are stored.
     pub format: Format,
     /// A full mip chain, else level 0 only.
     pub mips: bool,
@@ -165,9 +186,13 @@ pub struct Options {
 /// level held before it was quantized or compressed.
 #[derive(Clone, Debug)]
 pub struct Baked {
+    /// How the texels are stored.
     pub format: Format,
+    /// Colour is stored as YCoCg in BC3.
     pub ycocg: bool,
+    /// Level 0's width.
     pub width: u32,
+    /// Level 0's height.
     pub height: u32,
     /// 1 for a 2D texture; the depth of a volume, which mip levels halve too.
     pub depth: u32,
@@ -180,11 +205,17 @@ pub struct Baked {
 /// One line of the quality report.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LevelReport {
+    /// The level, 0 the largest.
     pub level: usize,
+    /// Its width.
     pub width: u32,
+    /// Its height.
     pub height: u32,
+    /// Its depth; 1 for a 2D texture.
     pub depth: u32,
+    /// Bytes stored.
     pub bytes: usize,
+    /// Bits stored per texel.
     pub bits_per_texel: f64,
     /// Against the level before encoding; infinite when equal.
     pub psnr: f64,
@@ -193,8 +224,49 @@ pub struct LevelReport {
     pub ssim: Option<f64>,
 }
 
+/// Baking as the runtime's API: every failure is an [`Error::Bake`].
+impl Baked {
+    /// Bakes a rendered image as `options` say, calling `progress(done, total)`
+    /// as levels are encoded.
+    pub fn new(image: &Image, options: &Options, progress: &dyn Fn(usize, usize)) -> Result<Baked, Error> {
+        bake_image(image, options, progress).map_err(Error::Bake)
+    }
+
+    /// The quality of every level: size, bits per texel, PSNR and SSIM.
+    pub fn report(&self) -> Result<Vec<LevelReport>, Error> {
+        report(self).map_err(Error::Bake)
+    }
+
+    /// The texture as a DDS file (DX10 header).
+    pub fn to_dds(&self) -> Result<Vec<u8>, Error> {
+        to_dds(self).map_err(Error::Bake)
+    }
+
+    /// The texture as a KTX2 file.
+    pub fn to_ktx2(&self) -> Result<Vec<u8>, Error> {
+        to_ktx2(self).map_err(Error::Bake)
+    }
+
+    /// Level `i` decoded again, as the stored values (sRGB-encoded or YCoCg as the format says).
+    pub fn decode_level(&self, i: usize) -> Result<Vec<[f32; 4]>, Error> {
+        decode_level(self, i).map_err(Error::Bake)
+    }
+
+    /// Level 0 in linear light, as a texture bound from the baked file reads it.
+    pub fn level0_linear(&self) -> Result<Vec<[f32; 4]>, Error> {
+        level0_linear(self).map_err(Error::Bake)
+    }
+}
+
+impl Format {
+    /// The format called `name` (`rgba8`, `bc7-srgb`, ...; see [`Format::name`]).
+    pub fn from_name(name: &str) -> Result<Format, Error> {
+        Format::parse_name(name).map_err(Error::Bake)
+    }
+}
+
 /// sRGB-encoded RGB to `(Co + 0.5, Cg + 0.5, 0, Y)`.
-pub fn to_ycocg(rgb: [f32; 3]) -> [f32; 4] {
+pub(crate) fn to_ycocg(rgb: [f32; 3]) -> [f32; 4] {
     let [r, g, b] = rgb;
     let y = 0.25 * r + 0.5 * g + 0.25 * b;
     let co = 0.5 * r - 0.5 * b;
@@ -203,20 +275,20 @@ pub fn to_ycocg(rgb: [f32; 3]) -> [f32; 4] {
 }
 
 /// The inverse of [`to_ycocg`] (the decode `tex::decode_ycocg` does, before its sRGB decoding).
-pub fn from_ycocg(t: [f32; 4]) -> [f32; 3] {
+pub(crate) fn from_ycocg(t: [f32; 4]) -> [f32; 3] {
     let (co, cg, y) = (t[0] - 0.5, t[1] - 0.5, t[3]);
     [y + co - cg, y + cg, y - co - cg]
 }
 
 /// Bakes `image` (a render: linear RGBA, a volume's slices one after another).
 /// `progress(done, total)` is called as levels finish.
-pub fn bake(image: &Image, opts: &Options, progress: &dyn Fn(usize, usize)) -> Result<Baked, String> {
+pub(crate) fn bake_image(image: &Image, opts: &Options, progress: &dyn Fn(usize, usize)) -> Result<Baked, String> {
     if opts.ycocg && !matches!(opts.format, Format::Bc3 | Format::Rgba8) {
         return Err(format!("YCoCg is stored in bc3 (or rgba8 to compare), not {}", opts.format.name()));
     }
     let shape = if image.depth > 1 { Shape::D3 } else { Shape::D2 };
     let space = if opts.cutout { ColorSpace::Cutout } else { ColorSpace::Linear };
-    let texture = Texture::new(shape, image.width, image.height, image.depth, image.pixels.clone(), space)?;
+    let texture = Texture::build(shape, image.width, image.height, image.depth, image.pixels.clone(), space)?;
     let mut levels = texture.levels;
     if !opts.mips {
         levels.truncate(1);
@@ -230,7 +302,7 @@ pub fn bake(image: &Image, opts: &Options, progress: &dyn Fn(usize, usize)) -> R
                 .iter()
                 .map(|t| {
                     let rgb =
-                        if srgb { [0, 1, 2].map(|k| crate::compare::linear_to_srgb(t[k])) } else { [t[0], t[1], t[2]] };
+                        if srgb { [0, 1, 2].map(|k| patina_compiler::color::linear_to_srgb(t[k])) } else { [t[0], t[1], t[2]] };
                     if opts.ycocg {
                         to_ycocg(rgb)
                     } else {
@@ -343,7 +415,7 @@ fn encode_level(format: Format, l: &Level) -> Result<Vec<u8>, String> {
 }
 
 /// Level `i` of `baked` decoded again to the values it stores.
-pub fn decode_level(baked: &Baked, i: usize) -> Result<Vec<[f32; 4]>, String> {
+pub(crate) fn decode_level(baked: &Baked, i: usize) -> Result<Vec<[f32; 4]>, String> {
     let r = &baked.reference[i];
     let data = &baked.levels[i];
     Ok(match baked.format.block() {
@@ -364,7 +436,7 @@ pub fn decode_level(baked: &Baked, i: usize) -> Result<Vec<[f32; 4]>, String> {
 
 /// PSNR, size and bits per texel of every level. For YCoCg the PSNR is of
 /// the sRGB-encoded colour the texels decode to, so it compares with BC1's.
-pub fn report(baked: &Baked) -> Result<Vec<LevelReport>, String> {
+pub(crate) fn report(baked: &Baked) -> Result<Vec<LevelReport>, String> {
     let channels: Vec<usize> = if baked.ycocg { vec![0, 1, 2] } else { (0..baked.format.channels()).collect() };
     let colour = |t: &[f32; 4]| {
         let [r, g, b] = from_ycocg(*t);
@@ -432,7 +504,7 @@ fn ssim(w: u32, h: u32, a: &[[f32; 4]], b: &[[f32; 4]], channels: usize) -> Opti
 }
 
 /// The baked texture as a DDS file (DX10 header; a volume as a 3D texture).
-pub fn to_dds(baked: &Baked) -> Result<Vec<u8>, String> {
+pub(crate) fn to_dds(baked: &Baked) -> Result<Vec<u8>, String> {
     use ddsfile::{AlphaMode, Caps2, D3D10ResourceDimension, Dds, NewDxgiParams};
     let volume = baked.depth > 1;
     let mut dds = Dds::new_dxgi(NewDxgiParams {
@@ -455,7 +527,7 @@ pub fn to_dds(baked: &Baked) -> Result<Vec<u8>, String> {
 }
 
 /// The baked texture as a KTX2 file.
-pub fn to_ktx2(baked: &Baked) -> Result<Vec<u8>, String> {
+pub(crate) fn to_ktx2(baked: &Baked) -> Result<Vec<u8>, String> {
     let size = crate::ktx2_file::Extent {
         width: baked.width,
         height: baked.height,
@@ -466,7 +538,7 @@ pub fn to_ktx2(baked: &Baked) -> Result<Vec<u8>, String> {
 
 /// The stored values of level 0 back to linear RGBA, as a texture bound from
 /// the file would give them (YCoCg decoded), for writing a PNG or EXR.
-pub fn level0_linear(baked: &Baked) -> Result<Vec<[f32; 4]>, String> {
+pub(crate) fn level0_linear(baked: &Baked) -> Result<Vec<[f32; 4]>, String> {
     let decoded = decode_level(baked, 0)?;
     Ok(decoded
         .into_iter()

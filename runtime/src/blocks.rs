@@ -9,6 +9,45 @@
 //! state). Otherwise level 0 is decoded and the chain rebuilt like any image's,
 //! and the GPU gets `Rgba32Float` texels.
 
+/// The largest side of a bound image, in texels.
+pub const MAX_SIDE: u32 = 16384;
+/// The most texels a bound image's top level may hold (1 GiB of f32 RGBA).
+pub const MAX_TEXELS: u64 = 1 << 26;
+/// The largest image file read, in bytes.
+pub const MAX_FILE_BYTES: u64 = 512 << 20;
+
+/// A block-compressed file's own full mip chain, which a GPU with BC support
+/// is given as it is; `Texture::levels` then holds the CPU's decoding of the
+/// same levels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Blocks {
+    pub block: Block,
+    /// Decoded with the sRGB transfer function (an sRGB format, or `in srgb`).
+    pub srgb: bool,
+    /// Level 0 first; each level's layers one after another.
+    pub levels: Vec<Vec<u8>>,
+}
+
+/// Levels of a full mip chain for a `w x h` image.
+pub fn full_chain(w: u32, h: u32) -> usize {
+    (32 - w.max(h).max(1).leading_zeros()) as usize
+}
+
+pub(crate) fn check_size(width: u32, height: u32, depth: u32) -> Result<(), String> {
+    if width == 0 || height == 0 || depth == 0 {
+        return Err(format!("a texture cannot be empty ({width}x{height}x{depth})"));
+    }
+    if width > MAX_SIDE || height > MAX_SIDE || depth > MAX_SIDE {
+        return Err(format!("{width}x{height}x{depth} has a side over the limit of {MAX_SIDE} texels"));
+    }
+    let n = u64::from(width) * u64::from(height) * u64::from(depth);
+    if n > MAX_TEXELS {
+        return Err(format!("{width}x{height}x{depth} is {n} texels, over the limit of {MAX_TEXELS}"));
+    }
+    Ok(())
+}
+
+
 /// The block formats, each 4 x 4 texels per block.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Block {
@@ -175,7 +214,7 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     if depth > 1 && layers > 1 {
         return Err("DDS arrays of volume textures are not read".into());
     }
-    crate::texture::check_size(w, h, layers.max(depth))?;
+    check_size(w, h, layers.max(depth))?;
     let mut plain = Plain::F32;
     let mut plain_srgb = false;
     let block = match (dds.get_dxgi_format(), dds.get_d3d_format()) {
@@ -217,7 +256,7 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     };
     // A volume's levels halve its depth too; only level 0 is read, and the chain is rebuilt.
     let mips =
-        if depth > 1 { 1 } else { dds.get_num_mipmap_levels().max(1).min(crate::texture::full_chain(w, h) as u32) };
+        if depth > 1 { 1 } else { dds.get_num_mipmap_levels().max(1).min(full_chain(w, h) as u32) };
     let content = match block {
         Some((b, _)) => {
             let mut levels = vec![Vec::new(); mips as usize];

@@ -26,6 +26,7 @@ pub const DEFAULT_TOLERANCE: f32 = 1e-4;
 /// A tolerance declared in a program's source.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tolerance {
+    /// The largest error accepted per channel (relative above 1).
     pub max_abs: f32,
     /// Why, as the program's comment says; empty for the default.
     pub reason: String,
@@ -37,51 +38,53 @@ impl Default for Tolerance {
     }
 }
 
-/// Finds a `// tolerance: NUMBER REASON` comment in `source`.
-pub fn declared_tolerance(source: &str) -> Result<Tolerance, String> {
-    if let Some((n, rest)) = crate::render::directives(source, "tolerance").next() {
-        let (num, reason) = rest.split_once(char::is_whitespace).unwrap_or((rest, ""));
-        let max_abs = num
-            .parse::<f32>()
-            .ok()
-            .filter(|v| v.is_finite() && *v > 0.0)
-            .ok_or_else(|| format!("line {n}: `{num}` is not a positive tolerance"))?;
-        let reason = reason.trim();
-        if reason.is_empty() {
-            return Err(format!("line {n}: a tolerance needs a reason after the number"));
+impl Tolerance {
+    /// The tolerance a program's `// tolerance:` directive declares, else the default.
+    pub fn declared(directives: &patina_compiler::directives::Directives) -> Tolerance {
+        match &directives.tolerance {
+            Some(t) => Tolerance { max_abs: t.max_abs, reason: t.reason.clone() },
+            None => Tolerance::default(),
         }
-        return Ok(Tolerance { max_abs, reason: reason.to_string() });
     }
-    Ok(Tolerance::default())
 }
 
 /// The worst pixel of a comparison.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Worst {
+    /// Column, from the left.
     pub x: u32,
+    /// Row, from the top.
     pub y: u32,
+    /// Slice of a volume; 0 for a texture.
     pub slice: u32,
+    /// 0 to 3: red, green, blue, alpha.
     pub channel: usize,
+    /// The interpreter's value.
     pub cpu: f32,
+    /// The GPU's value.
     pub gpu: f32,
 }
 
 /// How far two renders are apart.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Comparison {
+    /// The largest error of any channel: absolute up to 1, relative above.
     pub max_abs: f32,
+    /// The mean error over every channel.
     pub mean_abs: f64,
     /// Peak signal-to-noise ratio in dB with a peak of 1; infinite when equal.
     pub psnr: f64,
     /// Share of pixels whose 8-bit encoding (as `patina render` writes PNGs)
     /// differs by more than one step in some channel.
     pub share_8bit_off: f64,
+    /// Where the largest error is.
     pub worst: Option<Worst>,
     /// Channels that are NaN on one side only.
     pub nan_mismatches: usize,
 }
 
 impl Comparison {
+    /// Whether the renders agree within `t`, with NaN in the same places.
     pub fn passes(&self, t: &Tolerance) -> bool {
         self.nan_mismatches == 0 && self.max_abs <= t.max_abs
     }
@@ -89,18 +92,8 @@ impl Comparison {
 
 /// The 8-bit value `patina render` writes for a channel.
 fn quantize(v: f32, srgb: bool) -> i32 {
-    let v = if srgb { linear_to_srgb(v) } else { v.clamp(0.0, 1.0) };
+    let v = if srgb { patina_compiler::color::linear_to_srgb(v) } else { v.clamp(0.0, 1.0) };
     (v * 255.0).round() as i32
-}
-
-/// Linear to sRGB-encoded, on [0, 1].
-pub fn linear_to_srgb(v: f32) -> f32 {
-    let v = v.clamp(0.0, 1.0);
-    if v <= 0.003_130_8 {
-        v * 12.92
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    }
 }
 
 /// Compares two renders of the same request. Images of different sizes are a bug of the caller.

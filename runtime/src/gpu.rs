@@ -154,14 +154,6 @@ impl Gpu {
         self.info.as_ref()
     }
 
-    pub fn device(&self) -> &wgpu::Device {
-        &self.device
-    }
-
-    pub fn queue(&self) -> &wgpu::Queue {
-        &self.queue
-    }
-
     /// Fails if the device was lost or reported an error outside any scope.
     fn health(&self, doing: &str) -> Result<(), String> {
         if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
@@ -188,26 +180,6 @@ impl Gpu {
     }
 }
 
-/// The GPU tests share: opened once per process. Without an adapter it prints
-/// one line and returns `None`, so a test can skip, unless `PATINA_REQUIRE_GPU=1`
-/// (as `.ci/run` sets), which makes a missing adapter a test failure (a panic).
-pub fn gpu_for_tests() -> Option<&'static Gpu> {
-    static GPU: std::sync::OnceLock<Result<Gpu, String>> = std::sync::OnceLock::new();
-    match GPU.get_or_init(Gpu::new) {
-        Ok(g) => Some(g),
-        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
-            #[allow(clippy::panic)]
-            {
-                panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
-            }
-        }
-        Err(e) => {
-            eprintln!("skipping GPU tests: {e}");
-            None
-        }
-    }
-}
-
 /// One entry point ready to render: the pipeline and the layout of its bindings.
 pub struct Pipeline {
     pipeline: wgpu::RenderPipeline,
@@ -227,9 +199,7 @@ impl std::fmt::Debug for Pipeline {
 }
 
 /// Builds the naga module of entry point `entry` and its render pipeline.
-pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize) -> Result<Pipeline, String> {
-    let built: Built = back::build(module, &[entry], patina_compiler::span::FileId(0))
-        .map_err(|d| format!("the compiler could not build the GPU module: {}", d.message))?;
+pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize, built: &Built) -> Result<Pipeline, String> {
     let res = built.resources.first().ok_or("the GPU module has no entry point")?.clone();
     let started = Instant::now();
     let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
@@ -272,7 +242,7 @@ pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize) -> Result<Pipeline, St
     let (pipeline, layout) = gpu.scoped("creating the render pipeline", || {
         let shader = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(&fragment),
-            source: wgpu::ShaderSource::Naga(Cow::Owned(built.module)),
+            source: wgpu::ShaderSource::Naga(Cow::Owned(built.module.clone())),
         });
         let layout = gpu
             .device
@@ -359,6 +329,10 @@ fn globals_bytes(width: u32, height: u32, y0: u32, time: f32, slice: u32, depth:
 /// What a GPU render measured.
 #[derive(Clone, Debug, Default)]
 pub struct Timing {
+    /// Seconds the shader module and pipeline took to create (once per entry
+    /// point and program: later renders reuse the pipeline).
+    pub pipeline_seconds: f64,
+    /// Submissions the render took: one per band of rows.
     pub submissions: u32,
     /// Seconds of the longest submission, readback included.
     pub longest_submission: f64,

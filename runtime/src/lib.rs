@@ -1,18 +1,56 @@
 //! The Patina runtime: the CPU interpreter (the reference semantics), the GPU
-//! executor on wgpu, and the embedding API over both ([`Runtime`], [`Program`]).
-//! The `patina` command line is built on it.
+//! executor on wgpu, image textures, baking, and the embedding API over them.
+//!
+//! The API is what this crate root exports; its modules are private. A host
+//! compiles a [`Program`], sets parameters and binds textures by name, and
+//! renders a [`Request`] on a [`Runtime`]'s CPU or GPU into an [`Image`].
+//! The same program's generated WGSL can instead be spliced into the host's
+//! own pipeline ([`Program::emit`], [`Program::reflection`]; see
+//! `docs/EMBEDDING.md`). The `patina` command line (crate `patina-cli`) is
+//! built on this API alone. Every failure is an [`Error`].
 
-pub mod api;
-pub mod bake;
-pub mod blocks;
-pub mod compare;
-pub mod gpu;
-pub mod inline;
-pub mod interp;
-pub mod ktx2_file;
-pub mod render;
-pub mod scene;
-pub mod texture;
+#![warn(missing_docs)]
 
-pub use api::{Backend, Error, Program, Runtime, Value};
-pub use render::{Image, Request};
+mod api;
+mod bake;
+mod blocks;
+mod compare;
+mod error;
+mod gpu;
+mod inline;
+mod interp;
+mod ktx2_file;
+mod render;
+mod scene;
+mod source;
+mod texture;
+
+pub use api::{
+    adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value,
+};
+pub use bake::{Baked, Format as BakeFormat, LevelReport, Options as BakeOptions};
+pub use compare::{compare, heatmap, Comparison, Tolerance, Worst, DEFAULT_TOLERANCE};
+pub use error::{Diagnostics, Error};
+pub use gpu::Timing;
+pub use render::{FileFormat, Image, Request, MAX_PIXELS, MAX_SIDE};
+pub use scene::SceneOptions;
+pub use source::check_file;
+pub use texture::{Level, Shape as TextureShape, Texture};
+
+/// Colour spaces: the sRGB transfer function both ways.
+pub use patina_compiler::color;
+/// The `// KEY: value` directives of a source file.
+pub use patina_compiler::directives::Directives;
+/// The compiler: the typed IR, diagnostics, the scene description and code generation.
+pub use patina_compiler as compiler;
+/// wgpu, for hosts that hand the runtime their own device ([`Runtime::with_device`]).
+pub use wgpu;
+
+/// The most texels a bound or baked texture's top level may hold.
+pub const MAX_TEXELS: u64 = blocks::MAX_TEXELS;
+
+/// Turns the interpreter's AVX2 lane loops on or off (they are on where the
+/// CPU has AVX2). Both give the same bits; benchmarks and tests compare them.
+pub fn set_simd(enabled: bool) {
+    interp::set_simd(enabled);
+}

@@ -8,6 +8,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
+use crate::error::Error;
 use crate::interp::{self, EvalError, Inputs, Program, LANES};
 use crate::texture::{Shape, Texture};
 use patina_compiler::ast::EntryKind;
@@ -22,11 +23,15 @@ pub const MAX_PIXELS: u64 = 1 << 28;
 /// What to render.
 #[derive(Debug, Clone)]
 pub struct Request {
+    /// The entry point's index (see [`crate::Program::entry_index`]).
     pub entry: usize,
+    /// Pixels across.
     pub width: u32,
+    /// Pixels down.
     pub height: u32,
     /// Slices of a volume; 1 for a texture.
     pub depth: u32,
+    /// Seconds, for the built-in input `time`.
     pub time: f32,
     /// Parameter values that replace the defaults, by parameter index.
     pub overrides: Vec<(usize, ConstValue)>,
@@ -65,9 +70,13 @@ impl Request {
 /// volume's slices follow one another.
 #[derive(Debug, Clone)]
 pub struct Image {
+    /// Pixels across.
     pub width: u32,
+    /// Pixels down.
     pub height: u32,
+    /// Slices; 1 for a texture.
     pub depth: u32,
+    /// Linear RGBA, row-major from the top-left, slice after slice.
     pub pixels: Vec<[f32; 4]>,
     /// The output is colour (linear RGB) rather than data.
     pub is_color: bool,
@@ -123,11 +132,15 @@ impl Image {
     }
 
     /// Writes the image; see [`FileFormat`] for what each format stores.
-    pub fn save(&self, path: &std::path::Path, format: FileFormat) -> Result<(), String> {
+    pub fn save(&self, path: &std::path::Path, format: FileFormat) -> Result<(), Error> {
+        self.write_file(path, format).map_err(|message| Error::Io { path: path.to_path_buf(), message })
+    }
+
+    fn write_file(&self, path: &std::path::Path, format: FileFormat) -> Result<(), String> {
         let srgb = self.is_color;
         let display = |v: f32, alpha: bool| {
             if srgb && !alpha {
-                crate::compare::linear_to_srgb(v)
+                patina_compiler::color::linear_to_srgb(v)
             } else {
                 v.clamp(0.0, 1.0)
             }
@@ -172,7 +185,7 @@ impl Image {
 /// The texture bound to each parameter of entry point `entry`, by index: an
 /// error names a texture parameter without one, or one bound to a texture of
 /// another shape.
-pub fn bound_textures<'t>(
+pub(crate) fn bound_textures<'t>(
     module: &Module,
     entry: usize,
     textures: &'t [(usize, std::sync::Arc<Texture>)],
@@ -208,65 +221,8 @@ pub fn bound_textures<'t>(
     Ok(out)
 }
 
-/// The values of a source's `// KEY: VALUE` comment lines (`// bind:`,
-/// `// tolerance:`, `// scene:`, ...), with their line numbers from 1, in
-/// order. Doc comments (`///`) are not directives.
-pub fn directives<'s>(source: &'s str, key: &'s str) -> impl Iterator<Item = (usize, &'s str)> + 's {
-    source.lines().enumerate().filter_map(move |(n, line)| {
-        let rest = line.trim().strip_prefix("//")?.trim_start();
-        let value = rest.strip_prefix(key)?.strip_prefix(':')?;
-        Some((n + 1, value.trim()))
-    })
-}
-
-/// The images a source file asks to have bound, from its `// bind: NAME=PATH`
-/// lines (paths relative to the file), as the gallery and the test suites
-/// render examples that read images.
-pub fn declared_bindings(source: &str) -> Vec<(String, String)> {
-    directives(source, "bind")
-        .filter_map(|(_, b)| b.split_once('='))
-        .map(|(n, p)| (n.trim().to_string(), p.trim().to_string()))
-        .collect()
-}
-
-/// Textures for the texture parameters of entry point `entry`, except those
-/// named in `except` (bound some other way): the images `// bind:` lines name
-/// (relative to `dir`), each in its parameter's colour space, and where none
-/// is named, with `generate`, a [`crate::texture::test_pattern`].
-pub fn bind_declared(
-    module: &Module,
-    entry: usize,
-    source: &str,
-    dir: &std::path::Path,
-    generate: bool,
-    except: &[&str],
-) -> Result<Vec<(usize, std::sync::Arc<Texture>)>, String> {
-    use patina_compiler::tir::{TextureKind, Type};
-    let declared = declared_bindings(source);
-    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
-    let mut out = Vec::new();
-    for (i, p) in ep.params.iter().enumerate() {
-        let Type::Texture(kind) = module.ty(p.ty) else { continue };
-        if except.contains(&p.name.as_str()) {
-            continue;
-        }
-        let tex = match declared.iter().find(|(n, _)| *n == p.name) {
-            Some((_, path)) => {
-                Texture::load(&dir.join(path), p.color_space).map_err(|e| format!("// bind: {}: {e}", p.name))?
-            }
-            None if generate => crate::texture::test_pattern(match kind {
-                TextureKind::Texture2d => Shape::D2,
-                TextureKind::Texture3d => Shape::D3,
-                TextureKind::Texture2dArray => Shape::D2Array,
-            })?,
-            None => continue,
-        };
-        out.push((i, std::sync::Arc::new(tex)));
-    }
-    Ok(out)
-}
-
-pub fn check_size(r: &Request) -> Result<(), String> {
+/// Refuses sizes outside the limits and slice ranges outside the volume.
+pub(crate) fn check_size(r: &Request) -> Result<(), String> {
     for (what, v) in [("width", r.width), ("height", r.height), ("depth", r.depth)] {
         if v == 0 || v > MAX_SIDE {
             return Err(format!("{what} must be between 1 and {MAX_SIDE}, got {v}"));
@@ -283,21 +239,16 @@ pub fn check_size(r: &Request) -> Result<(), String> {
     Ok(())
 }
 
-/// Renders on the CPU.
-pub fn render_cpu(module: &Module, r: &Request) -> Result<Image, String> {
-    render_cpu_with_progress(module, r, &|_, _| {})
-}
-
 /// Renders on the CPU, calling `progress(done, total)` as strips of pixels finish
 /// (from worker threads, in no particular order).
-pub fn render_cpu_with_progress(
+pub(crate) fn render_cpu_with_progress(
     module: &Module,
     r: &Request,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<Image, String> {
-    check_size(r)?;
-    let ep = module.entry_points.get(r.entry).ok_or("no such entry point")?;
-    let textures = bound_textures(module, r.entry, &r.textures)?;
+) -> Result<Image, Error> {
+    check_size(r).map_err(Error::Request)?;
+    let ep = module.entry_points.get(r.entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
+    let textures = bound_textures(module, r.entry, &r.textures).map_err(Error::Parameter)?;
     let program = Program::new(module);
     let uniforms = interp::uniform_words(module, r.entry, &r.overrides);
     let out_words = interp::words(module, ep.output) as usize;
@@ -354,32 +305,23 @@ pub fn render_cpu_with_progress(
             progress(finished, total);
             Ok(())
         });
-    result.map_err(|e| e.to_string())?;
+    result?;
     Ok(Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color })
 }
 
 /// Evaluates an entry point at given points: `uv` for a texture, `(u, v, w)`
-/// positions for a volume. Each point fills a quad of its own, so derivatives
-/// at an isolated point are zero; render an image to see them.
-pub fn eval_points(
-    module: &Module,
-    entry: usize,
-    points: &[[f32; 3]],
-    overrides: &[(usize, ConstValue)],
-) -> Result<Vec<Vec<f32>>, String> {
-    eval_points_with(module, entry, points, overrides, &[])
-}
-
-/// [`eval_points`] with textures bound to the entry point's texture parameters.
-pub fn eval_points_with(
+/// positions for a volume, with textures bound to its texture parameters.
+/// Each point fills a quad of its own, so derivatives at an isolated point
+/// are zero.
+pub(crate) fn eval_points_with(
     module: &Module,
     entry: usize,
     points: &[[f32; 3]],
     overrides: &[(usize, ConstValue)],
     textures: &[(usize, std::sync::Arc<Texture>)],
-) -> Result<Vec<Vec<f32>>, String> {
-    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
-    let bound = bound_textures(module, entry, textures)?;
+) -> Result<Vec<Vec<f32>>, Error> {
+    let ep = module.entry_points.get(entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
+    let bound = bound_textures(module, entry, textures).map_err(Error::Parameter)?;
     let program = Program::new(module);
     let uniforms = interp::uniform_words(module, entry, overrides);
     let n = interp::words(module, ep.output) as usize;
@@ -398,8 +340,7 @@ pub fn eval_points_with(
                 inputs.normal[2][lane] = 1.0;
             }
         }
-        let out = interp::eval_batch(&program, entry, &uniforms, &bound, &inputs, interp::STEP_BUDGET, &mut ws)
-            .map_err(|e| e.to_string())?;
+        let out = interp::eval_batch(&program, entry, &uniforms, &bound, &inputs, interp::STEP_BUDGET, &mut ws)?;
         for q in 0..chunk.len() {
             results.push((0..n).map(|k| f32::from_bits(out[k * LANES + q * 4])).collect());
         }
@@ -409,7 +350,7 @@ pub fn eval_points_with(
 
 /// Finds parameter `name` of entry point `entry` and parses `text` as its value,
 /// refusing unknown names, wrong types and values outside the declared range.
-pub fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Result<(usize, ConstValue), String> {
+pub(crate) fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Result<(usize, ConstValue), String> {
     let ep = &module.entry_points[entry];
     let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
         let names: Vec<&str> = ep.params.iter().map(|p| p.name.as_str()).collect();
@@ -433,7 +374,7 @@ pub fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Res
 /// `n` floats written as `0.1,0.2,0.3` or, for 3 or 4 components, as a colour
 /// `#rrggbb` / `#rrggbbaa` whose colour digits are sRGB-encoded (decoded here to
 /// linear; alpha stays linear), as Patina's colour literals are.
-pub fn parse_floats(text: &str, n: usize) -> Result<Vec<f32>, String> {
+pub(crate) fn parse_floats(text: &str, n: usize) -> Result<Vec<f32>, String> {
     let text = text.trim();
     if let Some(hex) = text.strip_prefix('#') {
         let digits = hex.len() / 2;
@@ -442,7 +383,7 @@ pub fn parse_floats(text: &str, n: usize) -> Result<Vec<f32>, String> {
                 .map(|i| {
                     let v = f32::from(u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0)) / 255.0;
                     if i < 3 {
-                        patina_compiler::check::srgb_to_linear(v)
+                        patina_compiler::color::srgb_to_linear(v)
                     } else {
                         v
                     }
@@ -469,7 +410,7 @@ pub fn parse_floats(text: &str, n: usize) -> Result<Vec<f32>, String> {
 
 /// Parses a parameter value written on the command line for a parameter of
 /// type `ty`: `8`, `0.5`, `true`, `#e8e0d0`, `0.1,0.2`.
-pub fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, text: &str) -> Result<ConstValue, String> {
+pub(crate) fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, text: &str) -> Result<ConstValue, String> {
     let scalar = |s: Scalar, t: &str| -> Result<ConstValue, String> {
         let t = t.trim();
         match s {
@@ -511,15 +452,15 @@ pub fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, text: &str
 }
 
 /// The value of an expression with the standard library in scope, as
-/// `(type, text)`; `Err` holds the rendered diagnostics. The expression's type
-/// is found by trying each value type in turn.
-pub fn eval_expression(expr: &str) -> Result<(String, String), String> {
+/// `(type, text)`; an error holds the diagnostics. The expression's type is
+/// found by trying each value type in turn.
+pub(crate) fn eval_expression(expr: &str) -> Result<(String, String), Error> {
     const TYPES: &[&str] = &[
         "float", "int", "uint", "bool", "vec2", "vec3", "vec4", "ivec2", "ivec3", "ivec4", "uvec2", "uvec3", "uvec4",
         "bvec2", "bvec3", "bvec4", "mat2", "mat3", "mat4",
     ];
     let prelude = "use std::math::*;\nuse std::noise::*;\nuse std::hash::*;\n";
-    let mut first: Option<String> = None;
+    let mut first: Option<crate::error::Diagnostics> = None;
     for ty in TYPES {
         let src = format!("{prelude}fn eval_expression() -> {ty} {{\n    {expr}\n}}\n");
         let c = patina_compiler::check("<expr>", &src, &mut patina_compiler::NoModules);
@@ -529,17 +470,23 @@ pub fn eval_expression(expr: &str) -> Result<(String, String), String> {
                 .functions
                 .iter()
                 .find(|(_, f)| f.name == "eval_expression" && f.module == "main")
-                .ok_or("internal error: the probe function is missing")?;
+                .ok_or_else(|| Error::Internal("the probe function is missing".into()))?;
             let program = Program::new(&c.module);
-            let words = interp::eval_function(&program, fid, &Inputs::default()).map_err(|e| e.to_string())?;
+            let words = interp::eval_function(&program, fid, &Inputs::default())?;
             return Ok((c.module.type_name(f.ret), interp::format_value(&c.module, f.ret, &words, 0)));
         }
         let only_type_mismatch =
             c.diagnostics.iter().filter(|d| d.is_error()).all(|d| d.code == patina_compiler::Code::TypeMismatch);
-        first.get_or_insert_with(|| c.render());
+        if !only_type_mismatch || first.is_none() {
+            let d = crate::error::Diagnostics { sources: c.sources.clone(), list: c.diagnostics.clone() };
+            first.get_or_insert(d);
+        }
         if !only_type_mismatch {
             break;
         }
     }
-    Err(first.unwrap_or_default())
+    match first {
+        Some(d) => Err(Error::Compile(Box::new(d))),
+        None => Err(Error::Internal("no expression type was tried".into())),
+    }
 }

@@ -18,48 +18,42 @@
 //! `// background: ...`, `// channel: ...`. Options given on the command line
 //! replace the declared ones of the same kind.
 
+use crate::error::Error;
 use patina_compiler::ast::EntryKind;
 use patina_compiler::scene::{compose_channel, compose_scene, Camera, Light, LightKind, Scene, Shape};
+use patina_compiler::directives::SceneDirectives;
 use patina_compiler::tir::Module;
 
-/// How to render a material; all empty for a flat preview. These are also the
-/// command line's options (`patina render`, `patina diff`).
-#[derive(clap::Args, Clone, Debug, Default, PartialEq)]
+/// How to render a material; all empty for a flat preview. The command
+/// line's `--scene`, `--camera`, `--light`, `--ambient`, `--background` and
+/// `--channel` fill it, and so do the source's scene directives.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct SceneOptions {
     /// Render a material on a shape: sphere, plane, cube, torus, quad (or flat).
-    #[arg(long)]
     pub scene: Option<String>,
     /// The camera: EYE as X,Y,Z, or eye=X,Y,Z:target=X,Y,Z:fov=DEGREES.
-    #[arg(long)]
     pub camera: Option<String>,
-    /// A light (repeatable): KIND[:pos=X,Y,Z][:dir=X,Y,Z][:color=R,G,B][:intensity=I][:cone=IN,OUT][:filter=ENTRY],
+    /// The lights: KIND[:pos=X,Y,Z][:dir=X,Y,Z][:color=R,G,B][:intensity=I][:cone=IN,OUT][:filter=ENTRY],
     /// KIND directional, point or spot.
-    #[arg(long = "light", value_name = "KIND:KEY=VALUE...")]
     pub lights: Vec<String>,
     /// Ambient light, R,G,B.
-    #[arg(long)]
     pub ambient: Option<String>,
     /// Where rays miss the shape, R,G,B.
-    #[arg(long)]
     pub background: Option<String>,
     /// Bake one channel of a material flat: base_color, alpha, metallic, roughness, normal, emission, occlusion, shadow.
-    #[arg(long)]
     pub channel: Option<String>,
 }
 
 impl SceneOptions {
-    /// The options an example's `// scene:` (and related) comment lines declare.
-    pub fn declared(source: &str) -> SceneOptions {
-        use crate::render::directives;
-        // A key given twice takes its last value; every `// light:` line is a light.
-        let last = |key| directives(source, key).last().map(|(_, v)| v.to_string());
+    /// The options a source's scene directives (`// scene:`, `// light:`, ...) declare.
+    pub fn from_directives(d: &SceneDirectives) -> SceneOptions {
         SceneOptions {
-            scene: last("scene"),
-            camera: last("camera"),
-            lights: directives(source, "light").map(|(_, v)| v.to_string()).collect(),
-            ambient: last("ambient"),
-            background: last("background"),
-            channel: last("channel"),
+            scene: d.scene.clone(),
+            camera: d.camera.clone(),
+            lights: d.lights.clone(),
+            ambient: d.ambient.clone(),
+            background: d.background.clone(),
+            channel: d.channel.clone(),
         }
     }
 
@@ -113,7 +107,7 @@ fn fields(text: &str) -> impl Iterator<Item = Result<(&str, &str), String>> {
 }
 
 /// `EYE` or `eye=X,Y,Z:target=X,Y,Z:fov=DEG`, over the shape's default camera.
-pub fn parse_camera(text: &str, default: Camera) -> Result<Camera, String> {
+pub(crate) fn parse_camera(text: &str, default: Camera) -> Result<Camera, String> {
     let mut c = default;
     let shorthand = !text.contains('=');
     if shorthand {
@@ -133,7 +127,7 @@ pub fn parse_camera(text: &str, default: Camera) -> Result<Camera, String> {
 }
 
 /// `KIND[:key=value]...`: see the module documentation.
-pub fn parse_light(text: &str) -> Result<Light, String> {
+pub(crate) fn parse_light(text: &str) -> Result<Light, String> {
     let (kind, rest) = text.split_once(':').unwrap_or((text, ""));
     let kind = match kind.trim() {
         "directional" | "sun" => LightKind::Directional,
@@ -176,65 +170,44 @@ pub fn parse_light(text: &str) -> Result<Light, String> {
 /// `height`: a material wrapped in a scene or a channel bake as `options`
 /// say (a new module and index), or `None` to render the entry as it is.
 /// Scene and channel options on an entry that is not a material are an error.
-pub fn prepare(
+pub(crate) fn prepare(
     module: &Module,
     entry: usize,
     options: &SceneOptions,
     width: u32,
     height: u32,
-) -> Result<Option<(Module, usize)>, String> {
-    let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
+) -> Result<Option<(Module, usize)>, Error> {
+    let ep = module.entry_points.get(entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
     if options.is_flat() {
         return Ok(None);
     }
     if ep.kind != EntryKind::Material {
-        return Err(format!("`{}` is not a material: --scene and --channel render materials", ep.name));
+        return Err(Error::Request(format!("`{}` is not a material: --scene and --channel render materials", ep.name)));
     }
     if let Some(channel) = &options.channel {
         if options.scene.as_deref().is_some_and(|s| s != "flat") {
-            return Err("choose --scene or --channel, not both".into());
+            return Err(Error::Request("choose --scene or --channel, not both".into()));
         }
-        return compose_channel(module, &ep.name, channel).map(Some);
+        return Ok(Some(compose_channel(module, &ep.name, channel)?));
     }
     let shape_name = options.scene.as_deref().unwrap_or_default();
     let shape = Shape::from_name(shape_name).ok_or_else(|| {
         let names: Vec<&str> = Shape::ALL.iter().map(|s| s.name()).collect();
-        format!("unknown scene `{shape_name}`; the shapes are: {}", names.join(", "))
+        Error::Request(format!("unknown scene `{shape_name}`; the shapes are: {}", names.join(", ")))
     })?;
     let mut scene = Scene::new(shape);
     if let Some(c) = &options.camera {
-        scene.camera = parse_camera(c, scene.camera.clone())?;
+        scene.camera = parse_camera(c, scene.camera.clone()).map_err(Error::Request)?;
     }
     if !options.lights.is_empty() {
-        scene.lights = options.lights.iter().map(|l| parse_light(l)).collect::<Result<_, _>>()?;
+        scene.lights = options.lights.iter().map(|l| parse_light(l)).collect::<Result<_, _>>().map_err(Error::Request)?;
     }
     if let Some(a) = &options.ambient {
-        scene.ambient = vec3(a, "ambient")?;
+        scene.ambient = vec3(a, "ambient").map_err(Error::Request)?;
     }
     if let Some(b) = &options.background {
-        scene.background = vec3(b, "background")?;
+        scene.background = vec3(b, "background").map_err(Error::Request)?;
     }
     scene.aspect = width as f32 / height.max(1) as f32;
-    compose_scene(module, &ep.name, &scene).map(Some)
-}
-
-/// The entry point an example shows: its material if it has one (its other
-/// entry points filter the material's lights), else its first.
-pub fn example_entry(module: &Module) -> usize {
-    module.entry_points.iter().position(|e| e.kind == EntryKind::Material).unwrap_or(0)
-}
-
-/// Entry point `entry` prepared as the source's `// scene:` lines declare
-/// (see [`prepare`]): a new module and index, or `None` to render it as it is.
-pub fn prepare_declared(
-    module: &Module,
-    entry: usize,
-    source: &str,
-    width: u32,
-    height: u32,
-) -> Result<Option<(Module, usize)>, String> {
-    if module.entry_points.get(entry).is_none_or(|e| e.kind != EntryKind::Material) {
-        return Ok(None);
-    }
-    prepare(module, entry, &SceneOptions::declared(source), width, height)
+    Ok(Some(compose_scene(module, &ep.name, &scene)?))
 }

@@ -13,21 +13,19 @@
 //! odd side uses the three-tap filter whose weights make every source texel
 //! count equally, so the mean of each level equals the mean of the image.
 
+use crate::blocks::{check_size, full_chain, Blocks, MAX_FILE_BYTES, MAX_SIDE, MAX_TEXELS};
+use crate::error::Error;
 use image::ImageReader;
+pub use patina_compiler::color::srgb_to_linear;
 use patina_compiler::tir::ColorSpace;
 use std::path::Path;
-
-/// The largest side of a bound image, in texels.
-pub const MAX_SIDE: u32 = 16384;
-/// The most texels a bound image's top level may hold (1 GiB of f32 RGBA).
-pub const MAX_TEXELS: u64 = 1 << 26;
-/// The largest image file read, in bytes.
-pub const MAX_FILE_BYTES: u64 = 512 << 20;
 
 /// The shape of a texture, matching the language's texture types.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Shape {
+    /// A 2D image (`texture2d`).
     D2,
+    /// A volume (`texture3d`); mip levels halve its depth too.
     D3,
     /// A 2D array; `depth` counts layers, which mip levels do not reduce.
     D2Array,
@@ -37,15 +35,20 @@ pub enum Shape {
 /// top), then z or the layer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Level {
+    /// Texels across.
     pub width: u32,
+    /// Texels down.
     pub height: u32,
+    /// Slices of a volume or layers of an array; 1 for a 2D image.
     pub depth: u32,
+    /// Linear RGBA texels.
     pub texels: Vec<[f32; 4]>,
 }
 
 /// A bound texture.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Texture {
+    /// Which texture type of the language it binds to.
     pub shape: Shape,
     /// Level 0 first, down to 1 x 1 (x 1); a summed-area table has one level.
     pub levels: Vec<Level>,
@@ -53,24 +56,7 @@ pub struct Texture {
     pub summed_area: bool,
     /// The block-compressed levels this texture was decoded from, kept for
     /// GPUs that decode BC formats themselves (see [`Blocks`]).
-    pub blocks: Option<Blocks>,
-}
-
-/// A block-compressed file's own full mip chain, which a GPU with BC support
-/// is given as it is; `Texture::levels` then holds the CPU's decoding of the
-/// same levels.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Blocks {
-    pub block: crate::blocks::Block,
-    /// Decoded with the sRGB transfer function (an sRGB format, or `in srgb`).
-    pub srgb: bool,
-    /// Level 0 first; each level's layers one after another.
-    pub levels: Vec<Vec<u8>>,
-}
-
-/// Levels of a full mip chain for a `w x h` image.
-pub fn full_chain(w: u32, h: u32) -> usize {
-    (32 - w.max(h).max(1).leading_zeros()) as usize
+    pub(crate) blocks: Option<Blocks>,
 }
 
 /// `space`, made sRGB when the file says its texels are sRGB-encoded.
@@ -97,37 +83,14 @@ fn half_to_f32(h: u16) -> f32 {
     }
 }
 
-/// The sRGB decoding function (IEC 61966-2-1).
-pub fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-pub(crate) fn check_size(width: u32, height: u32, depth: u32) -> Result<(), String> {
-    if width == 0 || height == 0 || depth == 0 {
-        return Err(format!("a texture cannot be empty ({width}x{height}x{depth})"));
-    }
-    if width > MAX_SIDE || height > MAX_SIDE || depth > MAX_SIDE {
-        return Err(format!("{width}x{height}x{depth} has a side over the limit of {MAX_SIDE} texels"));
-    }
-    let n = u64::from(width) * u64::from(height) * u64::from(depth);
-    if n > MAX_TEXELS {
-        return Err(format!("{width}x{height}x{depth} is {n} texels, over the limit of {MAX_TEXELS}"));
-    }
-    Ok(())
-}
-
 impl Texture {
     /// A 2D texture from `width x height` texels, decoded from sRGB first when `space` says so.
-    pub fn from_texels(width: u32, height: u32, texels: Vec<[f32; 4]>, space: ColorSpace) -> Result<Texture, String> {
-        Texture::new(Shape::D2, width, height, 1, texels, space)
+    pub(crate) fn texels_2d(width: u32, height: u32, texels: Vec<[f32; 4]>, space: ColorSpace) -> Result<Texture, String> {
+        Texture::build(Shape::D2, width, height, 1, texels, space)
     }
 
     /// A texture of any shape from its top level's texels.
-    pub fn new(
+    pub(crate) fn build(
         shape: Shape,
         width: u32,
         height: u32,
@@ -152,7 +115,7 @@ impl Texture {
         }
         let mut levels = vec![Level { width, height, depth, texels }];
         if space.is_summed_area() {
-            return Texture { shape, levels, summed_area: false, blocks: None }.summed_area();
+            return Texture { shape, levels, summed_area: false, blocks: None }.build_summed_area();
         }
         loop {
             let last = &levels[levels.len() - 1];
@@ -176,7 +139,7 @@ impl Texture {
     /// the mean keeps the sums near zero, so f32 keeps their precision over
     /// large images (sums of raw values reach w * h, where an f32 step is
     /// coarser than one texel's value). The sums are accumulated in f64.
-    pub fn summed_area(&self) -> Result<Texture, String> {
+    pub(crate) fn build_summed_area(&self) -> Result<Texture, String> {
         if self.shape != Shape::D2 {
             return Err("a summed-area table is built from a 2D texture".into());
         }
@@ -217,7 +180,7 @@ impl Texture {
     /// image or array (BC1-BC7 or float; see [`crate::blocks`]).
     /// Sizes, allocations and the file itself are limited, so a broken or
     /// hostile file is an error, not a crash or an exhausted machine.
-    pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, String> {
+    pub(crate) fn read(path: &Path, space: ColorSpace) -> Result<Texture, String> {
         let shown = path.display();
         let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
         if !meta.is_file() {
@@ -227,14 +190,14 @@ impl Texture {
             return Err(format!("{shown} is {} bytes, over the limit of {MAX_FILE_BYTES}", meta.len()));
         }
         let bytes = std::fs::read(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
-        Texture::decode(&bytes, space).map_err(|e| format!("{shown}: {e}"))
+        Texture::decode_bytes(&bytes, space).map_err(|e| format!("{shown}: {e}"))
     }
 
     /// Decodes a KTX2 texture (2D, 3D or a 2D array; `R32G32B32A32_SFLOAT`,
     /// `R16G16B16A16_SFLOAT`, `R8G8B8A8_UNORM` or `R8G8B8A8_SRGB`, which is
     /// decoded from sRGB whatever `space` says). Level 0 is read; the mip chain
     /// is rebuilt, so every texture's levels come from one filter.
-    pub fn decode_ktx2(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+    pub(crate) fn decode_ktx2(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
         let reader = ktx2::Reader::new(bytes).map_err(|e| format!("not a valid KTX2 file: {e:?}"))?;
         let h = reader.header();
         if h.supercompression_scheme.is_some() {
@@ -284,11 +247,11 @@ impl Texture {
                 })
             })
             .collect();
-        Texture::new(shape, w, ht, d, texels, space)
+        Texture::build(shape, w, ht, d, texels, space)
     }
 
     /// Decodes an image file's bytes; the format is told from its contents, not its name.
-    pub fn decode(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+    pub(crate) fn decode_bytes(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
         if bytes.starts_with(b"\xABKTX 20\xBB") {
             return Texture::decode_ktx2(bytes, space);
         }
@@ -305,7 +268,7 @@ impl Texture {
                 crate::blocks::DdsContent::Blocks(block, levels) => {
                     Texture::from_blocks(shape, size, block, levels, space)
                 }
-                crate::blocks::DdsContent::Float(texels) => Texture::new(shape, size.0, size.1, size.2, texels, space),
+                crate::blocks::DdsContent::Float(texels) => Texture::build(shape, size.0, size.1, size.2, texels, space),
             };
         }
         let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
@@ -325,14 +288,14 @@ impl Texture {
         check_size(w, h, 1)?;
         let rgba = img.to_rgba32f();
         let texels = rgba.pixels().map(|p| p.0).collect();
-        Texture::from_texels(w, h, texels, space)
+        Texture::texels_2d(w, h, texels, space)
     }
 
     /// A texture from a block-compressed file's levels (each holding all its
     /// layers). With a full mip chain, a level 0 of whole blocks, and a 2D
     /// shape, every level is decoded and the blocks are kept for the GPU;
     /// otherwise level 0 is decoded and the chain rebuilt, as for any image.
-    pub fn from_blocks(
+    pub(crate) fn from_blocks(
         shape: Shape,
         (w, h, layers): (u32, u32, u32),
         block: crate::blocks::Block,
@@ -348,7 +311,7 @@ impl Texture {
             && h % 4 == 0;
         if !native {
             let texels = crate::blocks::decode(block, w, h, layers, level0)?;
-            return Texture::new(shape, w, h, layers, texels, space);
+            return Texture::build(shape, w, h, layers, texels, space);
         }
         let mut decoded = Vec::with_capacity(levels.len());
         for (k, data) in levels.iter().enumerate() {
@@ -371,10 +334,12 @@ impl Texture {
         })
     }
 
+    /// Width of level 0.
     pub fn width(&self) -> u32 {
         self.levels[0].width
     }
 
+    /// Height of level 0.
     pub fn height(&self) -> u32 {
         self.levels[0].height
     }
@@ -396,10 +361,72 @@ impl Texture {
     }
 }
 
+/// The texture API: every failure is an [`Error::Image`] with the reason.
+impl Texture {
+    /// A 2D texture from `width x height` texels (x fastest, then y from the
+    /// top), decoded from sRGB first when `space` says so; the mip chain (or
+    /// summed-area table) is built now.
+    pub fn from_texels(width: u32, height: u32, texels: Vec<[f32; 4]>, space: ColorSpace) -> Result<Texture, Error> {
+        Texture::texels_2d(width, height, texels, space).map_err(Error::Image)
+    }
+
+    /// A texture of any shape from its top level's texels.
+    pub fn new(
+        shape: Shape,
+        width: u32,
+        height: u32,
+        depth: u32,
+        texels: Vec<[f32; 4]>,
+        space: ColorSpace,
+    ) -> Result<Texture, Error> {
+        Texture::build(shape, width, height, depth, texels, space).map_err(Error::Image)
+    }
+
+    /// The summed-area table of this texture's top level (a 2D texture).
+    pub fn summed_area(&self) -> Result<Texture, Error> {
+        self.build_summed_area().map_err(Error::Image)
+    }
+
+    /// Reads an image file: PNG, JPEG, OpenEXR, Radiance HDR, KTX2 or DDS,
+    /// under the size limits, decoded in colour space `space`.
+    pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, Error> {
+        Texture::read(path, space).map_err(Error::Image)
+    }
+
+    /// Decodes an image file's bytes (any format [`Texture::load`] reads).
+    pub fn decode(bytes: &[u8], space: ColorSpace) -> Result<Texture, Error> {
+        Texture::decode_bytes(bytes, space).map_err(Error::Image)
+    }
+
+    /// The deterministic test image the test suites bind where no image is
+    /// named: hashed colours over a gradient, on odd sizes (13 x 11, a
+    /// 9 x 7 x 5 volume, 3 layers of 8 x 6) so odd mip levels are exercised.
+    pub fn test_pattern(shape: Shape) -> Texture {
+        match test_pattern(shape) {
+            Ok(t) => t,
+            // The pattern's sizes are far inside the limits.
+            Err(e) => unreachable!("the test pattern is within the limits: {e}"),
+        }
+    }
+
+    /// Whether a GPU that decodes BC formats is given this texture's blocks
+    /// (a block-compressed file with its own full mip chain).
+    pub fn keeps_blocks(&self) -> bool {
+        self.blocks.is_some()
+    }
+}
+
+impl Level {
+    /// The share of this level's texels whose alpha reaches `threshold`.
+    pub fn coverage(&self, threshold: f32) -> f32 {
+        coverage(self, threshold)
+    }
+}
+
 /// A deterministic test image for a texture parameter no image is bound to
 /// in the test suites: hashed colours over a gradient, on odd sizes (13 x 11,
 /// a 9 x 7 x 5 volume, 3 layers of 8 x 6) so odd mip levels are exercised.
-pub fn test_pattern(shape: Shape) -> Result<Texture, String> {
+pub(crate) fn test_pattern(shape: Shape) -> Result<Texture, String> {
     let (w, h, d) = match shape {
         Shape::D2 => (13, 11, 1),
         Shape::D3 => (9, 7, 5),
@@ -412,11 +439,11 @@ pub fn test_pattern(shape: Shape) -> Result<Texture, String> {
             [x as f32 / w as f32, y as f32 / h as f32, (hash & 255) as f32 / 255.0, ((hash >> 8) & 255) as f32 / 255.0]
         })
         .collect();
-    Texture::new(shape, w, h, d, texels, ColorSpace::Linear)
+    Texture::build(shape, w, h, d, texels, ColorSpace::Linear)
 }
 
 /// The share of a level's texels whose alpha reaches `threshold`.
-pub fn coverage(level: &Level, threshold: f32) -> f32 {
+pub(crate) fn coverage(level: &Level, threshold: f32) -> f32 {
     level.texels.iter().filter(|t| t[3] >= threshold).count() as f32 / level.texels.len() as f32
 }
 
@@ -522,7 +549,7 @@ mod tests {
 
     #[test]
     fn fetch_clamps_level_layer_and_texel() {
-        let t = Texture::new(Shape::D2Array, 2, 2, 3, (0..12).map(|i| [i as f32; 4]).collect(), ColorSpace::Linear)
+        let t = Texture::build(Shape::D2Array, 2, 2, 3, (0..12).map(|i| [i as f32; 4]).collect(), ColorSpace::Linear)
             .unwrap();
         assert_eq!(t.levels.len(), 2, "layers are not reduced");
         assert_eq!(t.fetch(0, 1, 1, 2)[0], 11.0);

@@ -248,7 +248,11 @@ impl<'a> Lowerer<'a> {
 
     /// The handle of a type known to be interned in the typed IR.
     fn find(&self, t: Type) -> TypeId {
-        self.tir.types.iter().find(|(_, x)| **x == t).map_or_else(|| tir::TypeId::from_index(0), |(h, _)| h)
+        // Lowering runs under `catch_unwind`: a breach here becomes an E9999 with this reason.
+        match self.tir.types.iter().find(|(_, x)| **x == t) {
+            Some((h, _)) => h,
+            None => panic!("the typed IR has no type {t:?}, which the lowering needs"),
+        }
     }
 
     fn constant(&mut self, c: tir::ConstId) -> Handle<naga::Constant> {

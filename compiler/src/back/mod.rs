@@ -43,6 +43,15 @@ pub enum Output {
     Binary(Vec<u32>),
 }
 
+/// The message a panic carried, when it carried one.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "no message".into())
+}
+
 fn internal(file: FileId, span: Span, message: String) -> Diagnostic {
     Diagnostic::new(Code::Internal, file, span, format!("internal compiler error: {message}"))
         .with_label("while compiling this")
@@ -86,7 +95,7 @@ fn describe(err: &dyn std::error::Error) -> String {
 /// file, used to place internal errors.
 pub fn build(module: &tir::Module, entries: &[usize], file: FileId) -> Result<Built, Diagnostic> {
     let lowered = catch_unwind(AssertUnwindSafe(|| lower::lower(module, entries)))
-        .map_err(|_| internal(file, Span::default(), "the naga lowering panicked".into()))?;
+        .map_err(|p| internal(file, Span::default(), format!("the naga lowering panicked: {}", panic_message(&*p))))?;
     let mut naga_module = lowered.module;
     // Compaction expects a valid module; if it panics on what the lowering
     // made, validating a fresh lowering says what is wrong with it.

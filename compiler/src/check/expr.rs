@@ -111,7 +111,7 @@ impl Checker {
             let byte = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap_or(0);
             let v = f32::from(byte) / 255.0;
             // Red, green and blue are sRGB-encoded in the literal and decoded to linear; alpha is linear.
-            let linear = if i < 3 { srgb_to_linear(v) } else { v };
+            let linear = if i < 3 { crate::color::srgb_to_linear(v) } else { v };
             comps.push(self.push_expr(Expr::Literal(Literal::Float(linear)), self.t.float, span));
         }
         let ty = self.intern(Type::Vector { size: comps.len() as u8, scalar: Scalar::Float });
@@ -1600,15 +1600,6 @@ fn builtin_type_or_intrinsic(name: &str) -> bool {
 /// Whether a stdlib source defines `pub fn name(`.
 fn defines_pub_fn(src: &str, name: &str) -> bool {
     src.contains(&format!("pub fn {name}("))
-}
-
-/// The sRGB transfer function's inverse (IEC 61966-2-1).
-pub fn srgb_to_linear(v: f32) -> f32 {
-    if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    }
 }
 
 /// Component indices of a swizzle such as `xyz` or `rgba`.

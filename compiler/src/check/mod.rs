@@ -14,7 +14,6 @@ mod expr;
 mod post;
 mod stmt;
 
-pub use expr::srgb_to_linear;
 
 use crate::arena::Handle;
 use crate::ast::{self, Item, TypeExpr, TypeExprKind};

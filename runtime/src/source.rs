@@ -1,0 +1,59 @@
+//! Reading source files: the size limit, UTF-8, and user modules found next
+//! to the file that imports them (`use foo;` reads `foo.ptn`).
+
+use crate::error::Error;
+use patina_compiler::parser::MAX_SOURCE_LEN;
+use patina_compiler::{Compilation, ModuleLoader};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// Finds user modules in one directory.
+struct FileLoader {
+    dir: PathBuf,
+}
+
+impl ModuleLoader for FileLoader {
+    fn load(&mut self, name: &str) -> Result<Option<(String, String)>, String> {
+        let path = self.dir.join(format!("{name}.ptn"));
+        if !path.exists() {
+            return Ok(None);
+        }
+        read_source(&path).map(|text| Some((path.display().to_string(), text))).map_err(|e| e.to_string())
+    }
+}
+
+fn io(path: &Path, message: impl std::fmt::Display) -> Error {
+    Error::Io { path: path.to_path_buf(), message: message.to_string() }
+}
+
+/// Reads a source file: UTF-8, at most `MAX_SOURCE_LEN` bytes.
+fn read_source(path: &Path) -> Result<String, Error> {
+    let file = std::fs::File::open(path).map_err(|e| io(path, format!("cannot read it: {e}")))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_SOURCE_LEN as u64 + 1).read_to_end(&mut bytes).map_err(|e| io(path, format!("cannot read it: {e}")))?;
+    if bytes.len() > MAX_SOURCE_LEN {
+        return Err(io(path, format!("it is larger than the limit of {MAX_SOURCE_LEN} bytes")));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        io(path, format!("it is not valid UTF-8 (first bad byte at offset {})", e.utf8_error().valid_up_to()))
+    })
+}
+
+/// Checks the source file at `path` as `patina check` does, with user
+/// modules read from its directory. The result holds every diagnostic; an
+/// error value means the file could not be read at all (a missing file, a
+/// directory, bytes that are not UTF-8). A file over the size limit is a
+/// compilation with one E0005 diagnostic.
+pub fn check_file(path: &Path) -> Result<Compilation, Error> {
+    let len = std::fs::metadata(path).map_err(|e| io(path, format!("cannot read it: {e}")))?.len();
+    if path.is_dir() {
+        return Err(io(path, "it is a directory, not a source file"));
+    }
+    if len > MAX_SOURCE_LEN as u64 {
+        return Ok(Compilation::source_too_large(&path.display().to_string(), len));
+    }
+    let text = read_source(path)?;
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut loader = FileLoader { dir };
+    Ok(patina_compiler::check(&path.display().to_string(), &text, &mut loader))
+}
