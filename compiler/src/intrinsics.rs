@@ -164,6 +164,10 @@ pub enum Pat {
     T,
     /// The scalar type of `T`.
     S,
+    /// A scalar that applies to every component: the scalar type of `T` in
+    /// the source, which the checker widens to `T` with a splat, so that in
+    /// the typed IR the argument is a `T` (see [`instantiate_arg`]).
+    Each,
     /// `bool` shaped like `T`: `bool` for a scalar, `bvecN` for a vector.
     B,
     /// `bool`.
@@ -240,13 +244,13 @@ table! {
     Round "round" UNARY_FLOAT, "nearest whole number, halves to even";
     Fract "fract" UNARY_FLOAT, "x - floor(x)";
     Trunc "trunc" UNARY_FLOAT, "x rounded toward zero";
-    Min "min" &[o(NumSV, &[T, T], T), o(NumVec, &[T, S], T)], "the smaller value, per component";
-    Max "max" &[o(NumSV, &[T, T], T), o(NumVec, &[T, S], T)], "the larger value, per component";
-    Clamp "clamp" &[o(NumSV, &[T, T, T], T), o(NumVec, &[T, S, S], T)], "`clamp(x, lo, hi)`: min(max(x, lo), hi)";
+    Min "min" &[o(NumSV, &[T, T], T), o(NumVec, &[T, Each], T)], "the smaller value, per component";
+    Max "max" &[o(NumSV, &[T, T], T), o(NumVec, &[T, Each], T)], "the larger value, per component";
+    Clamp "clamp" &[o(NumSV, &[T, T, T], T), o(NumVec, &[T, Each, Each], T)], "`clamp(x, lo, hi)`: min(max(x, lo), hi)";
     Saturate "saturate" UNARY_FLOAT, "clamp(x, 0.0, 1.0)";
-    Mix "mix" &[o(FloatSV, &[T, T, T], T), o(FloatVec, &[T, T, S], T)], "`mix(a, b, t)`: a * (1 - t) + b * t";
-    Step "step" &[o(FloatSV, &[T, T], T), o(FloatVec, &[S, T], T)], "`step(edge, x)`: 1.0 where x >= edge, else 0.0";
-    Smoothstep "smoothstep" &[o(FloatSV, &[T, T, T], T), o(FloatVec, &[S, S, T], T)], "`smoothstep(lo, hi, x)`: Hermite ramp from 0 at lo to 1 at hi";
+    Mix "mix" &[o(FloatSV, &[T, T, T], T), o(FloatVec, &[T, T, Each], T)], "`mix(a, b, t)`: a * (1 - t) + b * t";
+    Step "step" &[o(FloatSV, &[T, T], T), o(FloatVec, &[Each, T], T)], "`step(edge, x)`: 1.0 where x >= edge, else 0.0";
+    Smoothstep "smoothstep" &[o(FloatSV, &[T, T, T], T), o(FloatVec, &[Each, Each, T], T)], "`smoothstep(lo, hi, x)`: Hermite ramp from 0 at lo to 1 at hi";
     Fma "fma" &[o(FloatSV, &[T, T, T], T)], "`fma(a, b, c)`: a * b + c";
     Radians "radians" UNARY_FLOAT, "degrees to radians";
     Degrees "degrees" UNARY_FLOAT, "radians to degrees";
@@ -305,7 +309,8 @@ impl Intrinsic {
     }
 }
 
-/// Applies a pattern to a bound `T`.
+/// Applies a pattern to a bound `T`: the type a call's argument or result has
+/// in the source.
 pub fn instantiate(pat: Pat, t: Type) -> Type {
     let shape = |s: Scalar| match t {
         Type::Vector { size, .. } => Type::Vector { size, scalar: s },
@@ -313,12 +318,21 @@ pub fn instantiate(pat: Pat, t: Type) -> Type {
     };
     match pat {
         Pat::T => t,
-        Pat::S => Type::Scalar(t.scalar().unwrap_or(Scalar::Float)),
+        Pat::S | Pat::Each => Type::Scalar(t.scalar().unwrap_or(Scalar::Float)),
         Pat::B => shape(Scalar::Bool),
         Pat::Bool => Type::Scalar(Scalar::Bool),
         Pat::Float => Type::Scalar(Scalar::Float),
         Pat::Shape(s) => shape(s),
         Pat::Of(fixed) => fixed,
+    }
+}
+
+/// The type an argument has in the typed IR: [`instantiate`]'s, except that a
+/// [`Pat::Each`] argument has been widened to `T`.
+pub fn instantiate_arg(pat: Pat, t: Type) -> Type {
+    match pat {
+        Pat::Each => t,
+        _ => instantiate(pat, t),
     }
 }
 

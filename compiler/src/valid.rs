@@ -114,7 +114,11 @@ impl Validator<'_> {
                     ov.params.len() == args.len()
                         && ov.params.iter().zip(&arg_types).find(|(p, _)| **p == Pat::T).is_some_and(|(_, &t)| {
                             ov.class.contains(t)
-                                && ov.params.iter().zip(&arg_types).all(|(p, a)| intrinsics::instantiate(*p, t) == *a)
+                                && ov
+                                    .params
+                                    .iter()
+                                    .zip(&arg_types)
+                                    .all(|(p, a)| intrinsics::instantiate_arg(*p, t) == *a)
                                 && intrinsics::instantiate(ov.ret, t) == result
                         })
                 });
@@ -400,4 +404,43 @@ pub fn validate(module: &Module) -> Vec<Diagnostic> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+
+    use super::validate;
+    use crate::diagnostic::Code;
+    use crate::intrinsics::Intrinsic;
+    use crate::tir::Expr;
+    use crate::{check, NoModules};
+
+    /// A scalar that applies to every component reaches the typed IR as a
+    /// splat; the scalar itself where the IR needs a vector is a compiler bug.
+    #[test]
+    fn an_unwidened_scalar_argument_is_an_internal_error() {
+        let src = "texture t() -> vec3 { clamp(mix(vec3(0.0), vec3(uv, 1.0), 0.5), 0.25, 0.75) }";
+        let mut c = check("t.ptn", src, &mut NoModules);
+        assert!(!c.has_errors(), "{}", c.render());
+        assert!(validate(&c.module).is_empty());
+        let f = c.module.entry_points[0].function;
+        let func = &mut c.module.functions[f];
+        let (call, splat) = func
+            .exprs
+            .handles()
+            .find_map(|e| match &func.exprs[e] {
+                Expr::Intrinsic { fun: Intrinsic::Mix, args } => Some((e, args[2])),
+                _ => None,
+            })
+            .expect("a call to mix");
+        let Expr::Splat { value, .. } = func.exprs[splat] else { panic!("mix's scalar argument is not widened") };
+        if let Expr::Intrinsic { args, .. } = &mut func.exprs[call] {
+            args[2] = value;
+        }
+        let errors = validate(&c.module);
+        assert_eq!(errors.len(), 1);
+        assert_eq!(errors[0].code, Code::Internal);
+        assert!(errors[0].message.contains("`mix` with operands that match no overload"), "{}", errors[0].message);
+    }
 }

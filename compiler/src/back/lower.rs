@@ -16,7 +16,7 @@
 //! defines and the interpreter implements, on every backend.
 
 use super::layout::{self, ParamBlock, Stored};
-use crate::intrinsics::{Intrinsic, Pat};
+use crate::intrinsics::Intrinsic;
 use crate::tir::{
     self, Access, BinaryOp, BuiltinInput, ConstValue, Expr, ExprId, Literal, LocalKind, Scalar, Stmt, Type, TypeId,
     UnaryOp,
@@ -1032,28 +1032,8 @@ impl<'a> Lowerer<'a> {
     ) -> Handle<naga::Expression> {
         use naga::MathFunction as M;
         let f = b.src;
-        let mut a: Vec<Handle<naga::Expression>> = args.iter().map(|x| self.expr(b, env, *x)).collect();
-        // Scalar arguments of vector overloads (`mix(v, w, t)`, `clamp(v, lo, hi)`) are splatted.
-        if fun != Intrinsic::Refract {
-            if let Some(first_t) =
-                args.iter().map(|x| f.expr_type(*x)).find(|t| matches!(self.tir.ty(*t), Type::Vector { .. }))
-            {
-                let def = fun.def();
-                let uses_s = def.overloads.iter().any(|o| o.params.contains(&Pat::S));
-                if uses_s {
-                    for (k, x) in args.iter().enumerate() {
-                        if matches!(self.tir.ty(f.expr_type(*x)), Type::Scalar(_))
-                            && !matches!(
-                                fun,
-                                Intrinsic::Select | Intrinsic::Length | Intrinsic::Distance | Intrinsic::Dot
-                            )
-                        {
-                            a[k] = self.splat_if_vector(b, a[k], first_t, sp);
-                        }
-                    }
-                }
-            }
-        }
+        // The checker has widened scalars that apply to every component (`Pat::Each`) to vectors.
+        let a: Vec<Handle<naga::Expression>> = args.iter().map(|x| self.expr(b, env, *x)).collect();
         let math = |b: &mut FnBuilder<'_>, fun: M, a: &[Handle<naga::Expression>]| {
             b.append(
                 naga::Expression::Math {

@@ -1286,8 +1286,17 @@ impl Checker {
                 continue;
             }
             let mut ids = Vec::new();
-            for (a, e) in args.iter().zip(&expected) {
-                ids.push(self.coerce(*a, *e, "")?);
+            for ((a, e), p) in args.iter().zip(&expected).zip(ov.params) {
+                let id = self.coerce(*a, *e, "")?;
+                // A scalar that applies to every component is widened here, once for
+                // every backend: in the typed IR each argument has the type `instantiate_arg` gives.
+                ids.push(match (p, t) {
+                    (Pat::Each, Type::Vector { size, .. }) => {
+                        let arg = Typed { id, ty: *e, abs: None, span: a.span };
+                        self.splat(arg, size)
+                    }
+                    _ => id,
+                });
             }
             let ret = self.intern(intrinsics::instantiate(ov.ret, t));
             let id = self.push_expr(Expr::Intrinsic { fun, args: ids }, ret, span);
@@ -1577,7 +1586,7 @@ fn plural(n: usize, word: &str) -> String {
 fn pat_name(p: Pat) -> &'static str {
     match p {
         Pat::T => "T",
-        Pat::S => "scalar of T",
+        Pat::S | Pat::Each => "scalar of T",
         Pat::B => "bool shaped like T",
         Pat::Bool => "bool",
         Pat::Float => "float",

@@ -237,21 +237,8 @@ pub(super) fn binary(module: &Module, op: BinaryOp, lt: TypeId, rt: TypeId, l: &
 }
 
 pub(super) fn intrinsic(module: &Module, fun: Intrinsic, types: &[TypeId], a: &[&[u32]], ret: TypeId, out: &mut [u32]) {
-    // Scalar arguments of component-wise overloads (`mix(v, w, t)`, `clamp(v, lo, hi)`,
-    // `step(edge, v)`) apply to every component: repeat them to the result's size.
-    let componentwise = matches!(
-        fun,
-        Intrinsic::Min | Intrinsic::Max | Intrinsic::Clamp | Intrinsic::Mix | Intrinsic::Step | Intrinsic::Smoothstep
-    );
-    let expanded: Vec<Vec<u32>>;
-    let expanded_refs: Vec<&[u32]>;
-    let a: &[&[u32]] = if componentwise && a.iter().any(|x| x.len() < out.len()) {
-        expanded = a.iter().map(|x| x.iter().copied().cycle().take(out.len()).collect()).collect();
-        expanded_refs = expanded.iter().map(Vec::as_slice).collect();
-        &expanded_refs
-    } else {
-        a
-    };
+    // Component-wise intrinsics see arguments of one shape: the checker has widened
+    // scalars that apply to every component (`mix(v, w, t)`, `clamp(v, lo, hi)`) with splats.
     let s0 = types.first().map_or(Scalar::Float, |t| scalar_of(module, *t));
     let comps = |t: TypeId| module.ty(t).components().unwrap_or(1) as usize;
     macro_rules! map1 {
