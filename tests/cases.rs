@@ -207,7 +207,8 @@ fn value_expectations_hold() {
             continue;
         }
         let points: Vec<[f32; 3]> = exps.iter().map(|e| e.at).collect();
-        let values = patina_runtime::render::eval_points(&c.module, 0, &points, &[]).expect("evaluates");
+        let program = patina_runtime::Program::new(c.module.clone());
+        let values = program.eval_points(&patina_runtime::Request::new(0, 1, 1), &points).expect("evaluates");
         for (e, got) in exps.iter().zip(values) {
             checked += 1;
             let ok = got.len() == e.value.len() && got.iter().zip(&e.value).all(|(g, w)| (g - w).abs() <= e.tolerance);

@@ -9,15 +9,25 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_compiler::ast::EntryKind;
-use patina_runtime::compare::{compare, declared_tolerance};
-use patina_runtime::gpu::{self, Gpu};
-use patina_runtime::render::{bind_declared, render_cpu, Request};
+use patina_runtime::{compare, Backend, Error, Program, Request, Runtime, SceneOptions, Tolerance};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::Path;
+use std::sync::OnceLock;
 
-fn gpu() -> Option<&'static Gpu> {
-    patina_runtime::gpu::gpu_for_tests()
+/// The GPU these tests share: opened once. Without an adapter they pass with
+/// a note, unless `PATINA_REQUIRE_GPU=1`, which makes that a failure.
+fn gpu() -> Option<&'static Runtime> {
+    static GPU: OnceLock<Result<Runtime, Error>> = OnceLock::new();
+    match GPU.get_or_init(Runtime::new) {
+        Ok(r) => Some(r),
+        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipping GPU tests: {e}");
+            None
+        }
+    }
 }
 
 /// Orders of magnitude read better in a snapshot than digits that vary by driver.
@@ -31,69 +41,64 @@ fn magnitude(e: f32) -> String {
 
 fn agree(path: &Path, report: &mut String) -> Result<(), String> {
     let gpu = gpu().ok_or("no GPU")?;
-    let (source, c) = check_file(path);
+    let (_, c) = check_file(path);
     let dir = path.parent().and_then(Path::file_name).map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
     let name = format!("{dir}/{}", path.file_stem().unwrap().to_string_lossy());
-    let tolerance = declared_tolerance(&source).map_err(|e| format!("{name}: {e}"))?;
+    let fail = |e: Error| format!("{name}: {e}");
+    let mut program = Program::from_compilation(c, path.parent().map(Path::to_path_buf)).map_err(fail)?;
+    let tolerance = Tolerance::declared(program.directives());
+    // Images a `// bind:` line names, else generated test patterns.
+    program.bind_declared().map_err(fail)?;
+    program.bind_test_patterns();
     // Every entry point, and each material in the scene its `// scene:` lines declare.
-    let mut modules = vec![(c.module.clone(), (0..c.module.entry_points.len()).collect::<Vec<_>>())];
-    for i in 0..c.module.entry_points.len() {
-        if let Some((m, e)) = patina_runtime::scene::prepare_declared(&c.module, i, &source, 64, 64)
-            .map_err(|e| format!("{name}: {e}"))?
-        {
-            modules.push((m, vec![e]));
+    let declared = program.entry_points().len();
+    let mut entries: Vec<usize> = (0..declared).collect();
+    for i in 0..declared {
+        let shown = program.prepare(i, &SceneOptions::default(), 64, 64).map_err(fail)?;
+        if shown != i {
+            entries.push(shown);
         }
     }
-    for (module, entries) in &modules {
-        agree_entries(gpu, module, entries, &source, path, &name, &tolerance, report)?;
+    for i in entries {
+        agree_entry(gpu, &program, i, &name, &tolerance, report)?;
     }
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn agree_entries(
-    gpu: &Gpu,
-    module: &patina_compiler::tir::Module,
-    entries: &[usize],
-    source: &str,
-    path: &Path,
+fn agree_entry(
+    gpu: &Runtime,
+    program: &Program,
+    i: usize,
     name: &str,
-    tolerance: &patina_runtime::compare::Tolerance,
+    tolerance: &Tolerance,
     report: &mut String,
 ) -> Result<(), String> {
-    for &i in entries {
-        let ep = &module.entry_points[i];
-        let label = format!("{name}::{}", ep.name);
-        // Images a `// bind:` line names, else generated test patterns.
-        let textures =
-            bind_declared(module, i, source, path.parent().unwrap(), true, &[]).map_err(|e| format!("{label}: {e}"))?;
-        let r = match ep.kind {
-            EntryKind::Volume => Request { depth: 4, textures, ..Request::new(i, 32, 32) },
-            _ => Request { textures, ..Request::new(i, 64, 64) },
-        };
-        let cpu = render_cpu(module, &r).map_err(|e| format!("{label}: CPU: {e}"))?;
-        let p = gpu::pipeline(gpu, module, i).map_err(|e| format!("{label}: {e}"))?;
-        let (on_gpu, _) = gpu::render(gpu, module, &p, &r).map_err(|e| format!("{label}: GPU: {e}"))?;
-        let cmp = compare(&cpu, &on_gpu);
-        // Integer results (hashes, counts, conversions) must be exact: wherever the
-        // interpreter produced a whole number below 2^24, the GPU must produce it too.
-        let inexact = cpu
-            .pixels
-            .iter()
-            .zip(&on_gpu.pixels)
-            .flat_map(|(a, b)| a.iter().zip(b))
-            .filter(|(a, b)| a.fract() == 0.0 && a.abs() < 16_777_216.0 && a.to_bits() != b.to_bits() && **a != **b)
-            .count();
-        if inexact > 0 {
-            return Err(format!("{label}: {inexact} whole-number results differ on the GPU"));
-        }
-        if !cmp.passes(tolerance) {
-            return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
-        }
-        let why =
-            if tolerance.reason.is_empty() { String::new() } else { format!(" (tolerance {})", tolerance.max_abs) };
-        report.push_str(&format!("{label}: max abs error {}{why}\n", magnitude(cmp.max_abs)));
+    let label = format!("{name}::{}", program.entry_points()[i]);
+    let r = if program.is_volume(i) {
+        Request { depth: 4, ..program.request_at(i, 32, 32) }
+    } else {
+        program.request_at(i, 64, 64)
+    };
+    let cpu = program.render(gpu, Backend::Cpu, &r).map_err(|e| format!("{label}: CPU: {e}"))?;
+    let on_gpu = program.render(gpu, Backend::Gpu, &r).map_err(|e| format!("{label}: GPU: {e}"))?;
+    let cmp = compare(&cpu, &on_gpu);
+    // Integer results (hashes, counts, conversions) must be exact: wherever the
+    // interpreter produced a whole number below 2^24, the GPU must produce it too.
+    let inexact = cpu
+        .pixels
+        .iter()
+        .zip(&on_gpu.pixels)
+        .flat_map(|(a, b)| a.iter().zip(b))
+        .filter(|(a, b)| a.fract() == 0.0 && a.abs() < 16_777_216.0 && a.to_bits() != b.to_bits() && **a != **b)
+        .count();
+    if inexact > 0 {
+        return Err(format!("{label}: {inexact} whole-number results differ on the GPU"));
     }
+    if !cmp.passes(tolerance) {
+        return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
+    }
+    let why = if tolerance.reason.is_empty() { String::new() } else { format!(" (tolerance {})", tolerance.max_abs) };
+    report.push_str(&format!("{label}: max abs error {}{why}\n", magnitude(cmp.max_abs)));
     Ok(())
 }
 

@@ -574,3 +574,26 @@ fn bake_writes_textures_reports_their_quality_and_refuses_bad_options() {
         assert!(err.contains(says), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn the_gallery_readme_is_current() {
+    let dir = repo().join("examples");
+    let out = Command::new(env!("CARGO_BIN_EXE_patina")).args(["gallery", "--markdown"]).arg(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let current = std::fs::read_to_string(dir.join("README.md")).unwrap_or_default();
+    assert!(
+        current == String::from_utf8_lossy(&out.stdout),
+        "examples/README.md is out of date: run `patina gallery examples`"
+    );
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "ptn"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 12, "the gallery has {} examples", files.len());
+    for f in &files {
+        let src = std::fs::read_to_string(f).unwrap();
+        assert!(src.starts_with("///"), "{} needs a header comment saying what it shows", f.display());
+    }
+}

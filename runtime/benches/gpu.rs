@@ -11,8 +11,7 @@
 mod common;
 use common::checked;
 
-use patina_runtime::gpu::{self, Gpu};
-use patina_runtime::render::{render_cpu, Request};
+use patina_runtime::{Backend, Program, Request, Runtime};
 use std::time::Instant;
 
 const N: u32 = 1024;
@@ -30,14 +29,14 @@ fn median(runs: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() {
-    let gpu = match Gpu::new() {
+    let gpu = match Runtime::new() {
         Ok(g) => g,
         Err(e) => {
             println!("no GPU adapter, nothing to measure: {e}");
             return;
         }
     };
-    let info = gpu.adapter_info().map(|i| format!("{} ({:?})", i.name, i.backend)).unwrap_or_default();
+    let info = gpu.adapter().map(|i| format!("{} ({:?})", i.name, i.backend)).unwrap_or_default();
     println!("adapter: {info}");
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
     let programs = [
@@ -45,18 +44,25 @@ fn main() {
         ("marble", checked(&marble)),
     ];
     let ms = |secs: f64| f64::from(N * N) / secs / 1e6;
+    let tiny = Request::new(0, 2, 2);
     for (name, module) in &programs {
-        let create = median(3, || {
-            gpu::pipeline(&gpu, module, 0).unwrap();
-        });
-        let p = gpu::pipeline(&gpu, module, 0).unwrap();
+        // A new program makes its pipeline again; the runtime measures that part of the render.
+        let mut creations: Vec<f64> = (0..3)
+            .map(|_| {
+                let fresh = Program::new(module.clone());
+                fresh.render_with(&gpu, Backend::Gpu, &tiny, &|_, _| {}).unwrap().timing.unwrap().pipeline_seconds
+            })
+            .collect();
+        creations.sort_by(f64::total_cmp);
+        let create = creations[1];
+        let program = Program::new(module.clone());
         let r = Request::new(0, N, N);
         let mut subs = 0;
         let on_gpu = median(3, || {
-            subs = gpu::render(&gpu, module, &p, &r).unwrap().1.submissions;
+            subs = program.render_with(&gpu, Backend::Gpu, &r, &|_, _| {}).unwrap().timing.unwrap().submissions;
         });
         let on_cpu = median(3, || {
-            render_cpu(module, &r).unwrap();
+            program.render(&gpu, Backend::Cpu, &r).unwrap();
         });
         println!(
             "{name:8} pipeline creation {:7.1} ms   GPU {:7.2} Msamples/s ({subs} submissions)   CPU interpreter {:7.2} Msamples/s   GPU/CPU {:.2}x",
@@ -66,11 +72,9 @@ fn main() {
             on_cpu / on_gpu
         );
     }
-    let (_, module) = &programs[0];
-    let p = gpu::pipeline(&gpu, module, 0).unwrap();
-    let tiny = Request::new(0, 2, 2);
+    let program = Program::new(programs[0].1.clone());
     let overhead = median(21, || {
-        gpu::render(&gpu, module, &p, &tiny).unwrap();
+        program.render(&gpu, Backend::Gpu, &tiny).unwrap();
     });
     println!("one submission (a 2x2 render, buffers, readback): {:.2} ms", overhead * 1e3);
 }

@@ -13,9 +13,14 @@
 mod common;
 use common::{checked, medians};
 
+/// A checked program ready to render.
+fn program(src: &str) -> Program {
+    Program::new(checked(src))
+}
+
 use criterion::Criterion;
 use noise::{MultiFractal, NoiseFn};
-use patina_runtime::render::{render_cpu, Request};
+use patina_runtime::{Backend, Program, Request, Runtime};
 
 #[path = "../reference/perlin_table.rs"]
 mod perlin_table;
@@ -29,10 +34,11 @@ fn coord(i: u32) -> f32 {
 }
 
 /// Renders a checked program on a pool of 1 or 2 threads (compiling it for the interpreter included).
-fn ours(module: &patina_compiler::tir::Module, threads: usize) -> f32 {
+fn ours(program: &Program, threads: usize) -> f32 {
     static POOLS: std::sync::OnceLock<[rayon::ThreadPool; 2]> = std::sync::OnceLock::new();
     let pools = POOLS.get_or_init(|| [1, 2].map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()));
-    let img = pools[threads - 1].install(|| render_cpu(module, &Request::new(0, N, N)).unwrap());
+    let cpu = Runtime::cpu();
+    let img = pools[threads - 1].install(|| program.render(&cpu, Backend::Cpu, &Request::new(0, N, N)).unwrap());
     img.pixels.iter().map(|p| p[0]).sum()
 }
 
@@ -136,8 +142,8 @@ fn noise_rs_perlin3() -> f32 {
 
 fn main() {
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
-    let (fbm, perlin3, marble) = (checked(OUR_FBM), checked(OUR_PERLIN3), checked(&marble));
-    let (simplex3, worley3, worley3_fast) = (checked(OUR_SIMPLEX3), checked(OUR_WORLEY3), checked(OUR_WORLEY3_FAST));
+    let (fbm, perlin3, marble) = (program(OUR_FBM), program(OUR_PERLIN3), program(&marble));
+    let (simplex3, worley3, worley3_fast) = (program(OUR_SIMPLEX3), program(OUR_WORLEY3), program(OUR_WORLEY3_FAST));
     let mut c = Criterion::default().sample_size(10).configure_from_args();
     // `PATINA_BENCH_QUICK=1` skips the criterion statistics and prints only the interleaved medians.
     if std::env::var_os("PATINA_BENCH_QUICK").is_none() {

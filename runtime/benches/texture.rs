@@ -14,8 +14,8 @@ mod common;
 use common::{checked, medians};
 
 use patina_compiler::tir::ColorSpace;
-use patina_runtime::render::{render_cpu, Request};
-use patina_runtime::texture::Texture;
+use patina_runtime::{Backend, Program, Request, Runtime};
+use patina_runtime::Texture;
 use std::sync::Arc;
 
 const N: u32 = 1024;
@@ -34,7 +34,8 @@ fn ours(module: &patina_compiler::tir::Module, t: &Arc<Texture>) -> f32 {
     static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
     let pool = POOL.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap());
     let r = Request { textures: vec![(0, Arc::clone(t))], ..Request::new(0, N, N) };
-    let img = pool.install(|| render_cpu(module, &r).unwrap());
+    let program = Program::new(module.clone());
+    let img = pool.install(|| program.render(&Runtime::cpu(), Backend::Cpu, &r).unwrap());
     img.pixels.iter().map(|p| p[0]).sum()
 }
 

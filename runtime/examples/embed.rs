@@ -153,19 +153,23 @@ pub fn run(device: &wgpu::Device, queue: &wgpu::Queue, n: u32) -> Result<Vec<[f3
     Ok(floats.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect())
 }
 
-fn main() {
-    let out = std::env::args().nth(1).unwrap_or_else(|| "marble-embedded.png".into());
-    // The host opens its own device; the Patina runtime is not involved.
+/// The host opens its own device; the Patina runtime is not involved.
+pub fn open_device() -> Result<(wgpu::Device, wgpu::Queue), String> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
-        .expect("a GPU adapter (lavapipe will do)");
-    let (device, queue) =
-        pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).expect("a device");
+        .map_err(|e| format!("no GPU adapter (lavapipe will do): {e}"))?;
+    pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).map_err(|e| e.to_string())
+}
+
+#[allow(dead_code)]
+fn main() {
+    let out = std::env::args().nth(1).unwrap_or_else(|| "marble-embedded.png".into());
+    let (device, queue) = open_device().unwrap_or_else(|e| panic!("{e}"));
     let n = 256;
     let pixels = run(&device, &queue, n).unwrap_or_else(|e| panic!("{e}"));
     let img = image::RgbaImage::from_fn(n, n, |x, y| {
         let p = pixels[(y * n + x) as usize];
-        let enc = |v: f32| (patina_runtime::compare::linear_to_srgb(v) * 255.0).round() as u8;
+        let enc = |v: f32| (patina_runtime::color::linear_to_srgb(v) * 255.0).round() as u8;
         image::Rgba([enc(p[0]), enc(p[1]), enc(p[2]), 255])
     });
     img.save(&out).expect("writes the PNG");

@@ -130,7 +130,8 @@ impl Format {
         }
     }
 
-    pub(crate) fn ktx2(self) -> ktx2::Format {
+    /// The KTX2 `vkFormat` of this format.
+    pub fn ktx2(self) -> ktx2::Format {
         use ktx2::Format as K;
         match self {
             Format::Rgba8 => K::R8G8B8A8_UNORM,
@@ -149,7 +150,8 @@ impl Format {
         }
     }
 
-    pub(crate) fn dxgi(self) -> ddsfile::DxgiFormat {
+    /// The DXGI format a DDS file of this format records.
+    pub fn dxgi(self) -> ddsfile::DxgiFormat {
         use ddsfile::DxgiFormat as D;
         match self {
             Format::Rgba8 => D::R8G8B8A8_UNorm,

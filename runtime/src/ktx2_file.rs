@@ -13,8 +13,11 @@ use ktx2::{Format, Header, Index, LevelIndex};
 /// A texture's size: `depth` is 0 for a 2D texture.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Extent {
+    /// Texels across level 0.
     pub width: u32,
+    /// Texels down level 0.
     pub height: u32,
+    /// Slices of a 3D texture; 0 for a 2D one.
     pub depth: u32,
 }
 

@@ -49,6 +49,18 @@ pub use wgpu;
 /// The most texels a bound or baked texture's top level may hold.
 pub const MAX_TEXELS: u64 = blocks::MAX_TEXELS;
 
+/// The KTX2 container crate, whose formats [`encode_ktx2`] and [`BakeFormat::ktx2`] name.
+pub use ktx2;
+/// The DDS container crate, whose formats [`BakeFormat::dxgi`] names.
+pub use ddsfile;
+pub use ktx2_file::Extent as Ktx2Extent;
+
+/// A KTX2 file of `levels` (level 0 first, each holding its slices or
+/// layers) in `format`, as `patina bake` writes them.
+pub fn encode_ktx2(format: ktx2::Format, size: Ktx2Extent, levels: &[Vec<u8>]) -> Result<Vec<u8>, Error> {
+    ktx2_file::encode(format, size, levels).map_err(Error::Bake)
+}
+
 /// Turns the interpreter's AVX2 lane loops on or off (they are on where the
 /// CPU has AVX2). Both give the same bits; benchmarks and tests compare them.
 pub fn set_simd(enabled: bool) {

@@ -9,9 +9,10 @@ mod common;
 use common::check;
 
 use patina_compiler::tir::ColorSpace;
-use patina_runtime::bake::{bake, report, to_dds, to_ktx2, Baked, Format, Options};
-use patina_runtime::render::{render_cpu, Image, Request};
-use patina_runtime::texture::Texture;
+use patina_runtime::{BakeFormat as Format, BakeOptions as Options, Baked};
+use common::render_cpu;
+use patina_runtime::{Image, Request};
+use patina_runtime::Texture;
 use std::path::Path;
 
 fn example(name: &str, w: u32, h: u32, d: u32) -> Image {
@@ -21,7 +22,7 @@ fn example(name: &str, w: u32, h: u32, d: u32) -> Image {
 }
 
 fn baked(image: &Image, format: Format, mips: bool) -> Baked {
-    bake(image, &Options { format, mips, ycocg: false, cutout: false }, &|_, _| {}).unwrap()
+    Baked::new(image, &Options { format, mips, ycocg: false, cutout: false }, &|_, _| {}).unwrap()
 }
 
 const ALL: [Format; 13] = [
@@ -50,13 +51,13 @@ fn every_format_is_written_as_dds_and_ktx2_and_read_back() {
         let b = baked(&image, format, true);
         assert_eq!(b.levels.len(), 6, "{format:?}");
         // DDS: the header ddsfile reads says what was baked, and the data holds every level.
-        let dds_bytes = to_dds(&b).unwrap();
+        let dds_bytes = b.to_dds().unwrap();
         let dds = ddsfile::Dds::read(&mut &dds_bytes[..]).unwrap();
         assert_eq!((dds.get_width(), dds.get_height(), dds.get_num_mipmap_levels()), (36, 20, 6), "{format:?}");
         assert_eq!(dds.get_dxgi_format(), Some(format.dxgi()), "{format:?}");
         assert_eq!(dds.data.len(), b.levels.iter().map(Vec::len).sum::<usize>(), "{format:?}");
         // KTX2: the ktx2 crate reads the header and every level.
-        let ktx_bytes = to_ktx2(&b).unwrap();
+        let ktx_bytes = b.to_ktx2().unwrap();
         let ktx = ktx2::Reader::new(&ktx_bytes[..]).unwrap();
         let h = ktx.header();
         assert_eq!((h.pixel_width, h.pixel_height, h.level_count, h.format), (36, 20, 6, Some(format.ktx2())));
@@ -69,12 +70,12 @@ fn every_format_is_written_as_dds_and_ktx2_and_read_back() {
             std::fs::write(&path, bytes).unwrap();
             let t = Texture::load(&path, ColorSpace::Linear).unwrap_or_else(|e| panic!("{format:?} {ext}: {e}"));
             assert_eq!((t.width(), t.height(), t.levels.len()), (36, 20, 6), "{format:?} {ext}");
-            let stored = patina_runtime::bake::decode_level(&b, 0).unwrap();
+            let stored = b.decode_level(0).unwrap();
             let srgb = format.is_srgb();
             for (got, want) in t.levels[0].texels.iter().zip(&stored) {
                 for k in 0..format.channels() {
                     // The loader decodes sRGB formats to linear values.
-                    let w = if srgb && k < 3 { patina_runtime::texture::srgb_to_linear(want[k]) } else { want[k] };
+                    let w = if srgb && k < 3 { patina_runtime::color::srgb_to_linear(want[k]) } else { want[k] };
                     assert!((got[k] - w).abs() < 1e-3, "{format:?} {ext}: {got:?} vs {want:?}");
                 }
             }
@@ -95,8 +96,8 @@ fn compressed_marble_keeps_its_quality_floors() {
         (Format::Bc3, true, 41.0, 0.96),
         (Format::Rgba8Srgb, false, 58.0, 0.999),
     ] {
-        let b = bake(&image, &Options { format, mips: true, ycocg, cutout: false }, &|_, _| {}).unwrap();
-        let r = report(&b).unwrap();
+        let b = Baked::new(&image, &Options { format, mips: true, ycocg, cutout: false }, &|_, _| {}).unwrap();
+        let r = b.report().unwrap();
         assert!(r[0].psnr > floor, "{format:?} ycocg {ycocg}: {:.2} dB at level 0, floor {floor}", r[0].psnr);
         let ssim = r[0].ssim.unwrap();
         assert!(ssim > ssim_floor, "{format:?} ycocg {ycocg}: SSIM {ssim:.4}, floor {ssim_floor}");
@@ -113,7 +114,7 @@ fn compressed_marble_keeps_its_quality_floors() {
     }
     // YCoCg beats BC1 and plain BC3 on colour at the same or twice BC1's size.
     let psnr = |format, ycocg| {
-        report(&bake(&image, &Options { format, mips: false, ycocg, cutout: false }, &|_, _| {}).unwrap()).unwrap()[0]
+        (Baked::new(&image, &Options { format, mips: false, ycocg, cutout: false }, &|_, _| {}).unwrap()).report().unwrap()[0]
             .psnr
     };
     assert!(psnr(Format::Bc3, true) > psnr(Format::Bc3Srgb, false));
@@ -124,8 +125,8 @@ fn ycocg_and_two_channel_normals_decode_in_patina_code() {
     // A YCoCg bake bound `in linear` and decoded by `tex::decode_ycocg` gives the colour back.
     let image = example("marble.ptn", 64, 64, 1);
     let b =
-        bake(&image, &Options { format: Format::Rgba8, mips: false, ycocg: true, cutout: false }, &|_, _| {}).unwrap();
-    let texels = patina_runtime::bake::decode_level(&b, 0).unwrap();
+        Baked::new(&image, &Options { format: Format::Rgba8, mips: false, ycocg: true, cutout: false }, &|_, _| {}).unwrap();
+    let texels = b.decode_level(0).unwrap();
     let t = std::sync::Arc::new(Texture::from_texels(64, 64, texels, ColorSpace::Linear).unwrap());
     let m =
         check("use tex::*;\ntexture t(img: texture2d) -> vec4 { decode_ycocg(texel_fetch(img, ivec2(uv * 64.0), 0)) }");
@@ -145,9 +146,9 @@ fn ycocg_and_two_channel_normals_decode_in_patina_code() {
     let normals = render_cpu(&m, &Request::new(0, 64, 64)).unwrap();
     let b = baked(&normals, Format::Bc5, false);
     // The report compares the two channels BC5 keeps.
-    let r = report(&b).unwrap();
+    let r = b.report().unwrap();
     assert!(r[0].psnr > 40.0 && r[0].ssim.unwrap() > 0.95, "{r:?}");
-    let texels = patina_runtime::bake::decode_level(&b, 0).unwrap();
+    let texels = b.decode_level(0).unwrap();
     assert!(texels.iter().all(|t| t[2] == 0.0), "BC5 keeps two channels");
     let t = std::sync::Arc::new(Texture::from_texels(64, 64, texels, ColorSpace::Linear).unwrap());
     let m = check(
@@ -169,16 +170,16 @@ fn volumes_bake_to_3d_textures_whose_levels_halve_the_depth() {
         b.reference.iter().map(|l| (l.width, l.height, l.depth)).collect::<Vec<_>>(),
         vec![(16, 16, 8), (8, 8, 4), (4, 4, 2), (2, 2, 1), (1, 1, 1)]
     );
-    let ktx = to_ktx2(&b).unwrap();
+    let ktx = b.to_ktx2().unwrap();
     let r = ktx2::Reader::new(&ktx[..]).unwrap();
     assert_eq!((r.header().pixel_depth, r.header().level_count), (8, 5));
     // BC4 slices: 16 blocks of 8 bytes per 16x16 slice.
     assert_eq!(r.levels().next().unwrap().data.len(), 8 * 16 * 8);
-    let dds_bytes = to_dds(&b).unwrap();
+    let dds_bytes = b.to_dds().unwrap();
     let dds = ddsfile::Dds::read(&mut &dds_bytes[..]).unwrap();
     assert_eq!((dds.get_depth(), dds.get_num_mipmap_levels()), (8, 5));
     // Both files bind back as 3D textures holding the same texels.
-    let t = Texture::decode_ktx2(&ktx, ColorSpace::Linear).unwrap();
+    let t = Texture::decode(&ktx, ColorSpace::Linear).unwrap();
     assert_eq!((t.width(), t.height(), t.depth(), t.levels.len()), (16, 16, 8, 5));
     let from_dds = Texture::decode(&dds_bytes, ColorSpace::Linear).unwrap();
     assert_eq!((from_dds.width(), from_dds.height(), from_dds.depth()), (16, 16, 8));
@@ -204,11 +205,11 @@ fn cutout_bakes_keep_their_coverage_at_every_level() {
     let src =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/images/leaf.ptn")).unwrap();
     let image = render_cpu(&check(&src), &Request::new(0, 64, 64)).unwrap();
-    let coverage = |l: &patina_runtime::texture::Level| {
+    let coverage = |l: &patina_runtime::Level| {
         l.texels.iter().filter(|t| t[3] >= 0.5).count() as f32 / l.texels.len() as f32
     };
     let kept =
-        bake(&image, &Options { format: Format::Bc7Srgb, mips: true, ycocg: false, cutout: true }, &|_, _| {}).unwrap();
+        Baked::new(&image, &Options { format: Format::Bc7Srgb, mips: true, ycocg: false, cutout: true }, &|_, _| {}).unwrap();
     let plain = baked(&image, Format::Bc7Srgb, true);
     let top = coverage(&kept.reference[0]);
     // Level 3 is 8x8: the correction keeps its coverage near the top's; plain averaging loses most of it.

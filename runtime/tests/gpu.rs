@@ -7,8 +7,8 @@
 #[path = "../examples/embed.rs"]
 mod embed;
 
-use patina_runtime::compare::compare;
-use patina_runtime::gpu::Gpu;
+mod common;
+use patina_runtime::compare;
 use patina_runtime::{Backend, Program, Runtime};
 
 /// A program checked without errors.
@@ -18,31 +18,30 @@ fn checked(src: &str) -> patina_compiler::Compilation {
     c
 }
 
-fn gpu() -> Option<&'static Gpu> {
-    patina_runtime::gpu::gpu_for_tests()
+fn gpu() -> Option<&'static Runtime> {
+    common::gpu()
 }
 
 #[test]
 fn the_embedding_example_computes_what_the_interpreter_does() {
-    let Some(gpu) = gpu() else { return };
+    let Some(_) = gpu() else { return };
     let n = 48;
-    let pixels = embed::run(gpu.device(), gpu.queue(), n).expect("the host shader runs");
-    let source = include_str!("../../examples/marble.ptn");
-    let c = patina_compiler::check("marble.ptn", source, &mut patina_compiler::NoModules);
-    let overrides: Vec<_> = embed::host_params()
-        .into_iter()
-        .map(|(name, v)| {
-            let text = v.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
-            patina_runtime::render::param_value(&c.module, 0, name, &text).expect("a valid value")
-        })
-        .collect();
+    // The host opens its own device: the runtime is not involved in running the spliced shader.
+    let (device, queue) = embed::open_device().expect("a device");
+    let pixels = embed::run(&device, &queue, n).expect("the host shader runs");
+    let program = Program::compile("marble.ptn", include_str!("../../examples/marble.ptn")).unwrap();
+    let mut request = patina_runtime::Request::new(0, 1, 1);
+    for (name, v) in embed::host_params() {
+        let text = v.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
+        program.set_text_for(&mut request, name, &text).expect("a valid value");
+    }
     let points: Vec<[f32; 3]> = (0..n * n)
         .map(|i| {
             let [u, v] = embed::host_uv(i % n, i / n, n);
             [u, v, 0.0]
         })
         .collect();
-    let want = patina_runtime::render::eval_points(&c.module, 0, &points, &overrides).expect("evaluates");
+    let want = program.eval_points(&request, &points).expect("evaluates");
     let mut worst = 0.0f32;
     for (got, want) in pixels.iter().zip(&want) {
         for k in 0..3 {
@@ -84,11 +83,10 @@ fn the_api_renders_the_same_request_on_both_backends() {
 fn tall_images_are_rendered_in_bands_that_match_the_interpreter() {
     let Some(gpu) = gpu() else { return };
     let c = checked("texture t() -> vec4 { vec4(uv, fwidth(uv.x * 50.0), dy(uv.y * uv.y * 300.0)) }");
-    let r = patina_runtime::render::Request::new(0, 16, 8001);
-    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
-    let (img, timing) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).expect("renders");
+    let r = patina_runtime::Request::new(0, 16, 8001);
+    let (img, timing) = common::render_gpu(gpu, &c.module, &r).expect("renders");
     assert!(timing.submissions > 1, "one band only: {timing:?}");
-    let cpu = patina_runtime::render::render_cpu(&c.module, &r).unwrap();
+    let cpu = common::render_cpu(&c.module, &r).unwrap();
     let cmp = compare(&cpu, &img);
     assert!(cmp.max_abs < 1e-4, "{cmp:?}");
 }
@@ -98,33 +96,32 @@ fn gpu_errors_are_values() {
     let Some(gpu) = gpu() else { return };
     let c = checked("texture t(albedo: texture2d) -> float { 1.0 }");
     // The pipeline does not need the image; rendering without one is an error that names the parameter.
-    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
-    let err = patina_runtime::gpu::render(gpu, &c.module, &p, &patina_runtime::render::Request::new(0, 4, 4))
+    let err = common::render_gpu(gpu, &c.module, &patina_runtime::Request::new(0, 4, 4))
         .expect_err("no image bound");
-    assert!(err.contains("texture parameter `albedo` has no image bound"), "{err}");
+    assert!(matches!(err, patina_runtime::Error::UnboundTexture { .. }), "{err:?}");
+    let err = err.to_string();
+    assert!(err.contains("texture parameter `albedo` of `t` has no image bound"), "{err}");
     let c = checked("texture t() -> float { 1.0 }");
-    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
-    let too_wide = patina_runtime::render::Request::new(0, 20_000, 2);
-    assert!(patina_runtime::gpu::render(gpu, &c.module, &p, &too_wide).is_err());
+    let too_wide = patina_runtime::Request::new(0, 20_000, 2);
+    assert!(common::render_gpu(gpu, &c.module, &too_wide).is_err());
 }
 
 #[test]
 fn a_slice_range_renders_those_slices_of_the_volume_on_both_backends() {
     let Some(gpu) = gpu() else { return };
     let c = checked("use noise::{perlin};\nvolume v() -> float { perlin(position * 6.0) }");
-    let full = patina_runtime::render::Request { depth: 4, ..patina_runtime::render::Request::new(0, 16, 12) };
-    let part = patina_runtime::render::Request { slices: Some(1..3), ..full.clone() };
-    let all = patina_runtime::render::render_cpu(&c.module, &full).unwrap();
-    let some = patina_runtime::render::render_cpu(&c.module, &part).unwrap();
+    let full = patina_runtime::Request { depth: 4, ..patina_runtime::Request::new(0, 16, 12) };
+    let part = patina_runtime::Request { slices: Some(1..3), ..full.clone() };
+    let all = common::render_cpu(&c.module, &full).unwrap();
+    let some = common::render_cpu(&c.module, &part).unwrap();
     assert_eq!(some.depth, 2);
     assert_eq!(some.pixels[..], all.pixels[16 * 12..3 * 16 * 12]);
-    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
-    let (on_gpu, _) = patina_runtime::gpu::render(gpu, &c.module, &p, &part).unwrap();
+    let (on_gpu, _) = common::render_gpu(gpu, &c.module, &part).unwrap();
     assert_eq!(on_gpu.depth, 2);
     let cmp = compare(&some, &on_gpu);
     assert!(cmp.max_abs < 1e-4, "{cmp:?}");
-    let bad = patina_runtime::render::Request { slices: Some(3..5), ..full };
-    assert!(patina_runtime::render::render_cpu(&c.module, &bad).is_err());
+    let bad = patina_runtime::Request { slices: Some(3..5), ..full };
+    assert!(common::render_cpu(&c.module, &bad).is_err());
 }
 
 /// A BC1 block with two endpoint colours and a different index in each texel.
@@ -139,9 +136,8 @@ fn bc1_block(c0: u16, c1: u16, seed: u32) -> [u8; 8] {
 #[test]
 fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
     use patina_compiler::tir::ColorSpace;
-    use patina_runtime::ktx2_file::{encode, Extent};
-    use patina_runtime::render::{render_cpu, Request};
-    use patina_runtime::texture::Texture;
+    use common::render_cpu;
+    use patina_runtime::{encode_ktx2 as encode, Ktx2Extent as Extent, Request, Texture};
     let Some(gpu) = gpu() else { return };
     // A 16 x 16 BC1 texture with its full chain: 16 blocks, 4, 1, 1, 1.
     let level = |blocks: u32, k: u32| -> Vec<u8> {
@@ -149,13 +145,13 @@ fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
     };
     let levels = vec![level(16, 0), level(4, 1), level(1, 2), level(1, 3), level(1, 4)];
     for (format, space) in [
-        (ktx2::Format::BC1_RGBA_UNORM_BLOCK, ColorSpace::Linear),
-        (ktx2::Format::BC1_RGBA_SRGB_BLOCK, ColorSpace::Linear),
-        (ktx2::Format::BC1_RGBA_UNORM_BLOCK, ColorSpace::Srgb),
+        (patina_runtime::ktx2::Format::BC1_RGBA_UNORM_BLOCK, ColorSpace::Linear),
+        (patina_runtime::ktx2::Format::BC1_RGBA_SRGB_BLOCK, ColorSpace::Linear),
+        (patina_runtime::ktx2::Format::BC1_RGBA_UNORM_BLOCK, ColorSpace::Srgb),
     ] {
         let bytes = encode(format, Extent { width: 16, height: 16, depth: 0 }, &levels).unwrap();
         let t = std::sync::Arc::new(Texture::decode(&bytes, space).unwrap());
-        assert!(t.blocks.is_some(), "a full chain keeps its blocks");
+        assert!(t.keeps_blocks(), "a full chain keeps its blocks");
         assert_eq!(t.levels.len(), 5);
         let c = checked(
             "use tex::*;\ntexture t(img: texture2d) -> vec4 { let z = 1.0 / max(uv.y + 0.05, 0.05); \
@@ -163,8 +159,7 @@ fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
         );
         let r = Request { textures: vec![(0, t)], ..Request::new(0, 48, 48) };
         let cpu = render_cpu(&c.module, &r).unwrap();
-        let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
-        let (on_gpu, timing) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+        let (on_gpu, timing) = common::render_gpu(gpu, &c.module, &r).unwrap();
         let bc = gpu.decodes_bc();
         assert_eq!(timing.native_textures, u32::from(bc), "native upload exactly where the adapter decodes BC");
         let cmp = compare(&cpu, &on_gpu);
@@ -172,7 +167,7 @@ fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
         // BC1 decoders may round the 1/3 and 2/3 blends to 8 bits differently:
         // 1/255 in the stored value, times the sRGB curve's steepest slope
         // (2.3, near white) for sRGB-encoded texels.
-        let srgb = format == ktx2::Format::BC1_RGBA_SRGB_BLOCK || space == ColorSpace::Srgb;
+        let srgb = format == patina_runtime::ktx2::Format::BC1_RGBA_SRGB_BLOCK || space == ColorSpace::Srgb;
         let tolerance = match (bc, srgb) {
             (false, _) => 1e-4,
             (true, false) => 1.0 / 255.0 + 1e-6,
@@ -198,7 +193,7 @@ fn every_scene_shape_renders_the_same_on_both_backends() {
          texture slats() -> float { select(0.2, 1.0, fract(uv.x * 6.0) < 0.5) }\n\
          texture bands() -> color { color(0.5 + 0.5 * sin(position.y * 20.0), 1.0, 0.8) }\n",
     );
-    let img = std::sync::Arc::new(patina_runtime::texture::test_pattern(patina_runtime::texture::Shape::D2).unwrap());
+    let img = std::sync::Arc::new(patina_runtime::Texture::test_pattern(patina_runtime::TextureShape::D2));
     let lights = vec![
         Light {
             kind: LightKind::Spot,
@@ -223,10 +218,9 @@ fn every_scene_shape_renders_the_same_on_both_backends() {
         let (module, entry) = compose_scene(&c.module, "m", &scene).unwrap();
         let r =
             patina_runtime::Request { textures: vec![(0, img.clone())], ..patina_runtime::Request::new(entry, 64, 64) };
-        let cpu = patina_runtime::render::render_cpu(&module, &r).unwrap();
-        let p = patina_runtime::gpu::pipeline(gpu, &module, entry).unwrap();
-        let (on_gpu, _) = patina_runtime::gpu::render(gpu, &module, &p, &r).unwrap();
-        let cmp = patina_runtime::compare::compare(&cpu, &on_gpu);
+        let cpu = common::render_cpu(&module, &r).unwrap();
+        let (on_gpu, _) = common::render_gpu(gpu, &module, &r).unwrap();
+        let cmp = patina_runtime::compare(&cpu, &on_gpu);
         // Lit pixels, not only background, are compared.
         let lit = cpu.pixels.iter().filter(|p| p[0] > 0.1).count();
         assert!(lit > 200, "{}: only {lit} lit pixels", shape.name());
@@ -234,7 +228,7 @@ fn every_scene_shape_renders_the_same_on_both_backends() {
         // ULP apart between libm and the GPU, and from neighbours that miss) choose the image's mip level:
         // measured up to 1.5e-3 there, 1e-5 elsewhere (as examples/projectors.ptn states).
         let tolerance =
-            patina_runtime::compare::Tolerance { max_abs: 2e-3, reason: "mip selection at silhouettes".into() };
+            patina_runtime::Tolerance { max_abs: 2e-3, reason: "mip selection at silhouettes".into() };
         assert!(cmp.passes(&tolerance), "{}: {cmp:?}", shape.name());
         assert!(cmp.mean_abs < 1e-4, "{}: {cmp:?}", shape.name());
         report.push(format!("{} {:.1e}", shape.name(), cmp.max_abs));
@@ -272,32 +266,30 @@ fn the_api_renders_a_material_in_a_scene_on_both_backends() {
 
 #[test]
 fn baked_textures_bind_back_and_sample_alike_on_both_backends() {
-    use patina_runtime::bake::{bake, to_ktx2, Format, Options};
+    use patina_runtime::{BakeFormat as Format, BakeOptions as Options, Baked};
     let Some(gpu) = gpu() else { return };
     let marble = checked(include_str!("../../examples/marble.ptn"));
     let r = patina_runtime::Request::new(0, 64, 64);
     // The render that is baked is the GPU's here: it matches the interpreter's.
-    let p = patina_runtime::gpu::pipeline(gpu, &marble.module, 0).unwrap();
-    let (image, _) = patina_runtime::gpu::render(gpu, &marble.module, &p, &r).unwrap();
-    let on_cpu = patina_runtime::render::render_cpu(&marble.module, &r).unwrap();
+    let (image, _) = common::render_gpu(gpu, &marble.module, &r).unwrap();
+    let on_cpu = common::render_cpu(&marble.module, &r).unwrap();
     assert!(compare(&on_cpu, &image).max_abs < 1e-4);
     let sampler =
         checked("use tex::*;\ntexture t(img: texture2d in srgb) -> color { sample(img, uv * 1.5 + 0.1).rgb }");
     for format in [Format::Bc7Srgb, Format::Bc1Srgb, Format::Rgba8Srgb] {
-        let baked = bake(&image, &Options { format, mips: true, ycocg: false, cutout: false }, &|_, _| {}).unwrap();
+        let baked = Baked::new(&image, &Options { format, mips: true, ycocg: false, cutout: false }, &|_, _| {}).unwrap();
         let path = std::env::temp_dir().join(format!("patina-gpu-bake-{}-{}.ktx2", std::process::id(), format.name()));
-        std::fs::write(&path, to_ktx2(&baked).unwrap()).unwrap();
-        let t = patina_runtime::texture::Texture::load(&path, patina_compiler::tir::ColorSpace::Srgb).unwrap();
+        std::fs::write(&path, baked.to_ktx2().unwrap()).unwrap();
+        let t = patina_runtime::Texture::load(&path, patina_compiler::tir::ColorSpace::Srgb).unwrap();
         let req = patina_runtime::Request {
             textures: vec![(0, std::sync::Arc::new(t))],
             ..patina_runtime::Request::new(0, 48, 48)
         };
-        let cpu = patina_runtime::render::render_cpu(&sampler.module, &req).unwrap();
-        let p = patina_runtime::gpu::pipeline(gpu, &sampler.module, 0).unwrap();
-        let (g, timing) = patina_runtime::gpu::render(gpu, &sampler.module, &p, &req).unwrap();
+        let cpu = common::render_cpu(&sampler.module, &req).unwrap();
+        let (g, timing) = common::render_gpu(gpu, &sampler.module, &req).unwrap();
         let c = compare(&cpu, &g);
         // Blocks the GPU decodes itself may round blends by 1/255 (2.3/255 once sRGB-decoded), as stated for BC files.
-        let tolerance = if format.block().is_some() && timing.native_textures > 0 { 2.5 / 255.0 } else { 1e-4 };
+        let tolerance = if format.is_compressed() && timing.native_textures > 0 { 2.5 / 255.0 } else { 1e-4 };
         assert!(c.max_abs <= tolerance, "{format:?}: {c:?}");
     }
 }
@@ -306,16 +298,15 @@ fn baked_textures_bind_back_and_sample_alike_on_both_backends() {
 fn a_texture_bound_again_is_not_uploaded_again() {
     let Some(gpu) = gpu() else { return };
     let c = checked("use tex::*;\ntexture t(img: texture2d) -> vec4 { sample(img, uv) }");
-    let img = std::sync::Arc::new(patina_runtime::texture::test_pattern(patina_runtime::texture::Shape::D2).unwrap());
+    let img = std::sync::Arc::new(patina_runtime::Texture::test_pattern(patina_runtime::TextureShape::D2));
     let r = patina_runtime::Request { textures: vec![(0, img.clone())], ..patina_runtime::Request::new(0, 16, 16) };
-    let p = patina_runtime::gpu::pipeline(gpu, &c.module, 0).unwrap();
-    let (first, t1) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
-    let (second, t2) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+    let (first, t1) = common::render_gpu(gpu, &c.module, &r).unwrap();
+    let (second, t2) = common::render_gpu(gpu, &c.module, &r).unwrap();
     assert_eq!((t1.uploaded_textures, t2.uploaded_textures), (1, 0));
     assert_eq!(first.pixels, second.pixels);
     // A different texture (even with equal texels) is uploaded.
     let other = std::sync::Arc::new((*img).clone());
     let r = patina_runtime::Request { textures: vec![(0, other)], ..r };
-    let (_, t3) = patina_runtime::gpu::render(gpu, &c.module, &p, &r).unwrap();
+    let (_, t3) = common::render_gpu(gpu, &c.module, &r).unwrap();
     assert_eq!(t3.uploaded_textures, 1);
 }

@@ -4,8 +4,10 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
+mod common;
 use patina_compiler::{check, NoModules};
-use patina_runtime::render::{eval_expression, render_cpu, Request};
+use common::render_cpu;
+use patina_runtime::{eval_expression, Request};
 
 #[path = "../reference/perlin_table.rs"]
 mod perlin_table;
@@ -186,6 +188,8 @@ texture t() -> float {
     assert!(!c.has_errors(), "{}", c.render());
     let r = Request { step_budget: 100_000, ..Request::new(0, 2, 2) };
     let err = render_cpu(&c.module, &r).expect_err("must stop");
+    assert!(matches!(err, patina_runtime::Error::Eval(_)), "a stop is an evaluation error: {err:?}");
+    let err = err.to_string();
     assert!(err.contains("stopped after 100000 steps"), "{err}");
 }
 
@@ -267,7 +271,7 @@ fn perlin_matches_the_2002_reference() {
     for _ in 0..4000 {
         points.push([next() * 512.0 - 256.0, next() * 64.0 - 32.0, next() * 8.0]);
     }
-    let ours = patina_runtime::render::eval_points(&c.module, 0, &points, &[]).expect("evaluates");
+    let ours = common::eval_points(&c.module, 0, &points, &[]).expect("evaluates");
     let mut worst = 0.0f64;
     for (p, v) in points.iter().zip(&ours) {
         let want = perlin_reference(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
@@ -291,9 +295,9 @@ fn vector_and_portable_lane_loops_agree_to_the_bit() {
         let q = uv * 37.0 - 11.0; \
         vec4(fbm(q, octaves = 6), perlin(vec3(q, uv.y * 5.0)), float(pcg(uvec2(ivec2(q * 9.0))) >> 8u), floor(q.x) / q.y) }";
     for program in [marble.as_str(), src] {
-        patina_runtime::interp::set_simd(false);
+        patina_runtime::set_simd(false);
         let portable = render(program, 70, 30);
-        patina_runtime::interp::set_simd(true);
+        patina_runtime::set_simd(true);
         let vector = render(program, 70, 30);
         let bits = |px: &[[f32; 4]]| px.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&portable), bits(&vector));
@@ -305,12 +309,17 @@ fn progress_reaches_the_total() {
     use std::sync::atomic::{AtomicUsize, Ordering};
     let c = check("t.ptn", "texture t() -> float { uv.x }", &mut NoModules);
     let (calls, last_total, max_done) = (AtomicUsize::new(0), AtomicUsize::new(0), AtomicUsize::new(0));
-    let img = patina_runtime::render::render_cpu_with_progress(&c.module, &Request::new(0, 40, 9), &|done, total| {
-        calls.fetch_add(1, Ordering::Relaxed);
-        last_total.store(total, Ordering::Relaxed);
-        max_done.fetch_max(done, Ordering::Relaxed);
-    })
-    .expect("renders");
+    let program = patina_runtime::Program::new(c.module);
+    let runtime = patina_runtime::Runtime::cpu();
+    let request = Request::new(0, 40, 9);
+    let img = program
+        .render_with(&runtime, patina_runtime::Backend::Cpu, &request, &|done, total| {
+            calls.fetch_add(1, Ordering::Relaxed);
+            last_total.store(total, Ordering::Relaxed);
+            max_done.fetch_max(done, Ordering::Relaxed);
+        })
+        .expect("renders")
+        .image;
     assert_eq!(img.pixels.len(), 40 * 9);
     // Nine rows are five strips of two rows; each reports once.
     assert_eq!(calls.load(Ordering::Relaxed), 5);

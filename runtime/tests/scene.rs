@@ -10,7 +10,8 @@ mod common;
 use common::check;
 
 use patina_compiler::scene::{compose_channel, compose_scene, Light, LightKind, Scene, Shape};
-use patina_runtime::render::{eval_points, render_cpu, Image, Request};
+use common::{eval_points, render_cpu};
+use patina_runtime::{Image, Request};
 
 /// A material that emits `expr` and reflects nothing: with no ambient light
 /// the rendered pixel is `expr` exactly where the ray meets the shape.
@@ -251,7 +252,7 @@ texture t() -> vec3 { \
     // A directional light cannot take a filter.
     let sun =
         Light { filter: Some("half".into()), ..light(LightKind::Directional, [0.0; 3], [0.0, 0.0, -1.0], [0.0, 1.0]) };
-    let err = compose_scene(&m, "m", &Scene { lights: vec![sun], ..Scene::new(Shape::Quad) }).unwrap_err();
+    let err = compose_scene(&m, "m", &Scene { lights: vec![sun], ..Scene::new(Shape::Quad) }).unwrap_err().to_string();
     assert!(err.contains("spot light"), "{err}");
 }
 
@@ -275,7 +276,7 @@ fn channels_bake_flat_and_normals_encode_in_tangent_space() {
     let p = img.pixels[3 * 8 + 3];
     let want = 0.5 - 0.5 * 0.5 / (1.0f32 + 0.25).sqrt();
     assert!((p[0] - want).abs() < 1e-4 && (p[1] - 0.5).abs() < 1e-4, "{p:?} vs red {want}");
-    let err = compose_channel(&m, "m", "shininess").unwrap_err();
+    let err = compose_channel(&m, "m", "shininess").unwrap_err().to_string();
     assert!(err.contains("roughness"), "the error lists the channels: {err}");
 }
 
@@ -312,9 +313,9 @@ fn decals_cover_their_box_on_front_facing_surfaces_only() {
 #[test]
 fn scenes_need_materials_and_check_their_names() {
     let m = check("texture t() -> float { uv.x }");
-    assert!(compose_scene(&m, "t", &Scene::new(Shape::Sphere)).unwrap_err().contains("not a material"));
+    assert!(compose_scene(&m, "t", &Scene::new(Shape::Sphere)).unwrap_err().to_string().contains("not a material"));
     let clash = check("use surface::*;\nmaterial m(ambient: float = 1.0) -> Surface { surface(color(ambient)) }");
-    let err = compose_scene(&clash, "m", &Scene::new(Shape::Sphere)).unwrap_err();
+    let err = compose_scene(&clash, "m", &Scene::new(Shape::Sphere)).unwrap_err().to_string();
     assert!(err.contains("`ambient`"), "{err}");
 }
 
@@ -323,12 +324,12 @@ fn coverage_preserving_mips_keep_distant_leaves_that_plain_mips_lose() {
     // The leaf_card example: both halves of the ground hold the same fronds; the left half's image is
     // bound `in srgb_cutout`, the right half's `in srgb`. Count frond pixels per band of rows, far to near.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
-    let src = std::fs::read_to_string(dir.join("leaf_card.ptn")).unwrap();
-    let module = check(&src);
+    let mut program = patina_runtime::Program::load(&dir.join("leaf_card.ptn")).unwrap();
     let n = 128u32;
-    let (m, i) = patina_runtime::scene::prepare_declared(&module, 0, &src, n, n).unwrap().unwrap();
-    let textures = patina_runtime::render::bind_declared(&m, i, &src, &dir, false, &[]).unwrap();
-    let img = render_cpu(&m, &Request { textures, ..Request::new(i, n, n) }).unwrap();
+    program.bind_declared().unwrap();
+    let i = program.prepare(0, &patina_runtime::SceneOptions::default(), n, n).unwrap();
+    assert_ne!(i, 0, "the material is shown in its declared scene");
+    let img = program.render(&patina_runtime::Runtime::cpu(), patina_runtime::Backend::Cpu, &program.request_at(i, n, n)).unwrap();
     let sky = img.pixels[0];
     let band = |rows: std::ops::Range<u32>, left: bool| {
         rows.flat_map(|y| (0..n / 2).map(move |x| (x, y)))
@@ -354,14 +355,14 @@ fn scenes_that_would_shade_nan_are_refused() {
     let m = check("use surface::*;\nmaterial m() -> Surface { surface(color(1.0)) }\ntexture g() -> float { uv.x }\n");
     let mut s = Scene::new(Shape::Sphere);
     s.camera.eye = s.camera.target;
-    assert!(compose_scene(&m, "m", &s).unwrap_err().contains("eye and target"));
+    assert!(compose_scene(&m, "m", &s).unwrap_err().to_string().contains("eye and target"));
     let spot = light(LightKind::Spot, [0.0, 2.0, 2.0], [0.0, -1.0, -1.0], [20.0, 20.0]);
     let s = Scene { lights: vec![spot.clone()], ..Scene::new(Shape::Sphere) };
-    assert!(compose_scene(&m, "m", &s).unwrap_err().contains("inner < outer"));
+    assert!(compose_scene(&m, "m", &s).unwrap_err().to_string().contains("inner < outer"));
     // A directional light may not take a filter, even one a spot already uses.
     let gobo = Light { filter: Some("g".into()), cone: [10.0, 20.0], ..spot };
     let sun =
         Light { filter: Some("g".into()), ..light(LightKind::Directional, [0.0; 3], [0.0, -1.0, 0.0], [0.0, 1.0]) };
     let s = Scene { lights: vec![gobo, sun], ..Scene::new(Shape::Sphere) };
-    assert!(compose_scene(&m, "m", &s).unwrap_err().contains("spot light"));
+    assert!(compose_scene(&m, "m", &s).unwrap_err().to_string().contains("spot light"));
 }

@@ -8,7 +8,8 @@
 mod common;
 use common::check;
 
-use patina_runtime::render::{eval_points, render_cpu, Request};
+use common::{eval_points, render_cpu};
+use patina_runtime::Request;
 
 /// The red channel of `body` (a float expression of `uv`) over a w x h grid.
 fn grid(uses: &str, body: &str, w: u32, h: u32) -> Vec<f32> {

@@ -9,8 +9,9 @@ mod common;
 use common::check;
 
 use patina_compiler::tir::ColorSpace;
-use patina_runtime::render::{eval_points_with, render_cpu, Request};
-use patina_runtime::texture::Texture;
+use common::{eval_points_with, render_cpu};
+use patina_runtime::Request;
+use patina_runtime::Texture;
 use std::sync::Arc;
 
 #[test]
@@ -37,7 +38,7 @@ fn bump_follows_the_analytic_normal_of_a_height_field() {
         "use surface::*;\ntexture t() -> vec3 { let s = 2.0 * cos(position.x * 20.0); \
          bump_blinn(normal, vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), s, 0.0) }",
     );
-    let v = patina_runtime::render::eval_points(&m, 0, &[[0.1, 0.5, 0.0]], &[]).unwrap();
+    let v = common::eval_points(&m, 0, &[[0.1, 0.5, 0.0]], &[]).unwrap();
     let gx = -2.0 * (2.0f32).cos();
     let len = (gx * gx + 1.0).sqrt();
     assert!((v[0][0] - gx / len).abs() < 1e-5 && (v[0][2] - 1.0 / len).abs() < 1e-5, "{:?}", v[0]);
@@ -52,7 +53,7 @@ fn normal_maps_decode_in_both_conventions_and_tangent_frames_round_trip() {
          let back = to_tangent_space(from_tangent_space(gl, t, normalize(cross(n, t)), n), t, normalize(cross(n, t)), n); \
          vec4(gl.y, dx.y, length(back - gl), decode_normal(vec3(0.5, 0.5, 1.0)).z) }",
     );
-    let v = patina_runtime::render::eval_points(&m, 0, &[[0.5, 0.5, 0.0]], &[]).unwrap()[0].clone();
+    let v = common::eval_points(&m, 0, &[[0.5, 0.5, 0.0]], &[]).unwrap()[0].clone();
     let y = 0.5 / (0.5f32 * 0.5 * 2.0 + 1.0).sqrt();
     assert!((v[0] - y).abs() < 1e-5 && (v[1] + y).abs() < 1e-5, "OpenGL +y, DirectX -y: {v:?}");
     assert!(v[2] < 1e-5, "tangent space and back: {v:?}");
@@ -115,7 +116,7 @@ fn parallax_offsets_are_limited_and_alpha_tests_cut_out() {
          let o = parallax(vec2(0.5), v, 1.0, scale = 0.05, bias = -0.025) - vec2(0.5); \
          vec4(o, alpha_test(0.49), alpha_test(0.5)) }",
     );
-    let v = patina_runtime::render::eval_points(&m, 0, &[[0.5, 0.5, 0.0]], &[]).unwrap()[0].clone();
+    let v = common::eval_points(&m, 0, &[[0.5, 0.5, 0.0]], &[]).unwrap()[0].clone();
     // At a grazing angle the offset stays below scale + bias (no division by view.z).
     assert!(v[0] > 0.0 && v[0] <= 0.025 + 1e-6, "{v:?}");
     assert_eq!((v[2], v[3]), (0.0, 1.0));

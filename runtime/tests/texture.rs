@@ -8,8 +8,9 @@ mod common;
 use common::check;
 
 use patina_compiler::tir::{ColorSpace, ConstValue};
-use patina_runtime::render::{eval_points_with, render_cpu, Request};
-use patina_runtime::texture::{Shape, Texture};
+use common::{eval_points_with, render_cpu};
+use patina_runtime::Request;
+use patina_runtime::{Texture, TextureShape as Shape};
 use std::sync::Arc;
 
 fn scratch(name: &str) -> std::path::PathBuf {
@@ -95,7 +96,7 @@ fn wrap_modes_match_their_definitions() {
             pts.push([i as f32 + 0.5, n as f32, 0.0]);
         }
     }
-    let got = patina_runtime::render::eval_points(&m, 0, &pts, &[]).unwrap();
+    let got = common::eval_points(&m, 0, &pts, &[]).unwrap();
     for (p, v) in pts.iter().zip(got) {
         let (i, n) = (p[0].floor() as i32, p[1] as i32);
         let want = [wrap_ref(i, n, 0), wrap_ref(i, n, 1), wrap_ref(i, n, 2)];
@@ -187,7 +188,7 @@ fn srgb_images_are_decoded_before_mip_levels_are_built() {
         (0..16).map(|i| if (i % 4 + i / 4) % 2 == 0 { [1.0, 1.0, 1.0, 1.0] } else { [0.0, 0.0, 0.0, 1.0] }).collect();
     let t = Texture::from_texels(4, 4, texels, ColorSpace::Srgb).unwrap();
     assert!((t.levels[1].texels[0][0] - 0.5).abs() < 1e-6, "{:?}", t.levels[1].texels[0]);
-    assert!((patina_runtime::texture::srgb_to_linear(188.0 / 255.0) - 0.5029).abs() < 1e-3);
+    assert!((patina_runtime::color::srgb_to_linear(188.0 / 255.0) - 0.5029).abs() < 1e-3);
     // Loading an 8-bit PNG in each colour space.
     let path = scratch("grey.png");
     image::GrayImage::from_pixel(3, 2, image::Luma([188])).save(&path).unwrap();
@@ -238,13 +239,13 @@ fn image_formats_load_and_bad_files_are_errors() {
     for (name, data, expect) in cases {
         let path = scratch(name);
         std::fs::write(&path, &data).unwrap();
-        let err = Texture::load(&path, ColorSpace::Linear).expect_err(name);
+        let err = Texture::load(&path, ColorSpace::Linear).expect_err(name).to_string();
         assert!(err.contains(expect), "{name}: {err}");
     }
-    let missing = Texture::load(std::path::Path::new("/no/such/image.png"), ColorSpace::Linear).unwrap_err();
+    let missing = Texture::load(std::path::Path::new("/no/such/image.png"), ColorSpace::Linear).unwrap_err().to_string();
     assert!(missing.contains("cannot read"), "{missing}");
-    assert!(Texture::from_texels(0, 4, Vec::new(), ColorSpace::Linear).unwrap_err().contains("empty"));
-    assert!(Texture::new(Shape::D3, 20000, 1, 1, Vec::new(), ColorSpace::Linear).unwrap_err().contains("limit"));
+    assert!(Texture::from_texels(0, 4, Vec::new(), ColorSpace::Linear).unwrap_err().to_string().contains("empty"));
+    assert!(Texture::new(Shape::D3, 20000, 1, 1, Vec::new(), ColorSpace::Linear).unwrap_err().to_string().contains("limit"));
 }
 
 /// The signature and IHDR chunk of a PNG of the given size, with no image data.
@@ -362,7 +363,7 @@ fn array_layers_and_volumes_are_sampled_trilinearly() {
 #[test]
 fn a_texture_of_the_wrong_shape_is_an_error() {
     let m = check("use tex::*;\ntexture s(t: texture3d) -> float { sample_level(t, vec3(uv, 0.5), 0.0).r }");
-    let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) }).unwrap_err();
+    let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) }).unwrap_err().to_string();
     assert!(err.contains("texture parameter `t` is a texture3d"), "{err}");
 }
 
@@ -408,7 +409,7 @@ fn summed_area_tables_average_boxes_exactly_and_keep_precision() {
     }
     // Binding an image where a table is declared, or the reverse, is an error.
     let m = check("use tex::*;\ntexture s(t: texture2d in sat) -> vec4 { sample_sat(t, uv) }");
-    let err = render_cpu(&m, &Request { textures: vec![(0, texture(4, 4))], ..Request::new(0, 4, 4) }).unwrap_err();
+    let err = render_cpu(&m, &Request { textures: vec![(0, texture(4, 4))], ..Request::new(0, 4, 4) }).unwrap_err().to_string();
     assert!(err.contains("takes a summed-area table"), "{err}");
 }
 
@@ -428,9 +429,9 @@ fn bc1_block() -> [u8; 8] {
 fn block_compressed_dds_and_ktx2_files_are_decoded() {
     // An 8 x 4 image: two BC1 blocks.
     let blocks: Vec<u8> = [bc1_block(), bc1_block()].concat();
-    let ktx = patina_runtime::ktx2_file::encode(
+    let ktx = patina_runtime::encode_ktx2(
         ktx2::Format::BC1_RGBA_UNORM_BLOCK,
-        patina_runtime::ktx2_file::Extent { width: 8, height: 4, depth: 0 },
+        patina_runtime::Ktx2Extent { width: 8, height: 4, depth: 0 },
         std::slice::from_ref(&blocks),
     )
     .unwrap();
@@ -469,13 +470,13 @@ fn block_compressed_dds_and_ktx2_files_are_decoded() {
         );
     }
     // A truncated block stream is an error, not a panic.
-    let short = patina_runtime::ktx2_file::encode(
+    let short = patina_runtime::encode_ktx2(
         ktx2::Format::BC1_RGBA_UNORM_BLOCK,
-        patina_runtime::ktx2_file::Extent { width: 8, height: 8, depth: 0 },
+        patina_runtime::Ktx2Extent { width: 8, height: 8, depth: 0 },
         &[blocks],
     )
     .unwrap();
-    let err = Texture::decode(&short, ColorSpace::Linear).unwrap_err();
+    let err = Texture::decode(&short, ColorSpace::Linear).unwrap_err().to_string();
     assert!(err.contains("bytes"), "{err}");
 }
 
@@ -521,7 +522,7 @@ fn alpha_tested_textures_keep_their_coverage_in_every_mip_level() {
         .collect();
     let plain = Texture::from_texels(w, h, texels.clone(), ColorSpace::Linear).unwrap();
     let kept = Texture::from_texels(w, h, texels, ColorSpace::Cutout).unwrap();
-    let cov = |t: &Texture| t.levels.iter().map(|l| patina_runtime::texture::coverage(l, 0.5)).collect::<Vec<f32>>();
+    let cov = |t: &Texture| t.levels.iter().map(|l| l.coverage(0.5)).collect::<Vec<f32>>();
     let (before, after) = (cov(&plain), cov(&kept));
     eprintln!("coverage per level at alpha >= 0.5, plain box mips: {before:.3?}");
     eprintln!("coverage per level, coverage-preserving mips:       {after:.3?}");

@@ -49,7 +49,6 @@ mod machine;
 mod semantics;
 
 pub use lanes::set_simd;
-pub use semantics::convert;
 
 use crate::texture::Texture;
 use compile::Compiled;
@@ -93,12 +92,6 @@ pub struct Program<'m> {
     functions: Vec<Compiled>,
     /// Flattened words of each module constant.
     consts: Vec<Vec<u32>>,
-}
-
-impl<'m> Program<'m> {
-    pub fn module(&self) -> &'m Module {
-        self.module
-    }
 }
 
 /// Number of 32-bit words a value of `ty` flattens to.
