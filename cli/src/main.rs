@@ -281,7 +281,6 @@ enum ColorChoice {
     Never,
 }
 
-
 /// The scene options of `render` and `diff` (see `SceneOptions`).
 #[derive(clap::Args, Clone, Debug, Default)]
 struct SceneArgs {
@@ -560,12 +559,16 @@ fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
     request.depth = d;
     request.time = a.time;
     for s in a.sets {
-        let (name, value) = s.split_once('=').ok_or_else(|| Failure::Usage(format!("--set takes NAME=VALUE, got `{s}`")))?;
+        let (name, value) =
+            s.split_once('=').ok_or_else(|| Failure::Usage(format!("--set takes NAME=VALUE, got `{s}`")))?;
         program.set_text_for(&mut request, name.trim(), value).map_err(|e| Failure::Usage(format!("--set {e}")))?;
     }
     for b in a.binds {
-        let (name, file) = b.split_once('=').ok_or_else(|| Failure::Usage(format!("--bind takes NAME=FILE, got `{b}`")))?;
-        program.bind_for(&mut request, name.trim(), Path::new(file)).map_err(|e| Failure::Usage(format!("--bind {e}")))?;
+        let (name, file) =
+            b.split_once('=').ok_or_else(|| Failure::Usage(format!("--bind takes NAME=FILE, got `{b}`")))?;
+        program
+            .bind_for(&mut request, name.trim(), Path::new(file))
+            .map_err(|e| Failure::Usage(format!("--bind {e}")))?;
     }
     Ok(Job { program, request })
 }
@@ -704,7 +707,8 @@ fn bake(mut job_args: JobArgs<'_>, args: &BakeArgs) -> Outcome {
         )));
     }
     // Only the channel: a bake is flat, whatever scene the source declares.
-    job_args.scene = SceneOptions { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneOptions::default() };
+    job_args.scene =
+        SceneOptions { channel: args.channel.clone(), scene: Some("flat".into()), ..SceneOptions::default() };
     let job = job(job_args)?;
     let (w, h, d) = (job.request.width, job.request.height, job.request.depth);
     // Refused before rendering: a texture holds at most this many texels.
@@ -777,7 +781,11 @@ fn print_report(baked: &Baked, what: &str) -> Outcome {
         };
         let psnr = if r.psnr.is_finite() { format!("{:.2}", r.psnr) } else { "exact".into() };
         let ssim = r.ssim.map_or("-".to_string(), |s| format!("{s:.4}"));
-        let _ = writeln!(out, "{:>5}  {size:<12} {:>8}  {:>10.2}  {psnr:>7}  {ssim:>6}", r.level, r.bytes, r.bits_per_texel);
+        let _ = writeln!(
+            out,
+            "{:>5}  {size:<12} {:>8}  {:>10.2}  {psnr:>7}  {ssim:>6}",
+            r.level, r.bytes, r.bits_per_texel
+        );
     }
     Ok(())
 }
@@ -834,7 +842,8 @@ fn gallery(dir: &Path, markdown_only: bool) -> Outcome {
             // Examples that read images name them with `// bind:` lines; a
             // material is shown in the scene its `// scene:` lines declare.
             program.bind_declared().map_err(in_file)?;
-            let entry = program.prepare(example_entry(&program), &SceneOptions::default(), 256, 256).map_err(in_file)?;
+            let entry =
+                program.prepare(example_entry(&program), &SceneOptions::default(), 256, 256).map_err(in_file)?;
             let request = if program.is_volume(entry) {
                 Request { depth: 16, ..program.request_at(entry, 64, 64) }
             } else {

@@ -597,3 +597,45 @@ fn the_gallery_readme_is_current() {
         assert!(src.starts_with("///"), "{} needs a header comment saying what it shows", f.display());
     }
 }
+
+/// The subcommands `patina --help` lists.
+fn subcommands() -> Vec<String> {
+    let help = String::from_utf8(patina(&["--help"]).stdout).unwrap();
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|c| c != "help")
+        .collect()
+}
+
+/// The long flags (`--name`) a help text lists.
+fn flags(help: &str) -> Vec<String> {
+    help.lines()
+        .filter(|l| l.trim_start().starts_with('-'))
+        .flat_map(|l| l.split(|c: char| c.is_whitespace() || c == ',' || c == '=' || c == '<' || c == '['))
+        .filter(|w| w.starts_with("--") && w.len() > 2)
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn every_subcommand_and_flag_is_documented_in_cli_md() {
+    let doc = std::fs::read_to_string(repo().join("docs/CLI.md")).unwrap();
+    let commands = subcommands();
+    assert!(commands.len() >= 9, "{commands:?}");
+    let mut missing = Vec::new();
+    for c in &commands {
+        if !doc.contains(&format!("## patina {c}")) {
+            missing.push(format!("the heading `## patina {c}`"));
+        }
+        let help = String::from_utf8(patina(&[c, "--help"]).stdout).unwrap();
+        for f in flags(&help) {
+            if !doc.contains(&format!("`{f}")) {
+                missing.push(format!("`{f}` of `patina {c}`"));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "docs/CLI.md does not document: {}", missing.join(", "));
+}

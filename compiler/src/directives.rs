@@ -26,7 +26,8 @@
 //! whoever uses them.
 
 /// Every directive key, in the order of the table above.
-pub const KEYS: &[&str] = &["bind", "tolerance", "scene", "camera", "light", "ambient", "background", "channel", "expect"];
+pub const KEYS: &[&str] =
+    &["bind", "tolerance", "scene", "camera", "light", "ambient", "background", "channel", "expect"];
 
 /// One directive line, as written.
 #[derive(Clone, Debug, PartialEq, Eq)]

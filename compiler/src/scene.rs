@@ -178,12 +178,12 @@ fn material_index(module: &Module, name: &str) -> Result<usize, ComposeError> {
 /// a normal map of OpenGL's convention. Returns the module and its index.
 pub fn compose_channel(module: &Module, material: &str, channel: &str) -> Result<(Module, usize), ComposeError> {
     let mi = material_index(module, material)?;
-    let field = CHANNELS
-        .iter()
-        .position(|c| *c == channel)
-        .ok_or_else(|| {
-            ComposeError::Refused(format!("a surface has no channel `{channel}`; the channels are: {}", CHANNELS.join(", ")))
-        })?;
+    let field = CHANNELS.iter().position(|c| *c == channel).ok_or_else(|| {
+        ComposeError::Refused(format!(
+            "a surface has no channel `{channel}`; the channels are: {}",
+            CHANNELS.join(", ")
+        ))
+    })?;
     let mut out = module.clone();
     let ep = out.entry_points[mi].clone();
     let types: Vec<TypeId> = ep.params.iter().map(|p| p.ty).collect();
@@ -237,7 +237,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     let vec = |t: TypeId, v: &[f32]| ConstValue::Composite(t, v.iter().map(|&c| ConstValue::Float(c)).collect());
     let add = |params: &mut Vec<EntryParam>, name: String, ty: TypeId, v: ConstValue, doc: &str| {
         if params.iter().any(|p| p.name == name) {
-            return Err(ComposeError::Refused(format!("the material has a parameter `{name}`, which the scene renderer needs; rename it")));
+            return Err(ComposeError::Refused(format!(
+                "the material has a parameter `{name}`, which the scene renderer needs; rename it"
+            )));
         }
         params.push(EntryParam {
             name,
@@ -274,7 +276,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
     for l in &scene.lights {
         let Some(name) = &l.filter else { continue };
         if l.kind == LightKind::Directional {
-            return Err(ComposeError::Refused(format!("the filter `{name}` needs a spot light (a gobo) or a point light (a cube map)")));
+            return Err(ComposeError::Refused(format!(
+                "the filter `{name}` needs a spot light (a gobo) or a point light (a cube map)"
+            )));
         }
         if filters.iter().any(|f| &f.0 == name) {
             continue;
@@ -294,7 +298,9 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
             _ => 0,
         };
         if size == 2 {
-            return Err(ComposeError::Refused(format!("the light filter `{name}` returns a vec2; a filter returns float, color or vec4")));
+            return Err(ComposeError::Refused(format!(
+                "the light filter `{name}` returns a vec2; a filter returns float, color or vec4"
+            )));
         }
         let offset = params.len() as u32;
         for p in &fe.params {
@@ -414,13 +420,19 @@ fn check_scene(scene: &Scene) -> Result<(), ComposeError> {
         return Err(ComposeError::Refused("the camera's eye and target must be two different, finite points".into()));
     }
     if !(1.0..=170.0).contains(&c.fov) {
-        return Err(ComposeError::Refused(format!("the camera's field of view must be 1 to 170 degrees, not {}", c.fov)));
+        return Err(ComposeError::Refused(format!(
+            "the camera's field of view must be 1 to 170 degrees, not {}",
+            c.fov
+        )));
     }
     if !(scene.aspect.is_finite() && scene.aspect > 0.0) {
         return Err(ComposeError::Refused(format!("the aspect ratio must be positive, not {}", scene.aspect)));
     }
     if scene.lights.len() > MAX_LIGHTS {
-        return Err(ComposeError::Refused(format!("{} lights is more than the limit of {MAX_LIGHTS}", scene.lights.len())));
+        return Err(ComposeError::Refused(format!(
+            "{} lights is more than the limit of {MAX_LIGHTS}",
+            scene.lights.len()
+        )));
     }
     for (i, l) in scene.lights.iter().enumerate() {
         if !finite(&l.position) || !finite(&l.direction) || !finite(&l.color) {
@@ -430,7 +442,10 @@ fn check_scene(scene: &Scene) -> Result<(), ComposeError> {
             return Err(ComposeError::Refused(format!("light {i} has no direction")));
         }
         if l.kind == LightKind::Spot && !(0.0 <= l.cone[0] && l.cone[0] < l.cone[1] && l.cone[1] < 90.0) {
-            return Err(ComposeError::Refused(format!("spot light {i} needs 0 <= inner < outer < 90 degrees, got {:?}", l.cone)));
+            return Err(ComposeError::Refused(format!(
+                "spot light {i} needs 0 <= inner < outer < 90 degrees, got {:?}",
+                l.cone
+            )));
         }
     }
     Ok(())

@@ -14,8 +14,8 @@ mod common;
 use common::{checked, medians};
 
 use patina_compiler::tir::ColorSpace;
-use patina_runtime::{Backend, Program, Request, Runtime};
 use patina_runtime::Texture;
+use patina_runtime::{Backend, Program, Request, Runtime};
 use std::sync::Arc;
 
 const N: u32 = 1024;

@@ -16,8 +16,8 @@
 //! `surface::decode_normal_xy` rebuilds z.
 
 use crate::blocks::Block;
-use crate::render::Image;
 use crate::error::Error;
+use crate::render::Image;
 use crate::texture::{srgb_to_linear, Level, Shape, Texture};
 use patina_compiler::tir::ColorSpace;
 
@@ -303,8 +303,11 @@ pub(crate) fn bake_image(image: &Image, opts: &Options, progress: &dyn Fn(usize,
                 .texels
                 .iter()
                 .map(|t| {
-                    let rgb =
-                        if srgb { [0, 1, 2].map(|k| patina_compiler::color::linear_to_srgb(t[k])) } else { [t[0], t[1], t[2]] };
+                    let rgb = if srgb {
+                        [0, 1, 2].map(|k| patina_compiler::color::linear_to_srgb(t[k]))
+                    } else {
+                        [t[0], t[1], t[2]]
+                    };
                     if opts.ycocg {
                         to_ycocg(rgb)
                     } else {

@@ -47,7 +47,6 @@ pub(crate) fn check_size(width: u32, height: u32, depth: u32) -> Result<(), Stri
     Ok(())
 }
 
-
 /// The block formats, each 4 x 4 texels per block.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Block {
@@ -255,8 +254,7 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
         (None, None) => return Err("the DDS file's pixel format is not one patina reads".into()),
     };
     // A volume's levels halve its depth too; only level 0 is read, and the chain is rebuilt.
-    let mips =
-        if depth > 1 { 1 } else { dds.get_num_mipmap_levels().max(1).min(full_chain(w, h) as u32) };
+    let mips = if depth > 1 { 1 } else { dds.get_num_mipmap_levels().max(1).min(full_chain(w, h) as u32) };
     let content = match block {
         Some((b, _)) => {
             let mut levels = vec![Vec::new(); mips as usize];

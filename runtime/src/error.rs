@@ -61,7 +61,7 @@ pub enum Error {
     Io {
         /// The file.
         path: PathBuf,
-        /// What the system said.
+        /// The whole message, naming the file and what the system said.
         message: String,
     },
     /// An image could not be decoded, or breaks the image limits.
@@ -95,7 +95,7 @@ impl std::fmt::Display for Error {
         match self {
             Error::Compile(d) => f.write_str(d.render().trim_end()),
             Error::Directive { line, message } => write!(f, "line {line}: {message}"),
-            Error::Io { path, message } => write!(f, "{}: {message}", path.display()),
+            Error::Io { message, .. } => f.write_str(message),
             Error::UnboundTexture { entry, parameter } => {
                 write!(f, "texture parameter `{parameter}` of `{entry}` has no image bound")
             }

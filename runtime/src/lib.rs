@@ -25,9 +25,7 @@ mod scene;
 mod source;
 mod texture;
 
-pub use api::{
-    adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value,
-};
+pub use api::{adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value};
 pub use bake::{Baked, Format as BakeFormat, LevelReport, Options as BakeOptions};
 pub use compare::{compare, heatmap, Comparison, Tolerance, Worst, DEFAULT_TOLERANCE};
 pub use error::{Diagnostics, Error};
@@ -37,22 +35,22 @@ pub use scene::SceneOptions;
 pub use source::check_file;
 pub use texture::{Level, Shape as TextureShape, Texture};
 
+/// The compiler: the typed IR, diagnostics, the scene description and code generation.
+pub use patina_compiler as compiler;
 /// Colour spaces: the sRGB transfer function both ways.
 pub use patina_compiler::color;
 /// The `// KEY: value` directives of a source file.
 pub use patina_compiler::directives::Directives;
-/// The compiler: the typed IR, diagnostics, the scene description and code generation.
-pub use patina_compiler as compiler;
 /// wgpu, for hosts that hand the runtime their own device ([`Runtime::with_device`]).
 pub use wgpu;
 
 /// The most texels a bound or baked texture's top level may hold.
 pub const MAX_TEXELS: u64 = blocks::MAX_TEXELS;
 
-/// The KTX2 container crate, whose formats [`encode_ktx2`] and [`BakeFormat::ktx2`] name.
-pub use ktx2;
 /// The DDS container crate, whose formats [`BakeFormat::dxgi`] names.
 pub use ddsfile;
+/// The KTX2 container crate, whose formats [`encode_ktx2`] and [`BakeFormat::ktx2`] name.
+pub use ktx2;
 pub use ktx2_file::Extent as Ktx2Extent;
 
 /// A KTX2 file of `levels` (level 0 first, each holding its slices or

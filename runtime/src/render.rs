@@ -350,7 +350,12 @@ pub(crate) fn eval_points_with(
 
 /// Finds parameter `name` of entry point `entry` and parses `text` as its value,
 /// refusing unknown names, wrong types and values outside the declared range.
-pub(crate) fn param_value(module: &Module, entry: usize, name: &str, text: &str) -> Result<(usize, ConstValue), String> {
+pub(crate) fn param_value(
+    module: &Module,
+    entry: usize,
+    name: &str,
+    text: &str,
+) -> Result<(usize, ConstValue), String> {
     let ep = &module.entry_points[entry];
     let Some(i) = ep.params.iter().position(|p| p.name == name.trim()) else {
         let names: Vec<&str> = ep.params.iter().map(|p| p.name.as_str()).collect();

@@ -20,8 +20,8 @@
 
 use crate::error::Error;
 use patina_compiler::ast::EntryKind;
-use patina_compiler::scene::{compose_channel, compose_scene, Camera, Light, LightKind, Scene, Shape};
 use patina_compiler::directives::SceneDirectives;
+use patina_compiler::scene::{compose_channel, compose_scene, Camera, Light, LightKind, Scene, Shape};
 use patina_compiler::tir::Module;
 
 /// How to render a material; all empty for a flat preview. The command
@@ -200,7 +200,8 @@ pub(crate) fn prepare(
         scene.camera = parse_camera(c, scene.camera.clone()).map_err(Error::Request)?;
     }
     if !options.lights.is_empty() {
-        scene.lights = options.lights.iter().map(|l| parse_light(l)).collect::<Result<_, _>>().map_err(Error::Request)?;
+        scene.lights =
+            options.lights.iter().map(|l| parse_light(l)).collect::<Result<_, _>>().map_err(Error::Request)?;
     }
     if let Some(a) = &options.ambient {
         scene.ambient = vec3(a, "ambient").map_err(Error::Request)?;

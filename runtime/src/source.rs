@@ -22,20 +22,24 @@ impl ModuleLoader for FileLoader {
     }
 }
 
-fn io(path: &Path, message: impl std::fmt::Display) -> Error {
-    Error::Io { path: path.to_path_buf(), message: message.to_string() }
+/// An IO error about `path`; `message` names it.
+fn io(path: &Path, message: String) -> Error {
+    Error::Io { path: path.to_path_buf(), message }
 }
 
 /// Reads a source file: UTF-8, at most `MAX_SOURCE_LEN` bytes.
 fn read_source(path: &Path) -> Result<String, Error> {
-    let file = std::fs::File::open(path).map_err(|e| io(path, format!("cannot read it: {e}")))?;
+    let file = std::fs::File::open(path).map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?;
     let mut bytes = Vec::new();
-    file.take(MAX_SOURCE_LEN as u64 + 1).read_to_end(&mut bytes).map_err(|e| io(path, format!("cannot read it: {e}")))?;
+    file.take(MAX_SOURCE_LEN as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?;
     if bytes.len() > MAX_SOURCE_LEN {
-        return Err(io(path, format!("it is larger than the limit of {MAX_SOURCE_LEN} bytes")));
+        return Err(io(path, format!("{} is larger than the limit of {MAX_SOURCE_LEN} bytes", path.display())));
     }
     String::from_utf8(bytes).map_err(|e| {
-        io(path, format!("it is not valid UTF-8 (first bad byte at offset {})", e.utf8_error().valid_up_to()))
+        let at = e.utf8_error().valid_up_to();
+        io(path, format!("{} is not valid UTF-8 (first bad byte at offset {at})", path.display()))
     })
 }
 
@@ -45,9 +49,9 @@ fn read_source(path: &Path) -> Result<String, Error> {
 /// directory, bytes that are not UTF-8). A file over the size limit is a
 /// compilation with one E0005 diagnostic.
 pub fn check_file(path: &Path) -> Result<Compilation, Error> {
-    let len = std::fs::metadata(path).map_err(|e| io(path, format!("cannot read it: {e}")))?.len();
+    let len = std::fs::metadata(path).map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?.len();
     if path.is_dir() {
-        return Err(io(path, "it is a directory, not a source file"));
+        return Err(io(path, format!("{} is a directory, not a source file", path.display())));
     }
     if len > MAX_SOURCE_LEN as u64 {
         return Ok(Compilation::source_too_large(&path.display().to_string(), len));

@@ -85,7 +85,12 @@ fn half_to_f32(h: u16) -> f32 {
 
 impl Texture {
     /// A 2D texture from `width x height` texels, decoded from sRGB first when `space` says so.
-    pub(crate) fn texels_2d(width: u32, height: u32, texels: Vec<[f32; 4]>, space: ColorSpace) -> Result<Texture, String> {
+    pub(crate) fn texels_2d(
+        width: u32,
+        height: u32,
+        texels: Vec<[f32; 4]>,
+        space: ColorSpace,
+    ) -> Result<Texture, String> {
         Texture::build(Shape::D2, width, height, 1, texels, space)
     }
 
@@ -268,7 +273,9 @@ impl Texture {
                 crate::blocks::DdsContent::Blocks(block, levels) => {
                     Texture::from_blocks(shape, size, block, levels, space)
                 }
-                crate::blocks::DdsContent::Float(texels) => Texture::build(shape, size.0, size.1, size.2, texels, space),
+                crate::blocks::DdsContent::Float(texels) => {
+                    Texture::build(shape, size.0, size.1, size.2, texels, space)
+                }
             };
         }
         let mut reader = ImageReader::new(std::io::Cursor::new(bytes))

@@ -8,11 +8,11 @@
 mod common;
 use common::check;
 
-use patina_compiler::tir::ColorSpace;
-use patina_runtime::{BakeFormat as Format, BakeOptions as Options, Baked};
 use common::render_cpu;
-use patina_runtime::{Image, Request};
+use patina_compiler::tir::ColorSpace;
 use patina_runtime::Texture;
+use patina_runtime::{BakeFormat as Format, BakeOptions as Options, Baked};
+use patina_runtime::{Image, Request};
 use std::path::Path;
 
 fn example(name: &str, w: u32, h: u32, d: u32) -> Image {
@@ -114,7 +114,9 @@ fn compressed_marble_keeps_its_quality_floors() {
     }
     // YCoCg beats BC1 and plain BC3 on colour at the same or twice BC1's size.
     let psnr = |format, ycocg| {
-        (Baked::new(&image, &Options { format, mips: false, ycocg, cutout: false }, &|_, _| {}).unwrap()).report().unwrap()[0]
+        (Baked::new(&image, &Options { format, mips: false, ycocg, cutout: false }, &|_, _| {}).unwrap())
+            .report()
+            .unwrap()[0]
             .psnr
     };
     assert!(psnr(Format::Bc3, true) > psnr(Format::Bc3Srgb, false));
@@ -124,8 +126,8 @@ fn compressed_marble_keeps_its_quality_floors() {
 fn ycocg_and_two_channel_normals_decode_in_patina_code() {
     // A YCoCg bake bound `in linear` and decoded by `tex::decode_ycocg` gives the colour back.
     let image = example("marble.ptn", 64, 64, 1);
-    let b =
-        Baked::new(&image, &Options { format: Format::Rgba8, mips: false, ycocg: true, cutout: false }, &|_, _| {}).unwrap();
+    let b = Baked::new(&image, &Options { format: Format::Rgba8, mips: false, ycocg: true, cutout: false }, &|_, _| {})
+        .unwrap();
     let texels = b.decode_level(0).unwrap();
     let t = std::sync::Arc::new(Texture::from_texels(64, 64, texels, ColorSpace::Linear).unwrap());
     let m =
@@ -205,11 +207,11 @@ fn cutout_bakes_keep_their_coverage_at_every_level() {
     let src =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/images/leaf.ptn")).unwrap();
     let image = render_cpu(&check(&src), &Request::new(0, 64, 64)).unwrap();
-    let coverage = |l: &patina_runtime::Level| {
-        l.texels.iter().filter(|t| t[3] >= 0.5).count() as f32 / l.texels.len() as f32
-    };
+    let coverage =
+        |l: &patina_runtime::Level| l.texels.iter().filter(|t| t[3] >= 0.5).count() as f32 / l.texels.len() as f32;
     let kept =
-        Baked::new(&image, &Options { format: Format::Bc7Srgb, mips: true, ycocg: false, cutout: true }, &|_, _| {}).unwrap();
+        Baked::new(&image, &Options { format: Format::Bc7Srgb, mips: true, ycocg: false, cutout: true }, &|_, _| {})
+            .unwrap();
     let plain = baked(&image, Format::Bc7Srgb, true);
     let top = coverage(&kept.reference[0]);
     // Level 3 is 8x8: the correction keeps its coverage near the top's; plain averaging loses most of it.

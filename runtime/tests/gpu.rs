@@ -96,8 +96,7 @@ fn gpu_errors_are_values() {
     let Some(gpu) = gpu() else { return };
     let c = checked("texture t(albedo: texture2d) -> float { 1.0 }");
     // The pipeline does not need the image; rendering without one is an error that names the parameter.
-    let err = common::render_gpu(gpu, &c.module, &patina_runtime::Request::new(0, 4, 4))
-        .expect_err("no image bound");
+    let err = common::render_gpu(gpu, &c.module, &patina_runtime::Request::new(0, 4, 4)).expect_err("no image bound");
     assert!(matches!(err, patina_runtime::Error::UnboundTexture { .. }), "{err:?}");
     let err = err.to_string();
     assert!(err.contains("texture parameter `albedo` of `t` has no image bound"), "{err}");
@@ -135,8 +134,8 @@ fn bc1_block(c0: u16, c1: u16, seed: u32) -> [u8; 8] {
 
 #[test]
 fn block_compressed_textures_with_their_own_mips_upload_natively_and_agree() {
-    use patina_compiler::tir::ColorSpace;
     use common::render_cpu;
+    use patina_compiler::tir::ColorSpace;
     use patina_runtime::{encode_ktx2 as encode, Ktx2Extent as Extent, Request, Texture};
     let Some(gpu) = gpu() else { return };
     // A 16 x 16 BC1 texture with its full chain: 16 blocks, 4, 1, 1, 1.
@@ -227,8 +226,7 @@ fn every_scene_shape_renders_the_same_on_both_backends() {
         // At silhouettes a quad's screen derivatives of uv (from atan2 and acos on the sphere and torus, a few
         // ULP apart between libm and the GPU, and from neighbours that miss) choose the image's mip level:
         // measured up to 1.5e-3 there, 1e-5 elsewhere (as examples/projectors.ptn states).
-        let tolerance =
-            patina_runtime::Tolerance { max_abs: 2e-3, reason: "mip selection at silhouettes".into() };
+        let tolerance = patina_runtime::Tolerance { max_abs: 2e-3, reason: "mip selection at silhouettes".into() };
         assert!(cmp.passes(&tolerance), "{}: {cmp:?}", shape.name());
         assert!(cmp.mean_abs < 1e-4, "{}: {cmp:?}", shape.name());
         report.push(format!("{} {:.1e}", shape.name(), cmp.max_abs));
@@ -277,7 +275,8 @@ fn baked_textures_bind_back_and_sample_alike_on_both_backends() {
     let sampler =
         checked("use tex::*;\ntexture t(img: texture2d in srgb) -> color { sample(img, uv * 1.5 + 0.1).rgb }");
     for format in [Format::Bc7Srgb, Format::Bc1Srgb, Format::Rgba8Srgb] {
-        let baked = Baked::new(&image, &Options { format, mips: true, ycocg: false, cutout: false }, &|_, _| {}).unwrap();
+        let baked =
+            Baked::new(&image, &Options { format, mips: true, ycocg: false, cutout: false }, &|_, _| {}).unwrap();
         let path = std::env::temp_dir().join(format!("patina-gpu-bake-{}-{}.ktx2", std::process::id(), format.name()));
         std::fs::write(&path, baked.to_ktx2().unwrap()).unwrap();
         let t = patina_runtime::Texture::load(&path, patina_compiler::tir::ColorSpace::Srgb).unwrap();

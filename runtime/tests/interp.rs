@@ -5,8 +5,8 @@
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
 mod common;
-use patina_compiler::{check, NoModules};
 use common::render_cpu;
+use patina_compiler::{check, NoModules};
 use patina_runtime::{eval_expression, Request};
 
 #[path = "../reference/perlin_table.rs"]

@@ -9,8 +9,8 @@
 mod common;
 use common::check;
 
-use patina_compiler::scene::{compose_channel, compose_scene, Light, LightKind, Scene, Shape};
 use common::{eval_points, render_cpu};
+use patina_compiler::scene::{compose_channel, compose_scene, Light, LightKind, Scene, Shape};
 use patina_runtime::{Image, Request};
 
 /// A material that emits `expr` and reflects nothing: with no ambient light
@@ -329,7 +329,9 @@ fn coverage_preserving_mips_keep_distant_leaves_that_plain_mips_lose() {
     program.bind_declared().unwrap();
     let i = program.prepare(0, &patina_runtime::SceneOptions::default(), n, n).unwrap();
     assert_ne!(i, 0, "the material is shown in its declared scene");
-    let img = program.render(&patina_runtime::Runtime::cpu(), patina_runtime::Backend::Cpu, &program.request_at(i, n, n)).unwrap();
+    let img = program
+        .render(&patina_runtime::Runtime::cpu(), patina_runtime::Backend::Cpu, &program.request_at(i, n, n))
+        .unwrap();
     let sky = img.pixels[0];
     let band = |rows: std::ops::Range<u32>, left: bool| {
         rows.flat_map(|y| (0..n / 2).map(move |x| (x, y)))

@@ -8,8 +8,8 @@
 mod common;
 use common::check;
 
-use patina_compiler::tir::ColorSpace;
 use common::{eval_points_with, render_cpu};
+use patina_compiler::tir::ColorSpace;
 use patina_runtime::Request;
 use patina_runtime::Texture;
 use std::sync::Arc;

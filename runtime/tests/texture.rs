@@ -7,8 +7,8 @@
 mod common;
 use common::check;
 
-use patina_compiler::tir::{ColorSpace, ConstValue};
 use common::{eval_points_with, render_cpu};
+use patina_compiler::tir::{ColorSpace, ConstValue};
 use patina_runtime::Request;
 use patina_runtime::{Texture, TextureShape as Shape};
 use std::sync::Arc;
@@ -242,10 +242,14 @@ fn image_formats_load_and_bad_files_are_errors() {
         let err = Texture::load(&path, ColorSpace::Linear).expect_err(name).to_string();
         assert!(err.contains(expect), "{name}: {err}");
     }
-    let missing = Texture::load(std::path::Path::new("/no/such/image.png"), ColorSpace::Linear).unwrap_err().to_string();
+    let missing =
+        Texture::load(std::path::Path::new("/no/such/image.png"), ColorSpace::Linear).unwrap_err().to_string();
     assert!(missing.contains("cannot read"), "{missing}");
     assert!(Texture::from_texels(0, 4, Vec::new(), ColorSpace::Linear).unwrap_err().to_string().contains("empty"));
-    assert!(Texture::new(Shape::D3, 20000, 1, 1, Vec::new(), ColorSpace::Linear).unwrap_err().to_string().contains("limit"));
+    assert!(Texture::new(Shape::D3, 20000, 1, 1, Vec::new(), ColorSpace::Linear)
+        .unwrap_err()
+        .to_string()
+        .contains("limit"));
 }
 
 /// The signature and IHDR chunk of a PNG of the given size, with no image data.
@@ -363,7 +367,9 @@ fn array_layers_and_volumes_are_sampled_trilinearly() {
 #[test]
 fn a_texture_of_the_wrong_shape_is_an_error() {
     let m = check("use tex::*;\ntexture s(t: texture3d) -> float { sample_level(t, vec3(uv, 0.5), 0.0).r }");
-    let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) }).unwrap_err().to_string();
+    let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) })
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("texture parameter `t` is a texture3d"), "{err}");
 }
 
@@ -409,7 +415,9 @@ fn summed_area_tables_average_boxes_exactly_and_keep_precision() {
     }
     // Binding an image where a table is declared, or the reverse, is an error.
     let m = check("use tex::*;\ntexture s(t: texture2d in sat) -> vec4 { sample_sat(t, uv) }");
-    let err = render_cpu(&m, &Request { textures: vec![(0, texture(4, 4))], ..Request::new(0, 4, 4) }).unwrap_err().to_string();
+    let err = render_cpu(&m, &Request { textures: vec![(0, texture(4, 4))], ..Request::new(0, 4, 4) })
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("takes a summed-area table"), "{err}");
 }
 
@@ -490,8 +498,9 @@ fn the_embedding_api_binds_images_by_name() {
     .unwrap();
     let request = program.request("show", 2, 2).unwrap();
     let runtime = Runtime::cpu();
-    let err = program.render(&runtime, Backend::Cpu, &request).unwrap_err().to_string();
-    assert!(err.contains("texture parameter `img` has no image bound"), "{err}");
+    let err = program.render(&runtime, Backend::Cpu, &request).unwrap_err();
+    assert!(matches!(err, patina_runtime::Error::UnboundTexture { .. }), "{err:?}");
+    assert!(err.to_string().contains("texture parameter `img` of `show` has no image bound"), "{err}");
     let path = scratch("api.png");
     image::RgbaImage::from_pixel(2, 2, image::Rgba([255, 188, 0, 128])).save(&path).unwrap();
     program.bind("img", &path).unwrap();

@@ -14,7 +14,6 @@ mod expr;
 mod post;
 mod stmt;
 
-
 use crate::arena::Handle;
 use crate::ast::{self, Item, TypeExpr, TypeExprKind};
 use crate::consteval::{self, ConstError};
