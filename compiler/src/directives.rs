@@ -165,6 +165,7 @@ impl Directives {
 }
 
 #[cfg(test)]
+#[allow(clippy::expect_used)]
 mod tests {
     use super::*;
 

@@ -732,7 +732,7 @@ impl Program {
     /// Each result holds the output's components.
     pub fn eval_points(&self, request: &Request, points: &[[f32; 3]]) -> Result<Vec<Vec<f32>>, Error> {
         self.check_request(&Request { width: 1, height: 1, depth: 1, slices: None, ..request.clone() })?;
-        Ok(render::eval_points_with(&self.module, request.entry, points, &request.overrides, &request.textures)?)
+        render::eval_points_with(&self.module, request.entry, points, &request.overrides, &request.textures)
     }
 
     /// An output value of entry point `entry`, as its type prints (`vec3(0.5, 0.25, 1.0)`).
