@@ -12,22 +12,10 @@
 use patina_runtime::{compare, Backend, Error, Program, Request, Runtime, SceneOptions, Tolerance};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::Path;
-use std::sync::OnceLock;
 
-/// The GPU these tests share: opened once. Without an adapter they pass with
-/// a note, unless `PATINA_REQUIRE_GPU=1`, which makes that a failure.
+/// The GPU these tests share (see `Runtime::shared_for_tests`).
 fn gpu() -> Option<&'static Runtime> {
-    static GPU: OnceLock<Result<Runtime, Error>> = OnceLock::new();
-    match GPU.get_or_init(Runtime::new) {
-        Ok(r) => Some(r),
-        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping GPU tests: {e}");
-            None
-        }
-    }
+    Runtime::shared_for_tests()
 }
 
 /// Orders of magnitude read better in a snapshot than digits that vary by driver.

@@ -85,12 +85,8 @@ enum Command {
         /// Where to run.
         #[arg(long, value_enum, default_value_t = RenderBackend::Cpu)]
         backend: RenderBackend,
-        /// Set a parameter: NAME=VALUE (repeatable).
-        #[arg(long = "set", value_name = "NAME=VALUE")]
-        set: Vec<String>,
-        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
-        #[arg(long = "bind", value_name = "NAME=FILE")]
-        bind: Vec<String>,
+        #[command(flatten)]
+        inputs: Inputs,
         /// Seconds, for the built-in input `time`.
         #[arg(long, default_value_t = 0.0)]
         time: f32,
@@ -117,12 +113,8 @@ enum Command {
         /// N, WxH, or WxHxD for a volume.
         #[arg(long, default_value = "256")]
         size: String,
-        /// Set a parameter: NAME=VALUE (repeatable).
-        #[arg(long = "set", value_name = "NAME=VALUE")]
-        set: Vec<String>,
-        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
-        #[arg(long = "bind", value_name = "NAME=FILE")]
-        bind: Vec<String>,
+        #[command(flatten)]
+        inputs: Inputs,
         /// Seconds, for the built-in input `time`.
         #[arg(long, default_value_t = 0.0)]
         time: f32,
@@ -168,12 +160,8 @@ enum Command {
         /// Where to render.
         #[arg(long, value_enum, default_value_t = RenderBackend::Cpu)]
         backend: RenderBackend,
-        /// Set a parameter: NAME=VALUE (repeatable).
-        #[arg(long = "set", value_name = "NAME=VALUE")]
-        set: Vec<String>,
-        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
-        #[arg(long = "bind", value_name = "NAME=FILE")]
-        bind: Vec<String>,
+        #[command(flatten)]
+        inputs: Inputs,
         /// Output: .dds or .ktx2 (every level), .png or .exr (level 0, decoded).
         #[arg(short, long)]
         output: PathBuf,
@@ -205,12 +193,8 @@ enum Command {
         /// Points: U,V for a texture, U,V,W for a volume (repeatable).
         #[arg(long = "at", value_name = "U,V[,W]")]
         at: Vec<String>,
-        /// Set a parameter: NAME=VALUE (repeatable).
-        #[arg(long = "set", value_name = "NAME=VALUE")]
-        set: Vec<String>,
-        /// Bind an image to a texture parameter: NAME=FILE (repeatable).
-        #[arg(long = "bind", value_name = "NAME=FILE")]
-        bind: Vec<String>,
+        #[command(flatten)]
+        inputs: Inputs,
         /// Evaluate this expression, with the standard library in scope.
         #[arg(short = 'e', long = "expr")]
         expr: Option<String>,
@@ -279,6 +263,17 @@ enum ColorChoice {
     Auto,
     Always,
     Never,
+}
+
+/// Parameter values and images for `render`, `diff`, `bake` and `eval`.
+#[derive(clap::Args, Clone, Debug, Default)]
+struct Inputs {
+    /// Set a parameter: NAME=VALUE (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    set: Vec<String>,
+    /// Bind an image to a texture parameter: NAME=FILE (repeatable).
+    #[arg(long = "bind", value_name = "NAME=FILE")]
+    bind: Vec<String>,
 }
 
 /// The scene options of `render` and `diff` (see `SceneOptions`).
@@ -540,6 +535,14 @@ struct JobArgs<'a> {
     /// Show a material in its scene (or channel), as the options and the
     /// source's scene directives say; `eval` runs the entry point as it is.
     show: bool,
+}
+
+impl<'a> JobArgs<'a> {
+    /// A job with no scene options at time 0, shown as the source declares.
+    fn new(path: &'a Path, entry: Option<&'a str>, size: &'a str, inputs: &'a Inputs) -> JobArgs<'a> {
+        let (sets, binds) = (&inputs.set[..], &inputs.bind[..]);
+        JobArgs { path, entry, size, sets, binds, scene: SceneOptions::default(), time: 0.0, show: true }
+    }
 }
 
 /// Loads the program, prepares the entry point (a material in its scene or
@@ -1000,73 +1003,25 @@ fn run(command: Command) -> Outcome {
         Command::Compile { file, entry, emit, output, color } => {
             compile(&file, entry.as_deref(), emit, output.as_deref(), color)
         }
-        Command::Render { file, entry, size, backend, set, bind, time, format, scene, output, verbose } => {
-            let job = JobArgs {
-                path: &file,
-                entry: entry.as_deref(),
-                size: &size,
-                sets: &set,
-                binds: &bind,
-                scene: scene.into(),
-                time,
-                show: true,
-            };
+        Command::Render { file, entry, size, backend, inputs, time, format, scene, output, verbose } => {
+            let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };
             render(job, &RenderArgs { backend, format, output, verbose })
         }
-        Command::Diff { file, entry, size, set, bind, time, scene, heatmap, json } => {
-            let job = JobArgs {
-                path: &file,
-                entry: entry.as_deref(),
-                size: &size,
-                sets: &set,
-                binds: &bind,
-                scene: scene.into(),
-                time,
-                show: true,
-            };
+        Command::Diff { file, entry, size, inputs, time, scene, heatmap, json } => {
+            let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };
             diff(job, heatmap.as_deref(), json)
         }
-        Command::Bake {
-            file,
-            entry,
-            channel,
-            size,
-            mips,
-            format,
-            ycocg,
-            cutout,
-            report,
-            backend,
-            set,
-            bind,
-            output,
-        } => {
-            let job = JobArgs {
-                path: &file,
-                entry: entry.as_deref(),
-                size: &size,
-                sets: &set,
-                binds: &bind,
-                scene: SceneOptions::default(),
-                time: 0.0,
-                show: true,
-            };
+        Command::Bake { file, entry, channel, size, mips, format, ycocg, cutout, report, backend, inputs, output } => {
+            let job = JobArgs::new(&file, entry.as_deref(), &size, &inputs);
             bake(job, &BakeArgs { channel, mips, format, ycocg, cutout, report, backend, output })
         }
         Command::Adapters => adapters(),
         Command::Gallery { dir, markdown } => gallery(&dir, markdown),
         Command::Doc { output } => doc(output.as_deref()),
-        Command::Eval { file, entry, at, set, bind, expr, json } => {
-            let job = file.as_deref().map(|path| JobArgs {
-                path,
-                entry: entry.as_deref(),
-                size: "1",
-                sets: &set,
-                binds: &bind,
-                scene: SceneOptions::default(),
-                time: 0.0,
-                show: false,
-            });
+        Command::Eval { file, entry, at, inputs, expr, json } => {
+            let job = file
+                .as_deref()
+                .map(|path| JobArgs { show: false, ..JobArgs::new(path, entry.as_deref(), "1", &inputs) });
             eval(job, &at, expr.as_deref(), json)
         }
     }

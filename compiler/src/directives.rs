@@ -59,16 +59,56 @@ pub struct Tolerance {
     pub line: usize,
 }
 
-/// How a material is shown, as the scene directives declare it; every field
-/// empty when the source declares nothing.
+/// How a material is shown: a scene (shape, camera, lights) or a channel
+/// bake, as its scene directives declare it and the command line's
+/// `--scene`, `--camera`, `--light`, `--ambient`, `--background` and
+/// `--channel` give it. All empty for the flat preview. The values are
+/// text, as written; the runtime parses them when it builds the scene.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct SceneDirectives {
+pub struct SceneOptions {
+    /// A shape: sphere, plane, cube, torus, quad (or flat).
     pub scene: Option<String>,
+    /// The camera: EYE as X,Y,Z, or eye=X,Y,Z:target=X,Y,Z:fov=DEGREES.
     pub camera: Option<String>,
+    /// The lights, each KIND[:key=value]... with KIND directional, point or spot.
     pub lights: Vec<String>,
+    /// Ambient light, R,G,B.
     pub ambient: Option<String>,
+    /// Where rays miss the shape, R,G,B.
     pub background: Option<String>,
+    /// A channel to bake flat: base_color, alpha, metallic, roughness, normal, emission, occlusion, shadow.
     pub channel: Option<String>,
+}
+
+impl SceneOptions {
+    /// These options, with those of `over` replacing them where given. A
+    /// scene given replaces a declared channel and a channel given a declared
+    /// scene: they are two ways of rendering a material.
+    pub fn overridden_by(&self, over: &SceneOptions) -> SceneOptions {
+        let (scene, channel) = match (&over.scene, &over.channel) {
+            (None, None) => (self.scene.clone(), self.channel.clone()),
+            (s, c) => (s.clone(), c.clone()),
+        };
+        SceneOptions {
+            scene,
+            camera: over.camera.clone().or_else(|| self.camera.clone()),
+            lights: if over.lights.is_empty() { self.lights.clone() } else { over.lights.clone() },
+            ambient: over.ambient.clone().or_else(|| self.ambient.clone()),
+            background: over.background.clone().or_else(|| self.background.clone()),
+            channel,
+        }
+    }
+
+    /// Whether any option other than the scene and the channel is given.
+    pub fn has_scene_details(&self) -> bool {
+        self.camera.is_some() || !self.lights.is_empty() || self.ambient.is_some() || self.background.is_some()
+    }
+
+    /// Whether these options show the entry as it is: no channel, and no
+    /// scene or the scene `flat`.
+    pub fn is_flat(&self) -> bool {
+        self.channel.is_none() && self.scene.as_deref().is_none_or(|s| s == "flat")
+    }
 }
 
 /// A directive whose value has the wrong form.
@@ -94,7 +134,8 @@ pub struct Directives {
     pub all: Vec<Directive>,
     pub bindings: Vec<Binding>,
     pub tolerance: Option<Tolerance>,
-    pub scene: SceneDirectives,
+    /// The scene directives: how a material is shown.
+    pub scene: SceneOptions,
 }
 
 /// The key and value of a directive line, or `None` for any other line.

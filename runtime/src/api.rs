@@ -109,6 +109,26 @@ impl Runtime {
     }
 }
 
+impl Runtime {
+    /// The GPU runtime test suites share, opened once per process. Without
+    /// an adapter it prints one line and returns `None`, so a test can skip,
+    /// unless the environment sets `PATINA_REQUIRE_GPU=1` (as CI does): then
+    /// a missing adapter panics, failing the test.
+    pub fn shared_for_tests() -> Option<&'static Runtime> {
+        static GPU: std::sync::OnceLock<Result<Runtime, Error>> = std::sync::OnceLock::new();
+        match GPU.get_or_init(Runtime::new) {
+            Ok(r) => Some(r),
+            Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
+                panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
+            }
+            Err(e) => {
+                eprintln!("skipping GPU tests: {e}");
+                None
+            }
+        }
+    }
+}
+
 /// Every GPU adapter [`Runtime::new`] chooses from, best first.
 pub fn adapters() -> Vec<wgpu::AdapterInfo> {
     gpu::adapters()
@@ -604,11 +624,8 @@ impl Program {
             return Err(Error::Request(format!("no entry point number {entry}")));
         };
         // Declared options belong to the file's material; given ones are checked whatever the entry.
-        let options = if ep.kind == EntryKind::Material {
-            SceneOptions::from_directives(&self.directives.scene).overridden_by(given)
-        } else {
-            given.clone()
-        };
+        let options =
+            if ep.kind == EntryKind::Material { self.directives.scene.overridden_by(given) } else { given.clone() };
         let lit = options.channel.is_none() && options.scene.as_deref().is_some_and(|s| s != "flat");
         if given.has_scene_details() && !lit {
             return Err(Error::Request("--camera, --light, --ambient and --background need a --scene".into()));

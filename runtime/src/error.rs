@@ -127,12 +127,3 @@ impl From<patina_compiler::scene::ComposeError> for Error {
         }
     }
 }
-
-impl From<crate::interp::EvalError> for Error {
-    fn from(e: crate::interp::EvalError) -> Error {
-        match e {
-            crate::interp::EvalError::NoEntry(_) => Error::Request(e.to_string()),
-            crate::interp::EvalError::StepBudget(_) => Error::Eval(e.to_string()),
-        }
-    }
-}

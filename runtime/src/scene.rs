@@ -20,72 +20,9 @@
 
 use crate::error::Error;
 use patina_compiler::ast::EntryKind;
-use patina_compiler::directives::SceneDirectives;
+pub use patina_compiler::directives::SceneOptions;
 use patina_compiler::scene::{compose_channel, compose_scene, Camera, Light, LightKind, Scene, Shape};
 use patina_compiler::tir::Module;
-
-/// How to render a material; all empty for a flat preview. The command
-/// line's `--scene`, `--camera`, `--light`, `--ambient`, `--background` and
-/// `--channel` fill it, and so do the source's scene directives.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct SceneOptions {
-    /// Render a material on a shape: sphere, plane, cube, torus, quad (or flat).
-    pub scene: Option<String>,
-    /// The camera: EYE as X,Y,Z, or eye=X,Y,Z:target=X,Y,Z:fov=DEGREES.
-    pub camera: Option<String>,
-    /// The lights: KIND[:pos=X,Y,Z][:dir=X,Y,Z][:color=R,G,B][:intensity=I][:cone=IN,OUT][:filter=ENTRY],
-    /// KIND directional, point or spot.
-    pub lights: Vec<String>,
-    /// Ambient light, R,G,B.
-    pub ambient: Option<String>,
-    /// Where rays miss the shape, R,G,B.
-    pub background: Option<String>,
-    /// Bake one channel of a material flat: base_color, alpha, metallic, roughness, normal, emission, occlusion, shadow.
-    pub channel: Option<String>,
-}
-
-impl SceneOptions {
-    /// The options a source's scene directives (`// scene:`, `// light:`, ...) declare.
-    pub fn from_directives(d: &SceneDirectives) -> SceneOptions {
-        SceneOptions {
-            scene: d.scene.clone(),
-            camera: d.camera.clone(),
-            lights: d.lights.clone(),
-            ambient: d.ambient.clone(),
-            background: d.background.clone(),
-            channel: d.channel.clone(),
-        }
-    }
-
-    /// These options, with those of `over` replacing them where given. A
-    /// scene given replaces a declared channel and a channel given a declared
-    /// scene: they are two ways of rendering a material.
-    pub fn overridden_by(&self, over: &SceneOptions) -> SceneOptions {
-        let (scene, channel) = match (&over.scene, &over.channel) {
-            (None, None) => (self.scene.clone(), self.channel.clone()),
-            (s, c) => (s.clone(), c.clone()),
-        };
-        SceneOptions {
-            scene,
-            camera: over.camera.clone().or_else(|| self.camera.clone()),
-            lights: if over.lights.is_empty() { self.lights.clone() } else { over.lights.clone() },
-            ambient: over.ambient.clone().or_else(|| self.ambient.clone()),
-            background: over.background.clone().or_else(|| self.background.clone()),
-            channel,
-        }
-    }
-
-    /// Whether any option other than the scene and the channel is given.
-    pub fn has_scene_details(&self) -> bool {
-        self.camera.is_some() || !self.lights.is_empty() || self.ambient.is_some() || self.background.is_some()
-    }
-
-    /// Whether these options render the entry as it is: no channel, and no
-    /// scene or the scene `flat`.
-    fn is_flat(&self) -> bool {
-        self.channel.is_none() && self.scene.as_deref().is_none_or(|s| s == "flat")
-    }
-}
 
 /// Three numbers `X,Y,Z` or a colour `#rrggbb` (see [`crate::render::parse_floats`]).
 fn vec3(text: &str, what: &str) -> Result<[f32; 3], String> {

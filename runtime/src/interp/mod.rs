@@ -83,6 +83,15 @@ impl std::fmt::Display for EvalError {
 
 impl std::error::Error for EvalError {}
 
+impl From<EvalError> for crate::error::Error {
+    fn from(e: EvalError) -> crate::error::Error {
+        match e {
+            EvalError::NoEntry(_) => crate::error::Error::Request(e.to_string()),
+            EvalError::StepBudget(_) => crate::error::Error::Eval(e.to_string()),
+        }
+    }
+}
+
 /// A module ready to evaluate.
 #[derive(Debug)]
 pub struct Program<'m> {

@@ -4,7 +4,7 @@
 
 use patina_runtime::compiler::tir::{ConstValue, Module};
 use patina_runtime::{Backend, Error, Image, Program, Request, Runtime, Texture};
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 /// The typed IR of a one-file program, which must check cleanly.
 pub fn check(src: &str) -> Module {
@@ -40,22 +40,9 @@ pub fn eval_points_with(
     Program::new(module.clone()).eval_points(&r, points)
 }
 
-/// The GPU the tests share: opened once per process. Without an adapter it
-/// prints one line and returns `None`, so a test can skip, unless
-/// `PATINA_REQUIRE_GPU=1` (as `.ci/run` sets), which makes a missing adapter
-/// a test failure.
+/// The GPU the tests share (see `Runtime::shared_for_tests`).
 pub fn gpu() -> Option<&'static Runtime> {
-    static GPU: OnceLock<Result<Runtime, Error>> = OnceLock::new();
-    match GPU.get_or_init(Runtime::new) {
-        Ok(r) => Some(r),
-        Err(e) if std::env::var("PATINA_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("PATINA_REQUIRE_GPU=1 but no GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("skipping GPU tests: {e}");
-            None
-        }
-    }
+    Runtime::shared_for_tests()
 }
 
 /// Renders `r` on the shared GPU, with its timings.
