@@ -15,6 +15,12 @@ use std::process::Command;
 fn programs() -> Vec<PathBuf> {
     let mut files = ptn_files(&cases_dir().join("ok"));
     files.extend(ptn_files(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples")));
+    // Snapshots are named by file stem: a case and an example of one name would share one.
+    let mut stems: Vec<_> = files.iter().filter_map(|f| f.file_stem()).collect();
+    stems.sort();
+    let before = stems.len();
+    stems.dedup();
+    assert_eq!(before, stems.len(), "a case and an example share a file name");
     files
 }
 

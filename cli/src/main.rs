@@ -974,7 +974,8 @@ fn eval(job_args: Option<JobArgs<'_>>, at: &[String], expr: Option<&str>, json: 
         if json {
             say_out!("{}\n", serde_json::json!({ "at": p, "value": r }));
         } else {
-            say_out!("at({}, {}, {}) = {}\n", p[0], p[1], p[2], job.program.format_output(job.request.entry, r));
+            let value = job.program.format_output(job.request.entry, r)?;
+            say_out!("at({}, {}, {}) = {}\n", p[0], p[1], p[2], value);
         }
     }
     Ok(())

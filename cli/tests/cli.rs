@@ -517,7 +517,7 @@ fn materials_render_in_scenes_and_bake_channels_from_the_command_line() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("need a --scene"));
     // A scene needs a material.
-    let o = patina(&["render", &case("ok/marble.ptn"), "--scene", "sphere", "-o", &out("x.png")]);
+    let o = patina(&["render", &case("ok/stripes.ptn"), "--scene", "sphere", "-o", &out("x.png")]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a material"));
 }

@@ -394,6 +394,12 @@ impl Program {
 
     /// The interface of every entry point as `patina compile --emit reflect`
     /// prints it: bindings, the parameter block's layout, defaults, ranges, docs.
+    ///
+    /// ```
+    /// let p = patina_runtime::Program::compile("t.ptn", "texture t(k: float = 2.0) -> float { k }").unwrap();
+    /// let r = p.reflection().unwrap();
+    /// assert_eq!(r["entry_points"][0]["name"], "t");
+    /// ```
     pub fn reflection(&self) -> Result<serde_json::Value, Error> {
         self.reflection_for(None)
     }
@@ -415,6 +421,15 @@ impl Program {
 
     /// The GPU code of entry point `entry`, or of all of them: a shader
     /// language or naga's IR. GLSL holds one entry point, so it needs one.
+    ///
+    /// ```
+    /// use patina_runtime::{compiler::back::Target, Emit, Emitted, Program};
+    /// let program = Program::compile("t.ptn", "texture t() -> float { uv.x }").unwrap();
+    /// let Emitted::Text(wgsl) = program.emit(Emit::Shader(Target::Wgsl), None).unwrap() else { panic!() };
+    /// assert!(wgsl.contains("fn fs_t("));
+    /// let Emitted::Spirv(words) = program.emit(Emit::Shader(Target::Spirv), Some("t")).unwrap() else { panic!() };
+    /// assert_eq!(words[0], 0x0723_0203); // the SPIR-V magic number
+    /// ```
     pub fn emit(&self, what: Emit, entry: Option<&str>) -> Result<Emitted, Error> {
         use patina_compiler::back::{self, Output, Target};
         let entries = back::select_entries(&self.module, entry).map_err(Error::Request)?;
@@ -463,6 +478,12 @@ impl Program {
 
     /// Sets parameter `name` from its command-line form (`8`, `0.5`, `true`,
     /// `#e8e0d0`, `0.1,0.2`; see docs/CLI.md), for every entry point that has it.
+    ///
+    /// ```
+    /// let mut p = patina_runtime::Program::compile("t.ptn", "texture t(c: color = #000000) -> color { c }").unwrap();
+    /// p.set_text("c", "#ff8000").unwrap(); // sRGB digits, decoded to linear
+    /// assert!(p.set_text("c", "1,2").is_err());
+    /// ```
     pub fn set_text(&mut self, name: &str, text: &str) -> Result<(), Error> {
         let found = self.parameter(name);
         if found.is_empty() {
@@ -619,6 +640,14 @@ impl Program {
     /// [`SceneOptions`]): the entry itself, or a scene or channel bake of a
     /// material added with [`Program::add_scene`] or [`Program::add_channel`].
     /// Returns its index. A non-material with scene options is an error.
+    ///
+    /// ```
+    /// use patina_runtime::{Program, SceneOptions};
+    /// let mut p = Program::compile("m.ptn", "use surface::*;\nmaterial m() -> Surface { surface(color(0.5)) }").unwrap();
+    /// let options = SceneOptions { scene: Some("sphere".into()), ..SceneOptions::default() };
+    /// let shown = p.prepare(0, &options, 32, 32).unwrap();
+    /// assert_eq!(p.entry_points()[shown], "m_scene");
+    /// ```
     pub fn prepare(&mut self, entry: usize, given: &SceneOptions, width: u32, height: u32) -> Result<usize, Error> {
         let Some(ep) = self.module.entry_points.get(entry) else {
             return Err(Error::Request(format!("no entry point number {entry}")));
@@ -719,6 +748,20 @@ impl Program {
     /// [`Program::render`], calling `progress(done, total)` as strips of
     /// pixels finish on the CPU (from worker threads, in no particular order),
     /// and saying where it ran and what the GPU measured.
+    ///
+    /// ```
+    /// use patina_runtime::{Backend, Program, Runtime};
+    /// let program = Program::compile("t.ptn", "texture t() -> float { uv.x }").unwrap();
+    /// let done = std::sync::atomic::AtomicUsize::new(0);
+    /// let request = program.request("t", 16, 8).unwrap();
+    /// let rendered = program
+    ///     .render_with(&Runtime::cpu(), Backend::Cpu, &request, &|_, _| {
+    ///         done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    ///     })
+    ///     .unwrap();
+    /// assert_eq!(rendered.backend, Backend::Cpu);
+    /// assert_eq!(done.into_inner(), 4); // eight rows are four strips of two
+    /// ```
     pub fn render_with(
         &self,
         runtime: &Runtime,
@@ -747,20 +790,30 @@ impl Program {
     /// values and textures. Each point fills a quad of its own, so
     /// derivatives at an isolated point are zero; render an image to see them.
     /// Each result holds the output's components.
+    ///
+    /// ```
+    /// use patina_runtime::Program;
+    /// let program = Program::compile("t.ptn", "texture t(k: float = 2.0) -> vec2 { uv * k }").unwrap();
+    /// let values = program.eval_points(&program.request("t", 1, 1).unwrap(), &[[0.25, 0.5, 0.0]]).unwrap();
+    /// assert_eq!(values, vec![vec![0.5, 1.0]]);
+    /// assert_eq!(program.format_output(0, &values[0]).unwrap(), "vec2(0.5, 1.0)");
+    /// ```
     pub fn eval_points(&self, request: &Request, points: &[[f32; 3]]) -> Result<Vec<Vec<f32>>, Error> {
         self.check_request(&Request { width: 1, height: 1, depth: 1, slices: None, ..request.clone() })?;
         render::eval_points_with(&self.module, request.entry, points, &request.overrides, &request.textures)
     }
 
     /// An output value of entry point `entry`, as its type prints (`vec3(0.5, 0.25, 1.0)`).
-    pub fn format_output(&self, entry: usize, value: &[f32]) -> String {
-        let Some(ep) = self.module.entry_points.get(entry) else { return String::new() };
+    pub fn format_output(&self, entry: usize, value: &[f32]) -> Result<String, Error> {
+        let Some(ep) = self.module.entry_points.get(entry) else {
+            return Err(Error::Request(format!("no entry point number {entry}")));
+        };
         let lanes = crate::interp::LANES;
         let mut words = vec![0u32; value.len() * lanes];
         for (k, v) in value.iter().enumerate() {
             words[k * lanes] = v.to_bits();
         }
-        crate::interp::format_value(&self.module, ep.output, &words, 0)
+        Ok(crate::interp::format_value(&self.module, ep.output, &words, 0))
     }
 }
 
@@ -780,6 +833,13 @@ fn check_range(p: &patina_compiler::tir::EntryParam, c: &ConstValue) -> Result<(
 /// The value of an expression with the standard library in scope, as
 /// `(type, text)`: `eval_expression("mix(1.0, 3.0, 0.25)")` is
 /// `("float", "1.5")`.
+///
+/// ```
+/// let (ty, value) = patina_runtime::eval_expression("mix(1.0, 3.0, 0.25)").unwrap();
+/// assert_eq!((ty.as_str(), value.as_str()), ("float", "1.5"));
+/// let err = patina_runtime::eval_expression("1.0 + true").unwrap_err();
+/// assert!(matches!(err, patina_runtime::Error::Compile(_)));
+/// ```
 pub fn eval_expression(expr: &str) -> Result<(String, String), Error> {
     render::eval_expression(expr)
 }

@@ -230,6 +230,18 @@ pub struct LevelReport {
 impl Baked {
     /// Bakes a rendered image as `options` say, calling `progress(done, total)`
     /// as levels are encoded.
+    ///
+    /// ```
+    /// use patina_runtime::{Backend, BakeFormat, BakeOptions, Baked, Program, Runtime};
+    /// let p = Program::compile("t.ptn", "texture t() -> color { color(uv.x, uv.y, 0.5) }").unwrap();
+    /// let image = p.render(&Runtime::cpu(), Backend::Cpu, &p.request("t", 32, 32).unwrap()).unwrap();
+    /// let options = BakeOptions { format: BakeFormat::Bc7Srgb, mips: true, ycocg: false, cutout: false };
+    /// let baked = Baked::new(&image, &options, &|_, _| {}).unwrap();
+    /// assert_eq!(baked.levels.len(), 6); // 32, 16, 8, 4, 2, 1
+    /// assert!(baked.report().unwrap()[0].psnr > 40.0);
+    /// let dds = baked.to_dds().unwrap();
+    /// assert_eq!(&dds[..4], b"DDS ");
+    /// ```
     pub fn new(image: &Image, options: &Options, progress: &dyn Fn(usize, usize)) -> Result<Baked, Error> {
         bake_image(image, options, progress).map_err(Error::Bake)
     }

@@ -97,6 +97,18 @@ fn quantize(v: f32, srgb: bool) -> i32 {
 }
 
 /// Compares two renders of the same request. Images of different sizes are a bug of the caller.
+///
+/// ```
+/// use patina_runtime::{compare, Backend, Program, Runtime, Tolerance};
+/// let p = Program::compile("t.ptn", "texture t() -> float { uv.x }").unwrap();
+/// let r = p.request("t", 8, 8).unwrap();
+/// let a = p.render(&Runtime::cpu(), Backend::Cpu, &r).unwrap();
+/// let mut b = a.clone();
+/// b.pixels[9][0] += 1e-3;
+/// let c = compare(&a, &b);
+/// assert!(!c.passes(&Tolerance::default()));
+/// assert_eq!(c.worst.map(|w| (w.x, w.y)), Some((1, 1)));
+/// ```
 pub fn compare(cpu: &Image, gpu: &Image) -> Comparison {
     let (mut max_abs, mut sum, mut sq, mut off, mut nans) = (0.0f32, 0.0f64, 0.0f64, 0usize, 0usize);
     let mut worst = None;

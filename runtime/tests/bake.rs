@@ -85,15 +85,15 @@ fn every_format_is_written_as_dds_and_ktx2_and_read_back() {
 
 #[test]
 fn compressed_marble_keeps_its_quality_floors() {
-    // Floors set from measurement (`patina bake examples/marble.ptn --size 512 --format F --report`), 2-3 dB
-    // below what was measured: BC7 56.1 dB, BC1 41.5, BC3 42.8, YCoCg in BC3 43.5, rgba8 62.2 (sRGB formats);
-    // SSIM measured 0.996, 0.909, 0.909, 0.979, 1.000.
+    // Floors set from measurement (`patina bake examples/marble.ptn --size 512 --format F --report`, and
+    // `--ycocg`), about 2 dB below what was measured on the veined marble: BC7 54.2 dB, BC1 40.8, BC3 42.1,
+    // YCoCg in BC3 43.8, rgba8 60.2 (sRGB formats); SSIM measured 0.988, 0.923, 0.923, 0.947, 1.000.
     let image = example("marble.ptn", 512, 512, 1);
     for (format, ycocg, floor, ssim_floor) in [
-        (Format::Bc7Srgb, false, 53.0, 0.99),
-        (Format::Bc1Srgb, false, 39.0, 0.88),
-        (Format::Bc3Srgb, false, 40.0, 0.88),
-        (Format::Bc3, true, 41.0, 0.96),
+        (Format::Bc7Srgb, false, 52.0, 0.98),
+        (Format::Bc1Srgb, false, 38.5, 0.90),
+        (Format::Bc3Srgb, false, 40.0, 0.90),
+        (Format::Bc3, true, 41.5, 0.93),
         (Format::Rgba8Srgb, false, 58.0, 0.999),
     ] {
         let b = Baked::new(&image, &Options { format, mips: true, ycocg, cutout: false }, &|_, _| {}).unwrap();

@@ -78,6 +78,7 @@ impl<'a> Regs<'a> {
     }
 }
 
+#[inline]
 fn broadcast(ws: &[u32], out: &mut [u32]) {
     for (chunk, w) in out.chunks_mut(LANES).zip(ws) {
         chunk.fill(*w);

@@ -20,6 +20,7 @@ pub(super) fn b(x: f32) -> u32 {
 }
 
 /// The scalar of a scalar or vector type (float for any other type).
+#[inline]
 pub(super) fn scalar_of(module: &Module, t: TypeId) -> Scalar {
     module.ty(t).scalar().unwrap_or(Scalar::Float)
 }
@@ -36,6 +37,7 @@ pub(super) fn index_info(module: &Module, ty: TypeId) -> (u32, TypeId) {
 }
 
 /// Clamps an index into `0..len`, as every backend does.
+#[inline]
 pub(super) fn clamp_index(raw: u32, signed: bool, len: u32) -> u32 {
     let hi = len.saturating_sub(1);
     if signed {
@@ -46,6 +48,7 @@ pub(super) fn clamp_index(raw: u32, signed: bool, len: u32) -> u32 {
 }
 
 /// Converts one word between scalar types; float to integer saturates and NaN becomes 0.
+#[inline]
 pub fn convert(x: u32, from: Scalar, to: Scalar) -> u32 {
     match (from, to) {
         (a, b) if a == b => x,
@@ -61,6 +64,7 @@ pub fn convert(x: u32, from: Scalar, to: Scalar) -> u32 {
     }
 }
 
+#[inline]
 pub(super) fn int_div(a: u32, d: u32, signed: bool) -> u32 {
     if signed {
         let (a, d) = (a as i32, d as i32);
@@ -111,6 +115,7 @@ pub(super) fn udiv_lane(a: u32, d: u32) -> u32 {
     }
 }
 
+#[inline]
 fn int_rem(a: u32, d: u32, signed: bool) -> u32 {
     if signed {
         let (a, d) = (a as i32, d as i32);

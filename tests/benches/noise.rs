@@ -5,7 +5,7 @@
 //! 3D Worley F1 against both crates, and the marble example end to end; ours on 1
 //! and 2 threads. Prints Msamples/s and the ratios the goals are stated in.
 //!
-//! Run with `cargo bench -p patina-runtime --bench noise` (with `PATINA_BENCH_QUICK=1`,
+//! Run with `cargo bench -p patina-tests --bench noise` (with `PATINA_BENCH_QUICK=1`,
 //! only the interleaved medians).
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
@@ -22,7 +22,7 @@ use criterion::Criterion;
 use noise::{MultiFractal, NoiseFn};
 use patina_runtime::{Backend, Program, Request, Runtime};
 
-#[path = "../reference/perlin_table.rs"]
+#[path = "../../runtime/reference/perlin_table.rs"]
 mod perlin_table;
 
 const N: u32 = 1024;

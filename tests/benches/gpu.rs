@@ -4,7 +4,7 @@
 //! for comparison. On lavapipe this is a correctness gate, not a speed claim;
 //! on a real GPU the same command measures it.
 //!
-//! Run with `cargo bench -p patina-runtime --bench gpu`.
+//! Run with `cargo bench -p patina-tests --bench gpu`.
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 

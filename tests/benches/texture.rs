@@ -6,7 +6,7 @@
 //! size, one level, with its triangle filter). Prints medians of interleaved
 //! rounds and the ratios.
 //!
-//! Run with `cargo bench -p patina-runtime --bench texture`.
+//! Run with `cargo bench -p patina-tests --bench texture`.
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
