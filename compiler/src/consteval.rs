@@ -324,7 +324,7 @@ fn scalar_binary(op: BinaryOp, l: &ConstValue, r: &ConstValue) -> Result<ConstVa
                 B::Sub => a - b,
                 B::Mul => a * b,
                 B::Div => a / b,
-                B::Rem => a % b,
+                B::Rem => float_rem(a, b),
                 _ => return Err(BinErr::Unsupported),
             })
         }
@@ -337,4 +337,12 @@ fn scalar_binary(op: BinaryOp, l: &ConstValue, r: &ConstValue) -> Result<ConstVa
         }),
         _ => return Err(BinErr::Unsupported),
     })
+}
+
+/// The float remainder `x % y` as Patina and WGSL define it: `x - y * trunc(x / y)`,
+/// each operation rounded to f32. It is not the exact remainder (`fmod`): near a
+/// multiple of `y` the quotient rounds, so `5.6 % 0.2` is 0, not 0.19999982. The
+/// interpreter, the constant evaluator and the GPU lowering all use this formula.
+pub fn float_rem(x: f32, y: f32) -> f32 {
+    x - y * (x / y).trunc()
 }

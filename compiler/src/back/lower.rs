@@ -810,7 +810,23 @@ impl<'a> Lowerer<'a> {
             }
             Expr::Intrinsic { fun, args } => self.intrinsic(b, env, *fun, args, ty, sp),
             Expr::Compose { ty: t, components } => {
-                let comps = components.iter().map(|c| self.expr(b, env, *c)).collect();
+                // naga's constant evaluator folds a vector built from constant vectors into one
+                // constant whose constituents are vectors, which SPIR-V forbids
+                // (`OpConstantComposite` takes one constituent per component). Constant vector
+                // parts are therefore given as their components.
+                let flatten = matches!(self.tir.ty(*t), Type::Vector { .. });
+                let mut comps = Vec::new();
+                for c in components {
+                    let h = self.expr(b, env, *c);
+                    match self.tir.ty(f.expr_type(*c)) {
+                        Type::Vector { size, .. } if flatten && is_constant(f, *c) => {
+                            for k in 0..u32::from(size) {
+                                comps.push(b.append(naga::Expression::AccessIndex { base: h, index: k }, sp));
+                            }
+                        }
+                        _ => comps.push(h),
+                    }
+                }
                 let t = self.ty(*t);
                 b.append(naga::Expression::Compose { ty: t, components: comps }, sp)
             }
@@ -992,6 +1008,23 @@ impl<'a> Lowerer<'a> {
                 let mask = self.splat_if_vector(b, mask, rt, sp);
                 let r = b.append(naga::Expression::Binary { op: B::And, left: r, right: mask }, sp);
                 b.append(naga::Expression::Binary { op: nop, left: l, right: r }, sp)
+            }
+            BinaryOp::Rem if scalar == Some(Scalar::Float) => {
+                // Patina's (and WGSL's) float remainder, `x - y * trunc(x / y)`, written out:
+                // SPIR-V's OpFRem and MSL's fmod compute the exact remainder instead.
+                let q = b.append(naga::Expression::Binary { op: B::Divide, left: l, right: r }, sp);
+                let t = b.append(
+                    naga::Expression::Math {
+                        fun: naga::MathFunction::Trunc,
+                        arg: q,
+                        arg1: None,
+                        arg2: None,
+                        arg3: None,
+                    },
+                    sp,
+                );
+                let p = b.append(naga::Expression::Binary { op: B::Multiply, left: r, right: t }, sp);
+                b.append(naga::Expression::Binary { op: B::Subtract, left: l, right: p }, sp)
             }
             BinaryOp::Div | BinaryOp::Rem
                 if matches!(scalar, Some(Scalar::Int | Scalar::Uint)) && !self.is_safe_divisor(f, right) =>
@@ -1633,4 +1666,24 @@ fn vertex_entry(l: &mut Lowerer<'_>, t: (Handle<naga::Type>, Handle<naga::Type>)
     func.expressions = e;
     func.body = body;
     entry_point(VERTEX_ENTRY, naga::ShaderStage::Vertex, func)
+}
+
+/// Whether expression `e` of `f` is built from literals and constants only, so
+/// that naga may fold it into a constant.
+fn is_constant(f: &tir::Function, e: ExprId) -> bool {
+    // The expressions form a DAG: each is looked at once.
+    let mut seen = BTreeSet::new();
+    let mut todo = vec![e];
+    while let Some(e) = todo.pop() {
+        if !seen.insert(e) {
+            continue;
+        }
+        match &f.exprs[e] {
+            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => {}
+            Expr::Local(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::Call { .. } => return false,
+            Expr::Intrinsic { fun, .. } if fun.is_derivative() || fun.is_texture() => return false,
+            other => todo.extend(other.operands()),
+        }
+    }
+    true
 }

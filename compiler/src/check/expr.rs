@@ -515,7 +515,9 @@ impl Checker {
                     BinaryOp::Sub => x - y,
                     BinaryOp::Mul => x * y,
                     BinaryOp::Div => x / y,
-                    BinaryOp::Rem => x % y,
+                    // The float remainder's definition (see `consteval::float_rem`), at the
+                    // precision of untyped literals, as WGSL's abstract floats.
+                    BinaryOp::Rem => x - y * (x / y).trunc(),
                     _ => return None,
                 };
                 if !r.is_finite() || r.abs() > f64::from(f32::MAX) {

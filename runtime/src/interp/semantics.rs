@@ -208,7 +208,7 @@ pub(super) fn binary(module: &Module, op: BinaryOp, lt: TypeId, rt: TypeId, l: &
         (B::Sub, Scalar::Float) => each!(x, y => b(f(x) - f(y))),
         (B::Mul, Scalar::Float) => each!(x, y => b(f(x) * f(y))),
         (B::Div, Scalar::Float) => each!(x, y => b(f(x) / f(y))),
-        (B::Rem, Scalar::Float) => each!(x, y => b(f(x) % f(y))),
+        (B::Rem, Scalar::Float) => each!(x, y => b(patina_compiler::consteval::float_rem(f(x), f(y)))),
         (B::Add, _) => each!(x, y => x.wrapping_add(y)),
         (B::Sub, _) => each!(x, y => x.wrapping_sub(y)),
         (B::Mul, _) => each!(x, y => x.wrapping_mul(y)),
