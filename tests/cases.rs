@@ -107,6 +107,16 @@ fn diagnostics_reference_is_current() {
             None => doc.push_str("\nThis code marks a compiler bug; no program should cause it.\n"),
         }
     }
+    doc.push_str(
+        "\n## Errors of the runtime and the command line\n\n\
+         Errors that are not about the program's text carry codes of their own (`patina_runtime::ERROR_CODES`); \
+         `patina` prints them as `error[E1006]: ...` and exits with the status in the table: 1 when the program is \
+         wrong or its GPU result disagrees, 2 for usage and input errors, 3 when the GPU fails or is missing, 4 for a \
+         bug in Patina. Compiler diagnostics (above) exit with 1.\n\n| code | meaning | exit status |\n| --- | --- | --- |\n",
+    );
+    for c in patina_runtime::ERROR_CODES {
+        doc.push_str(&format!("| {} | {} | {} |\n", c.code, c.summary, c.exit_status));
+    }
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/DIAGNOSTICS.md");
     if std::env::var_os("PATINA_BLESS").is_some() {
         std::fs::write(&path, &doc).expect("write docs/DIAGNOSTICS.md");

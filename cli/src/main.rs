@@ -314,6 +314,8 @@ enum Failure {
     Runtime(Error),
     /// The command line or an input was refused (exit 2).
     Usage(String),
+    /// A runtime error, with what the command line was doing first (`--set `).
+    In(&'static str, Error),
     /// What went wrong has been printed (diagnostics, a comparison); the exit status.
     Reported(u8),
 }
@@ -326,23 +328,10 @@ impl From<Error> for Failure {
 
 type Outcome = Result<(), Failure>;
 
-/// The exit status of a runtime error: 1 when the program is wrong or a
-/// render failed, 2 when an input, a file or the machine is.
-fn exit_status(e: &Error) -> u8 {
-    match e {
-        Error::Compile(_) | Error::Eval(_) | Error::Gpu(_) | Error::Internal(_) => 1,
-        Error::Directive { .. }
-        | Error::Io { .. }
-        | Error::Image(_)
-        | Error::UnboundTexture { .. }
-        | Error::Parameter(_)
-        | Error::Request(_)
-        | Error::NoAdapter(_)
-        | Error::Bake(_) => 2,
-    }
-}
+/// The code and exit status of a usage error (see `ERROR_CODES`).
+const USAGE: &str = "E1008";
 
-/// Prints a failure and returns its exit status.
+/// Prints a failure with its stable code and returns its exit status.
 fn report(f: Failure) -> ExitCode {
     match f {
         Failure::Runtime(Error::Compile(d)) => {
@@ -350,12 +339,16 @@ fn report(f: Failure) -> ExitCode {
             ExitCode::from(1)
         }
         Failure::Runtime(e) => {
-            say_err!("error: {e}");
-            ExitCode::from(exit_status(&e))
+            say_err!("error[{}]: {e}", e.code());
+            ExitCode::from(e.exit_status())
         }
         Failure::Usage(m) => {
-            say_err!("error: {m}");
+            say_err!("error[{USAGE}]: {m}");
             ExitCode::from(2)
+        }
+        Failure::In(context, e) => {
+            say_err!("error[{}]: {context}{e}", e.code());
+            ExitCode::from(e.exit_status())
         }
         Failure::Reported(code) => ExitCode::from(code),
     }
@@ -385,7 +378,7 @@ fn check(files: &[PathBuf], format: Format, emit: Option<CheckEmit>, color: Colo
             Ok(c) => c,
             Err(e) => {
                 // Report the other files too, then exit 2.
-                say_err!("error: {e}");
+                say_err!("error[{}]: {e}", e.code());
                 io_failed = true;
                 continue;
             }
@@ -448,7 +441,7 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Program, usize), Fail
         }
         None => program.default_entry(),
     };
-    let index = index.map_err(|e| Failure::Usage(e.to_string()))?;
+    let index = index?;
     Ok((program, index))
 }
 
@@ -472,7 +465,7 @@ fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&
             print_diagnostics(&d, color);
             Failure::Reported(1)
         }
-        e => Failure::Usage(e.to_string()),
+        e => Failure::Runtime(e),
     })? {
         Emitted::Text(t) => t.into_bytes(),
         Emitted::Spirv(words) => {
@@ -551,27 +544,23 @@ impl<'a> JobArgs<'a> {
 fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
     let (mut program, entry) = load_entry(a.path, a.entry)?;
     let (w, h, d) = parse_size(a.size, program.is_volume(entry))?;
-    let usage = |e: Error| match e {
-        Error::Compile(_) | Error::Internal(_) => Failure::Runtime(e),
-        e => Failure::Usage(e.to_string()),
-    };
     // Images named with `--bind` replace the declared ones and are not read twice.
-    program.bind_declared_except(&bind_names(a.binds)).map_err(usage)?;
-    let entry = if a.show { program.prepare(entry, &a.scene, w, h).map_err(usage)? } else { entry };
+    program.bind_declared_except(&bind_names(a.binds))?;
+    let entry = if a.show { program.prepare(entry, &a.scene, w, h)? } else { entry };
     let mut request = program.request_at(entry, w, h);
     request.depth = d;
     request.time = a.time;
     for s in a.sets {
         let (name, value) =
             s.split_once('=').ok_or_else(|| Failure::Usage(format!("--set takes NAME=VALUE, got `{s}`")))?;
-        program.set_text_for(&mut request, name.trim(), value).map_err(|e| Failure::Usage(format!("--set {e}")))?;
+        program.set_text_for(&mut request, name.trim(), value).map_err(|e| Failure::In("--set ", e))?;
     }
     for b in a.binds {
         let (name, file) =
             b.split_once('=').ok_or_else(|| Failure::Usage(format!("--bind takes NAME=FILE, got `{b}`")))?;
         program
             .bind_for(&mut request, name.trim(), Path::new(file))
-            .map_err(|e| Failure::Usage(format!("--bind {e}")))?;
+            .map_err(|e| Failure::In("--bind ", e))?;
     }
     Ok(Job { program, request })
 }
@@ -669,7 +658,7 @@ fn image_format(format: Option<ImageFormat>, output: &Path) -> Result<FileFormat
 }
 
 fn save(image: &Image, output: &Path, format: FileFormat) -> Outcome {
-    image.save(output, format).map_err(|e| Failure::Usage(e.to_string()))
+    image.save(output, format).map_err(Failure::Runtime)
 }
 
 /// The options of `patina render`.
@@ -727,7 +716,7 @@ fn bake(mut job_args: JobArgs<'_>, args: &BakeArgs) -> Outcome {
     let normal_map = args.channel.as_deref() == Some("normal");
     let color = job.program.output_is_color(entry);
     let format = match &args.format {
-        Some(f) => BakeFormat::from_name(f).map_err(|e| Failure::Usage(e.to_string()))?,
+        Some(f) => BakeFormat::from_name(f)?,
         None if args.ycocg => BakeFormat::Bc3,
         None => match ext.as_str() {
             "exr" => BakeFormat::Rgba32f,
@@ -883,8 +872,10 @@ fn doc(output: Option<&Path>) -> Outcome {
 fn adapters() -> Outcome {
     let found = patina_runtime::adapters();
     if found.is_empty() {
-        say_err!("no GPU adapter found (on Linux without a GPU, install Mesa's lavapipe: mesa-vulkan-drivers)");
-        return Err(Failure::Reported(1));
+        let e = Error::NoAdapter(
+            "no GPU adapter found (on Linux without a GPU, install Mesa's lavapipe: mesa-vulkan-drivers)".into(),
+        );
+        return Err(e.into());
     }
     for i in found {
         say_out!("{} ({:?}, {:?}): {} {}\n", i.name, i.device_type, i.backend, i.driver, i.driver_info);
@@ -942,6 +933,7 @@ fn diff(job_args: JobArgs<'_>, heatmap: Option<&Path>, json: bool) -> Outcome {
     if pass {
         Ok(())
     } else {
+        say_err!("error[E1102]: the GPU's image differs from the interpreter's beyond the tolerance");
         Err(Failure::Reported(1))
     }
 }
@@ -966,10 +958,7 @@ fn eval(job_args: Option<JobArgs<'_>>, at: &[String], expr: Option<&str>, json: 
             _ => return Err(Failure::Usage(format!("`{a}` is not a point: write U,V or U,V,W"))),
         }
     }
-    let results = job.program.eval_points(&job.request, &points).map_err(|e| match e {
-        Error::Eval(_) => Failure::Runtime(e),
-        e => Failure::Usage(e.to_string()),
-    })?;
+    let results = job.program.eval_points(&job.request, &points)?;
     for (p, r) in points.iter().zip(&results) {
         if json {
             say_out!("{}\n", serde_json::json!({ "at": p, "value": r }));
@@ -1031,10 +1020,15 @@ fn run(command: Command) -> Outcome {
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
+        Err(e) if !e.use_stderr() => {
+            // `--help` and `--version`.
             let _ = e.print();
-            return ExitCode::from(code);
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            let text = e.render().to_string();
+            say_err!("error[{USAGE}]: {}", text.trim_start_matches("error: ").trim_end());
+            return ExitCode::from(2);
         }
     };
     match run(cli.command) {

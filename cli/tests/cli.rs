@@ -97,7 +97,7 @@ fn missing_file_is_a_usage_error() {
     let out = patina(&["check", "/definitely/not/here.ptn"]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.starts_with("error: cannot read /definitely/not/here.ptn"), "{err}");
+    assert!(err.starts_with("error[E1002]: cannot read /definitely/not/here.ptn"), "{err}");
 }
 
 #[test]
@@ -426,8 +426,9 @@ fn without_an_adapter_gpu_is_an_error_and_auto_falls_back() {
             .unwrap()
     };
     let out = run("gpu");
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no GPU adapter found"));
+    // A missing GPU is the machine's fault, not the program's or the command line's.
+    assert_eq!(out.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("error[E1201]: no GPU adapter found"));
     let out = run("auto");
     assert_eq!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stderr).contains("note: rendering on the CPU"));
@@ -638,4 +639,44 @@ fn every_subcommand_and_flag_is_documented_in_cli_md() {
         }
     }
     assert!(missing.is_empty(), "docs/CLI.md does not document: {}", missing.join(", "));
+}
+
+/// Every message `patina` prints as an error carries a stable code, and the
+/// exit status says what kind of failure it was: 1 the program (or its
+/// comparison), 2 the command line or an input, 3 the GPU.
+#[test]
+fn every_error_has_a_code_and_its_kind_of_exit_status() {
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let bad = scratch("bad.ptn", b"texture t() -> float { 1 + }\n").display().to_string();
+    let fns = scratch("fns.ptn", b"fn f() -> float { 1.0 }\n").display().to_string();
+    let png = scratch("code.png", b"").display().to_string();
+    let cases: &[(&[&str], i32)] = &[
+        (&["check", &bad], 1),
+        (&["render", &marble, "--nope"], 2),
+        (&["render", &marble, "--size", "0", "-o", &png], 2),
+        (&["render", &marble, "--set", "warp=99", "-o", &png], 2),
+        (&["render", &marble, "--set", "nope=1", "-o", &png], 2),
+        (&["render", &marble, "--bind", "nope=x.png", "-o", &png], 2),
+        (&["render", &marble, "-o", "out.unknown"], 2),
+        (&["render", &marble, "--entry", "nope", "-o", &png], 2),
+        (&["compile", &fns, "--emit", "wgsl"], 2),
+        (&["compile", &marble, "--emit", "spirv"], 2),
+        (&["eval", &marble, "--at", "x"], 2),
+        (&["bake", &marble, "--format", "nope", "-o", &scratch("b.dds", b"").display().to_string()], 2),
+        (&["check", "/no/such/file.ptn"], 2),
+    ];
+    for (args, status) in cases {
+        let out = patina(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(*status), "{args:?}: {err}");
+        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+        assert!(!lines.is_empty(), "{args:?} printed no error: {err}");
+        for l in lines {
+            let code = l.strip_prefix("error[").and_then(|r| r.split_once(']')).map(|(c, _)| c);
+            let known = code.is_some_and(|c| {
+                patina_runtime::error_code(c).is_some() || patina_compiler::Code::ALL.iter().any(|k| k.as_str() == c)
+            });
+            assert!(known, "{args:?}: an error without a known code: {l}");
+        }
+    }
 }

@@ -113,6 +113,75 @@ impl std::fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// A stable code of the runtime's and the command line's errors: what it
+/// means and the exit status `patina` gives it. Compiler diagnostics have
+/// their own codes (`E0001`... and `W0001`..., in `patina_compiler::Code`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ErrorCode {
+    /// `E1001` and so on; never reused for another meaning.
+    pub code: &'static str,
+    /// What kind of failure it is.
+    pub summary: &'static str,
+    /// 1: the program is wrong or disagrees; 2: a usage or input error;
+    /// 3: the GPU failed or is missing; 4: a bug in Patina.
+    pub exit_status: u8,
+}
+
+const fn code(code: &'static str, summary: &'static str, exit_status: u8) -> ErrorCode {
+    ErrorCode { code, summary, exit_status }
+}
+
+/// Every code, in order.
+pub const ERROR_CODES: &[ErrorCode] = &[
+    code("E1001", "a `// KEY: value` directive whose value has the wrong form", 2),
+    code("E1002", "a file that cannot be read or written", 2),
+    code("E1003", "an image that cannot be decoded or breaks the image limits", 2),
+    code("E1004", "a texture parameter with no image bound", 2),
+    code("E1005", "a parameter name, type or value that is refused", 2),
+    code("E1006", "a request the backends cannot serve: an entry point, a size, a scene", 2),
+    code("E1007", "a texture that cannot be baked in the format asked for", 2),
+    code("E1008", "a command line that `patina` does not accept", 2),
+    code("E1101", "the interpreter stopped the program: it ran past its step budget", 1),
+    code("E1102", "the GPU's image differs from the interpreter's beyond the tolerance", 1),
+    code("E1201", "no GPU adapter could be opened", 3),
+    code("E1202", "the GPU reported an error (validation, out of memory, a lost device, a time limit)", 3),
+    code("E9999", "a bug in Patina: an invariant did not hold", 4),
+];
+
+/// The entry of [`ERROR_CODES`] for `code`.
+pub fn error_code(code: &str) -> Option<&'static ErrorCode> {
+    ERROR_CODES.iter().find(|c| c.code == code)
+}
+
+impl Error {
+    /// The stable code of this error; for [`Error::Compile`], the code of its
+    /// first error diagnostic.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Error::Compile(d) => d.list.iter().find(|x| x.is_error()).map_or("E9999", |x| x.code.as_str()),
+            Error::Directive { .. } => "E1001",
+            Error::Io { .. } => "E1002",
+            Error::Image(_) => "E1003",
+            Error::UnboundTexture { .. } => "E1004",
+            Error::Parameter(_) => "E1005",
+            Error::Request(_) => "E1006",
+            Error::Bake(_) => "E1007",
+            Error::Eval(_) => "E1101",
+            Error::NoAdapter(_) => "E1201",
+            Error::Gpu(_) => "E1202",
+            Error::Internal(_) => "E9999",
+        }
+    }
+
+    /// The exit status `patina` gives this error (see [`ErrorCode::exit_status`]).
+    pub fn exit_status(&self) -> u8 {
+        match self {
+            Error::Compile(_) => 1,
+            e => error_code(e.code()).map_or(4, |c| c.exit_status),
+        }
+    }
+}
+
 impl From<patina_compiler::directives::DirectiveError> for Error {
     fn from(e: patina_compiler::directives::DirectiveError) -> Error {
         Error::Directive { line: e.line, message: e.message }

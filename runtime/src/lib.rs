@@ -28,7 +28,7 @@ mod texture;
 pub use api::{adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value};
 pub use bake::{Baked, Format as BakeFormat, LevelReport, Options as BakeOptions};
 pub use compare::{compare, heatmap, Comparison, Tolerance, Worst, DEFAULT_TOLERANCE};
-pub use error::{Diagnostics, Error};
+pub use error::{error_code, Diagnostics, Error, ErrorCode, ERROR_CODES};
 pub use gpu::Timing;
 pub use render::{FileFormat, Image, Request, MAX_PIXELS, MAX_SIDE};
 pub use scene::SceneOptions;
