@@ -579,7 +579,14 @@ fn bake_writes_textures_reports_their_quality_and_refuses_bad_options() {
 #[test]
 fn the_gallery_readme_is_current() {
     let dir = repo().join("examples");
-    let out = Command::new(env!("CARGO_BIN_EXE_patina")).args(["gallery", "--markdown"]).arg(&dir).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_patina"))
+        .args(["gallery", "--markdown", "examples"])
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    // The page names the directory it was made from.
+    let elsewhere = patina(&["gallery", "--markdown", &dir.display().to_string()]);
+    assert!(String::from_utf8_lossy(&elsewhere.stdout).contains(&format!("`patina gallery {}`", dir.display())));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let current = std::fs::read_to_string(dir.join("README.md")).unwrap_or_default();
     assert!(
@@ -679,4 +686,26 @@ fn every_error_has_a_code_and_its_kind_of_exit_status() {
             assert!(known, "{args:?}: an error without a known code: {l}");
         }
     }
+}
+
+/// Papercuts a first-time user hit, each fixed.
+#[test]
+fn papercuts_of_a_first_time_user_stay_fixed() {
+    // An expression may start with a minus.
+    let out = patina(&["eval", "-e", "-7 % 3"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "-1");
+    // `--time` takes finite numbers only, as `--set` does.
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let png = scratch("nan.png", b"").display().to_string();
+    let out = patina(&["render", &marble, "--size", "8", "--time", "nan", "-o", &png]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a finite number"));
+    // A volume's levels are reported with three sides, down to 1x1x1.
+    let smoke = repo().join("examples/smoke.ptn").display().to_string();
+    let ktx = scratch("smoke.ktx2", b"").display().to_string();
+    let out = patina(&["bake", &smoke, "--size", "8", "--mips", "--format", "rgba8", "--report", "-o", &ktx]);
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(report.lines().last().is_some_and(|l| l.contains("1x1x1")), "{report}");
 }

@@ -205,10 +205,10 @@ pub(crate) fn bound_textures<'t>(
         };
         if t.shape != want {
             return Err(format!(
-                "texture parameter `{}` is a {} but the image bound to it is a {:?} texture",
+                "texture parameter `{}` is a {} but the image bound to it is a {}",
                 p.name,
                 kind.name(),
-                t.shape
+                t.shape.type_name()
             ));
         }
         if t.summed_area != p.color_space.is_summed_area() {
@@ -458,10 +458,11 @@ pub(crate) fn parse_value(module: &Module, ty: patina_compiler::tir::TypeId, tex
 
 /// The value of an expression with the standard library in scope, as
 /// `(type, text)`; an error holds the diagnostics. The expression's type is
-/// found by trying each value type in turn.
+/// found by trying each value type in turn, `int` first: as in the language, an
+/// integer literal nothing else decides is an `int` (`-7 % 3` is `-1`).
 pub(crate) fn eval_expression(expr: &str) -> Result<(String, String), Error> {
     const TYPES: &[&str] = &[
-        "float", "int", "uint", "bool", "vec2", "vec3", "vec4", "ivec2", "ivec3", "ivec4", "uvec2", "uvec3", "uvec4",
+        "int", "float", "uint", "bool", "vec2", "vec3", "vec4", "ivec2", "ivec3", "ivec4", "uvec2", "uvec3", "uvec4",
         "bvec2", "bvec3", "bvec4", "mat2", "mat3", "mat4",
     ];
     let prelude = "use std::math::*;\nuse std::noise::*;\nuse std::hash::*;\n";

@@ -31,6 +31,17 @@ pub enum Shape {
     D2Array,
 }
 
+impl Shape {
+    /// The language's name for a texture of this shape.
+    pub fn type_name(self) -> &'static str {
+        match self {
+            Shape::D2 => "texture2d",
+            Shape::D3 => "texture3d",
+            Shape::D2Array => "texture2d_array",
+        }
+    }
+}
+
 /// One mip level: `width x height x depth` texels, x fastest, then y (from the
 /// top), then z or the layer.
 #[derive(Clone, Debug, PartialEq)]

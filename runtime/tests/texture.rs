@@ -370,7 +370,7 @@ fn a_texture_of_the_wrong_shape_is_an_error() {
     let err = render_cpu(&m, &Request { textures: vec![(0, texture(2, 2))], ..Request::new(0, 4, 4) })
         .unwrap_err()
         .to_string();
-    assert!(err.contains("texture parameter `t` is a texture3d"), "{err}");
+    assert!(err.contains("texture parameter `t` is a texture3d but the image bound to it is a texture2d"), "{err}");
 }
 
 #[test]
