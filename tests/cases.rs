@@ -60,10 +60,11 @@ fn every_code_has_an_error_case() {
         let (source, _) = check_file(&f);
         covered.extend(expected_codes(&source));
     }
-    // E0005 needs a file over 1 MiB, so `oversized_source` generates its case.
+    // E0005 needs a file over 1 MiB and E0009 bytes that are not UTF-8, so
+    // `oversized_source` and `invalid_encoding` generate their cases.
     let missing: Vec<&str> = Code::ALL
         .iter()
-        .filter(|c| !matches!(c, Code::Internal | Code::SourceTooLarge))
+        .filter(|c| !matches!(c, Code::Internal | Code::SourceTooLarge | Code::InvalidEncoding))
         .map(|c| c.as_str())
         .filter(|c| !covered.contains(*c))
         .collect();
@@ -90,6 +91,14 @@ fn diagnostics_reference_is_current() {
         doc.push_str(&format!("\n## {}\n\n{}.\n", c.as_str(), capitalise(c.summary())));
         let example = cases.iter().find(|f| f.file_name().is_some_and(|n| n.to_string_lossy().starts_with(c.as_str())));
         match example {
+            None if *c == Code::InvalidEncoding => {
+                let comp = invalid_encoding_compilation();
+                doc.push_str(&format!(
+                    "\nA source file saved in Latin-1 instead of UTF-8, such as `{}`:\n\n```text\n{}```\n",
+                    String::from_utf8_lossy(LATIN1),
+                    comp.render()
+                ));
+            }
             None if *c == Code::SourceTooLarge => {
                 let comp = oversized_compilation();
                 doc.push_str(&format!(
@@ -154,6 +163,20 @@ fn precedence_table() {
     }
     assert!(count >= 20, "precedence table too small");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// A comment with a Latin-1 `é`.
+const LATIN1: &[u8] = b"texture t() -> float { 1.0 } // caf\xe9\n";
+
+fn invalid_encoding_compilation() -> patina_compiler::Compilation {
+    patina_compiler::check_bytes("latin1.ptn", LATIN1, &mut patina_compiler::NoModules)
+}
+
+#[test]
+fn invalid_encoding() {
+    let c = invalid_encoding_compilation();
+    assert_eq!(patina_tests::reported_codes(&c), vec!["E0009".to_string()]);
+    assert_eq!(c.diagnostics[0].primary.span.start, 35);
 }
 
 const OVERSIZED_LEN: usize = (1 << 20) + 1;

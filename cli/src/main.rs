@@ -563,9 +563,7 @@ fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
     for b in a.binds {
         let (name, file) =
             b.split_once('=').ok_or_else(|| Failure::Usage(format!("--bind takes NAME=FILE, got `{b}`")))?;
-        program
-            .bind_for(&mut request, name.trim(), Path::new(file))
-            .map_err(|e| Failure::In("--bind ", e))?;
+        program.bind_for(&mut request, name.trim(), Path::new(file)).map_err(|e| Failure::In("--bind ", e))?;
     }
     Ok(Job { program, request })
 }

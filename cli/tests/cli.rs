@@ -108,12 +108,14 @@ fn directory_is_a_usage_error() {
 }
 
 #[test]
-fn non_utf8_source_is_a_usage_error() {
+fn non_utf8_source_is_e0009_at_the_first_bad_byte() {
     let path = scratch("latin1.ptn", b"texture t() -> float { 1.0 } // caf\xe9\n");
     let out = patina(&["check", &path.display().to_string()]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("is not valid UTF-8 (first bad byte at offset 35)"), "{err}");
+    assert!(err.contains("error[E0009]: the file is not valid UTF-8: byte 35 starts a bad sequence"), "{err}");
+    // The span points at the bad byte: line 1, column 36.
+    assert!(err.contains("latin1.ptn:1:36"), "{err}");
 }
 
 #[test]

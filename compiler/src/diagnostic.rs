@@ -58,6 +58,7 @@ codes! {
     IdentifierTooLong = "E0006", Error, "an identifier is longer than the limit of 256 bytes";
     InvalidLiteral = "E0007", Error, "a number or colour literal that is malformed or out of range";
     TooManyParameters = "E0008", Error, "a function or entry point has more than 64 parameters";
+    InvalidEncoding = "E0009", Error, "a source file that is not valid UTF-8";
     UnknownName = "E0100", Error, "a name that is not defined in scope";
     UnknownType = "E0101", Error, "a type name that is not defined";
     UnknownModule = "E0102", Error, "a `use` of a module that neither the user nor the standard library has";
@@ -96,6 +97,7 @@ codes! {
     DefaultOrder = "E0226", Error, "a parameter without a default after one with a default";
     ConstEvalError = "E0227", Error, "a constant expression that cannot be evaluated, such as a division by zero";
     EmptyStruct = "E0228", Error, "a struct with no fields";
+    IndexOutOfBounds = "E0229", Error, "a constant index outside the array, vector or matrix it indexes";
     UnusedVariable = "W0001", Warning, "a local that is never read";
     UnreachableCode = "W0002", Warning, "a statement after `return`, `break` or `continue`";
     VarNeverAssigned = "W0003", Warning, "a `var` that is never assigned after its declaration";

@@ -17,7 +17,7 @@
 //! | `light` | `KIND[:key=value]...` | one light of the scene (repeatable) |
 //! | `ambient`, `background` | `R,G,B` | the scene's ambient light and background |
 //! | `channel` | a channel name | bake one channel of a material flat |
-//! | `expect` | `PROBE ~ VALUE` | a test case's expectation (read by the test harness) |
+//! | `expect` | codes (`E0200 W0001`) or `at(U, V) = VALUES +- TOL` | a test case's expectation (read by the test harness) |
 //!
 //! A key given twice keeps its last value, except `bind` (one line per
 //! texture), `light` (one line per light) and `expect`. The values are

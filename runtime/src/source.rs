@@ -27,8 +27,8 @@ fn io(path: &Path, message: String) -> Error {
     Error::Io { path: path.to_path_buf(), message }
 }
 
-/// Reads a source file: UTF-8, at most `MAX_SOURCE_LEN` bytes.
-fn read_source(path: &Path) -> Result<String, Error> {
+/// Reads a source file of at most `MAX_SOURCE_LEN` bytes.
+fn read_bytes(path: &Path) -> Result<Vec<u8>, Error> {
     let file = std::fs::File::open(path).map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?;
     let mut bytes = Vec::new();
     file.take(MAX_SOURCE_LEN as u64 + 1)
@@ -37,7 +37,12 @@ fn read_source(path: &Path) -> Result<String, Error> {
     if bytes.len() > MAX_SOURCE_LEN {
         return Err(io(path, format!("{} is larger than the limit of {MAX_SOURCE_LEN} bytes", path.display())));
     }
-    String::from_utf8(bytes).map_err(|e| {
+    Ok(bytes)
+}
+
+/// A user module's text: UTF-8, or an error that says where it is not.
+fn read_source(path: &Path) -> Result<String, Error> {
+    String::from_utf8(read_bytes(path)?).map_err(|e| {
         let at = e.utf8_error().valid_up_to();
         io(path, format!("{} is not valid UTF-8 (first bad byte at offset {at})", path.display()))
     })
@@ -46,8 +51,8 @@ fn read_source(path: &Path) -> Result<String, Error> {
 /// Checks the source file at `path` as `patina check` does, with user
 /// modules read from its directory. The result holds every diagnostic; an
 /// error value means the file could not be read at all (a missing file, a
-/// directory, bytes that are not UTF-8). A file over the size limit is a
-/// compilation with one E0005 diagnostic.
+/// directory). A file over the size limit is a compilation with one E0005
+/// diagnostic, one that is not UTF-8 one with E0009.
 pub fn check_file(path: &Path) -> Result<Compilation, Error> {
     let len = std::fs::metadata(path).map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?.len();
     if path.is_dir() {
@@ -56,8 +61,9 @@ pub fn check_file(path: &Path) -> Result<Compilation, Error> {
     if len > MAX_SOURCE_LEN as u64 {
         return Ok(Compilation::source_too_large(&path.display().to_string(), len));
     }
-    let text = read_source(path)?;
+    let bytes = read_bytes(path)?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
     let mut loader = FileLoader { dir };
-    Ok(patina_compiler::check(&path.display().to_string(), &text, &mut loader))
+    // Bytes that are not UTF-8 are a diagnostic (E0009) at the first bad byte.
+    Ok(patina_compiler::check_bytes(&path.display().to_string(), &bytes, &mut loader))
 }

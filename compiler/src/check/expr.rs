@@ -795,6 +795,33 @@ impl Checker {
             );
             return None;
         }
+        // A constant index must be in range, as in WGSL; a run-time index is clamped.
+        let len = match self.tir.ty(base.ty) {
+            Type::Array { len, .. } => Some(len),
+            Type::Vector { size, .. } | Type::Matrix { size } => Some(u32::from(size)),
+            _ => None,
+        };
+        let known = match crate::consteval::eval(&self.tir, &self.cur.func, index.id) {
+            Ok(ConstValue::Int(i)) => Some(i64::from(i)),
+            Ok(ConstValue::Uint(u)) => Some(i64::from(u)),
+            _ => None,
+        };
+        if let (Some(len), Some(k)) = (len, known) {
+            if k < 0 || k >= i64::from(len) {
+                let tn = self.type_name(base.ty);
+                self.error(
+                    Diagnostic::new(
+                        Code::IndexOutOfBounds,
+                        file,
+                        index.span,
+                        format!("index {k} is out of bounds for `{tn}`"),
+                    )
+                    .with_label(format!("the valid indices are 0 to {}", i64::from(len) - 1))
+                    .with_secondary(file, base.span, format!("this is `{tn}`")),
+                );
+                return None;
+            }
+        }
         let id = self.push_expr(Expr::Index { base: base.id, index: index.id }, elem, span);
         Some(Typed { id, ty: elem, abs: None, span })
     }

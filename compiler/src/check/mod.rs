@@ -109,6 +109,32 @@ pub fn check(root_name: &str, root_text: &str, loader: &mut dyn ModuleLoader) ->
     Compilation { sources: c.sources, module: c.tir, diagnostics: c.diags }
 }
 
+/// [`check`] of a file's bytes: text that is not UTF-8 is one E0009
+/// diagnostic at the first bad byte (shown against the text with each bad
+/// sequence replaced), and nothing is checked.
+pub fn check_bytes(root_name: &str, bytes: &[u8], loader: &mut dyn ModuleLoader) -> Compilation {
+    match std::str::from_utf8(bytes) {
+        Ok(text) => check(root_name, text, loader),
+        Err(e) => {
+            let at = e.valid_up_to();
+            let bad = e.error_len().unwrap_or(bytes.len() - at).max(1);
+            let mut sources = SourceMap::new();
+            let text = String::from_utf8_lossy(bytes).into_owned();
+            // The replacement character is three bytes where the bad sequence was `bad`.
+            let file = sources.add(root_name, text);
+            let d = Diagnostic::new(
+                Code::InvalidEncoding,
+                file,
+                Span::new(at, at + 3),
+                format!("the file is not valid UTF-8: byte {at} starts a bad sequence of {bad} byte(s)"),
+            )
+            .with_label("not UTF-8")
+            .with_note("save the file as UTF-8");
+            Compilation { sources, module: tir::Module::default(), diagnostics: vec![d] }
+        }
+    }
+}
+
 pub(crate) type ModIdx = usize;
 
 /// What a name in module scope refers to.
