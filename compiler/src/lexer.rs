@@ -304,12 +304,16 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
                 doc.push_str(line.trim_end());
             }
             Ok(Tok::BadNumber(text)) => {
+                let whole = text.strip_suffix('.').filter(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()));
                 let note = if text.contains('_') {
-                    "digit separators such as `1_000` are not supported"
+                    "digit separators such as `1_000` are not supported".to_string()
+                } else if let Some(digits) = whole {
+                    format!("write `{digits}.0`: a float literal has digits on both sides of the point")
                 } else if text.contains('.') {
                     "a float literal has digits on both sides of the point and no suffix, such as `1.5` or `2.5e-3`"
+                        .to_string()
                 } else {
-                    "write integers as `42`, `0xff` or `7u`, and floats as `1.5` or `1e3`"
+                    "write integers as `42`, `0xff` or `7u`, and floats as `1.5` or `1e3`".to_string()
                 };
                 diags.push(
                     Diagnostic::new(Code::InvalidLiteral, file, span, format!("malformed number `{text}`"))
@@ -381,5 +385,38 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
             }
         }
     }
+    merge_trailing_points(file, &mut out.tokens, diags);
     out
+}
+
+/// `2.` written for `2.0`: an integer, then a point right after it, then
+/// neither a second point (`0..8`) nor a name (`v.x`). Logos has no
+/// lookahead, so the pair is found here; it becomes one malformed number.
+fn merge_trailing_points(file: FileId, tokens: &mut Vec<(usize, Tok<'_>, usize)>, diags: &mut Vec<Diagnostic>) {
+    let mut i = 0;
+    while i + 1 < tokens.len() {
+        let (start, end) = (tokens[i].0, tokens[i + 1].2);
+        let next_glued = |k: usize| tokens.get(k).is_some_and(|t| t.0 == tokens[k - 1].2);
+        let trailing = matches!(tokens[i].1, Tok::Int(d) if d.bytes().all(|b| b.is_ascii_digit()))
+            && matches!(tokens[i + 1].1, Tok::Dot)
+            && tokens[i + 1].0 == tokens[i].2
+            && !(next_glued(i + 2) && matches!(tokens[i + 2].1, Tok::Ident(_) | Tok::Dot | Tok::DotDot));
+        if trailing {
+            let Tok::Int(digits) = tokens[i].1 else { unreachable!("matched above") };
+            diags.push(
+                Diagnostic::new(
+                    Code::InvalidLiteral,
+                    file,
+                    Span::new(start, end),
+                    format!("malformed number `{digits}.`"),
+                )
+                .with_label("not a number")
+                .with_note(format!("write `{digits}.0`: a float literal has digits on both sides of the point")),
+            );
+            // A valid number stands in, so the parser does not report the same place again.
+            tokens[i].2 = end;
+            tokens.remove(i + 1);
+        }
+        i += 1;
+    }
 }

@@ -307,6 +307,30 @@ impl Checker {
     }
 
     fn unknown_name(&mut self, name: &str, span: Span) {
+        // Names from other shading languages, and what Patina calls them.
+        const FOREIGN: &[(&str, &str)] = &[
+            ("mod", "Patina writes it `x % y` (`x - y * trunc(x / y)`); GLSL's `mod` is `x - y * floor(x / y)`, and `fract(x)` for y = 1"),
+            ("fmod", "Patina writes it `x % y` (`x - y * trunc(x / y)`)"),
+            ("lerp", "Patina calls it `mix(a, b, t)`"),
+            ("frac", "Patina calls it `fract(x)`"),
+            ("rsqrt", "Patina calls it `inverseSqrt(x)`"),
+            ("inversesqrt", "Patina calls it `inverseSqrt(x)`"),
+            ("atan2f", "Patina calls it `atan2(y, x)`"),
+            ("ddx", "Patina calls it `dx(x)`"),
+            ("ddy", "Patina calls it `dy(x)`"),
+            ("dFdx", "Patina calls it `dx(x)`"),
+            ("dFdy", "Patina calls it `dy(x)`"),
+            ("dpdx", "Patina calls it `dx(x)`"),
+            ("dpdy", "Patina calls it `dy(x)`"),
+            ("texture2D", "sample images with `tex::sample(img, uv)` (`use tex::*;`)"),
+        ];
+        if let Some((_, hint)) = FOREIGN.iter().find(|(n, _)| *n == name) {
+            let d = Diagnostic::new(Code::UnknownName, self.cur_file(), span, format!("unknown name `{name}`"))
+                .with_label("not found in this scope")
+                .with_note(hint.to_string());
+            self.error(d);
+            return;
+        }
         let mut candidates: Vec<String> = self.cur.scopes.iter().flatten().map(|(n, _, _)| n.clone()).collect();
         candidates.extend(self.modules[self.cur.module].scope.keys().cloned());
         candidates.extend(BuiltinInput::ALL.iter().map(|b| b.name().to_string()));
@@ -423,6 +447,15 @@ impl Checker {
             if self.tir.ty(target).components() == self.tir.ty(t.ty).components() && ws != fs {
                 d = d.with_note(format!("convert it explicitly with `{want}(...)`"));
             }
+        }
+        match (self.tir.ty(target), self.tir.ty(t.ty)) {
+            (Type::Vector { size: 3, scalar: Scalar::Float }, Type::Scalar(Scalar::Float)) => {
+                d = d.with_note("`color` is `vec3`: a grey of that value is `color(x)` (or `vec3(x)`)");
+            }
+            (Type::Vector { size, scalar }, Type::Scalar(s)) if scalar == s => {
+                d = d.with_note(format!("a `{want}` with every component equal to it is `{want}(x)`; size {size}"));
+            }
+            _ => {}
         }
         self.error(d);
         None
@@ -1356,6 +1389,9 @@ impl Checker {
             )
             .with_label("no matching overload")
         };
+        if fun == Intrinsic::Atan && args.len() == 2 {
+            d = d.with_note("the angle of the point (x, y) is `atan2(y, x)`");
+        }
         for ov in def.overloads {
             let params: Vec<&str> = ov.params.iter().map(|p| pat_name(*p)).collect();
             d = d.with_note(format!(
