@@ -195,7 +195,8 @@ enum Command {
         at: Vec<String>,
         #[command(flatten)]
         inputs: Inputs,
-        /// Evaluate this expression, with the standard library in scope (`perlin(...)` or `noise::perlin(...)`).
+        /// Evaluate this expression, with the standard library in scope: `perlin(...)`, `noise::perlin(...)`,
+        /// `colors::linear_to_srgb(...)` (every module by name, `color` as `colors`; math, noise and hash also unqualified).
         #[arg(short = 'e', long = "expr", allow_hyphen_values = true)]
         expr: Option<String>,
         /// Print JSON.

@@ -697,6 +697,12 @@ fn papercuts_of_a_first_time_user_stay_fixed() {
     let out = patina(&["eval", "-e", "-7 % 3"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "-1");
+    // Qualified names work in `-e`, and positions point into the expression.
+    let out = patina(&["eval", "-e", "noise::perlin(vec2(0.5)) * 0.0"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = patina(&["eval", "-e", "1.0 + true"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("<expr>:1:1") && err.contains("1 │ 1.0 + true"), "{err}");
     // `--time` takes finite numbers only, as `--set` does.
     let marble = repo().join("examples/marble.ptn").display().to_string();
     let png = scratch("nan.png", b"").display().to_string();

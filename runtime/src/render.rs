@@ -465,10 +465,17 @@ pub(crate) fn eval_expression(expr: &str) -> Result<(String, String), Error> {
         "int", "float", "uint", "bool", "vec2", "vec3", "vec4", "ivec2", "ivec3", "ivec4", "uvec2", "uvec3", "uvec4",
         "bvec2", "bvec3", "bvec4", "mat2", "mat3", "mat4",
     ];
-    let prelude = "use std::math::*;\nuse std::noise::*;\nuse std::hash::*;\n";
+    // Every module by name (`noise::perlin`; `color` is also a type, so its module is
+    // `colors::linear_to_srgb`), and math, noise and hash unqualified too.
+    let mut prelude: String = patina_stdlib::MODULES
+        .iter()
+        .map(|(m, _)| if *m == "color" { "use std::color as colors;\n".into() } else { format!("use std::{m};\n") })
+        .collect();
+    prelude.push_str("use std::math::*;\nuse std::noise::*;\nuse std::hash::*;\n");
     let mut first: Option<crate::error::Diagnostics> = None;
     for ty in TYPES {
-        let src = format!("{prelude}fn eval_expression() -> {ty} {{\n    {expr}\n}}\n");
+        let head = format!("{prelude}fn eval_expression() -> {ty} {{\n    ");
+        let src = format!("{head}{expr}\n}}\n");
         let c = patina_compiler::check("<expr>", &src, &mut patina_compiler::NoModules);
         if !c.has_errors() {
             let (fid, f) = c
@@ -483,9 +490,8 @@ pub(crate) fn eval_expression(expr: &str) -> Result<(String, String), Error> {
         }
         let only_type_mismatch =
             c.diagnostics.iter().filter(|d| d.is_error()).all(|d| d.code == patina_compiler::Code::TypeMismatch);
-        if !only_type_mismatch || first.is_none() {
-            let d = crate::error::Diagnostics { sources: c.sources.clone(), list: c.diagnostics.clone() };
-            first.get_or_insert(d);
+        if first.is_none() {
+            first = Some(in_expression(c, head.len(), expr));
         }
         if !only_type_mismatch {
             break;
@@ -495,4 +501,31 @@ pub(crate) fn eval_expression(expr: &str) -> Result<(String, String), Error> {
         Some(d) => Err(Error::Compile(Box::new(d))),
         None => Err(Error::Internal("no expression type was tried".into())),
     }
+}
+
+/// The diagnostics of the wrapper `eval_expression` checks, with their
+/// positions in the expression itself (`offset` is where it starts in the
+/// wrapper); a position outside it points at the whole expression.
+fn in_expression(c: patina_compiler::Compilation, offset: usize, expr: &str) -> crate::error::Diagnostics {
+    use patina_compiler::span::{FileId, SourceFile, Span};
+    let root = FileId(0);
+    let shift = |l: &mut patina_compiler::diagnostic::Label| {
+        if l.file != root {
+            return;
+        }
+        let (start, end) = (l.span.start as usize, l.span.end as usize);
+        l.span = if start >= offset && end <= offset + expr.len() {
+            Span::new(start - offset, end - offset)
+        } else {
+            Span::new(0, expr.len())
+        };
+    };
+    let mut list = c.diagnostics;
+    for d in &mut list {
+        shift(&mut d.primary);
+        d.secondary.iter_mut().for_each(shift);
+    }
+    let mut sources = c.sources;
+    sources.replace(root, SourceFile::new("<expr>", expr));
+    crate::error::Diagnostics { sources, list }
 }
