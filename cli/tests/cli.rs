@@ -709,8 +709,16 @@ fn papercuts_of_a_first_time_user_stay_fixed() {
     let out = patina(&["render", &marble, "--size", "8", "--time", "nan", "-o", &png]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a finite number"));
-    // A volume's levels are reported with three sides, down to 1x1x1.
+    // One-component results are greyscale PNGs, 8 and 16 bit; colour stays RGBA.
     let smoke = repo().join("examples/smoke.ptn").display().to_string();
+    for (format, want) in [("png", image::ColorType::L8), ("png16", image::ColorType::L16)] {
+        let out = patina(&["render", &smoke, "--size", "8x8x4", "--format", format, "-o", &png]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(image::open(&png).unwrap().color(), want, "{format}");
+    }
+    assert!(patina(&["render", &marble, "--size", "8", "-o", &png]).status.success());
+    assert_eq!(image::open(&png).unwrap().color(), image::ColorType::Rgba8);
+    // A volume's levels are reported with three sides, down to 1x1x1.
     let ktx = scratch("smoke.ktx2", b"").display().to_string();
     let out = patina(&["bake", &smoke, "--size", "8", "--mips", "--format", "rgba8", "--report", "-o", &ktx]);
     let report = String::from_utf8_lossy(&out.stdout);

@@ -181,5 +181,5 @@ pub fn heatmap(cpu: &Image, gpu: &Image, t: &Tolerance) -> Image {
             [r, g, g * g, 1.0]
         })
         .collect();
-    Image { width: cpu.width, height: cpu.height, depth: cpu.depth, pixels, is_color: false }
+    Image { width: cpu.width, height: cpu.height, depth: cpu.depth, pixels, is_color: false, components: 3 }
 }

@@ -483,7 +483,10 @@ pub fn render(gpu: &Gpu, module: &Module, p: &Pipeline, r: &Request) -> Result<(
             rows = even(((f64::from(band) * scale) as u32).min(cap_rows));
         }
     }
-    Ok((Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color }, timing))
+    let components = interp::words(module, ep.output);
+    let image =
+        Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color, components };
+    Ok((image, timing))
 }
 
 /// The GPU texture for bound texture `t`: the one uploaded before while `t`

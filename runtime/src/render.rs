@@ -80,12 +80,17 @@ pub struct Image {
     pub pixels: Vec<[f32; 4]>,
     /// The output is colour (linear RGB) rather than data.
     pub is_color: bool,
+    /// The components the entry point returns, 1 to 4 (the pixels are
+    /// widened to RGBA as the GPU's render target is). PNGs of one component
+    /// are greyscale.
+    pub components: u32,
 }
 
 /// File formats an [`Image`] can be written in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FileFormat {
-    /// 8 bits per channel; colour is sRGB-encoded, data clamped to 0..1.
+    /// 8 bits per channel; colour is sRGB-encoded, data clamped to 0..1. A
+    /// one-component output is a greyscale PNG, the others RGBA.
     Png,
     /// 16 bits per channel, encoded as `Png`.
     Png16,
@@ -146,6 +151,20 @@ impl Image {
             }
         };
         let result = match format {
+            FileFormat::Png if self.components == 1 => {
+                let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
+                let bytes = v.chunks_exact(4).map(|p| p[0] as u8).collect();
+                image::GrayImage::from_raw(w, h, bytes)
+                    .ok_or("image size overflow")?
+                    .save_with_format(path, image::ImageFormat::Png)
+            }
+            FileFormat::Png16 if self.components == 1 => {
+                let (w, h, v) = self.grid(|x, a| (display(x, a) * 65535.0).round());
+                let words = v.chunks_exact(4).map(|p| p[0] as u16).collect();
+                image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, words)
+                    .ok_or("image size overflow")?
+                    .save_with_format(path, image::ImageFormat::Png)
+            }
             FileFormat::Png => {
                 let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
                 let bytes = v.iter().map(|x| *x as u8).collect();
@@ -306,7 +325,8 @@ pub(crate) fn render_cpu_with_progress(
             Ok(())
         });
     result?;
-    Ok(Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color })
+    let components = out_words as u32;
+    Ok(Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color, components })
 }
 
 /// Evaluates an entry point at given points: `uv` for a texture, `(u, v, w)`
