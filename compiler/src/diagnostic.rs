@@ -98,6 +98,7 @@ codes! {
     ConstEvalError = "E0227", Error, "a constant expression that cannot be evaluated, such as a division by zero";
     EmptyStruct = "E0228", Error, "a struct with no fields";
     IndexOutOfBounds = "E0229", Error, "a constant index outside the array, vector or matrix it indexes";
+    LocalArrayTooLarge = "E0230", Error, "a local array of more than 256 values (GPUs spill them to slow memory)";
     UnusedVariable = "W0001", Warning, "a local that is never read";
     UnreachableCode = "W0002", Warning, "a statement after `return`, `break` or `continue`";
     VarNeverAssigned = "W0003", Warning, "a `var` that is never assigned after its declaration";

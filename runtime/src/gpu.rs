@@ -27,6 +27,10 @@ use std::time::Instant;
 
 /// The time one submission should take.
 pub const BAND_SECONDS: f64 = 0.1;
+/// The longest one submission may take before the render fails (E1202) instead of
+/// waiting on: real drivers reset a device after about two seconds, and lavapipe,
+/// which does not, must not hang `patina` on a program it cannot run.
+pub const SUBMISSION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
 /// Most pixels in one band, which bounds the target and readback buffers (64 MiB each).
 const MAX_BAND_PIXELS: u64 = 1 << 22;
 const BYTES_PER_PIXEL: u32 = 16;
@@ -635,7 +639,17 @@ fn read_band(gpu: &Gpu, readback: &wgpu::Buffer, width: u32, rows: u32, out: &mu
     readback.slice(..len).map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| format!("waiting for the GPU: {e}"))?;
+    // A band takes about BAND_SECONDS; one that takes far longer is a program this GPU
+    // cannot run in reasonable time, which must not hang the caller.
+    let wait = wgpu::PollType::Wait { submission_index: None, timeout: Some(SUBMISSION_TIMEOUT) };
+    gpu.device.poll(wait).map_err(|e| match e {
+        wgpu::PollError::Timeout => format!(
+            "the GPU did not finish a band of {rows} rows within the limit of {} s: the program is too slow \
+             for this GPU (render a smaller image, or simplify the program)",
+            SUBMISSION_TIMEOUT.as_secs()
+        ),
+        e => format!("waiting for the GPU: {e}"),
+    })?;
     gpu.health("rendering")?;
     match rx.recv() {
         Ok(Ok(())) => {}

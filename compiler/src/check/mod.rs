@@ -1781,6 +1781,27 @@ impl Checker {
         state.func
     }
 
+    /// The 32-bit values a value of type `ty` is made of.
+    pub(crate) fn words_of(&self, ty: TypeId) -> u64 {
+        match self.tir.ty(ty) {
+            Type::Scalar(_) => 1,
+            Type::Vector { size, .. } => u64::from(size),
+            Type::Matrix { size } => u64::from(size) * u64::from(size),
+            Type::Array { base, len } => u64::from(len).saturating_mul(self.words_of(base)),
+            Type::Struct(s) => self.tir.structs[s].fields.iter().map(|f| self.words_of(f.ty)).sum(),
+            _ => 1,
+        }
+    }
+
+    /// Whether a value of type `ty` holds an array.
+    pub(crate) fn has_array(&self, ty: TypeId) -> bool {
+        match self.tir.ty(ty) {
+            Type::Array { .. } => true,
+            Type::Struct(s) => self.tir.structs[s].fields.iter().any(|f| self.has_array(f.ty)),
+            _ => false,
+        }
+    }
+
     pub(crate) fn new_local(&mut self, name: &str, ty: TypeId, kind: tir::LocalKind, span: Span) -> LocalId {
         let l = self.cur.func.locals.append(tir::Local { name: name.to_string(), ty, kind }, span);
         self.cur.local_spans.push(span);

@@ -7,6 +7,11 @@ use crate::diagnostic::{Code, Diagnostic};
 use crate::span::Span;
 use crate::tir::{self, Access, Expr, LocalKind, Place, Scalar, Stmt, Type, TypeId};
 
+/// The most 32-bit values a local (`let` or `var`) holding arrays may have: GPUs keep
+/// locals in registers, and lavapipe took 15 s for an 8 x 8 render with 1024 of them
+/// (0.65 s with 256).
+pub const MAX_LOCAL_ARRAY_WORDS: u64 = 256;
+
 /// Whether a block yields a value: a tail expression, or a last statement
 /// that is an `if`/block whose branches yield one.
 pub(crate) fn block_has_value(b: &ast::Block) -> bool {
@@ -387,6 +392,30 @@ impl Checker {
                     return;
                 }
                 let kind = if *mutable { LocalKind::Var } else { LocalKind::Let };
+                let words = self.words_of(ty);
+                if self.has_array(ty) && words > MAX_LOCAL_ARRAY_WORDS {
+                    let tn = self.type_name(ty);
+                    self.error(
+                        Diagnostic::new(
+                            Code::LocalArrayTooLarge,
+                            file,
+                            name.span,
+                            format!(
+                                "`{}` holds {words} values, more than the limit of {MAX_LOCAL_ARRAY_WORDS} for a local array",
+                                name.name
+                            ),
+                        )
+                        .with_label(format!("this is `{tn}`"))
+                        .with_note(
+                            "GPUs keep local arrays in registers and spill large ones to slow scratch memory; \
+                             a render can then take minutes (or reset the device)",
+                        )
+                        .with_note(
+                            "read-only data can be a `const` table at module scope, large data an image texture",
+                        ),
+                    );
+                    // The local is still declared, so its uses report nothing more.
+                }
                 let l = self.new_local(&name.name, ty, kind, name.span);
                 if let Some(init) = init {
                     self.emit(Stmt::Init { local: l, value: init }, s.span);
