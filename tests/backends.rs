@@ -8,9 +8,8 @@
 
 use patina_compiler::back::{self, Output, Target};
 use patina_compiler::naga;
-use patina_tests::{cases_dir, check_file, ptn_files};
+use patina_tests::{cases_dir, check_file, ptn_files, tool};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn programs() -> Vec<PathBuf> {
     let mut files = ptn_files(&cases_dir().join("ok"));
@@ -28,21 +27,6 @@ fn scratch_dir() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("patina-backends-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir
-}
-
-/// Runs an external validator, failing with an install hint when it is missing.
-fn tool(name: &str, args: &[&str], package: &str) -> Result<(), String> {
-    match Command::new(name).args(args).output() {
-        Ok(out) if out.status.success() => Ok(()),
-        Ok(out) => Err(format!(
-            "{name} rejected it:\n{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        )),
-        Err(e) => {
-            panic!("{name} is needed by the test suite ({e}); install the Debian package `{package}` (.ci/run does)")
-        }
-    }
 }
 
 struct Compiled {

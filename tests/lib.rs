@@ -1,6 +1,8 @@
 //! Helpers for the workspace tests: loading the case corpus and rendering a
 //! case's result the way a user sees it.
 
+pub mod gen;
+
 use patina_compiler::{Compilation, ModuleLoader};
 use std::path::{Path, PathBuf};
 
@@ -171,4 +173,19 @@ pub fn expectations(source: &str) -> Result<Vec<Expectation>, String> {
         out.push(Expectation { at, value, tolerance, line: line.trim().to_string() });
     }
     Ok(out)
+}
+
+/// Runs an external validator, failing with an install hint when it is missing.
+pub fn tool(name: &str, args: &[&str], package: &str) -> Result<(), String> {
+    match std::process::Command::new(name).args(args).output() {
+        Ok(out) if out.status.success() => Ok(()),
+        Ok(out) => Err(format!(
+            "{name} rejected it:\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )),
+        Err(e) => {
+            panic!("{name} is needed by the test suite ({e}); install the Debian package `{package}` (.ci/run does)")
+        }
+    }
 }

@@ -116,6 +116,8 @@ struct FnBuilder<'a> {
     vars: HashMap<tir::LocalId, Handle<naga::LocalVariable>>,
     /// Per statement: tir expression to naga expression.
     memo: HashMap<ExprId, Handle<naga::Expression>>,
+    /// Whether a naga expression is built from literals and constants only.
+    constant: HashMap<Handle<naga::Expression>, bool>,
     blocks: Vec<naga::Block>,
 }
 
@@ -164,6 +166,59 @@ impl FnBuilder<'_> {
 
     fn literal(&mut self, l: naga::Literal) -> Handle<naga::Expression> {
         self.append(naga::Expression::Literal(l), Span::UNDEFINED)
+    }
+
+    /// Whether naga expression `h` is built from literals and constants only,
+    /// so that WGSL evaluates it when the shader is created.
+    fn is_constant(&mut self, h: Handle<naga::Expression>) -> bool {
+        if let Some(&known) = self.constant.get(&h) {
+            return known;
+        }
+        use naga::Expression as E;
+        let operands: Vec<Handle<naga::Expression>> = match &self.func.expressions[h] {
+            E::Literal(_) | E::Constant(_) | E::ZeroValue(_) => Vec::new(),
+            E::Compose { components, .. } => components.clone(),
+            E::Splat { value, .. } => vec![*value],
+            E::Swizzle { vector, .. } => vec![*vector],
+            E::AccessIndex { base, .. } => vec![*base],
+            E::Access { base, index } => vec![*base, *index],
+            E::Unary { expr, .. } | E::As { expr, .. } => vec![*expr],
+            E::Binary { left, right, .. } => vec![*left, *right],
+            E::Select { condition, accept, reject } => vec![*condition, *accept, *reject],
+            E::Relational { argument, .. } => vec![*argument],
+            E::Math { arg, arg1, arg2, arg3, .. } => [Some(*arg), *arg1, *arg2, *arg3].into_iter().flatten().collect(),
+            _ => {
+                self.constant.insert(h, false);
+                return false;
+            }
+        };
+        let known = operands.into_iter().all(|o| self.is_constant(o));
+        self.constant.insert(h, known);
+        known
+    }
+
+    /// `h`, the lowering of the first operand of an operation on `operands`,
+    /// read back from a function-local variable when every operand is
+    /// constant. WGSL evaluates an operation on constants when the shader is
+    /// created and refuses one whose result overflows or leaves a built-in's
+    /// domain (`length(vec2(1e30))`, `clamp` of constants with low > high,
+    /// `log2(-1.0)`), where Patina evaluates it when it runs, like any other;
+    /// a value read from a `var` is not a constant in WGSL, so the WGSL means
+    /// what the SPIR-V does.
+    fn runtime_operand(
+        &mut self,
+        operands: &[Handle<naga::Expression>],
+        h: Handle<naga::Expression>,
+        ty: Handle<naga::Type>,
+        sp: Span,
+    ) -> Handle<naga::Expression> {
+        if operands.is_empty() || !operands.iter().all(|o| self.is_constant(*o)) {
+            return h;
+        }
+        let var = self.func.local_variables.append(naga::LocalVariable { name: None, ty, init: None }, sp);
+        let pointer = self.append(naga::Expression::LocalVariable(var), sp);
+        self.push(naga::Statement::Store { pointer, value: h }, sp);
+        self.append(naga::Expression::Load { pointer }, sp)
     }
 }
 
@@ -329,6 +384,7 @@ impl<'a> Lowerer<'a> {
             values: HashMap::default(),
             vars: HashMap::default(),
             memo: HashMap::default(),
+            constant: HashMap::default(),
             blocks: vec![naga::Block::new()],
         };
         for (i, &p) in f.params.iter().enumerate() {
@@ -775,6 +831,13 @@ impl<'a> Lowerer<'a> {
             },
             Expr::Unary { op, arg } => {
                 let a = self.expr(b, env, *arg);
+                // The negation of a literal is a literal; of a constant expression, it may overflow.
+                let a = if matches!(f.exprs[*arg], Expr::Literal(_)) {
+                    a
+                } else {
+                    let t = self.ty(f.expr_type(*arg));
+                    b.runtime_operand(&[a], a, t, sp)
+                };
                 let op = match op {
                     UnaryOp::Neg => naga::UnaryOperator::Negate,
                     UnaryOp::Not => naga::UnaryOperator::LogicalNot,
@@ -836,6 +899,19 @@ impl<'a> Lowerer<'a> {
             }
             Expr::Convert { value, to } => {
                 let v = self.expr(b, env, *value);
+                // Only a float constant out of an integer's range fails to convert in WGSL.
+                let safe = match (&f.exprs[*value], to) {
+                    (Expr::Literal(tir::Literal::Float(x)), Scalar::Int) => x.abs() < 2.1e9,
+                    (Expr::Literal(tir::Literal::Float(x)), Scalar::Uint) => (0.0..4.2e9).contains(x),
+                    (Expr::Literal(_), _) => true,
+                    _ => !matches!(self.tir.ty(f.expr_type(*value)).scalar(), Some(Scalar::Float)),
+                };
+                let v = if safe {
+                    v
+                } else {
+                    let t = self.ty(f.expr_type(*value));
+                    b.runtime_operand(&[v], v, t, sp)
+                };
                 let s = sc(*to);
                 b.append(naga::Expression::As { expr: v, kind: s.kind, convert: Some(s.width) }, sp)
             }
@@ -966,6 +1042,8 @@ impl<'a> Lowerer<'a> {
         let lt = f.expr_type(left);
         let l = self.expr(b, env, left);
         let r = self.expr(b, env, right);
+        let lty = self.ty(lt);
+        let l = b.runtime_operand(&[l, r], l, lty, sp);
         let scalar = self.tir.ty(lt).scalar();
         let nop = match op {
             BinaryOp::Add => B::Add,
@@ -1070,7 +1148,22 @@ impl<'a> Lowerer<'a> {
         use naga::MathFunction as M;
         let f = b.src;
         // The checker has widened scalars that apply to every component (`Pat::Each`) to vectors.
-        let a: Vec<Handle<naga::Expression>> = args.iter().map(|x| self.expr(b, env, *x)).collect();
+        let mut a: Vec<Handle<naga::Expression>> = args.iter().map(|x| self.expr(b, env, *x)).collect();
+        let all_constant = !a.is_empty() && a.clone().into_iter().all(|h| b.is_constant(h));
+        if let (Some(first), false) = (args.first(), fun.is_texture()) {
+            let t = self.ty(f.expr_type(*first));
+            a[0] = b.runtime_operand(&a.clone(), a[0], t, sp);
+        }
+        // WGSL also refuses constant edges in the wrong order, whatever the value.
+        let edges = match fun {
+            Intrinsic::Clamp => Some(1),
+            Intrinsic::Smoothstep => Some(0),
+            _ => None,
+        };
+        if let Some(k) = edges.filter(|_| args.len() == 3 && !all_constant) {
+            let t = self.ty(f.expr_type(args[k]));
+            a[k] = b.runtime_operand(&a[k..k + 2], a[k], t, sp);
+        }
         let math = |b: &mut FnBuilder<'_>, fun: M, a: &[Handle<naga::Expression>]| {
             b.append(
                 naga::Expression::Math {
