@@ -35,7 +35,9 @@ pub const SUBMISSION_TIMEOUT: std::time::Duration = std::time::Duration::from_se
 const MAX_BAND_PIXELS: u64 = 1 << 22;
 const BYTES_PER_PIXEL: u32 = 16;
 
-/// A wgpu device and queue, with the error state this runtime tracks.
+/// A wgpu device and queue, with the error state this runtime tracks. A clone
+/// shares all of it (wgpu's handles are reference-counted).
+#[derive(Clone)]
 pub struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -45,7 +47,7 @@ pub struct Gpu {
     /// Textures already on the GPU, by the bound texture they hold: an entry
     /// lives while its texture does, so renders that bind the same `Arc`
     /// again upload nothing.
-    uploads: Mutex<Vec<Upload>>,
+    uploads: Arc<Mutex<Vec<Upload>>>,
 }
 
 /// A texture uploaded for a bound [`Texture`].
@@ -144,7 +146,7 @@ impl Gpu {
                 *l = Some(format!("{reason:?}: {message}"));
             }
         });
-        Gpu { device, queue, info, uncaptured, lost, uploads: Mutex::new(Vec::new()) }
+        Gpu { device, queue, info, uncaptured, lost, uploads: Arc::new(Mutex::new(Vec::new())) }
     }
 
     /// Whether the device decodes BC1-BC7 textures itself (then files with their
@@ -202,8 +204,37 @@ impl std::fmt::Debug for Pipeline {
     }
 }
 
-/// Builds the naga module of entry point `entry` and its render pipeline.
+/// The longest the driver may take to compile one entry point's pipeline before
+/// the render fails (E1202) instead of waiting on: the program's size limits keep
+/// real programs far below it (a lit scene takes seconds on lavapipe).
+pub const PIPELINE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(120);
+
+/// Makes the render pipeline of entry point `entry` from its built naga module,
+/// on a thread of its own so that a driver that takes too long cannot hang the
+/// caller: after [`PIPELINE_TIMEOUT`] the answer is an error, and the thread is
+/// left to finish on its own.
 pub fn pipeline(gpu: &Gpu, module: &Module, entry: usize, built: &Built) -> Result<Pipeline, String> {
+    let (gpu, module, built) = (gpu.clone(), module.clone(), built.clone());
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("patina-pipeline".into())
+        .spawn(move || {
+            let _ = tx.send(create_pipeline(&gpu, &module, entry, &built));
+        })
+        .map_err(|e| format!("cannot start a thread for the pipeline: {e}"))?;
+    match rx.recv_timeout(PIPELINE_TIMEOUT) {
+        Ok(result) => result,
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Err(format!(
+            "the GPU driver took longer than the limit of {} s to compile the pipeline",
+            PIPELINE_TIMEOUT.as_secs()
+        )),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Err("the pipeline thread stopped".into()),
+    }
+}
+
+/// Builds entry point `entry`'s render pipeline (on the calling thread, whose
+/// error scopes catch its errors).
+fn create_pipeline(gpu: &Gpu, module: &Module, entry: usize, built: &Built) -> Result<Pipeline, String> {
     let res = built.resources.first().ok_or("the GPU module has no entry point")?.clone();
     let started = Instant::now();
     let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {

@@ -19,7 +19,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 pub use lower::{EntryResources, GLOBALS, GLOBALS_BINDING, GROUP, VERTEX_ENTRY};
 
 /// A lowered, validated naga module and what it binds.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Built {
     pub module: naga::Module,
     pub info: naga::valid::ModuleInfo,
