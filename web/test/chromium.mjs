@@ -1,0 +1,92 @@
+// Renders jobs in headless Chromium's WebGPU (Tint on SwiftShader) through
+// ../patina.js and compares each with the interpreter's render, by the rule of
+// runtime/src/compare.rs: per channel, the error is absolute up to 1 and
+// relative above; NaN must be on both sides or neither.
+//
+//   node web/test/chromium.mjs MANIFEST.json   (prints one JSON result per job)
+//
+// A manifest is {"jobs": [{"label", "wgsl", "reflection", "entry", "width",
+// "height", "depth", "cpu"}]} with file paths for wgsl, reflection and cpu (the
+// interpreter's f32 RGBA texels, as `patina render --format raw` writes them).
+// Exit status 3 when Chromium or its WebGPU adapter is missing.
+
+import { chromium } from 'playwright-core';
+import { readFileSync } from 'node:fs';
+import { dirname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const manifest = JSON.parse(readFileSync(process.argv[2], 'utf8'));
+const executablePath = process.env.PATINA_CHROMIUM ?? '/usr/bin/chromium';
+let browser;
+try {
+  browser = await chromium.launch({
+    executablePath,
+    args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-features=Vulkan',
+      '--use-vulkan=swiftshader', '--no-sandbox', '--disable-background-networking'],
+  });
+} catch (e) {
+  console.error(`cannot start Chromium (${executablePath}): ${e.message}`);
+  process.exit(3);
+}
+const page = await browser.newPage();
+// A secure context for WebGPU; the module is served from the repository, nothing from the network.
+const module = readFileSync(join(here, '..', 'patina.js'), 'utf8');
+await page.route('http://localhost/**', (route) => {
+  const url = new URL(route.request().url());
+  if (url.pathname === '/patina.js') return route.fulfill({ status: 200, contentType: 'text/javascript', body: module });
+  return route.fulfill({ status: 200, contentType: 'text/html', body: '<!doctype html><title>patina</title>' });
+});
+await page.goto('http://localhost/index.html');
+const adapter = await page.evaluate(async () => {
+  if (!navigator.gpu) return null;
+  const a = await navigator.gpu.requestAdapter();
+  if (!a) return null;
+  window.patinaDevice = await a.requestDevice();
+  return `${a.info?.vendor ?? ''} ${a.info?.architecture ?? ''}`.trim();
+});
+if (!adapter) {
+  console.error('Chromium has no WebGPU adapter');
+  await browser.close();
+  process.exit(3);
+}
+
+for (const job of manifest.jobs) {
+  const wgsl = readFileSync(job.wgsl, 'utf8');
+  const reflection = JSON.parse(readFileSync(job.reflection, 'utf8'));
+  const started = Date.now();
+  let result;
+  try {
+    result = await page.evaluate(async ({ wgsl, reflection, job }) => {
+      const { Program } = await import('/patina.js');
+      const program = await Program.create(window.patinaDevice, wgsl, reflection);
+      const entry = program.entry(job.entry);
+      const slices = [];
+      for (let z = 0; z < job.depth; z++) {
+        slices.push(Array.from(await entry.render({ width: job.width, height: job.height, slice: z, depth: job.depth })));
+      }
+      return { texels: slices.flat(), pipelineSeconds: entry.pipelineSeconds };
+    }, { wgsl, reflection, job });
+  } catch (e) {
+    console.log(JSON.stringify({ label: job.label, error: String(e.message ?? e).split('\n').slice(0, 6).join('\n') }));
+    continue;
+  }
+  const raw = readFileSync(job.cpu);
+  const cpu = new Float32Array(raw.buffer, raw.byteOffset, raw.byteLength / 4);
+  let worst = 0, nan = 0, at = -1;
+  for (let i = 0; i < cpu.length; i++) {
+    const x = cpu[i], y = result.texels[i];
+    if (Number.isNaN(x) || Number.isNaN(y) || y === null) {
+      if (Number.isNaN(x) !== (Number.isNaN(y) || y === null)) nan++;
+      continue;
+    }
+    let e = x === y ? 0 : Math.abs(x - y) / Math.max(Math.abs(x), 1);
+    if (Number.isNaN(e)) e = Infinity;
+    if (e > worst) { worst = e; at = i; }
+  }
+  console.log(JSON.stringify({
+    label: job.label, worst, nan, pipeline_ms: result.pipelineSeconds * 1000, ms: Date.now() - started,
+    worst_at: at >= 0 ? { pixel: Math.floor(at / 4), channel: at % 4, cpu: cpu[at], gpu: result.texels[at] } : null,
+  }));
+}
+await browser.close();
