@@ -1552,11 +1552,11 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
             builtin_args: all.iter().enumerate().map(|(i, b)| (*b, i as u32)).collect(),
             uniforms: Some(UniformEnv { params_global: params_global.map(|p| p.0), block: block.clone(), textures }),
         };
-        let callable = ep.name.clone();
+        let callable = stable_name(&ep.name);
         let func = l.function(f, callable.clone(), &env, &all);
         let callable_h = l.out.functions.append(func, span(f.span));
         l.functions.insert(ep.function, callable_h);
-        let fragment = format!("fs_{}", ep.name);
+        let fragment = stable_name(&format!("fs_{}", ep.name));
         let frag = fragment_entry(&mut l, globals, callable_h, ep, &fragment, (f32_ty, vec2_ty, vec3_ty, vec4_ty));
         l.out.entry_points.push(frag);
         resources.push(EntryResources {
@@ -1779,4 +1779,17 @@ fn is_constant(f: &tir::Function, e: ExprId) -> bool {
         }
     }
     true
+}
+
+/// `name` as every naga writer keeps it: a name ending in a digit, or one of
+/// WGSL's keywords and reserved words, gets an underscore, which the writers
+/// would otherwise add themselves (and the reflection, which names the
+/// functions and entry points a host calls, would not say so).
+pub fn stable_name(name: &str) -> String {
+    let reserved = naga::keywords::wgsl::RESERVED.contains(&name);
+    if reserved || name.ends_with(|c: char| c.is_ascii_digit()) {
+        format!("{name}_")
+    } else {
+        name.to_string()
+    }
 }

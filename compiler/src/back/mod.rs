@@ -207,7 +207,7 @@ fn fragment_name(built: &Built, entry: Option<&str>) -> Result<String, String> {
         (_, [one]) => Ok(one.fragment.clone()),
         (Some(name), all) => all
             .iter()
-            .find(|r| r.callable == name)
+            .find(|r| r.callable == lower::stable_name(name))
             .map(|r| r.fragment.clone())
             .ok_or_else(|| format!("no entry point `{name}`")),
         (None, _) => Err("GLSL holds one entry point per file: choose one with --entry".into()),
