@@ -283,3 +283,97 @@ fn worley_3d_matches_a_brute_force_search() {
     eprintln!("worley_fast: F1 too large at {fast_misses} of {} points, by at most {fast_worst:.3}", 2 * pts.len());
     assert!(fast_misses * 20 < 2 * pts.len() && fast_worst < 0.5, "{fast_misses} misses, worst {fast_worst}");
 }
+
+/// `aastep` is `smoothstep(edge - w, edge + w, x)` written out: where the
+/// width is not 0 the two agree to rounding, and where it is 0 (a constant
+/// `x`, or a point evaluated alone) it is a hard step with 0.5 at the edge,
+/// where WGSL leaves smoothstep with equal edges undefined.
+#[test]
+fn aastep_is_smoothstep_with_a_defined_hard_step() {
+    let m = check(
+        "use pattern::*;\ntexture t() -> vec4 { let x = uv.x * 3.0 + uv.y * uv.y; let w = 0.7 * fwidth(x); \
+         vec4(aastep(1.3, x), smoothstep(1.3 - w, 1.3 + w, x), w, 0.0) }",
+    );
+    let mut ramp = 0;
+    for p in render_cpu(&m, &Request::new(0, 256, 64)).unwrap().pixels {
+        assert!(p[2] > 0.0, "{p:?}");
+        // The two differ only in how `2 w` rounds: `(1.3 + w) - (1.3 - w)` loses low bits of w.
+        assert!((p[0] - p[1]).abs() < 5e-5, "{p:?}");
+        ramp += usize::from(p[0] > 0.0 && p[0] < 1.0);
+    }
+    assert!(ramp > 64, "only {ramp} pixels on the ramp");
+    let step = check("use pattern::*;\nvolume t() -> float { aastep(position.x, position.y) }");
+    let pts =
+        [[0.5, 0.4, 0.0], [0.5, 0.5, 0.0], [0.5, 0.50000006, 0.0], [0.5, 0.6, 0.0], [0.0, 0.0, 0.0], [0.0, 1e-29, 0.0]];
+    let got: Vec<f32> = eval_points(&step, 0, &pts, &[]).unwrap().iter().map(|v| v[0]).collect();
+    assert_eq!(got, [0.0, 0.5, 1.0, 1.0, 0.5, 1.0]);
+}
+
+/// Where the inputs are ordinary the guards change nothing: `linearstep`,
+/// `remap` and the spot cone's ramp in `incoming` equal the formulas they
+/// replace exactly, and `triplanar_weights` (now dividing by the largest
+/// component instead of the length) equals its old formula to rounding.
+#[test]
+fn guards_keep_ordinary_results() {
+    let m = check(
+        "use math::*;\nuse tex::*;\nuse scene::*;\nvolume t() -> vec4 { \
+         let lo = position.x * 4.0 - 2.0; let hi = position.y * 4.0 - 2.0; let x = position.z * 6.0 - 3.0; \
+         let n = position * 2.0 - 1.0; let w = pow(abs(normalize(n)), vec3(4.0)); let d = triplanar_weights(n) - w / (w.x + w.y + w.z); \
+         let q = vec3(x, 0.0, lo); let tl = vec3(0.0, 2.0, 0.0) - q; \
+         let spot = 1.0 / max(dot(tl, tl), 1e-4) * smoothstep(cos(radians(40.0)), cos(radians(20.0)), dot(-normalize(tl), vec3(0.0, -1.0, 0.0))); \
+         vec4(linearstep(lo, hi, x) - saturate((x - lo) / (hi - lo)), remap(x, lo, hi, 0.5, 2.0) - (0.5 + (x - lo) * (2.0 - 0.5) / (hi - lo)), \
+              abs(d.x) + abs(d.y) + abs(d.z), incoming(q, 2, vec3(0.0, 2.0, 0.0), vec3(0.0, -1.0, 0.0), vec2(20.0, 40.0)).amount - spot) }",
+    );
+    let mut x = 2463534242u32;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        x as f32 / 4_294_967_296.0
+    };
+    let pts: Vec<[f32; 3]> = (0..2000).map(|_| [rnd(), rnd(), rnd()]).filter(|p| (p[0] - p[1]).abs() > 1e-3).collect();
+    let mut lit = 0;
+    for (p, v) in pts.iter().zip(eval_points(&m, 0, &pts, &[]).unwrap()) {
+        assert!(v[0] == 0.0 && v[1] == 0.0 && v[3] == 0.0, "at {p:?}: {v:?}");
+        assert!(v[2] < 1e-6, "triplanar weights at {p:?} differ by {}", v[2]);
+        lit += usize::from(p[2] > 0.4 && p[2] < 0.6);
+    }
+    assert!(lit > 100);
+}
+
+/// The guarded functions at and around their degenerate inputs (zero and
+/// subnormal components, vectors along each other, equal edges, sharpness
+/// below 0 and beyond any use): every result is finite, directions are unit
+/// vectors, and triplanar weights sum to 1.
+#[test]
+fn guarded_functions_stay_finite_at_degenerate_inputs() {
+    let comps = [-1.0f32, -1e-20, -1e-39, 0.0, 1e-39, 1e-31, 1e-15, 0.5, 1.0];
+    let mut pts = Vec::new();
+    for a in comps {
+        for b in comps {
+            pts.extend(comps.map(|c| [a, b, c]));
+        }
+    }
+    for s in ["-5.0", "0.0", "0.3", "4.0", "1000.0", "1e30", "1e38"] {
+        let m = check(&format!(
+            "use tex::*;\nvolume t() -> vec4 {{ vec4(triplanar_weights(position, sharpness = {s}), 0.0) }}"
+        ));
+        for (p, v) in pts.iter().zip(eval_points(&m, 0, &pts, &[]).unwrap()) {
+            assert!(v.iter().all(|c| c.is_finite() && *c >= 0.0), "sharpness {s} at {p:?}: {v:?}");
+            assert!((v[0] + v[1] + v[2] - 1.0).abs() < 1e-5, "sharpness {s} at {p:?}: {v:?}");
+        }
+    }
+    let m = check(
+        "use math::*;\nuse tex::*;\nuse scene::*;\nuse surface::*;\nuse color::*;\nuse pattern::*;\nvolume t() -> vec4 { \
+         let p = position; let one = length(normalize_or(p, vec3(0.0, 1.0, 0.0))) + length(decode_normal(p * 0.5 + 0.5)) \
+             + length(light_to_point(p, vec3(0.0))) + length(bump_blinn(vec3(0.0, 0.0, 1.0), p, p.zxy, 1.0, 1.0)) - 4.0; \
+         let uvs = spherical(p) + cylindrical(p) + direction_uv(p) + planar(vec3(1.0), p, p.zxy) + cylindrical(p, axis = 0); \
+         let steps = linearstep(p.x, p.y, p.z) + remap(p.z, p.x, p.y) + aastep(p.x, p.y) + atan2_or(p.x, p.y); \
+         let hsv = rgb_to_hsv(p); \
+         vec4(one, uvs.x + uvs.y, steps, hsv.x + hsv.y + hsv.z + decal(vec3(0.0), vec3(0.0, 0.0, 1.0), vec3(0.0), p, p.zxy, p.y).weight) }",
+    );
+    for (p, v) in pts.iter().zip(eval_points(&m, 0, &pts, &[]).unwrap()) {
+        assert!(v.iter().all(|c| c.is_finite()), "at {p:?}: {v:?}");
+        assert!(v[0].abs() < 1e-5, "a direction that is not a unit vector at {p:?}: {}", v[0] + 4.0);
+    }
+}
