@@ -6,9 +6,10 @@
 //! point is snapshotted (`snapshots/browser_agreement.snap`), beside the
 //! lavapipe stack's `gpu_agreement.snap`.
 //!
-//! Entry points that read image textures are not rendered here yet (the host
-//! module binds textures the host prepares; preparing them as the runtime
-//! does is still to come): they are listed in the snapshot as skipped.
+//! Textures are the ones `// bind:` lines name (else generated test patterns),
+//! prepared by the runtime (linear levels, summed-area tables, the CPU's
+//! decoding of block-compressed files) and uploaded level by level through
+//! the module's `uploadTexture`.
 //!
 //! It needs Debian's `chromium` and `nodejs`, and `playwright-core` installed
 //! in `web/` (`npm ci --prefix web`; `.ci/run` does all three). Without them
@@ -28,6 +29,30 @@ use std::process::Command;
 /// what was measured on SwiftShader; the conformance-bounds work (per-pixel
 /// bounds from WGSL's accuracy rules) is to replace them with derived ones.
 const EXPLAINED: &[(&str, f32, &str)] = &[
+    (
+        "ok/textures::projected",
+        9e-4,
+        "texture coordinates from projections (atan2, acos, division), a few ULP apart on SwiftShader, read \
+         across texel edges of the image, which magnify them (measured 4.5e-4)",
+    ),
+    (
+        "examples/decal::decal_demo_scene",
+        2.4e-3,
+        "the decal's coordinates come from the lit scene's hit point (a ray-quad intersection and a projection), \
+         ULPs apart on SwiftShader, and are read across texel edges of the sticker image (measured 1.2e-3)",
+    ),
+    (
+        "examples/relief::relief_scene",
+        2.7e-3,
+        "parallax mapping steps through the height image along the view ray from the hit point; ULPs in the ray \
+         move a step across a texel edge of the height map (measured 1.3e-3)",
+    ),
+    (
+        "examples/volume_slice::oblique",
+        1.2e-3,
+        "the oblique plane's coordinates are rotated with sin and cos (SwiftShader's differ by up to 1e-4 at \
+         these angles) and read trilinearly from a 16^3 volume whose texels change steeply (measured 5.6e-4)",
+    ),
     (
         "ok/builtins::inputs",
         4.9e-4,
@@ -89,12 +114,15 @@ struct Job {
 }
 
 /// The jobs of one file: its entry points and its materials in their scenes.
-fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>, skipped: &mut Vec<String>) {
+fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>) {
     let (_, c) = check_file(path);
     let folder = path.parent().and_then(Path::file_name).map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
     let name = format!("{folder}/{}", path.file_stem().unwrap().to_string_lossy());
     let mut program = Program::from_compilation(c, path.parent().map(Path::to_path_buf)).unwrap();
     let tolerance = Tolerance::declared(program.directives()).max_abs;
+    // Images a `// bind:` line names, else generated test patterns, as on lavapipe.
+    program.bind_declared().unwrap();
+    program.bind_test_patterns();
     let declared = program.entry_points().len();
     let mut entries: Vec<usize> = (0..declared).collect();
     for i in 0..declared {
@@ -108,16 +136,33 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>, skipped: &mut Vec<String>)
         let entry = program.entry_points()[i].to_string();
         let label = format!("{name}::{entry}");
         let reflection = program.reflection_for(Some(&entry)).unwrap();
-        if reflection["entry_points"][0]["textures"].as_array().is_some_and(|t| !t.is_empty()) {
-            skipped.push(label);
-            continue;
-        }
         let Emitted::Text(wgsl) = program.emit(Emit::Shader(Target::Wgsl), Some(&entry)).unwrap() else { panic!() };
         let volume = program.is_volume(i);
         let (w, depth) = if volume { (32, 4) } else { (64, 1) };
         let request = patina_runtime::Request { depth, ..program.request_at(i, w, w) };
         let image = program.render(&cpu, Backend::Cpu, &request).unwrap();
         let stem = label.replace(['/', ':'], "_");
+        // The textures as the runtime prepared them, level by level, for the page to upload.
+        let params = &program.module().entry_points[i].params;
+        let textures: Vec<serde_json::Value> = request
+            .textures
+            .iter()
+            .map(|(p, t)| {
+                let levels: Vec<serde_json::Value> = t
+                    .levels
+                    .iter()
+                    .enumerate()
+                    .map(|(k, l)| {
+                        let path = dir.join(format!("{stem}.{}.{k}.raw", params[*p].name));
+                        let bytes: Vec<u8> = l.texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+                        std::fs::write(&path, bytes).unwrap();
+                        serde_json::json!({ "width": l.width, "height": l.height, "depth": l.depth, "path": path })
+                    })
+                    .collect();
+                let ty = program.module().type_name(params[*p].ty);
+                serde_json::json!({ "name": params[*p].name, "type": ty, "levels": levels })
+            })
+            .collect();
         let (wgsl_path, refl_path, cpu_path) =
             (dir.join(format!("{stem}.wgsl")), dir.join(format!("{stem}.json")), dir.join(format!("{stem}.raw")));
         std::fs::write(&wgsl_path, wgsl).unwrap();
@@ -125,7 +170,7 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>, skipped: &mut Vec<String>)
         std::fs::write(&cpu_path, image.texel_bytes()).unwrap();
         let json = serde_json::json!({
             "label": label, "entry": entry, "width": w, "height": w, "depth": depth,
-            "wgsl": wgsl_path, "reflection": refl_path, "cpu": cpu_path,
+            "wgsl": wgsl_path, "reflection": refl_path, "cpu": cpu_path, "textures": textures,
         });
         jobs.push(Job { label, tolerance, json });
     }
@@ -140,9 +185,9 @@ fn cases_and_examples_agree_in_chromium() {
     std::fs::create_dir_all(&dir).unwrap();
     let mut files = ptn_files(&cases_dir().join("ok"));
     files.extend(ptn_files(&repo().join("examples")));
-    let (mut all, mut skipped) = (Vec::new(), Vec::new());
+    let mut all = Vec::new();
     for f in &files {
-        jobs(f, &dir, &mut all, &mut skipped);
+        jobs(f, &dir, &mut all);
     }
     let manifest = dir.join("manifest.json");
     let list: Vec<&serde_json::Value> = all.iter().map(|j| &j.json).collect();
@@ -172,9 +217,6 @@ fn cases_and_examples_agree_in_chromium() {
         }
         let why = explained.map_or(String::new(), |(_, _, w)| format!(" (explained: {w})"));
         report.push_str(&format!("{}: max abs error {}{why}\n", job.label, magnitude(worst)));
-    }
-    for s in &skipped {
-        report.push_str(&format!("{s}: skipped (reads image textures)\n"));
     }
     pipelines.sort_by(|a, b| a.0.total_cmp(&b.0));
     if let (Some(median), Some(slowest)) = (pipelines.get(pipelines.len() / 2), pipelines.last()) {

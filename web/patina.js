@@ -125,7 +125,12 @@ export class Entry {
     this.values.set(name, checkValue(member, value));
   }
 
-  /** Binds a GPUTextureView (and sampler) to texture parameter `name`. */
+  /**
+   * Binds a GPUTextureView (and a non-filtering sampler, which the generated
+   * code binds but does not use) to texture parameter `name`. The texture is
+   * rgba32float with every mip level the runtime prepares (linear texels; see
+   * `uploadTexture`).
+   */
   bindTexture(name, view, sampler) {
     if (!this.reflection.textures.some((t) => t.name === name)) {
       throw new PatinaError(`\`${this.reflection.name}\` has no texture parameter \`${name}\``);
@@ -133,12 +138,33 @@ export class Entry {
     this.textures.set(name, { view, sampler });
   }
 
+  /** The bind group layout, from the reflection (an explicit one: textures are read with textureLoad only). */
+  makeLayout() {
+    const fragment = GPUShaderStage.FRAGMENT;
+    const entries = [{ binding: this.program.reflection.globals.binding, visibility: fragment, buffer: { type: 'uniform' } }];
+    const block = this.reflection.params;
+    if (block.binding !== null && block.binding !== undefined) {
+      entries.push({ binding: block.binding, visibility: fragment, buffer: { type: 'uniform' } });
+    }
+    const dimension = { texture2d: '2d', texture3d: '3d', texture2d_array: '2d-array' };
+    for (const t of this.reflection.textures) {
+      entries.push({
+        binding: t.binding,
+        visibility: fragment,
+        texture: { sampleType: 'unfilterable-float', viewDimension: dimension[t.type] ?? '2d' },
+      });
+      entries.push({ binding: t.sampler_binding, visibility: fragment, sampler: { type: 'non-filtering' } });
+    }
+    return this.program.device.createBindGroupLayout({ entries });
+  }
+
   async makePipeline() {
     const device = this.program.device;
     const started = performance.now();
     device.pushErrorScope('validation');
+    this.layout = this.makeLayout();
     this.pipeline = await device.createRenderPipelineAsync({
-      layout: 'auto',
+      layout: device.createPipelineLayout({ bindGroupLayouts: [this.layout] }),
       vertex: { module: this.program.module, entryPoint: this.reflection.vertex_entry },
       fragment: {
         module: this.program.module,
@@ -192,7 +218,7 @@ export class Entry {
     const rowBytes = Math.ceil((width * 16) / 256) * 256;
     const readback = device.createBuffer({ size: rowBytes * height, usage: GPUBufferUsage.COPY_DST | GPUBufferUsage.MAP_READ });
     device.pushErrorScope('validation');
-    const bind = device.createBindGroup({ layout: this.pipeline.getBindGroupLayout(0), entries });
+    const bind = device.createBindGroup({ layout: this.layout, entries });
     const encoder = device.createCommandEncoder();
     const pass = encoder.beginRenderPass({
       colorAttachments: [{ view: target.createView(), loadOp: 'clear', storeOp: 'store', clearValue: [0, 0, 0, 0] }],
@@ -251,4 +277,32 @@ export class Program {
     }
     return this.entries.get(name);
   }
+}
+
+/**
+ * Uploads a texture prepared as the runtime prepares it: `levels` of linear
+ * RGBA f32 texels (x fastest, then y from the top, then z or the layer), level
+ * 0 first; `type` is the parameter's (`texture2d`, `texture3d`,
+ * `texture2d_array`). Returns the view and a sampler for `bindTexture`.
+ */
+export function uploadTexture(device, type, levels) {
+  const top = levels[0];
+  const volume = type === 'texture3d';
+  const texture = device.createTexture({
+    size: [top.width, top.height, top.depth],
+    dimension: volume ? '3d' : '2d',
+    format: 'rgba32float',
+    mipLevelCount: levels.length,
+    usage: GPUTextureUsage.TEXTURE_BINDING | GPUTextureUsage.COPY_DST,
+  });
+  levels.forEach((level, mipLevel) => {
+    device.queue.writeTexture(
+      { texture, mipLevel },
+      level.texels,
+      { bytesPerRow: level.width * 16, rowsPerImage: level.height },
+      [level.width, level.height, level.depth],
+    );
+  });
+  const view = texture.createView({ dimension: { texture2d: '2d', texture3d: '3d', texture2d_array: '2d-array' }[type] });
+  return { view, sampler: device.createSampler() };
 }

@@ -53,20 +53,34 @@ if (!adapter) {
 
 for (const job of manifest.jobs) {
   const wgsl = readFileSync(job.wgsl, 'utf8');
+  // Textures as the runtime prepared them: each level's f32 texels, base64 for the trip into the page.
+  const textures = (job.textures ?? []).map((t) => ({
+    name: t.name,
+    type: t.type,
+    levels: t.levels.map((l) => ({ width: l.width, height: l.height, depth: l.depth, data: readFileSync(l.path).toString('base64') })),
+  }));
   const reflection = JSON.parse(readFileSync(job.reflection, 'utf8'));
   const started = Date.now();
   let result;
   try {
-    result = await page.evaluate(async ({ wgsl, reflection, job }) => {
-      const { Program } = await import('/patina.js');
+    result = await page.evaluate(async ({ wgsl, reflection, job, textures }) => {
+      const { Program, uploadTexture } = await import('/patina.js');
       const program = await Program.create(window.patinaDevice, wgsl, reflection);
       const entry = program.entry(job.entry);
+      for (const t of textures) {
+        const levels = t.levels.map((l) => {
+          const bytes = Uint8Array.from(atob(l.data), (c) => c.charCodeAt(0));
+          return { width: l.width, height: l.height, depth: l.depth, texels: new Float32Array(bytes.buffer) };
+        });
+        const { view, sampler } = uploadTexture(window.patinaDevice, t.type, levels);
+        entry.bindTexture(t.name, view, sampler);
+      }
       const slices = [];
       for (let z = 0; z < job.depth; z++) {
         slices.push(Array.from(await entry.render({ width: job.width, height: job.height, slice: z, depth: job.depth })));
       }
       return { texels: slices.flat(), pipelineSeconds: entry.pipelineSeconds };
-    }, { wgsl, reflection, job });
+    }, { wgsl, reflection, job, textures });
   } catch (e) {
     console.log(JSON.stringify({ label: job.label, error: String(e.message ?? e).split('\n').slice(0, 6).join('\n') }));
     continue;
