@@ -115,6 +115,27 @@ fn glsl_passes_glslang() {
     });
 }
 
+/// Every function and entry point the reflection names is in the WGSL by that
+/// name (names ending in digits, WGSL's reserved words, and names that a
+/// parameter of another function also has).
+#[test]
+fn reflection_names_what_the_wgsl_defines() {
+    let mut failures = Vec::new();
+    for f in programs() {
+        let c = compile(&f).unwrap_or_else(|e| panic!("{e}"));
+        let r: serde_json::Value = serde_json::from_str(&c.reflect).unwrap();
+        for e in r["entry_points"].as_array().into_iter().flatten() {
+            for key in ["function", "fragment_entry", "vertex_entry"] {
+                let name = e[key].as_str().unwrap_or_default();
+                if !c.wgsl.contains(&format!("fn {name}(")) {
+                    failures.push(format!("{}: {key} `{name}` is not a function of the WGSL", c.name));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 #[test]
 fn wgsl_and_reflection_snapshots() {
     let failures: Vec<String> = programs()

@@ -82,6 +82,10 @@ fn span(s: crate::span::Span) -> Span {
 struct Lowerer<'a> {
     tir: &'a tir::Module,
     out: naga::Module,
+    /// The names a host calls (every entry point's function and fragment entry):
+    /// arguments and locals of that name are renamed, so that naga's writers,
+    /// which keep one namespace per module, never rename what the reflection names.
+    visible: BTreeSet<String>,
     types: Types,
     consts: HashMap<tir::ConstId, Handle<naga::Constant>>,
     /// Private copies of constant arrays that are indexed dynamically (see [`Lowerer::const_table`]).
@@ -274,6 +278,15 @@ impl<'a> Lowerer<'a> {
         h
     }
 
+    /// A local's or argument's name, renamed when a host calls something by it.
+    fn local_name(&self, name: &str) -> String {
+        if self.visible.contains(name) {
+            format!("{name}_local")
+        } else {
+            name.to_string()
+        }
+    }
+
     fn inner_ty(&mut self, inner: naga::TypeInner) -> Handle<naga::Type> {
         self.out.types.insert(naga::Type { name: None, inner }, Span::UNDEFINED)
     }
@@ -369,11 +382,11 @@ impl<'a> Lowerer<'a> {
         for &p in &f.params {
             let local = &f.locals[p];
             let ty = self.ty(local.ty);
-            func.arguments.push(naga::FunctionArgument { name: Some(local.name.clone()), ty, binding: None });
+            func.arguments.push(naga::FunctionArgument { name: Some(self.local_name(&local.name)), ty, binding: None });
         }
         for b in builtin_params {
             let ty = self.builtin_type(*b);
-            func.arguments.push(naga::FunctionArgument { name: Some(b.name().to_string()), ty, binding: None });
+            func.arguments.push(naga::FunctionArgument { name: Some(self.local_name(b.name())), ty, binding: None });
         }
         let ret = self.ty(f.ret);
         func.result = Some(naga::FunctionResult { ty: ret, binding: None });
@@ -435,7 +448,7 @@ impl<'a> Lowerer<'a> {
         }
         let local = &b.src.locals[l];
         let ty = self.ty(local.ty);
-        let name = if local.kind == LocalKind::Temp { "if_value".to_string() } else { local.name.clone() };
+        let name = if local.kind == LocalKind::Temp { "if_value".to_string() } else { self.local_name(&local.name) };
         let v =
             b.func.local_variables.append(naga::LocalVariable { name: Some(name), ty, init: None }, Span::UNDEFINED);
         b.vars.insert(l, v);
@@ -452,7 +465,8 @@ impl<'a> Lowerer<'a> {
                     b.values.insert(*local, v);
                     let pre = b.func.expressions[v].needs_pre_emit();
                     if !pre && !b.func.named_expressions.contains_key(&v) {
-                        b.func.named_expressions.insert(v, l.name.clone());
+                        let name = self.local_name(&l.name);
+                        b.func.named_expressions.insert(v, name);
                     }
                 } else {
                     let var = self.var(b, *local);
@@ -1395,9 +1409,16 @@ fn mangle(f: &tir::Function, overloaded: bool, index: usize) -> String {
 /// Lowers the entry points `entries` (indices into `tir.entry_points`) and
 /// everything they reach.
 pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
+    let visible = tir
+        .entry_points
+        .iter()
+        .flat_map(|ep| [stable_name(&ep.name), stable_name(&format!("fs_{}", ep.name))])
+        .chain([VERTEX_ENTRY.to_string()])
+        .collect();
     let mut l = Lowerer {
         tir,
         out: naga::Module::default(),
+        visible,
         types: Types { cache: HashMap::default() },
         consts: HashMap::default(),
         const_tables: HashMap::default(),
