@@ -71,6 +71,10 @@ enum Command {
         /// Colour diagnostics: auto, always or never.
         #[arg(long, value_enum, default_value_t = ColorChoice::Auto)]
         color: ColorChoice,
+        /// With a scene or channel option, compile the material's entry point that shows it
+        /// (`<material>_scene` or `<material>_<channel>`), as `render` would draw it.
+        #[command(flatten)]
+        scene: SceneArgs,
     },
     /// Render an entry point to an image.
     Render {
@@ -451,9 +455,29 @@ fn load_entry(path: &Path, entry: Option<&str>) -> Result<(Program, usize), Fail
     Ok((program, index))
 }
 
-fn compile(path: &Path, entry: Option<&str>, emit: CompileEmit, output: Option<&Path>, color: ColorChoice) -> Outcome {
+fn compile(
+    path: &Path,
+    entry: Option<&str>,
+    emit: CompileEmit,
+    output: Option<&Path>,
+    color: ColorChoice,
+    scene: &SceneOptions,
+) -> Outcome {
     use patina_runtime::compiler::back::Target;
-    let program = load(path, color)?;
+    let mut program = load(path, color)?;
+    // A scene or channel: the entry point that shows the material so, added to the program.
+    let shown;
+    let entry = if scene.is_flat() && !scene.has_scene_details() {
+        entry
+    } else {
+        let index = match entry {
+            Some(name) => program.entry_index(name)?,
+            None => program.default_entry()?,
+        };
+        let prepared = program.prepare(index, scene, 256, 256)?;
+        shown = program.entry_points()[prepared].to_string();
+        Some(shown.as_str())
+    };
     let shader = |t| program.emit(Emit::Shader(t), entry);
     let emitted = match emit {
         CompileEmit::Wgsl => shader(Target::Wgsl),
@@ -994,8 +1018,8 @@ fn eval_expression(expr: &str, json: bool) -> Outcome {
 fn run(command: Command) -> Outcome {
     match command {
         Command::Check { files, format, emit, color } => check(&files, format, emit, color),
-        Command::Compile { file, entry, emit, output, color } => {
-            compile(&file, entry.as_deref(), emit, output.as_deref(), color)
+        Command::Compile { file, entry, emit, output, color, scene } => {
+            compile(&file, entry.as_deref(), emit, output.as_deref(), color, &scene.into())
         }
         Command::Render { file, entry, size, backend, inputs, time, format, scene, output, verbose } => {
             let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };

@@ -709,6 +709,18 @@ fn papercuts_of_a_first_time_user_stay_fixed() {
     let out = patina(&["render", &marble, "--size", "8", "--time", "nan", "-o", &png]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a finite number"));
+    // `compile` emits a material's lit scene entry and its channel bakes, as `render` draws them.
+    let bricks = repo().join("examples/metal_bricks.ptn").display().to_string();
+    let out = patina(&["compile", &bricks, "--emit", "wgsl", "--scene", "sphere"]);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("fn fs_metal_bricks_scene("),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = patina(&["compile", &bricks, "--emit", "reflect", "--channel", "roughness"]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("\"fragment_entry\": \"fs_metal_bricks_roughness\""));
+    let out = patina(&["compile", &marble, "--emit", "wgsl", "--scene", "sphere"]);
+    assert_eq!(out.status.code(), Some(2), "a texture is not a material");
     // One-component results are greyscale PNGs, 8 and 16 bit; colour stays RGBA.
     let smoke = repo().join("examples/smoke.ptn").display().to_string();
     for (format, want) in [("png", image::ColorType::L8), ("png16", image::ColorType::L16)] {

@@ -81,7 +81,12 @@ pub fn reflect(module: &tir::Module, built: &Built) -> Value {
                 "fragment_entry": r.fragment,
                 "vertex_entry": VERTEX_ENTRY,
                 "output": { "type": if ep.output_is_color { "color".to_string() } else { output }, "is_color": ep.output_is_color,
-                            "components": match module.ty(ep.output) { Type::Vector { size, .. } => u32::from(size), _ => 1 } },
+                            // A material's fragment writes its flat preview: base colour and alpha.
+                            "components": match (ep.kind, module.ty(ep.output)) {
+                                (crate::ast::EntryKind::Material, _) => 4,
+                                (_, Type::Vector { size, .. }) => u32::from(size),
+                                _ => 1,
+                            } },
                 "params": {
                     "group": GROUP,
                     "binding": r.params_binding,
