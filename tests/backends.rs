@@ -115,6 +115,25 @@ fn glsl_passes_glslang() {
     });
 }
 
+/// The MSL binds real argument slots (docs/EMBEDDING.md), never naga's placeholders.
+#[test]
+fn msl_has_real_binding_slots() {
+    let mut failures = Vec::new();
+    for f in programs() {
+        let (_, c) = check_file(&f);
+        let all: Vec<usize> = (0..c.module.entry_points.len()).collect();
+        let built = back::build(&c.module, &all, patina_compiler::span::FileId(0)).unwrap();
+        let Ok(Output::Text(msl)) = back::write(&built, Target::Msl, None, patina_compiler::span::FileId(0)) else {
+            failures.push(format!("{}: no MSL", f.display()));
+            continue;
+        };
+        if msl.contains("fake") || !msl.contains("[[buffer(0)]]") {
+            failures.push(format!("{}: placeholder or missing bindings", f.display()));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 /// Every function and entry point the reflection names is in the WGSL by that
 /// name (names ending in digits, WGSL's reserved words, and names that a
 /// parameter of another function also has).

@@ -172,7 +172,8 @@ pub fn write(built: &Built, target: Target, entry: Option<&str>, file: FileId) -
             Target::Msl => {
                 let options = naga::back::msl::Options {
                     lang_version: (2, 4),
-                    fake_missing_bindings: true,
+                    per_entry_point_map: msl_bindings(built),
+                    fake_missing_bindings: false,
                     ..Default::default()
                 };
                 naga::back::msl::write_string(
@@ -212,4 +213,32 @@ fn fragment_name(built: &Built, entry: Option<&str>) -> Result<String, String> {
             .ok_or_else(|| format!("no entry point `{name}`")),
         (None, _) => Err("GLSL holds one entry point per file: choose one with --entry".into()),
     }
+}
+
+/// Metal's argument slots for every fragment entry point: `[[buffer(0)]]` the
+/// globals, `[[buffer(1)]]` the parameter block, and the k-th texture
+/// parameter (in the reflection's order) at `[[texture(k)]]` with its sampler
+/// at `[[sampler(k)]]` (docs/EMBEDDING.md).
+fn msl_bindings(built: &Built) -> naga::back::msl::EntryPointResourceMap {
+    use naga::back::msl::{BindSamplerTarget, BindTarget, EntryPointResources};
+    let at = |binding: u32| naga::ResourceBinding { group: GROUP, binding };
+    let buffer = |slot: u8| BindTarget { buffer: Some(slot), ..Default::default() };
+    built
+        .resources
+        .iter()
+        .map(|r| {
+            let mut resources = naga::back::msl::BindingMap::new();
+            resources.insert(at(GLOBALS_BINDING), buffer(0));
+            if let Some(b) = r.params_binding {
+                resources.insert(at(b), buffer(1));
+            }
+            for (k, &(_, texture, sampler)) in r.textures.iter().enumerate() {
+                let slot = u8::try_from(k).unwrap_or(u8::MAX);
+                resources.insert(at(texture), BindTarget { texture: Some(slot), ..Default::default() });
+                let s = BindTarget { sampler: Some(BindSamplerTarget::Resource(slot)), ..Default::default() };
+                resources.insert(at(sampler), s);
+            }
+            (r.fragment.clone(), EntryPointResources { resources, immediates_buffer: None, sizes_buffer: None })
+        })
+        .collect()
 }
