@@ -6,9 +6,11 @@
 //! point is snapshotted (`snapshots/browser_agreement.snap`), beside the
 //! lavapipe stack's `gpu_agreement.snap`.
 //!
-//! Textures are the ones `// bind:` lines name (else generated test patterns),
-//! prepared by the runtime (linear levels, summed-area tables, the CPU's
-//! decoding of block-compressed files) and uploaded level by level through
+//! Each entry point is given to the page as the bundle `patina compile --emit
+//! bundle` writes (`Program::write_bundle`: the WGSL, the reflection and the
+//! textures' prepared levels) and nothing else, so the test shows that the
+//! documented data suffice for a foreign host. Textures are the ones `// bind:`
+//! lines name (else generated test patterns), uploaded level by level through
 //! the module's `uploadTexture`.
 //!
 //! It needs Debian's `chromium` and `nodejs`, and `playwright-core` installed
@@ -18,8 +20,7 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_compiler::back::Target;
-use patina_runtime::{Backend, Emit, Emitted, Program, Runtime, SceneOptions, Tolerance};
+use patina_runtime::{Backend, Program, Runtime, SceneOptions, Tolerance};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -135,42 +136,17 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>) {
     for i in entries {
         let entry = program.entry_points()[i].to_string();
         let label = format!("{name}::{entry}");
-        let reflection = program.reflection_for(Some(&entry)).unwrap();
-        let Emitted::Text(wgsl) = program.emit(Emit::Shader(Target::Wgsl), Some(&entry)).unwrap() else { panic!() };
         let volume = program.is_volume(i);
         let (w, depth) = if volume { (32, 4) } else { (64, 1) };
         let request = patina_runtime::Request { depth, ..program.request_at(i, w, w) };
         let image = program.render(&cpu, Backend::Cpu, &request).unwrap();
-        let stem = label.replace(['/', ':'], "_");
-        // The textures as the runtime prepared them, level by level, for the page to upload.
-        let params = &program.module().entry_points[i].params;
-        let textures: Vec<serde_json::Value> = request
-            .textures
-            .iter()
-            .map(|(p, t)| {
-                let levels: Vec<serde_json::Value> = t
-                    .levels
-                    .iter()
-                    .enumerate()
-                    .map(|(k, l)| {
-                        let path = dir.join(format!("{stem}.{}.{k}.raw", params[*p].name));
-                        let bytes: Vec<u8> = l.texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
-                        std::fs::write(&path, bytes).unwrap();
-                        serde_json::json!({ "width": l.width, "height": l.height, "depth": l.depth, "path": path })
-                    })
-                    .collect();
-                let ty = program.module().type_name(params[*p].ty);
-                serde_json::json!({ "name": params[*p].name, "type": ty, "levels": levels })
-            })
-            .collect();
-        let (wgsl_path, refl_path, cpu_path) =
-            (dir.join(format!("{stem}.wgsl")), dir.join(format!("{stem}.json")), dir.join(format!("{stem}.raw")));
-        std::fs::write(&wgsl_path, wgsl).unwrap();
-        std::fs::write(&refl_path, reflection.to_string()).unwrap();
+        // The page renders from what `patina compile --emit bundle` writes, and nothing else.
+        let bundle = dir.join(label.replace(['/', ':'], "_"));
+        program.write_bundle(&request, &bundle).unwrap();
+        let cpu_path = bundle.join("cpu.raw");
         std::fs::write(&cpu_path, image.texel_bytes()).unwrap();
         let json = serde_json::json!({
-            "label": label, "entry": entry, "width": w, "height": w, "depth": depth,
-            "wgsl": wgsl_path, "reflection": refl_path, "cpu": cpu_path, "textures": textures,
+            "label": label, "width": w, "height": w, "depth": depth, "bundle": bundle, "cpu": cpu_path,
         });
         jobs.push(Job { label, tolerance, json });
     }

@@ -249,6 +249,8 @@ enum CompileEmit {
     Naga,
     /// JSON: entry points, parameter block layout, textures and bindings.
     Reflect,
+    /// A directory (-o DIR) with one entry point's WGSL, reflection and prepared textures, for a foreign host.
+    Bundle,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq)]
@@ -478,6 +480,18 @@ fn compile(
         shown = program.entry_points()[prepared].to_string();
         Some(shown.as_str())
     };
+    if emit == CompileEmit::Bundle {
+        let Some(dir) = output else {
+            return Err(Failure::Usage("a bundle is a directory; give it with -o DIR".into()));
+        };
+        let index = match entry {
+            Some(name) => program.entry_index(name)?,
+            None => program.default_entry()?,
+        };
+        // The images the source's `// bind:` lines name, prepared as the runtime prepares them.
+        program.bind_declared()?;
+        return Ok(program.write_bundle(&program.request_at(index, 1, 1), dir)?);
+    }
     let shader = |t| program.emit(Emit::Shader(t), entry);
     let emitted = match emit {
         CompileEmit::Wgsl => shader(Target::Wgsl),
@@ -486,6 +500,7 @@ fn compile(
         CompileEmit::Msl => shader(Target::Msl),
         CompileEmit::Hlsl => shader(Target::Hlsl),
         CompileEmit::Naga => program.emit(Emit::Naga, entry),
+        CompileEmit::Bundle => unreachable!("written above"),
         CompileEmit::Reflect => program
             .reflection_for(entry)
             .map(|r| Emitted::Text(format!("{}\n", serde_json::to_string_pretty(&r).unwrap_or_default()))),

@@ -721,6 +721,18 @@ fn papercuts_of_a_first_time_user_stay_fixed() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("\"fragment_entry\": \"fs_metal_bricks_roughness\""));
     let out = patina(&["compile", &marble, "--emit", "wgsl", "--scene", "sphere"]);
     assert_eq!(out.status.code(), Some(2), "a texture is not a material");
+    // A bundle holds one entry point's WGSL, reflection and prepared texture levels.
+    let relief = repo().join("examples/relief.ptn").display().to_string();
+    let dir = std::env::temp_dir().join(format!("patina-bundle-{}", std::process::id()));
+    let out = patina(&["compile", &relief, "--emit", "bundle", "-o", &dir.display().to_string()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bundle: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("bundle.json")).unwrap()).unwrap();
+    let level0 = &bundle["textures"][0]["levels"][0];
+    let texels = std::fs::read(dir.join(level0["file"].as_str().unwrap())).unwrap();
+    assert_eq!(texels.len() as u64, level0["width"].as_u64().unwrap() * level0["height"].as_u64().unwrap() * 16);
+    assert!(std::fs::read_to_string(dir.join("program.wgsl")).unwrap().contains("fn fs_relief("));
+    assert_eq!(patina(&["compile", &relief, "--emit", "bundle"]).status.code(), Some(2), "a bundle needs -o DIR");
     // One-component results are greyscale PNGs, 8 and 16 bit; colour stays RGBA.
     let smoke = repo().join("examples/smoke.ptn").display().to_string();
     for (format, want) in [("png", image::ColorType::L8), ("png16", image::ColorType::L16)] {

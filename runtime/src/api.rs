@@ -803,6 +803,56 @@ impl Program {
         render::eval_points_with(&self.module, request.entry, points, &request.overrides, &request.textures)
     }
 
+    /// Writes what a foreign host needs to render `request`'s entry point into
+    /// directory `dir` (created if needed): `program.wgsl` (that entry point's
+    /// WGSL), `reflect.json` (its reflection) and, for each texture bound in the
+    /// request, its levels as the runtime prepared them, one file of
+    /// little-endian f32 RGBA texels per level (`<param>.<level>.raw`: x
+    /// fastest, then y from the top, then z or the layer), listed with their
+    /// sizes in `bundle.json` (`patina compile --emit bundle`; see
+    /// docs/EMBEDDING.md).
+    pub fn write_bundle(&self, request: &Request, dir: &Path) -> Result<(), Error> {
+        let io = |path: &Path, e: std::io::Error| Error::Io {
+            path: path.to_path_buf(),
+            message: format!("cannot write {}: {e}", path.display()),
+        };
+        let write = |name: &str, bytes: &[u8]| -> Result<(), Error> {
+            let path = dir.join(name);
+            std::fs::write(&path, bytes).map_err(|e| io(&path, e))
+        };
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+        self.check_request(request)?;
+        let ep = &self.module.entry_points[request.entry];
+        let wgsl = match self.emit(Emit::Shader(patina_compiler::back::Target::Wgsl), Some(&ep.name))? {
+            Emitted::Text(t) => t,
+            Emitted::Spirv(_) => return Err(Error::Internal("the WGSL writer wrote binary".into())),
+        };
+        write("program.wgsl", wgsl.as_bytes())?;
+        let reflection = self.reflection_for(Some(&ep.name))?;
+        write("reflect.json", serde_json::to_string_pretty(&reflection).unwrap_or_default().as_bytes())?;
+        let mut textures = Vec::new();
+        for (p, t) in &request.textures {
+            let param = &ep.params[*p];
+            let mut levels = Vec::new();
+            for (k, l) in t.levels.iter().enumerate() {
+                let file = format!("{}.{k}.raw", param.name);
+                let bytes: Vec<u8> = l.texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+                write(&file, &bytes)?;
+                levels
+                    .push(serde_json::json!({ "width": l.width, "height": l.height, "depth": l.depth, "file": file }));
+            }
+            let ty = self.module.type_name(param.ty);
+            textures.push(serde_json::json!({ "name": param.name, "type": ty, "levels": levels }));
+        }
+        let bundle = serde_json::json!({
+            "entry": ep.name,
+            "wgsl": "program.wgsl",
+            "reflection": "reflect.json",
+            "textures": textures,
+        });
+        write("bundle.json", serde_json::to_string_pretty(&bundle).unwrap_or_default().as_bytes())
+    }
+
     /// An output value of entry point `entry`, as its type prints (`vec3(0.5, 0.25, 1.0)`).
     pub fn format_output(&self, entry: usize, value: &[f32]) -> Result<String, Error> {
         let Some(ep) = self.module.entry_points.get(entry) else {

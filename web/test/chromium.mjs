@@ -5,9 +5,9 @@
 //
 //   node web/test/chromium.mjs MANIFEST.json   (prints one JSON result per job)
 //
-// A manifest is {"jobs": [{"label", "wgsl", "reflection", "entry", "width",
-// "height", "depth", "cpu"}]} with file paths for wgsl, reflection and cpu (the
-// interpreter's f32 RGBA texels, as `patina render --format raw` writes them).
+// A manifest is {"jobs": [{"label", "bundle", "width", "height", "depth",
+// "cpu"}]}: the directory `patina compile --emit bundle -o DIR` writes, and the
+// interpreter's f32 RGBA texels (as `patina render --format raw` writes them).
 // Exit status 3 when Chromium or its WebGPU adapter is missing.
 
 import { chromium } from 'playwright-core';
@@ -52,14 +52,19 @@ if (!adapter) {
 }
 
 for (const job of manifest.jobs) {
-  const wgsl = readFileSync(job.wgsl, 'utf8');
-  // Textures as the runtime prepared them: each level's f32 texels, base64 for the trip into the page.
-  const textures = (job.textures ?? []).map((t) => ({
+  // The bundle `patina compile --emit bundle` writes: the WGSL, the reflection, the prepared levels.
+  const bundle = JSON.parse(readFileSync(join(job.bundle, 'bundle.json'), 'utf8'));
+  const wgsl = readFileSync(join(job.bundle, bundle.wgsl), 'utf8');
+  const reflection = JSON.parse(readFileSync(join(job.bundle, bundle.reflection), 'utf8'));
+  job.entry = bundle.entry;
+  // Each level's f32 texels, base64 for the trip into the page.
+  const textures = bundle.textures.map((t) => ({
     name: t.name,
     type: t.type,
-    levels: t.levels.map((l) => ({ width: l.width, height: l.height, depth: l.depth, data: readFileSync(l.path).toString('base64') })),
+    levels: t.levels.map((l) => ({
+      width: l.width, height: l.height, depth: l.depth, data: readFileSync(join(job.bundle, l.file)).toString('base64'),
+    })),
   }));
-  const reflection = JSON.parse(readFileSync(job.reflection, 'utf8'));
   const started = Date.now();
   let result;
   try {
