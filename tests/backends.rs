@@ -150,6 +150,12 @@ fn reflection_names_what_the_wgsl_defines() {
                     failures.push(format!("{}: {key} `{name}` is not a function of the WGSL", c.name));
                 }
             }
+            // The fragment entry point has one name in every language (`fs_` is no language's keyword).
+            for key in ["msl_fragment_entry", "hlsl_fragment_entry"] {
+                if e[key] != e["fragment_entry"] {
+                    failures.push(format!("{}: {key} is {}, fragment_entry {}", c.name, e[key], e["fragment_entry"]));
+                }
+            }
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

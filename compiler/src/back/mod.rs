@@ -242,3 +242,45 @@ fn msl_bindings(built: &Built) -> naga::back::msl::EntryPointResourceMap {
         })
         .collect()
 }
+
+/// The names the MSL and HLSL writers give each fragment entry point of
+/// `built`, by its naga name: they rename their own reserved words (`kernel`,
+/// `sample`, ...), which the reflection then reports per language.
+pub fn foreign_entry_names(built: &Built) -> Vec<(String, Option<String>, Option<String>)> {
+    let msl = catch_unwind(AssertUnwindSafe(|| {
+        let options = naga::back::msl::Options {
+            lang_version: (2, 4),
+            per_entry_point_map: msl_bindings(built),
+            ..Default::default()
+        };
+        naga::back::msl::write_string(
+            &built.module,
+            &built.info,
+            &options,
+            &naga::back::msl::PipelineOptions::default(),
+        )
+        .map(|(_, info)| info.entry_point_names)
+    }));
+    let hlsl = catch_unwind(AssertUnwindSafe(|| {
+        let options = naga::back::hlsl::Options { fake_missing_bindings: true, ..Default::default() };
+        let mut text = String::new();
+        let pipeline = naga::back::hlsl::PipelineOptions::default();
+        let mut writer = naga::back::hlsl::Writer::new(&mut text, &options, &pipeline);
+        writer.write(&built.module, &built.info, None).map(|info| info.entry_point_names)
+    }));
+    let msl: Vec<Option<String>> = match msl {
+        Ok(Ok(v)) => v.into_iter().map(Result::ok).collect(),
+        _ => Vec::new(),
+    };
+    let hlsl: Vec<Option<String>> = match hlsl {
+        Ok(Ok(v)) => v.into_iter().map(Result::ok).collect(),
+        _ => Vec::new(),
+    };
+    built
+        .module
+        .entry_points
+        .iter()
+        .enumerate()
+        .map(|(k, ep)| (ep.name.clone(), msl.get(k).cloned().flatten(), hlsl.get(k).cloned().flatten()))
+        .collect()
+}
