@@ -115,6 +115,63 @@ fn glsl_passes_glslang() {
     });
 }
 
+/// Every WGSL keyword and reserved word that Patina takes as a name, as an entry
+/// point, a parameter (a member of the parameter block), a struct and its field,
+/// and with a digit after it: the WGSL is valid, the reflection names functions
+/// the WGSL defines, and the fragment entry point is named alike in MSL and HLSL.
+#[test]
+fn wgsl_reserved_words_as_names() {
+    let (mut tried, mut failures) = (0, Vec::new());
+    let sources = |w: &str| {
+        [
+            format!("texture {w}({w}2: float = 0.25) -> float {{ {w}2 }}\n\ntexture {w}3() -> float {{ 1.0 }}\n"),
+            format!(
+                "struct {w} {{\n    {w}: float,\n}}\n\ntexture t(p: float = 0.5) -> float {{\n    \
+                 let s = {w}({w} = p);\n    s.{w}\n}}\n\ntexture u({w}: float = 0.5) -> float {{ {w} }}\n"
+            ),
+        ]
+    };
+    for w in naga::keywords::wgsl::RESERVED.iter().flat_map(|w| sources(w).map(|s| (w, s))) {
+        let (w, src) = w;
+        let c = patina_compiler::check("w.ptn", &src, &mut patina_compiler::NoModules);
+        if c.has_errors() {
+            continue; // A Patina keyword or built-in name: not a name in Patina either.
+        }
+        tried += 1;
+        let all: Vec<usize> = (0..c.module.entry_points.len()).collect();
+        let built = match back::build(&c.module, &all, patina_compiler::span::FileId(0)) {
+            Ok(b) => b,
+            Err(d) => {
+                failures.push(format!("{w}: {}", d.message));
+                continue;
+            }
+        };
+        let Ok(Output::Text(wgsl)) = back::write(&built, Target::Wgsl, None, patina_compiler::span::FileId(0)) else {
+            failures.push(format!("{w}: no WGSL"));
+            continue;
+        };
+        if let Err(e) = naga::front::wgsl::parse_str(&wgsl) {
+            failures.push(format!("{w}: the WGSL does not parse: {}", e.emit_to_string(&wgsl)));
+        }
+        let r = back::reflect::reflect(&c.module, &built);
+        for e in r["entry_points"].as_array().into_iter().flatten() {
+            for key in ["function", "fragment_entry"] {
+                let name = e[key].as_str().unwrap_or_default();
+                if !wgsl.contains(&format!("fn {name}(")) {
+                    failures.push(format!("{w}: {key} `{name}` is not in the WGSL"));
+                }
+            }
+            for key in ["msl_fragment_entry", "hlsl_fragment_entry"] {
+                if e[key] != e["fragment_entry"] {
+                    failures.push(format!("{w}: {key} {} differs from {}", e[key], e["fragment_entry"]));
+                }
+            }
+        }
+    }
+    assert!(tried > 50, "only {tried} reserved words are Patina names");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 /// The MSL binds real argument slots (docs/EMBEDDING.md), never naga's placeholders.
 #[test]
 fn msl_has_real_binding_slots() {

@@ -1802,13 +1802,16 @@ fn is_constant(f: &tir::Function, e: ExprId) -> bool {
     true
 }
 
-/// `name` as every naga writer keeps it: a name ending in a digit, or one of
-/// WGSL's keywords and reserved words, gets an underscore, which the writers
-/// would otherwise add themselves (and the reflection, which names the
-/// functions and entry points a host calls, would not say so).
+/// `name` as every naga writer keeps it, so that the reflection, which names
+/// the functions and entry points a host calls, says what the code has: a
+/// name ending in a digit gets the underscore the writers would add
+/// themselves (`t2` -> `t2_`), and one of WGSL's keywords and reserved words
+/// gets `_fn` (`filter` -> `filter_fn`), as the writers' own renaming of those
+/// also depends on what else the module names.
 pub fn stable_name(name: &str) -> String {
-    let reserved = naga::keywords::wgsl::RESERVED.contains(&name);
-    if reserved || name.ends_with(|c: char| c.is_ascii_digit()) {
+    if naga::keywords::wgsl::RESERVED.contains(&name) {
+        format!("{name}_fn")
+    } else if name.ends_with(|c: char| c.is_ascii_digit()) {
         format!("{name}_")
     } else {
         name.to_string()
