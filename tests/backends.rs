@@ -35,6 +35,22 @@ struct Compiled {
     reflect: String,
     spirv: Vec<u32>,
     glsl: Vec<(String, String)>,
+    /// Fragment entry points whose MSL or HLSL name differs from the reflection's.
+    renamed: Vec<String>,
+}
+
+/// The reflection's fragment entry points that the MSL or HLSL writer names otherwise.
+fn renamed_fragments(built: &back::Built, reflection: &serde_json::Value) -> Vec<String> {
+    let foreign = back::foreign_entry_names(built);
+    let mut out = Vec::new();
+    for e in reflection["entry_points"].as_array().into_iter().flatten() {
+        let f = e["fragment_entry"].as_str().unwrap_or_default();
+        match foreign.iter().find(|(n, ..)| n == f) {
+            Some((_, Some(m), Some(h))) if m == f && h == f => {}
+            other => out.push(format!("`{f}` is {other:?} in MSL and HLSL")),
+        }
+    }
+    out
 }
 
 fn compile(path: &Path) -> Result<Compiled, String> {
@@ -63,8 +79,10 @@ fn compile(path: &Path) -> Result<Compiled, String> {
     for t in [Target::Msl, Target::Hlsl] {
         back::write(&built, t, None, file).map_err(|d| c.render_one(&d))?;
     }
-    let reflect = serde_json::to_string_pretty(&back::reflect::reflect(&c.module, &built)).unwrap();
-    Ok(Compiled { name, wgsl, reflect, spirv, glsl })
+    let reflection = back::reflect::reflect(&c.module, &built);
+    let renamed = renamed_fragments(&built, &reflection);
+    let reflect = serde_json::to_string_pretty(&reflection).unwrap();
+    Ok(Compiled { name, wgsl, reflect, spirv, glsl, renamed })
 }
 
 fn for_each_program(check: impl Fn(&Compiled) -> Result<(), String>) {
@@ -161,12 +179,8 @@ fn wgsl_reserved_words_as_names() {
                     failures.push(format!("{w}: {key} `{name}` is not in the WGSL"));
                 }
             }
-            for key in ["msl_fragment_entry", "hlsl_fragment_entry"] {
-                if e[key] != e["fragment_entry"] {
-                    failures.push(format!("{w}: {key} {} differs from {}", e[key], e["fragment_entry"]));
-                }
-            }
         }
+        failures.extend(renamed_fragments(&built, &r).into_iter().map(|x| format!("{w}: {x}")));
     }
     assert!(tried > 50, "only {tried} reserved words are Patina names");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -207,13 +221,9 @@ fn reflection_names_what_the_wgsl_defines() {
                     failures.push(format!("{}: {key} `{name}` is not a function of the WGSL", c.name));
                 }
             }
-            // The fragment entry point has one name in every language (`fs_` is no language's keyword).
-            for key in ["msl_fragment_entry", "hlsl_fragment_entry"] {
-                if e[key] != e["fragment_entry"] {
-                    failures.push(format!("{}: {key} is {}, fragment_entry {}", c.name, e[key], e["fragment_entry"]));
-                }
-            }
         }
+        // The fragment entry point has one name in every language (`fs_` is no language's keyword).
+        failures.extend(c.renamed.iter().map(|r| format!("{}: {r}", c.name)));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -326,8 +326,8 @@ enum Failure {
     Runtime(Error),
     /// The command line or an input was refused (exit 2).
     Usage(String),
-    /// A runtime error, with what the command line was doing first (`--set `).
-    In(&'static str, Error),
+    /// A runtime error, with what the command line was doing first (`--set `, a file's name).
+    In(String, Error),
     /// What went wrong has been printed (diagnostics, a comparison); the exit status.
     Reported(u8),
 }
@@ -598,12 +598,12 @@ fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
     for s in a.sets {
         let (name, value) =
             s.split_once('=').ok_or_else(|| Failure::Usage(format!("--set takes NAME=VALUE, got `{s}`")))?;
-        program.set_text_for(&mut request, name.trim(), value).map_err(|e| Failure::In("--set ", e))?;
+        program.set_text_for(&mut request, name.trim(), value).map_err(|e| Failure::In("--set ".into(), e))?;
     }
     for b in a.binds {
         let (name, file) =
             b.split_once('=').ok_or_else(|| Failure::Usage(format!("--bind takes NAME=FILE, got `{b}`")))?;
-        program.bind_for(&mut request, name.trim(), Path::new(file)).map_err(|e| Failure::In("--bind ", e))?;
+        program.bind_for(&mut request, name.trim(), Path::new(file)).map_err(|e| Failure::In("--bind ".into(), e))?;
     }
     Ok(Job { program, request })
 }
@@ -872,7 +872,8 @@ fn gallery(dir: &Path, markdown_only: bool) -> Outcome {
         let source = std::fs::read_to_string(&path)
             .map_err(|e| Failure::Usage(format!("cannot read {}: {e}", path.display())))?;
         if !markdown_only {
-            let in_file = |e: Error| Failure::Runtime(Error::Request(format!("{}: {e}", path.display())));
+            // The error keeps its own code, with the example's name before it.
+            let in_file = |e: Error| Failure::In(format!("{}: ", path.display()), e);
             let mut program = load(&path, ColorChoice::Auto)?;
             // Examples that read images name them with `// bind:` lines; a
             // material is shown in the scene its `// scene:` lines declare.

@@ -343,6 +343,7 @@ fn scalar_binary(op: BinaryOp, l: &ConstValue, r: &ConstValue) -> Result<ConstVa
 /// each operation rounded to f32. It is not the exact remainder (`fmod`): near a
 /// multiple of `y` the quotient rounds, so `5.6 % 0.2` is 0, not 0.19999982. The
 /// interpreter, the constant evaluator and the GPU lowering all use this formula.
+#[inline]
 pub fn float_rem(x: f32, y: f32) -> f32 {
     x - y * (x / y).trunc()
 }

@@ -22,7 +22,7 @@ use crate::texture::{Shape, Texture};
 use patina_compiler::ast::EntryKind;
 use patina_compiler::directives::Directives;
 use patina_compiler::span::{FileId, SourceMap};
-use patina_compiler::tir::{ConstValue, Module, Scalar, TextureKind, Type, TypeId};
+use patina_compiler::tir::{ConstValue, Module, Scalar, Type, TypeId};
 use patina_compiler::{Compilation, Diagnostic};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -470,10 +470,14 @@ impl Program {
         }
         for (e, p) in found {
             let c = self.value_for(e, p, &value)?;
-            self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
-            self.values.push((e, p, c));
+            self.value_at(e, p, c);
         }
         Ok(())
+    }
+
+    fn value_at(&mut self, e: usize, p: usize, c: ConstValue) {
+        self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
+        self.values.push((e, p, c));
     }
 
     /// Sets parameter `name` from its command-line form (`8`, `0.5`, `true`,
@@ -491,8 +495,7 @@ impl Program {
         }
         for (e, _) in found {
             let (p, c) = render::param_value(&self.module, e, name, text).map_err(Error::Parameter)?;
-            self.values.retain(|(ve, vp, _)| (*ve, *vp) != (e, p));
-            self.values.push((e, p, c));
+            self.value_at(e, p, c);
         }
         Ok(())
     }
@@ -516,13 +519,14 @@ impl Program {
         if found.is_empty() {
             return Err(Error::Parameter(format!("no entry point has a texture parameter `{name}`")));
         }
+        let mut loaded = Loaded::default();
         for (e, p) in found {
             let param = &self.module.entry_points[e].params[p];
             if !matches!(self.module.ty(param.ty), Type::Texture(_)) {
                 return Err(Error::Parameter(format!("parameter `{name}` is not a texture; set it with `set`")));
             }
-            let t = Texture::load(path.as_ref(), param.color_space)?;
-            self.bind_at(e, p, Arc::new(t));
+            let t = loaded.get(path.as_ref(), param.color_space)?;
+            self.bind_at(e, p, t);
         }
         Ok(())
     }
@@ -559,6 +563,10 @@ impl Program {
             return Err(Error::Parameter(format!("no entry point has a texture parameter `{name}`")));
         }
         for (e, p) in found {
+            let param = &self.module.entry_points[e].params[p];
+            if !matches!(self.module.ty(param.ty), Type::Texture(_)) {
+                return Err(Error::Parameter(format!("parameter `{name}` is not a texture; set it with `set`")));
+            }
             self.bind_at(e, p, Arc::clone(&texture));
         }
         Ok(())
@@ -577,6 +585,7 @@ impl Program {
         let dir = self.dir.clone().unwrap_or_default();
         let bindings = self.directives.bindings.clone();
         for b in bindings.into_iter().filter(|b| !except.contains(&b.parameter)) {
+            let mut loaded = Loaded::default();
             for (e, p) in self.parameter(&b.parameter) {
                 let param = &self.module.entry_points[e].params[p];
                 if !matches!(self.module.ty(param.ty), Type::Texture(_)) {
@@ -585,9 +594,10 @@ impl Program {
                         message: format!("`{}` is not a texture parameter", b.parameter),
                     });
                 }
-                let t = Texture::load(&dir.join(&b.path), param.color_space)
+                let t = loaded
+                    .get(&dir.join(&b.path), param.color_space)
                     .map_err(|e| Error::Image(format!("// bind: {}: {e}", b.parameter)))?;
-                self.bind_at(e, p, Arc::new(t));
+                self.bind_at(e, p, t);
             }
         }
         Ok(())
@@ -602,12 +612,7 @@ impl Program {
                 if self.textures.iter().any(|(te, tp, _)| (*te, *tp) == (e, p)) {
                     continue;
                 }
-                let shape = match kind {
-                    TextureKind::Texture2d => Shape::D2,
-                    TextureKind::Texture3d => Shape::D3,
-                    TextureKind::Texture2dArray => Shape::D2Array,
-                };
-                self.textures.push((e, p, Arc::new(Texture::test_pattern(shape))));
+                self.textures.push((e, p, Arc::new(Texture::test_pattern(Shape::of(kind)))));
             }
         }
     }
@@ -864,6 +869,22 @@ impl Program {
             words[k * lanes] = v.to_bits();
         }
         Ok(crate::interp::format_value(&self.module, ep.output, &words, 0))
+    }
+}
+
+/// One image file read once for every entry point that binds it, once per
+/// colour space its parameters declare (each decodes it its own way).
+#[derive(Default)]
+struct Loaded(Vec<(patina_compiler::tir::ColorSpace, Arc<Texture>)>);
+
+impl Loaded {
+    fn get(&mut self, path: &Path, space: patina_compiler::tir::ColorSpace) -> Result<Arc<Texture>, Error> {
+        if let Some((_, t)) = self.0.iter().find(|(s, _)| *s == space) {
+            return Ok(Arc::clone(t));
+        }
+        let t = Arc::new(Texture::load(path, space)?);
+        self.0.push((space, Arc::clone(&t)));
+        Ok(t)
     }
 }
 

@@ -209,7 +209,7 @@ pub(crate) fn bound_textures<'t>(
     entry: usize,
     textures: &'t [(usize, std::sync::Arc<Texture>)],
 ) -> Result<Vec<Option<&'t Texture>>, String> {
-    use patina_compiler::tir::{TextureKind, Type};
+    use patina_compiler::tir::Type;
     let ep = module.entry_points.get(entry).ok_or("no such entry point")?;
     let mut out = vec![None; ep.params.len()];
     for (i, p) in ep.params.iter().enumerate() {
@@ -217,17 +217,13 @@ pub(crate) fn bound_textures<'t>(
         let Some((_, t)) = textures.iter().find(|(k, _)| *k == i) else {
             return Err(format!("texture parameter `{}` has no image bound", p.name));
         };
-        let want = match kind {
-            TextureKind::Texture2d => Shape::D2,
-            TextureKind::Texture3d => Shape::D3,
-            TextureKind::Texture2dArray => Shape::D2Array,
-        };
+        let want = Shape::of(kind);
         if t.shape != want {
             return Err(format!(
                 "texture parameter `{}` is a {} but the image bound to it is a {}",
                 p.name,
                 kind.name(),
-                t.shape.type_name()
+                t.shape.kind().name()
             ));
         }
         if t.summed_area != p.color_space.is_summed_area() {

@@ -17,7 +17,7 @@ use crate::blocks::{check_size, full_chain, Blocks, MAX_FILE_BYTES, MAX_SIDE, MA
 use crate::error::Error;
 use image::ImageReader;
 pub use patina_compiler::color::srgb_to_linear;
-use patina_compiler::tir::ColorSpace;
+use patina_compiler::tir::{ColorSpace, TextureKind};
 use std::path::Path;
 
 /// The shape of a texture, matching the language's texture types.
@@ -32,12 +32,21 @@ pub enum Shape {
 }
 
 impl Shape {
-    /// The language's name for a texture of this shape.
-    pub fn type_name(self) -> &'static str {
+    /// The shape of a texture of the language's `kind`.
+    pub fn of(kind: TextureKind) -> Shape {
+        match kind {
+            TextureKind::Texture2d => Shape::D2,
+            TextureKind::Texture3d => Shape::D3,
+            TextureKind::Texture2dArray => Shape::D2Array,
+        }
+    }
+
+    /// The language's texture type of this shape.
+    pub fn kind(self) -> TextureKind {
         match self {
-            Shape::D2 => "texture2d",
-            Shape::D3 => "texture3d",
-            Shape::D2Array => "texture2d_array",
+            Shape::D2 => TextureKind::Texture2d,
+            Shape::D3 => TextureKind::Texture3d,
+            Shape::D2Array => TextureKind::Texture2dArray,
         }
     }
 }

@@ -896,7 +896,7 @@ impl<'a> Lowerer<'a> {
                 for c in components {
                     let h = self.expr(b, env, *c);
                     match self.tir.ty(f.expr_type(*c)) {
-                        Type::Vector { size, .. } if flatten && is_constant(f, *c) => {
+                        Type::Vector { size, .. } if flatten && b.is_constant(h) => {
                             for k in 0..u32::from(size) {
                                 comps.push(b.append(naga::Expression::AccessIndex { base: h, index: k }, sp));
                             }
@@ -1780,26 +1780,6 @@ fn vertex_entry(l: &mut Lowerer<'_>, t: (Handle<naga::Type>, Handle<naga::Type>)
     func.expressions = e;
     func.body = body;
     entry_point(VERTEX_ENTRY, naga::ShaderStage::Vertex, func)
-}
-
-/// Whether expression `e` of `f` is built from literals and constants only, so
-/// that naga may fold it into a constant.
-fn is_constant(f: &tir::Function, e: ExprId) -> bool {
-    // The expressions form a DAG: each is looked at once.
-    let mut seen = BTreeSet::new();
-    let mut todo = vec![e];
-    while let Some(e) = todo.pop() {
-        if !seen.insert(e) {
-            continue;
-        }
-        match &f.exprs[e] {
-            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => {}
-            Expr::Local(_) | Expr::Uniform(_) | Expr::Builtin(_) | Expr::Call { .. } => return false,
-            Expr::Intrinsic { fun, .. } if fun.is_derivative() || fun.is_texture() => return false,
-            other => todo.extend(other.operands()),
-        }
-    }
-    true
 }
 
 /// `name` as every naga writer keeps it, so that the reflection, which names

@@ -169,30 +169,8 @@ pub fn write(built: &Built, target: Target, entry: Option<&str>, file: FileId) -
                 writer.write().map_err(|e| describe(&e))?;
                 Ok(Output::Text(text))
             }
-            Target::Msl => {
-                let options = naga::back::msl::Options {
-                    lang_version: (2, 4),
-                    per_entry_point_map: msl_bindings(built),
-                    fake_missing_bindings: false,
-                    ..Default::default()
-                };
-                naga::back::msl::write_string(
-                    &built.module,
-                    &built.info,
-                    &options,
-                    &naga::back::msl::PipelineOptions::default(),
-                )
-                .map(|(text, _)| Output::Text(text))
-                .map_err(|e| describe(&e))
-            }
-            Target::Hlsl => {
-                let options = naga::back::hlsl::Options { fake_missing_bindings: true, ..Default::default() };
-                let mut text = String::new();
-                let pipeline = naga::back::hlsl::PipelineOptions::default();
-                let mut writer = naga::back::hlsl::Writer::new(&mut text, &options, &pipeline);
-                writer.write(&built.module, &built.info, None).map_err(|e| describe(&e))?;
-                Ok(Output::Text(text))
-            }
+            Target::Msl => write_msl(built).map(|(text, _)| Output::Text(text)).map_err(|e| describe(&e)),
+            Target::Hlsl => write_hlsl(built).map(|(text, _)| Output::Text(text)).map_err(|e| describe(&e)),
         }
     };
     match catch_unwind(AssertUnwindSafe(run)) {
@@ -243,37 +221,38 @@ fn msl_bindings(built: &Built) -> naga::back::msl::EntryPointResourceMap {
         .collect()
 }
 
-/// The names the MSL and HLSL writers give each fragment entry point of
-/// `built`, by its naga name: they rename their own reserved words (`kernel`,
-/// `sample`, ...), which the reflection then reports per language.
+/// MSL 2.4 with the argument slots of [`msl_bindings`], and what the writer says of its entry points.
+fn write_msl(built: &Built) -> Result<(String, naga::back::msl::TranslationInfo), naga::back::msl::Error> {
+    let options = naga::back::msl::Options {
+        lang_version: (2, 4),
+        per_entry_point_map: msl_bindings(built),
+        // Every resource has a slot; a missing one is an error, never a placeholder.
+        fake_missing_bindings: false,
+        ..Default::default()
+    };
+    naga::back::msl::write_string(&built.module, &built.info, &options, &naga::back::msl::PipelineOptions::default())
+}
+
+/// HLSL (shader model 5.1), and what the writer says of its entry points.
+fn write_hlsl(built: &Built) -> Result<(String, naga::back::hlsl::ReflectionInfo), naga::back::hlsl::Error> {
+    let options = naga::back::hlsl::Options { fake_missing_bindings: true, ..Default::default() };
+    let mut text = String::new();
+    let pipeline = naga::back::hlsl::PipelineOptions::default();
+    let info = naga::back::hlsl::Writer::new(&mut text, &options, &pipeline).write(&built.module, &built.info, None)?;
+    Ok((text, info))
+}
+
+/// The names the MSL and HLSL writers give each entry point of `built`, by
+/// its naga name (`None` where a writer failed). They rename their own
+/// reserved words; the tests check that the `fs_` fragment entry points keep
+/// the name the reflection gives them in every language.
 pub fn foreign_entry_names(built: &Built) -> Vec<(String, Option<String>, Option<String>)> {
-    let msl = catch_unwind(AssertUnwindSafe(|| {
-        let options = naga::back::msl::Options {
-            lang_version: (2, 4),
-            per_entry_point_map: msl_bindings(built),
-            ..Default::default()
-        };
-        naga::back::msl::write_string(
-            &built.module,
-            &built.info,
-            &options,
-            &naga::back::msl::PipelineOptions::default(),
-        )
-        .map(|(_, info)| info.entry_point_names)
-    }));
-    let hlsl = catch_unwind(AssertUnwindSafe(|| {
-        let options = naga::back::hlsl::Options { fake_missing_bindings: true, ..Default::default() };
-        let mut text = String::new();
-        let pipeline = naga::back::hlsl::PipelineOptions::default();
-        let mut writer = naga::back::hlsl::Writer::new(&mut text, &options, &pipeline);
-        writer.write(&built.module, &built.info, None).map(|info| info.entry_point_names)
-    }));
-    let msl: Vec<Option<String>> = match msl {
-        Ok(Ok(v)) => v.into_iter().map(Result::ok).collect(),
+    let msl: Vec<Option<String>> = match catch_unwind(AssertUnwindSafe(|| write_msl(built))) {
+        Ok(Ok((_, info))) => info.entry_point_names.into_iter().map(Result::ok).collect(),
         _ => Vec::new(),
     };
-    let hlsl: Vec<Option<String>> = match hlsl {
-        Ok(Ok(v)) => v.into_iter().map(Result::ok).collect(),
+    let hlsl: Vec<Option<String>> = match catch_unwind(AssertUnwindSafe(|| write_hlsl(built))) {
+        Ok(Ok((_, info))) => info.entry_point_names.into_iter().map(Result::ok).collect(),
         _ => Vec::new(),
     };
     built

@@ -26,14 +26,6 @@ fn const_json(v: &tir::ConstValue) -> Value {
 
 /// A JSON description of the module's interface.
 pub fn reflect(module: &tir::Module, built: &Built) -> Value {
-    let foreign = super::foreign_entry_names(built);
-    let foreign_name = |fragment: &str, msl: bool| -> Value {
-        foreign
-            .iter()
-            .find(|(n, ..)| n == fragment)
-            .and_then(|(_, m, h)| if msl { m.clone() } else { h.clone() })
-            .map_or(Value::Null, Value::String)
-    };
     let entries: Vec<Value> = built
         .resources
         .iter()
@@ -87,8 +79,6 @@ pub fn reflect(module: &tir::Module, built: &Built) -> Value {
                 "doc": ep.doc,
                 "function": r.callable,
                 "fragment_entry": r.fragment,
-                "msl_fragment_entry": foreign_name(&r.fragment, true),
-                "hlsl_fragment_entry": foreign_name(&r.fragment, false),
                 "vertex_entry": VERTEX_ENTRY,
                 "output": { "type": if ep.output_is_color { "color".to_string() } else { output }, "is_color": ep.output_is_color,
                             // A material's fragment writes its flat preview: base colour and alpha.
