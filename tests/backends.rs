@@ -133,57 +133,115 @@ fn glsl_passes_glslang() {
     });
 }
 
-/// Every WGSL keyword and reserved word that Patina takes as a name, as an entry
-/// point, a parameter (a member of the parameter block), a struct and its field,
-/// and with a digit after it: the WGSL is valid, the reflection names functions
-/// the WGSL defines, and the fragment entry point is named alike in MSL and HLSL.
+/// Whether `text` has `name` as a whole identifier followed by one of `next`.
+fn has_ident(text: &str, name: &str, next: &[char]) -> bool {
+    let ident = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    text.match_indices(name).any(|(i, _)| {
+        let before = text[..i].chars().next_back();
+        let after = text[i + name.len()..].trim_start().chars().next();
+        !before.is_some_and(ident) && after.is_some_and(|c| next.contains(&c))
+    })
+}
+
+/// Every name that naga's WGSL, MSL, GLSL or HLSL writer reserves (its
+/// keywords, reserved words and built-ins, and HLSL's any-case words in
+/// capitals too) that Patina takes as a name, as an entry point, a parameter
+/// (a field of the parameter block), a struct and its field, and with a digit
+/// after it. In every language the module is written, and each name the
+/// reflection gives (the callable function, the fragment entry point, the
+/// parameter block's struct and fields) is in the output as that identifier.
 #[test]
-fn wgsl_reserved_words_as_names() {
-    let (mut tried, mut failures) = (0, Vec::new());
-    let sources = |w: &str| {
-        [
-            format!("texture {w}({w}2: float = 0.25) -> float {{ {w}2 }}\n\ntexture {w}3() -> float {{ 1.0 }}\n"),
-            format!(
-                "struct {w} {{\n    {w}: float,\n}}\n\ntexture t(p: float = 0.5) -> float {{\n    \
-                 let s = {w}({w} = p);\n    s.{w}\n}}\n\ntexture u({w}: float = 0.5) -> float {{ {w} }}\n"
-            ),
-        ]
+fn reserved_words_as_names_in_every_language() {
+    use patina_compiler::back::names::section;
+    let file = patina_compiler::span::FileId(0);
+    let mut words: Vec<String> = naga::keywords::wgsl::RESERVED
+        .iter()
+        .chain(naga::keywords::wgsl::BUILTIN_IDENTIFIERS)
+        .copied()
+        .chain(["msl", "glsl", "hlsl", "hlsl-any-case"].into_iter().flat_map(section))
+        .map(str::to_string)
+        .chain(section("hlsl-any-case").map(|w| w.to_ascii_uppercase()))
+        .collect();
+    words.sort();
+    words.dedup();
+    let entry = |w: &str| {
+        format!("texture {w}({w}2: float = 0.25, {w}: float = 0.5) -> float {{ {w}2 + {w} }}\n\ntexture {w}3() -> float {{ 1.0 }}\n")
     };
-    for w in naga::keywords::wgsl::RESERVED.iter().flat_map(|w| sources(w).map(|s| (w, s))) {
-        let (w, src) = w;
-        let c = patina_compiler::check("w.ptn", &src, &mut patina_compiler::NoModules);
-        if c.has_errors() {
-            continue; // A Patina keyword or built-in name: not a name in Patina either.
-        }
-        tried += 1;
-        let all: Vec<usize> = (0..c.module.entry_points.len()).collect();
-        let built = match back::build(&c.module, &all, patina_compiler::span::FileId(0)) {
-            Ok(b) => b,
-            Err(d) => {
-                failures.push(format!("{w}: {}", d.message));
+    let structure = |w: &str, k: usize| {
+        format!(
+            "struct {w} {{\n    {w}: float,\n}}\n\ntexture t{k}(p: float = 0.5) -> float {{\n    \
+             let s = {w}({w} = p);\n    s.{w}\n}}\n\ntexture u{k}({w}: float = 0.5) -> float {{ {w} }}\n"
+        )
+    };
+    let accepted = |src: &str| !patina_compiler::check("w.ptn", src, &mut patina_compiler::NoModules).has_errors();
+    // A Patina keyword or built-in name is not a name in Patina either.
+    let names: Vec<&String> = words.iter().filter(|w| accepted(&entry(w)) && accepted(&structure(w, 0))).collect();
+    let mut failures = Vec::new();
+    for batch in names.chunks(40) {
+        for src in [
+            batch.iter().map(|w| entry(w)).collect::<String>(),
+            batch.iter().enumerate().map(|(k, w)| structure(w, k)).collect::<String>(),
+        ] {
+            let c = patina_compiler::check("w.ptn", &src, &mut patina_compiler::NoModules);
+            if c.has_errors() {
+                failures.push(c.render().to_string());
                 continue;
             }
-        };
-        let Ok(Output::Text(wgsl)) = back::write(&built, Target::Wgsl, None, patina_compiler::span::FileId(0)) else {
-            failures.push(format!("{w}: no WGSL"));
-            continue;
-        };
-        if let Err(e) = naga::front::wgsl::parse_str(&wgsl) {
-            failures.push(format!("{w}: the WGSL does not parse: {}", e.emit_to_string(&wgsl)));
-        }
-        let r = back::reflect::reflect(&c.module, &built);
-        for e in r["entry_points"].as_array().into_iter().flatten() {
-            for key in ["function", "fragment_entry"] {
-                let name = e[key].as_str().unwrap_or_default();
-                if !wgsl.contains(&format!("fn {name}(")) {
-                    failures.push(format!("{w}: {key} `{name}` is not in the WGSL"));
+            let all: Vec<usize> = (0..c.module.entry_points.len()).collect();
+            let built = match back::build(&c.module, &all, file) {
+                Ok(b) => b,
+                Err(d) => {
+                    failures.push(format!("{batch:?}: {}", d.message));
+                    continue;
+                }
+            };
+            let text = |t: Target, e: Option<&str>| match back::write(&built, t, e, file) {
+                Ok(Output::Text(s)) => s,
+                other => panic!("{batch:?}: no {t:?}: {other:?}"),
+            };
+            let wgsl = text(Target::Wgsl, None);
+            if let Err(e) = naga::front::wgsl::parse_str(&wgsl) {
+                failures.push(format!("{batch:?}: the WGSL does not parse: {}", e.emit_to_string(&wgsl)));
+            }
+            let (msl, hlsl) = (text(Target::Msl, None), text(Target::Hlsl, None));
+            let r = back::reflect::reflect(&c.module, &built);
+            for e in r["entry_points"].as_array().into_iter().flatten() {
+                let glsl = text(Target::Glsl, e["name"].as_str());
+                let str_of = |v: &serde_json::Value| v.as_str().unwrap_or_default().to_string();
+                let function = str_of(&e["function"]);
+                for (lang, out) in [("WGSL", &wgsl), ("MSL", &msl), ("HLSL", &hlsl), ("GLSL", &glsl)] {
+                    if !has_ident(out, &function, &['(']) {
+                        failures.push(format!("function `{function}` is not in the {lang}"));
+                    }
+                }
+                if let Some(members) = e["params"]["members"].as_array().filter(|m| !m.is_empty()) {
+                    let st = str_of(&e["params"]["struct"]);
+                    for (lang, out) in [("WGSL", &wgsl), ("MSL", &msl), ("HLSL", &hlsl)] {
+                        if !has_ident(out, &st, &['{']) {
+                            failures.push(format!("struct `{st}` is not in the {lang}"));
+                        }
+                    }
+                    if !glsl.contains(&format!("{st}_block_")) {
+                        failures.push(format!("uniform block `{st}_block_…` is not in the GLSL"));
+                    }
+                    for m in members {
+                        let field = str_of(&m["field"]);
+                        for (lang, out, next) in
+                            [("WGSL", &wgsl, ':'), ("MSL", &msl, ';'), ("HLSL", &hlsl, ';'), ("GLSL", &glsl, ';')]
+                        {
+                            if !has_ident(out, &field, &[next]) {
+                                failures.push(format!("field `{field}` of `{st}` is not in the {lang}"));
+                            }
+                        }
+                    }
                 }
             }
+            failures.extend(renamed_fragments(&built, &r));
         }
-        failures.extend(renamed_fragments(&built, &r).into_iter().map(|x| format!("{w}: {x}")));
     }
-    assert!(tried > 50, "only {tried} reserved words are Patina names");
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    eprintln!("{} reserved words tried as names", names.len());
+    assert!(names.len() > 1000, "only {} reserved words are Patina names", names.len());
+    assert!(failures.is_empty(), "{} failures:\n{}", failures.len(), failures.join("\n"));
 }
 
 /// The MSL binds real argument slots (docs/EMBEDDING.md), never naga's placeholders.
@@ -249,4 +307,120 @@ fn wgsl_and_reflection_snapshots() {
         })
         .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// naga's source directory, from `cargo metadata` (the naga this build uses).
+fn naga_source() -> PathBuf {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args(["metadata", "--format-version", "1", "--offline"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("cargo metadata runs");
+    assert!(out.status.success(), "cargo metadata: {}", String::from_utf8_lossy(&out.stderr));
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).expect("cargo metadata prints JSON");
+    let naga =
+        meta["packages"].as_array().and_then(|p| p.iter().find(|p| p["name"] == "naga")).expect("naga is a dependency");
+    let manifest = PathBuf::from(naga["manifest_path"].as_str().unwrap());
+    manifest.parent().unwrap().join("src")
+}
+
+/// The text between `start` and the next `end` in `text`.
+fn block<'t>(text: &'t str, start: &str, end: &str) -> &'t str {
+    let from = text.find(start).unwrap_or_else(|| panic!("naga's source has no `{start}`")) + start.len();
+    let len = text[from..].find(end).unwrap_or_else(|| panic!("no `{end}` after `{start}`"));
+    &text[from..from + len]
+}
+
+/// The words of one of naga's keyword arrays: its string literals, and its
+/// `super::…::NAME` constants looked up in the backend's other files.
+fn array_words(body: &str, backend: &Path) -> Vec<String> {
+    let sources: Vec<String> =
+        std::fs::read_dir(backend).unwrap().filter_map(|e| std::fs::read_to_string(e.ok()?.path()).ok()).collect();
+    let constant = |name: &str| {
+        let key = format!("const {name}: &str =");
+        sources.iter().find_map(|s| {
+            let after = &s[s.find(&key)? + key.len()..];
+            after.trim_start().strip_prefix('"')?.split('"').next().map(str::to_string)
+        })
+    };
+    let mut words = Vec::new();
+    for line in body.lines() {
+        let code = line.split("//").next().unwrap_or_default();
+        let mut rest = code;
+        while let Some(i) = rest.find('"') {
+            let after = &rest[i + 1..];
+            let Some(j) = after.find('"') else { break };
+            words.push(after[..j].to_string());
+            rest = &after[j + 1..];
+        }
+        for token in code.split(|c: char| c == ',' || c.is_whitespace()) {
+            if let Some(path) = token.strip_prefix("super::") {
+                let name = path.rsplit("::").next().unwrap();
+                // naga's own helpers (`naga_modf`, ...) fall under HLSL's reserved prefix `naga_` in
+                // any case; one defined out of reach of this search is left to that.
+                words.extend(constant(name));
+            }
+        }
+    }
+    // Names that end in a digit are renamed alike by every writer; format strings are not names.
+    words.retain(|w| {
+        w.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            && w.starts_with(|c: char| !c.is_ascii_digit())
+            && !w.ends_with(|c: char| c.is_ascii_digit())
+    });
+    words.sort();
+    words.dedup();
+    words
+}
+
+/// `reserved_words.txt` as naga's source gives it.
+fn reserved_words_from_naga() -> String {
+    let src = naga_source();
+    let read = |p: &str| std::fs::read_to_string(src.join(p)).unwrap();
+    let (msl, glsl, hlsl) =
+        (read("back/msl/keywords.rs"), read("back/glsl/keywords.rs"), read("back/hlsl/keywords.rs"));
+    let sections = [
+        ("msl", array_words(block(&msl, "const RESERVED: &[&str] = &[", "\n];"), &src.join("back/msl"))),
+        ("glsl", array_words(block(&glsl, "const RESERVED_KEYWORDS: &[&str] = &[", "\n];"), &src.join("back/glsl"))),
+        ("hlsl", {
+            let mut w = array_words(block(&hlsl, "pub const RESERVED: &[&str] = &[", "\n];"), &src.join("back/hlsl"));
+            w.extend(array_words(block(&hlsl, "pub const TYPES: &[&str] = &{", "\n};"), &src.join("back/hlsl")));
+            w.sort();
+            w.dedup();
+            w
+        }),
+        (
+            "hlsl-any-case",
+            array_words(block(&hlsl, "RESERVED_CASE_INSENSITIVE: &[&str] = &[", "\n];"), &src.join("back/hlsl")),
+        ),
+    ];
+    let version = src.parent().unwrap().file_name().unwrap().to_string_lossy().into_owned();
+    let mut out = format!(
+        "# The reserved words of naga's MSL, GLSL and HLSL writers, copied from the source of {version}\n\
+         # (names ending in a digit left out: every writer renames those alike). Checked and\n\
+         # regenerated by tests/backends.rs (`PATINA_BLESS=1 cargo test -p patina-tests --test backends reserved`).\n"
+    );
+    for (name, words) in sections {
+        out.push_str(&format!("[{name}]\n"));
+        for w in words {
+            out.push_str(&w);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// The copy of naga's private word lists is the one this build's naga has.
+#[test]
+fn reserved_words_are_nagas() {
+    let fresh = reserved_words_from_naga();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../compiler/src/back/reserved_words.txt");
+    if std::env::var_os("PATINA_BLESS").is_some() {
+        std::fs::write(&path, &fresh).unwrap();
+    }
+    assert!(
+        fresh == back::names::RESERVED_WORDS,
+        "compiler/src/back/reserved_words.txt is not naga's list; rerun with PATINA_BLESS=1 and rebuild"
+    );
 }

@@ -16,6 +16,7 @@
 //! defines and the interpreter implements, on every backend.
 
 use super::layout::{self, ParamBlock, Stored};
+use super::names::{host_name, NameKind};
 use crate::intrinsics::Intrinsic;
 use crate::tir::{
     self, Access, BinaryOp, BuiltinInput, ConstValue, Expr, ExprId, Literal, LocalKind, Scalar, Stmt, Type, TypeId,
@@ -29,8 +30,11 @@ use std::collections::BTreeSet;
 #[derive(Clone, Debug)]
 pub struct EntryResources {
     pub entry: usize,
+    /// The entry point's name in the source.
+    pub name: String,
     pub callable: String,
     pub fragment: String,
+    pub params_struct: String,
     pub params: ParamBlock,
     /// The binding of the parameter block, if the entry point has any non-texture parameter.
     pub params_binding: Option<u32>,
@@ -270,7 +274,7 @@ impl<'a> Lowerer<'a> {
             }
         };
         let name = match self.tir.ty(t) {
-            Type::Struct(s) => Some(self.tir.structs[s].name.clone()),
+            Type::Struct(s) => Some(self.unless_visible(&self.tir.structs[s].name, "struct")),
             _ => None,
         };
         let h = self.out.types.insert(naga::Type { name, inner }, Span::UNDEFINED);
@@ -280,8 +284,15 @@ impl<'a> Lowerer<'a> {
 
     /// A local's or argument's name, renamed when a host calls something by it.
     fn local_name(&self, name: &str) -> String {
-        if self.visible.contains(name) {
-            format!("{name}_local")
+        self.unless_visible(name, "local")
+    }
+
+    /// `name`, or `name_<suffix>` when the writers would give it the base name
+    /// of something a host calls or binds by (the namers number the later of
+    /// two alike names, which would rename the host's).
+    fn unless_visible(&self, name: &str, suffix: &str) -> String {
+        if self.visible.contains(&host_name(name, NameKind::Function)) {
+            format!("{name}_{suffix}")
         } else {
             name.to_string()
         }
@@ -1409,11 +1420,12 @@ fn mangle(f: &tir::Function, overloaded: bool, index: usize) -> String {
 /// Lowers the entry points `entries` (indices into `tir.entry_points`) and
 /// everything they reach.
 pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
-    let visible = tir
-        .entry_points
+    // The names a host calls or binds by; nothing else of the module may take them.
+    let names = host_names(tir);
+    let visible = names
         .iter()
-        .flat_map(|ep| [stable_name(&ep.name), stable_name(&format!("fs_{}", ep.name))])
-        .chain([VERTEX_ENTRY.to_string()])
+        .flat_map(|n| [n.callable.clone(), n.fragment.clone(), n.params_struct.clone()])
+        .chain([VERTEX_ENTRY.to_string(), "PatinaGlobals".to_string()])
         .collect();
     let mut l = Lowerer {
         tir,
@@ -1480,7 +1492,7 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
             uniforms: None,
         };
         let overloaded = name_count.get(&(f.module.clone(), f.name.clone())).copied().unwrap_or(0) > 1;
-        let name = mangle(f, overloaded, fid.index());
+        let name = l.unless_visible(&mangle(f, overloaded, fid.index()), "helper");
         let func = l.function(f, name, &env, &builtin_params);
         let h = l.out.functions.append(func, span(f.span));
         l.functions.insert(fid, h);
@@ -1506,12 +1518,13 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
                         }
                         Stored::Mat2AsVec4 => vec4_ty,
                     };
-                    naga::StructMember { name: Some(p.name.clone()), ty, binding: None, offset: s.offset }
+                    let name = host_name(&p.name, NameKind::Field);
+                    naga::StructMember { name: Some(name), ty, binding: None, offset: s.offset }
                 })
                 .collect();
             let ty = l.out.types.insert(
                 naga::Type {
-                    name: Some(format!("{}Params", ep.name)),
+                    name: Some(names[e].params_struct.clone()),
                     inner: naga::TypeInner::Struct { members, span: block.size },
                 },
                 Span::UNDEFINED,
@@ -1573,17 +1586,19 @@ pub fn lower(tir: &tir::Module, entries: &[usize]) -> Lowered {
             builtin_args: all.iter().enumerate().map(|(i, b)| (*b, i as u32)).collect(),
             uniforms: Some(UniformEnv { params_global: params_global.map(|p| p.0), block: block.clone(), textures }),
         };
-        let callable = stable_name(&ep.name);
+        let callable = names[e].callable.clone();
         let func = l.function(f, callable.clone(), &env, &all);
         let callable_h = l.out.functions.append(func, span(f.span));
         l.functions.insert(ep.function, callable_h);
-        let fragment = stable_name(&format!("fs_{}", ep.name));
+        let fragment = names[e].fragment.clone();
         let frag = fragment_entry(&mut l, globals, callable_h, ep, &fragment, (f32_ty, vec2_ty, vec3_ty, vec4_ty));
         l.out.entry_points.push(frag);
         resources.push(EntryResources {
             entry: e,
+            name: ep.name.clone(),
             callable,
             fragment,
+            params_struct: names[e].params_struct.clone(),
             params: block,
             params_binding: params_global.map(|p| p.1),
             textures: texture_bindings,
@@ -1782,18 +1797,38 @@ fn vertex_entry(l: &mut Lowerer<'_>, t: (Handle<naga::Type>, Handle<naga::Type>)
     entry_point(VERTEX_ENTRY, naga::ShaderStage::Vertex, func)
 }
 
-/// `name` as every naga writer keeps it, so that the reflection, which names
-/// the functions and entry points a host calls, says what the code has: a
-/// name ending in a digit gets the underscore the writers would add
-/// themselves (`t2` -> `t2_`), and one of WGSL's keywords and reserved words
-/// gets `_fn` (`filter` -> `filter_fn`), as the writers' own renaming of those
-/// also depends on what else the module names.
-pub fn stable_name(name: &str) -> String {
-    if naga::keywords::wgsl::RESERVED.contains(&name) {
-        format!("{name}_fn")
-    } else if name.ends_with(|c: char| c.is_ascii_digit()) {
-        format!("{name}_")
-    } else {
-        name.to_string()
-    }
+/// What a host calls and binds one entry point by, spelled alike in every
+/// language (see [`super::names`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HostNames {
+    /// The callable function: the entry point's name.
+    pub callable: String,
+    /// The fragment entry point `fs_<name>`.
+    pub fragment: String,
+    /// The parameter block's struct `<name>Params`.
+    pub params_struct: String,
+}
+
+/// The host names of every entry point of `tir`, in order. Two entry points
+/// whose names the writers fold alike (`alignof` and `__alignof` both give
+/// `fs_alignof`) are told apart by a number on the later one.
+pub fn host_names(tir: &tir::Module) -> Vec<HostNames> {
+    let mut taken: BTreeSet<String> = [VERTEX_ENTRY.to_string(), "PatinaGlobals".to_string()].into();
+    let mut unique = |name: String| {
+        let mut candidate = name.clone();
+        let mut k = 2;
+        while !taken.insert(candidate.clone()) {
+            candidate = host_name(&format!("{name}_{k}"), NameKind::Function);
+            k += 1;
+        }
+        candidate
+    };
+    tir.entry_points
+        .iter()
+        .map(|ep| HostNames {
+            callable: unique(host_name(&ep.name, NameKind::Function)),
+            fragment: unique(host_name(&format!("fs_{}", ep.name), NameKind::Function)),
+            params_struct: unique(host_name(&format!("{}Params", ep.name), NameKind::Function)),
+        })
+        .collect()
 }

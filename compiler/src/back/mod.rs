@@ -9,6 +9,7 @@
 
 pub mod layout;
 pub mod lower;
+pub mod names;
 pub mod reflect;
 
 use crate::diagnostic::{Code, Diagnostic};
@@ -186,7 +187,7 @@ fn fragment_name(built: &Built, entry: Option<&str>) -> Result<String, String> {
         (_, [one]) => Ok(one.fragment.clone()),
         (Some(name), all) => all
             .iter()
-            .find(|r| r.callable == lower::stable_name(name))
+            .find(|r| r.name == name)
             .map(|r| r.fragment.clone())
             .ok_or_else(|| format!("no entry point `{name}`")),
         (None, _) => Err("GLSL holds one entry point per file: choose one with --entry".into()),

@@ -1,6 +1,7 @@
 //! Reflection: what a host needs to bind and fill in for each entry point.
 
 use super::layout::Stored;
+use super::names::{host_name, NameKind};
 use super::{Built, GLOBALS, GLOBALS_BINDING, GROUP, VERTEX_ENTRY};
 use crate::tir::{self, Type};
 use serde_json::{json, Value};
@@ -45,6 +46,7 @@ pub fn reflect(module: &tir::Module, built: &Built) -> Value {
                     };
                     json!({
                         "name": p.name,
+                        "field": host_name(&p.name, NameKind::Field),
                         "type": module.type_name(p.ty),
                         "stored_as": stored,
                         "offset": s.offset,
@@ -90,7 +92,7 @@ pub fn reflect(module: &tir::Module, built: &Built) -> Value {
                 "params": {
                     "group": GROUP,
                     "binding": r.params_binding,
-                    "struct": format!("{}Params", ep.name),
+                    "struct": r.params_struct,
                     "size": r.params.size,
                     "members": params,
                 },
