@@ -188,9 +188,9 @@ fn convert(v: &ConstValue, to: Scalar) -> Option<ConstValue> {
     };
     Some(match to {
         Scalar::Bool => ConstValue::Bool(f != 0.0),
-        // Float to integer conversion saturates, as WGSL defines it.
-        Scalar::Int => ConstValue::Int(f as i32),
-        Scalar::Uint => ConstValue::Uint(f as u32),
+        // Float to integer conversion saturates at f32-representable limits, as WGSL defines it.
+        Scalar::Int => ConstValue::Int(float_to_int(f)),
+        Scalar::Uint => ConstValue::Uint(float_to_uint(f)),
         Scalar::Float => ConstValue::Float(f),
     })
 }
@@ -346,4 +346,25 @@ fn scalar_binary(op: BinaryOp, l: &ConstValue, r: &ConstValue) -> Result<ConstVa
 #[inline]
 pub fn float_rem(x: f32, y: f32) -> f32 {
     x - y * (x / y).trunc()
+}
+
+/// The largest f32 below 2^31: the top of WGSL's float-to-`int` conversion.
+const I32_TOP: f32 = 2_147_483_520.0;
+/// The largest f32 below 2^32: the top of WGSL's float-to-`uint` conversion.
+const U32_TOP: f32 = 4_294_967_040.0;
+
+/// `int(x)` by WGSL's conversion rule: the value closest to `trunc(x)` that is
+/// both an `i32` and exactly representable in f32, so it saturates at
+/// -2147483648 and 2147483520 (not 2147483647). NaN's result is indeterminate
+/// in WGSL; Patina gives 0 and the bounded interpreter marks the pixel.
+#[inline]
+pub fn float_to_int(x: f32) -> i32 {
+    x.clamp(-2_147_483_648.0, I32_TOP) as i32
+}
+
+/// `uint(x)` by WGSL's conversion rule: saturates at 0 and 4294967040, the
+/// largest f32 below 2^32. NaN gives 0 (indeterminate in WGSL).
+#[inline]
+pub fn float_to_uint(x: f32) -> u32 {
+    x.clamp(0.0, U32_TOP) as u32
 }

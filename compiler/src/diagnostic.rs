@@ -102,6 +102,7 @@ codes! {
     UnusedVariable = "W0001", Warning, "a local that is never read";
     UnreachableCode = "W0002", Warning, "a statement after `return`, `break` or `continue`";
     VarNeverAssigned = "W0003", Warning, "a `var` that is never assigned after its declaration";
+    ParamHidesInput = "W0004", Warning, "an entry point parameter named like a built-in input (`uv`, `position`, ...), which it hides";
     Internal = "E9999", Error, "a compiler bug: please report it with the source that caused it";
 }
 

@@ -1650,6 +1650,21 @@ impl Checker {
                 invalid_params.push(p.name.clone());
                 continue;
             };
+            if let Some(input) = tir::BuiltinInput::ALL.iter().find(|b| b.name() == name) {
+                self.error(
+                    Diagnostic::new(
+                        Code::ParamHidesInput,
+                        file,
+                        p.name.span,
+                        format!("parameter `{name}` hides the built-in input `{}`", input.name()),
+                    )
+                    .with_label("a uniform, the same for every pixel")
+                    .with_note(format!(
+                        "built-in inputs are in scope without being declared; remove this parameter to use the pixel's `{}`, or rename it",
+                        input.name()
+                    )),
+                );
+            }
             let ok = matches!(
                 self.tir.ty(ty),
                 Type::Scalar(_) | Type::Vector { .. } | Type::Matrix { .. } | Type::Texture(_)

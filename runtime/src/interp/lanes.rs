@@ -7,6 +7,7 @@ use super::compile::{Fast, Inst};
 use super::machine::Regs;
 use super::semantics::{b, f, rem_mask, sdiv_lane, udiv_lane};
 use super::LANES;
+use patina_compiler::consteval::{float_to_int, float_to_uint};
 
 static SIMD: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
@@ -166,8 +167,8 @@ fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
         Fast::IntToFloat(x) => map1(out, g(x), |x| b(x as i32 as f32)),
         Fast::UintToFloat(x) => map1(out, g(x), |x| b(x as f32)),
         // Rust's float-to-integer casts saturate and send NaN to 0, as the language defines.
-        Fast::FloatToInt(x) => map1(out, g(x), |x| f(x) as i32 as u32),
-        Fast::FloatToUint(x) => map1(out, g(x), |x| f(x) as u32),
+        Fast::FloatToInt(x) => map1(out, g(x), |x| float_to_int(f(x)) as u32),
+        Fast::FloatToUint(x) => map1(out, g(x), |x| float_to_uint(f(x))),
         Fast::Copy(x) => out.copy_from_slice(g(x)),
         Fast::Broadcast(w) => out.fill(w),
         Fast::Swizzle(src, pattern, len) => {

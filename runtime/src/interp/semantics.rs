@@ -4,6 +4,7 @@
 
 use super::LANES;
 use crate::texture::Texture;
+use patina_compiler::consteval::{float_to_int, float_to_uint};
 use patina_compiler::intrinsics::Intrinsic;
 use patina_compiler::tir::{BinaryOp, Module, Scalar, Type, TypeId};
 
@@ -57,8 +58,8 @@ pub fn convert(x: u32, from: Scalar, to: Scalar) -> u32 {
         (_, Scalar::Bool) => u32::from(if from == Scalar::Float { f(x) != 0.0 } else { x != 0 }),
         (Scalar::Int, Scalar::Float) => b(x as i32 as f32),
         (Scalar::Uint, Scalar::Float) => b(x as f32),
-        (Scalar::Float, Scalar::Int) => f(x) as i32 as u32,
-        (Scalar::Float, Scalar::Uint) => f(x) as u32,
+        (Scalar::Float, Scalar::Int) => float_to_int(f(x)) as u32,
+        (Scalar::Float, Scalar::Uint) => float_to_uint(f(x)),
         // int <-> uint keeps the bits.
         _ => x,
     }
