@@ -10,8 +10,8 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use patina_runtime::compiler::diagnostic::{self, termcolor, Severity};
 use patina_runtime::{
-    Backend, BakeFormat, BakeOptions, Baked, Diagnostics, Emit, Emitted, Error, FileFormat, Image, Program, Request,
-    Runtime, SceneOptions, Tolerance,
+    Backend, BakeFormat, BakeOptions, Baked, Diagnostics, Emit, Emitted, Error, FileFormat, Image, Profile, Program,
+    Request, Runtime, SceneOptions, Tolerance,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -106,8 +106,10 @@ enum Command {
         #[arg(long)]
         verbose: bool,
     },
-    /// Render with both backends and compare: max and mean absolute error, PSNR,
-    /// 8-bit differences, the worst pixel. Exits 1 above the tolerance.
+    /// Render on the GPU (or read an image rendered elsewhere) and judge it
+    /// against the interpreter's bounded render: every stable pixel must be
+    /// within its bound; unstable and unspecified pixels are counted with
+    /// their causes. Exits 1 when a stable pixel is beyond its bound.
     Diff {
         /// Source file (`.ptn`).
         file: PathBuf,
@@ -124,9 +126,17 @@ enum Command {
         time: f32,
         #[command(flatten)]
         scene: SceneArgs,
-        /// Write the error as an image (PNG).
+        /// Write the error as an image (PNG): black to yellow up to the bound, white beyond,
+        /// blue where unstable, magenta where unspecified.
         #[arg(long, value_name = "OUT.png")]
         heatmap: Option<PathBuf>,
+        /// Judge this image instead of a GPU render: OpenEXR, or `.raw` (little-endian f32 RGBA)
+        /// of the request's size, rendered by any other host.
+        #[arg(long, value_name = "IMAGE")]
+        against: Option<PathBuf>,
+        /// `practical` (default): measured bounds where WGSL gives none; `strict`: WGSL's bounds only.
+        #[arg(long, default_value = "practical", value_parser = ["practical", "strict"])]
+        profile: String,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -927,58 +937,156 @@ fn adapters() -> Outcome {
     Ok(())
 }
 
-fn diff(job_args: JobArgs<'_>, heatmap: Option<&Path>, json: bool) -> Outcome {
+/// How `patina diff` runs.
+struct DiffOptions<'a> {
+    heatmap: Option<&'a Path>,
+    against: Option<&'a Path>,
+    profile: Profile,
+    json: bool,
+}
+
+fn diff(job_args: JobArgs<'_>, o: DiffOptions<'_>) -> Outcome {
     let job = job(job_args)?;
+    let declared = job.program.directives().tolerance.is_some();
     let tolerance = Tolerance::declared(job.program.directives());
-    let gpu = Runtime::new()?;
-    let cpu = render_job(&gpu, Backend::Cpu, &job, false)?;
-    let gpu_image = render_job(&gpu, Backend::Gpu, &job, false)?;
-    let c = patina_runtime::compare(&cpu, &gpu_image);
-    let pass = c.passes(&tolerance);
-    if json {
-        let worst = c.worst.as_ref().map(|w| {
-            serde_json::json!({"x": w.x, "y": w.y, "slice": w.slice, "channel": w.channel, "cpu": w.cpu, "gpu": w.gpu})
+    let r = &job.request;
+    let bounded = job.program.render_bounded(r, o.profile)?;
+    let other = match o.against {
+        Some(path) => Image::read_for(path, r.width, r.height, r.slice_range().len() as u32)?,
+        None => render_job(&Runtime::new()?, Backend::Gpu, &job, false)?,
+    };
+    let verdict = bounded.judge(&other)?;
+    let c = patina_runtime::compare(&bounded.image, &other);
+    // A `// tolerance:` line overrides the bounds with a flat rule, as it says why.
+    let pass = if declared { c.passes(&tolerance) } else { verdict.passes() };
+    let sources = job.program.sources();
+    let at_pixel = |x: u32, y: u32, z: u32| {
+        if r.depth > 1 {
+            format!("({x}, {y}, slice {z})")
+        } else {
+            format!("({x}, {y})")
+        }
+    };
+    let place = |cause: &patina_runtime::Cause| sources.locate(cause.file, cause.span);
+    if o.json {
+        let worst = verdict.worst.as_ref().map(|w| {
+            serde_json::json!({"x": w.x, "y": w.y, "slice": w.slice, "channel": w.channel, "cpu": w.cpu, "gpu": w.gpu,
+                               "bound": w.bound, "error_over_bound": finite_or_null(w.ratio())})
         });
+        let causes: Vec<serde_json::Value> = bounded
+            .causes
+            .iter()
+            .map(|k| {
+                serde_json::json!({"at": place(k), "function": k.function, "reason": k.reason,
+                    "state": if k.unspecified { "unspecified" } else { "unstable" }, "pixels": k.pixels,
+                    "first_pixel": [k.first_pixel.0, k.first_pixel.1, k.first_pixel.2]})
+            })
+            .collect();
         let v = serde_json::json!({
+            "profile": if o.profile == Profile::Strict { "strict" } else { "practical" },
+            "safety_factor": patina_runtime::SAFETY_FACTOR,
+            "pixels": {"stable": verdict.stable, "unstable": verdict.unstable, "unspecified": verdict.unspecified},
+            "stable_beyond_bound": verdict.failures,
+            "bound_median": verdict.median_bound,
+            "bound_p99": verdict.p99_bound,
+            "worst": worst,
+            "causes": causes,
             "max_abs_error": c.max_abs,
             "mean_abs_error": c.mean_abs,
-            "psnr_db": if c.psnr.is_finite() { serde_json::json!(c.psnr) } else { serde_json::Value::Null },
-            "share_8bit_off_by_more_than_one": c.share_8bit_off,
-            "nan_mismatches": c.nan_mismatches,
-            "worst": worst,
-            "tolerance": tolerance.max_abs,
-            "tolerance_reason": tolerance.reason,
+            "psnr_db": finite_or_null(c.psnr as f32),
+            "tolerance_override": if declared { serde_json::json!({"max_abs": tolerance.max_abs, "reason": tolerance.reason}) } else { serde_json::Value::Null },
             "pass": pass,
         });
         say_out!("{}\n", serde_json::to_string_pretty(&v).unwrap_or_default());
     } else {
         let psnr = if c.psnr.is_finite() { format!("{:.1} dB", c.psnr) } else { "infinite (identical)".into() };
-        say_out!("max abs error:  {:.3e}\n", c.max_abs);
-        say_out!("mean abs error: {:.3e}\n", c.mean_abs);
-        say_out!("PSNR:           {psnr}\n");
-        say_out!("8-bit pixels off by more than 1/255: {:.4}%\n", c.share_8bit_off * 100.0);
-        if c.nan_mismatches > 0 {
-            say_out!("NaN on one side only: {} channels\n", c.nan_mismatches);
+        say_out!(
+            "pixels:         {} stable, {} unstable, {} unspecified\n",
+            verdict.stable,
+            verdict.unstable,
+            verdict.unspecified
+        );
+        say_out!(
+            "bounds:         median {:.2e}, 99th percentile {:.2e} ({} profile)\n",
+            verdict.median_bound,
+            verdict.p99_bound,
+            if o.profile == Profile::Strict { "strict" } else { "practical" }
+        );
+        say_out!("max abs error:  {:.3e}, mean {:.3e}, PSNR {psnr}\n", c.max_abs, c.mean_abs);
+        match &verdict.worst {
+            Some(w) => say_out!(
+                "worst stable:   {} channel {}: cpu {} other {}: error {:.3e} = {:.2} x its bound {:.3e}\n",
+                at_pixel(w.x, w.y, w.slice),
+                w.channel,
+                w.cpu,
+                w.gpu,
+                (w.gpu - w.cpu).abs(),
+                w.ratio(),
+                w.bound
+            ),
+            None => say_out!("worst stable:   none differs\n"),
         }
-        if let Some(w) = &c.worst {
-            let at = if job.request.depth > 1 {
-                format!("({}, {}, slice {})", w.x, w.y, w.slice)
-            } else {
-                format!("({}, {})", w.x, w.y)
-            };
-            say_out!("worst pixel:    {at} channel {}: cpu {} gpu {}\n", w.channel, w.cpu, w.gpu);
+        for k in bounded.causes.iter().take(8) {
+            let (x, y, z) = k.first_pixel;
+            say_out!(
+                "{:<15} {} px at {} in {}: {} (first at {})\n",
+                if k.unspecified { "unspecified:" } else { "unstable:" },
+                k.pixels,
+                place(k),
+                k.function,
+                k.reason,
+                at_pixel(x, y, z)
+            );
         }
-        let why = if tolerance.reason.is_empty() { "default".to_string() } else { tolerance.reason.clone() };
-        say_out!("tolerance:      {:.1e} ({why}): {}\n", tolerance.max_abs, if pass { "pass" } else { "FAIL" });
+        if bounded.causes.len() > 8 {
+            say_out!("                and {} more causes (--json lists them)\n", bounded.causes.len() - 8);
+        }
+        if declared {
+            say_out!(
+                "tolerance:      {:.1e} declared ({}), overriding the bounds: {}\n",
+                tolerance.max_abs,
+                tolerance.reason,
+                if pass { "pass" } else { "FAIL" }
+            );
+        } else {
+            say_out!(
+                "verdict:        {}\n",
+                if pass {
+                    "pass: every stable pixel is within its bound".to_string()
+                } else {
+                    format!(
+                        "FAIL: {} stable pixels beyond {} x their bound",
+                        verdict.failures,
+                        patina_runtime::SAFETY_FACTOR
+                    )
+                }
+            );
+        }
     }
-    if let Some(out) = heatmap {
-        save(&patina_runtime::heatmap(&cpu, &gpu_image, &tolerance), out, FileFormat::Png)?;
+    if let Some(out) = o.heatmap {
+        let map = if declared {
+            patina_runtime::heatmap(&bounded.image, &other, &tolerance)
+        } else {
+            bounded.heatmap(&other)
+        };
+        save(&map, out, FileFormat::Png)?;
     }
     if pass {
         Ok(())
-    } else {
-        say_err!("error[E1102]: the GPU's image differs from the interpreter's beyond the tolerance");
+    } else if declared {
+        say_err!("error[E1102]: the image differs from the interpreter's beyond the declared tolerance");
         Err(Failure::Reported(1))
+    } else {
+        say_err!("error[E1102]: stable pixels of the image are beyond the bounds a conforming GPU keeps");
+        Err(Failure::Reported(1))
+    }
+}
+
+fn finite_or_null(v: f32) -> serde_json::Value {
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::Value::Null
     }
 }
 
@@ -1041,9 +1149,10 @@ fn run(command: Command) -> Outcome {
             let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };
             render(job, &RenderArgs { backend, format, output, verbose })
         }
-        Command::Diff { file, entry, size, inputs, time, scene, heatmap, json } => {
+        Command::Diff { file, entry, size, inputs, time, scene, heatmap, against, profile, json } => {
             let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };
-            diff(job, heatmap.as_deref(), json)
+            let profile = if profile == "strict" { Profile::Strict } else { Profile::Practical };
+            diff(job, DiffOptions { heatmap: heatmap.as_deref(), against: against.as_deref(), profile, json })
         }
         Command::Bake { file, entry, channel, size, mips, format, ycocg, cutout, report, backend, inputs, output } => {
             let job = JobArgs::new(&file, entry.as_deref(), &size, &inputs);

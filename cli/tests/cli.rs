@@ -373,18 +373,35 @@ fn diff_reports_agreement_and_fails_beyond_the_tolerance() {
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     assert_eq!(v["pass"], true);
-    assert!(v["max_abs_error"].as_f64().unwrap() < 1e-4);
-    assert!(v["worst"]["x"].is_u64());
+    assert_eq!(v["pixels"]["stable"].as_u64().unwrap() + v["pixels"]["unstable"].as_u64().unwrap(), 48 * 48);
+    assert!(v["bound_p99"].as_f64().unwrap() > 0.0);
     assert_eq!(image::open(&heat).expect("a heatmap PNG").width(), 48);
-    // A tolerance tighter than the drivers' sin: the diff must fail and say so.
+    // The interpreter's own image passes against itself; one moved far beyond its bound fails.
+    let raw = std::env::temp_dir().join(format!("patina-against-{}.raw", std::process::id()));
+    let out = patina(&["render", &marble, "--size", "16", "--backend", "cpu", "-o", &raw.display().to_string()]);
+    assert!(out.status.success());
+    let out = patina(&["diff", &marble, "--size", "16", "--against", &raw.display().to_string()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+    let mut bytes = std::fs::read(&raw).unwrap();
+    let moved = f32::from_le_bytes(bytes[0..4].try_into().unwrap()) + 1e-3;
+    bytes[0..4].copy_from_slice(&moved.to_le_bytes());
+    std::fs::write(&raw, &bytes).unwrap();
+    let out = patina(&["diff", &marble, "--size", "16", "--against", &raw.display().to_string()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(text.contains("FAIL: 1 stable pixels") && text.contains("worst stable:   (0, 0) channel 0"), "{text}");
+    // An image of another size is refused.
+    let out = patina(&["diff", &marble, "--size", "8", "--against", &raw.display().to_string()]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    // A declared tolerance tighter than the drivers' sin overrides the bounds: the diff must fail and say so.
     let tight = scratch(
         "tight.ptn",
-        b"// tolerance: 1e-30 tighter than any driver's sin\ntexture t() -> float { sin(uv.x * 1000.0) }\n",
+        b"// tolerance: 1e-30 tighter than any driver's sin\ntexture t() -> float { sin(uv.x * 1000.0 + 0.1) }\n",
     );
     let out = patina(&["diff", &tight.display().to_string(), "--size", "32"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(1), "{text}");
-    assert!(text.contains("FAIL") && text.contains("worst pixel"), "{text}");
+    assert!(text.contains("FAIL") && text.contains("declared"), "{text}");
     // A tolerance without a reason is refused.
     let bare = scratch("bare.ptn", b"// tolerance: 1e-3\ntexture t() -> float { uv.x }\n");
     let out = patina(&["diff", &bare.display().to_string()]);

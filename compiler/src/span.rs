@@ -98,6 +98,17 @@ impl SourceMap {
         }
     }
 
+    /// `name:line:column` of a span's start (1-based), as diagnostics print it.
+    pub fn locate(&self, id: FileId, span: Span) -> String {
+        match self.get(id) {
+            Some(f) => {
+                let (line, col) = f.line_column(span.start as usize);
+                format!("{}:{line}:{col}", f.name)
+            }
+            None => "<unknown file>".to_string(),
+        }
+    }
+
     pub fn get(&self, id: FileId) -> Option<&SourceFile> {
         self.files.get(id.0 as usize)
     }

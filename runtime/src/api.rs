@@ -14,6 +14,7 @@
 //! assert_eq!(image.pixels.len(), 64 * 64);
 //! ```
 
+use crate::bounded::{BoundedImage, Profile};
 use crate::error::{Diagnostics, Error};
 use crate::gpu::{self, Gpu, Pipeline, Timing};
 use crate::render::{self, Image, Request};
@@ -331,6 +332,12 @@ impl Program {
     /// The typed IR.
     pub fn module(&self) -> &Module {
         &self.module
+    }
+
+    /// The program's source files, by which spans (of diagnostics, of
+    /// [`crate::Cause`]s) are placed.
+    pub fn sources(&self) -> &patina_compiler::span::SourceMap {
+        &self.sources
     }
 
     /// The warnings the compiler reported, with their sources.
@@ -788,6 +795,27 @@ impl Program {
                 Ok(Rendered { image, backend: Backend::Cpu, timing: None })
             }
         }
+    }
+
+    /// Renders `request` on the CPU with a bound for every pixel and channel on
+    /// how far a conforming GPU may be from it, and each pixel's state (stable,
+    /// unstable, unspecified) with the operations that caused them
+    /// (docs/ACCURACY.md). [`BoundedImage::judge`] checks another render against it.
+    ///
+    /// ```
+    /// use patina_runtime::{Backend, Profile, Program, Runtime};
+    /// let p = Program::compile("t.ptn", "texture t() -> float { sqrt(uv.x - 0.5) }").unwrap();
+    /// let r = p.request("t", 8, 8).unwrap();
+    /// let b = p.render_bounded(&r, Profile::Practical).unwrap();
+    /// // sqrt of a negative is NaN: WGSL leaves those pixels' values indeterminate.
+    /// assert!(b.causes[0].unspecified);
+    /// assert_eq!(b.unbounded_pixels(), 32);
+    /// let cpu = p.render(&Runtime::cpu(), Backend::Cpu, &r).unwrap();
+    /// assert!(b.judge(&cpu).unwrap().passes());
+    /// ```
+    pub fn render_bounded(&self, request: &Request, profile: Profile) -> Result<BoundedImage, Error> {
+        self.check_request(request)?;
+        crate::bounded::render_bounded(&self.module, request, profile)
     }
 
     /// Evaluates `request`'s entry point on the CPU at `points`: `(u, v, 0)`

@@ -14,6 +14,7 @@
 mod api;
 mod bake;
 mod blocks;
+mod bounded;
 mod compare;
 mod error;
 mod gpu;
@@ -27,6 +28,7 @@ mod texture;
 
 pub use api::{adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value};
 pub use bake::{Baked, Format as BakeFormat, LevelReport, Options as BakeOptions};
+pub use bounded::{BoundedImage, Cause, Judged, PixelState, Profile, Verdict, SAFETY_FACTOR};
 pub use compare::{compare, heatmap, Comparison, Tolerance, Worst, DEFAULT_TOLERANCE};
 pub use error::{error_code, Diagnostics, Error, ErrorCode, ERROR_CODES};
 pub use gpu::Timing;

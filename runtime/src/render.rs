@@ -131,6 +131,52 @@ impl Image {
         (gw, gh, out)
     }
 
+    /// Reads an image rendered elsewhere, to judge it against a render of
+    /// `width` x `height` x `depth`: OpenEXR (or any format `image` reads,
+    /// decoded to linear floats as written; a volume as one tall image of its slices
+    /// one below the other), or `.raw`, the bare little-endian f32 RGBA layout
+    /// of [`FileFormat::Raw`]. The size must match.
+    pub fn read_for(path: &std::path::Path, width: u32, height: u32, depth: u32) -> Result<Image, Error> {
+        let n = width as u64 * height as u64 * depth as u64;
+        let bytes = crate::source::read_limited(path, n * 16 + (1 << 20))?;
+        let is_raw = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("raw"));
+        let pixels: Vec<[f32; 4]> = if is_raw {
+            if bytes.len() as u64 != n * 16 {
+                return Err(Error::Image(format!(
+                    "{}: {} bytes, but {width}x{height}x{depth} RGBA f32 texels are {} bytes",
+                    path.display(),
+                    bytes.len(),
+                    n * 16
+                )));
+            }
+            bytes
+                .chunks_exact(16)
+                .map(|t| {
+                    std::array::from_fn(|k| f32::from_le_bytes([t[4 * k], t[4 * k + 1], t[4 * k + 2], t[4 * k + 3]]))
+                })
+                .collect()
+        } else {
+            let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+                .with_guessed_format()
+                .map_err(|e| Error::Image(format!("{}: {e}", path.display())))?;
+            let mut limits = image::Limits::default();
+            limits.max_alloc = Some(n * 16 + (1 << 20));
+            reader.limits(limits);
+            let img = reader.decode().map_err(|e| Error::Image(format!("{}: cannot decode: {e}", path.display())))?;
+            if (img.width(), img.height()) != (width, height * depth) {
+                return Err(Error::Image(format!(
+                    "{}: the image is {}x{}, the render {width}x{}",
+                    path.display(),
+                    img.width(),
+                    img.height(),
+                    height * depth
+                )));
+            }
+            img.to_rgba32f().pixels().map(|p| p.0).collect()
+        };
+        Ok(Image { width, height, depth, pixels, is_color: false, components: 4 })
+    }
+
     /// The texels as little-endian f32 RGBA, slice after slice.
     pub fn texel_bytes(&self) -> Vec<u8> {
         self.pixels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()

@@ -40,6 +40,19 @@ fn read_bytes(path: &Path) -> Result<Vec<u8>, Error> {
     Ok(bytes)
 }
 
+/// Reads a file of at most `limit` bytes.
+pub(crate) fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>, Error> {
+    let file = std::fs::File::open(path).map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?;
+    let mut bytes = Vec::new();
+    file.take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io(path, format!("cannot read {}: {e}", path.display())))?;
+    if bytes.len() as u64 > limit {
+        return Err(io(path, format!("{} is larger than the limit of {limit} bytes", path.display())));
+    }
+    Ok(bytes)
+}
+
 /// A user module's text: UTF-8, or an error that says where it is not.
 fn read_source(path: &Path) -> Result<String, Error> {
     String::from_utf8(read_bytes(path)?).map_err(|e| {

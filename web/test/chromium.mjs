@@ -7,11 +7,13 @@
 //
 // A manifest is {"jobs": [{"label", "bundle", "width", "height", "depth",
 // "cpu"}]}: the directory `patina compile --emit bundle -o DIR` writes, and the
-// interpreter's f32 RGBA texels (as `patina render --format raw` writes them).
+// interpreter's f32 RGBA texels (as `patina render --format raw` writes them),
+// and optionally "out": where to write the browser's texels in the same layout,
+// for `patina diff --against` (the bounded judgement).
 // Exit status 3 when Chromium or its WebGPU adapter is missing.
 
 import { chromium } from 'playwright-core';
-import { readFileSync } from 'node:fs';
+import { readFileSync, writeFileSync } from 'node:fs';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
@@ -90,6 +92,7 @@ for (const job of manifest.jobs) {
     console.log(JSON.stringify({ label: job.label, error: String(e.message ?? e).split('\n').slice(0, 6).join('\n') }));
     continue;
   }
+  if (job.out) writeFileSync(job.out, Buffer.from(new Float32Array(result.texels).buffer));
   const raw = readFileSync(job.cpu);
   const cpu = new Float32Array(raw.buffer, raw.byteOffset, raw.byteLength / 4);
   let worst = 0, nan = 0, at = -1;

@@ -661,7 +661,21 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
-        let ir = crate::inline::inline_module(module);
+        Program::build(module, crate::inline::inline_module(module))
+    }
+
+    /// Compiles every function as written, without inlining, so that each
+    /// expression's span is in its own function's file (for the bounded mode's reports).
+    pub fn uninlined(module: &'m Module) -> Program<'m> {
+        Program::build(module, module.functions.iter().map(|(_, f)| f.clone()).collect())
+    }
+
+    /// Function `i` as this program runs it.
+    pub fn function(&self, i: usize) -> &tir::Function {
+        &self.ir[i]
+    }
+
+    fn build(module: &'m Module, ir: Vec<tir::Function>) -> Program<'m> {
         let functions = ir.iter().map(|f| compile_function(module, f)).collect();
         let consts = module
             .consts

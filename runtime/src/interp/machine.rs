@@ -5,12 +5,13 @@
 // Lane loops index several structure-of-arrays buffers by the same lane.
 #![allow(clippy::needless_range_loop)]
 
+use super::bounds::{self, Marks, Profile, Why};
 use super::compile::{Code, Inst};
 use super::lanes::run_fast;
 use super::semantics::{b, binary, clamp_index, convert, f, index_info, intrinsic, scalar_of, texture_op};
 use super::{words, EvalError, Inputs, Program, LANES};
 use crate::texture::Texture;
-use patina_compiler::tir::{Access, BuiltinInput, Expr, FunctionId, Literal, Scalar, Type, UnaryOp};
+use patina_compiler::tir::{Access, BinaryOp, BuiltinInput, Expr, ExprId, FunctionId, Literal, Scalar, Type, UnaryOp};
 
 /// Interpreter state for one batch.
 pub(super) struct Machine<'p, 'm> {
@@ -27,11 +28,56 @@ pub(super) struct Machine<'p, 'm> {
     pub(super) pool: Vec<Vec<u32>>,
     /// A reusable buffer for computing one register.
     pub(super) scratch: Vec<u32>,
+    /// The bounded mode's state (see [`super::bounds`]); `None` in the plain mode.
+    pub(super) bounds: Option<Box<BoundState>>,
+}
+
+/// Per-batch state of the bounded mode.
+pub(super) struct BoundState {
+    pub(super) profile: Profile,
+    /// The lanes the statement being run is live for: only those are marked.
+    pub(super) live: u64,
+    /// Lanes no longer bounded, and the first operation that made each so.
+    pub(super) out: u64,
+    pub(super) first: [Option<(FunctionId, ExprId, Why)>; LANES],
+    /// Bounds of each built-in input's components, in the order of `Inputs::lanes`.
+    pub(super) inputs: Vec<Vec<[f32; LANES]>>,
+    /// Frame bound buffers of finished calls.
+    pub(super) pool: Vec<Vec<f32>>,
+    pub(super) scratch: Vec<f32>,
+}
+
+impl BoundState {
+    pub(super) fn new(profile: Profile, inputs: Vec<Vec<[f32; LANES]>>) -> BoundState {
+        BoundState {
+            profile,
+            live: u64::MAX,
+            out: 0,
+            first: [None; LANES],
+            inputs,
+            pool: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    fn take(&mut self, fid: FunctionId, e: ExprId, marks: &Marks) {
+        for &(m, why) in &marks.lanes {
+            let fresh = m & self.live & !self.out;
+            for l in 0..LANES {
+                if fresh >> l & 1 == 1 {
+                    self.first[l] = Some((fid, e, why));
+                }
+            }
+            self.out |= fresh;
+        }
+    }
 }
 
 /// One call's registers and locals.
 pub(super) struct Frame {
     words: Vec<u32>,
+    /// The bound of every word, in the bounded mode (else empty).
+    bounds: Vec<f32>,
     returned: u64,
     ret_slot: (u32, u32),
     loop_breaks: Vec<u64>,
@@ -41,6 +87,15 @@ impl Frame {
     fn slice(&self, (off, n): (u32, u32)) -> &[u32] {
         &self.words[off as usize * LANES..(off + n) as usize * LANES]
     }
+    fn bound_slice(&self, (off, n): (u32, u32)) -> &[f32] {
+        &self.bounds[off as usize * LANES..(off + n) as usize * LANES]
+    }
+    fn bound_slice_mut(&mut self, (off, n): (u32, u32)) -> &mut [f32] {
+        &mut self.bounds[off as usize * LANES..(off + n) as usize * LANES]
+    }
+    fn bounded(&self) -> bool {
+        !self.bounds.is_empty()
+    }
     fn slice_mut(&mut self, (off, n): (u32, u32)) -> &mut [u32] {
         &mut self.words[off as usize * LANES..(off + n) as usize * LANES]
     }
@@ -48,18 +103,18 @@ impl Frame {
 
 /// The registers of a frame around one destination register, which is
 /// borrowed mutably while the others are read.
-pub(super) struct Regs<'a> {
-    lo: &'a [u32],
-    hi: &'a [u32],
+pub(super) struct Regs<'a, T = u32> {
+    lo: &'a [T],
+    hi: &'a [T],
     /// Start and end of the destination, in frame words times lanes.
     at: usize,
     end: usize,
 }
 
-impl<'a> Regs<'a> {
+impl<'a, T> Regs<'a, T> {
     /// Splits `words` at the destination register `dst` of `n` words.
     #[inline(always)]
-    pub(super) fn split(words: &'a mut [u32], dst: u32, n: u32) -> (&'a mut [u32], Regs<'a>) {
+    pub(super) fn split(words: &'a mut [T], dst: u32, n: u32) -> (&'a mut [T], Regs<'a, T>) {
         let (at, len) = (dst as usize * LANES, n as usize * LANES);
         let (lo, rest) = words.split_at_mut(at);
         let (out, hi) = rest.split_at_mut(len);
@@ -68,7 +123,7 @@ impl<'a> Regs<'a> {
 
     /// The register at word offset `off`, `len` frame words long (a multiple of the lanes).
     #[inline(always)]
-    pub(super) fn get(&self, off: u32, len: usize) -> &'a [u32] {
+    pub(super) fn get(&self, off: u32, len: usize) -> &'a [T] {
         let off = off as usize * LANES;
         if off < self.at {
             &self.lo[off..off + len]
@@ -93,6 +148,7 @@ impl Machine<'_, '_> {
         fid: FunctionId,
         caller: Option<(&Frame, &[(u32, u32)])>,
         out: &mut [u32],
+        out_bounds: &mut [f32],
         mask: u64,
     ) -> Result<(), EvalError> {
         let module = self.program.module;
@@ -105,18 +161,44 @@ impl Machine<'_, '_> {
         if buf.len() < need {
             buf.resize(need, 0);
         }
-        let mut frame =
-            Frame { words: buf, returned: 0, ret_slot: (comp.total_words as u32, ret_words), loop_breaks: Vec::new() };
+        let bounds = match self.bounds.as_mut() {
+            Some(st) => {
+                let mut b = st.pool.pop().unwrap_or_default();
+                b.clear();
+                b.resize(need, 0.0);
+                b
+            }
+            None => Vec::new(),
+        };
+        let mut frame = Frame {
+            words: buf,
+            bounds,
+            returned: 0,
+            ret_slot: (comp.total_words as u32, ret_words),
+            loop_breaks: Vec::new(),
+        };
         if let Some((caller, slots)) = caller {
             for (p, slot) in func.params.iter().zip(slots) {
                 let dst = comp.local_slot[p.index()];
                 frame.slice_mut(dst).copy_from_slice(caller.slice(*slot));
+                if frame.bounded() {
+                    frame.bound_slice_mut(dst).copy_from_slice(caller.bound_slice(*slot));
+                }
             }
+        }
+        if let Some(st) = self.bounds.as_mut() {
+            st.live = mask;
         }
         let result =
             self.run(fid, &mut frame, &comp.prologue).and_then(|()| self.block(fid, &comp.body, &mut frame, mask));
         out.copy_from_slice(frame.slice(frame.ret_slot));
+        if frame.bounded() {
+            out_bounds.copy_from_slice(frame.bound_slice(frame.ret_slot));
+        }
         self.pool.push(frame.words);
+        if let Some(st) = self.bounds.as_mut() {
+            st.pool.push(frame.bounds);
+        }
         result.map(|_| ())
     }
 
@@ -128,7 +210,7 @@ impl Machine<'_, '_> {
         let mut i = 0;
         while let Some(inst) = code.get(i) {
             // Runs of fast instructions go to one loop compiled for the CPU's vector width.
-            let n = inst.fast_run as usize;
+            let n = if frame.bounded() { 0 } else { inst.fast_run as usize };
             if n == 0 {
                 self.general(fid, frame, inst)?;
                 i += 1;
@@ -165,6 +247,16 @@ impl Machine<'_, '_> {
         }
     }
 
+    fn masked_copy_bounds(dst: &mut [f32], src: &[f32], mask: u64) {
+        for (d, s) in dst.chunks_mut(LANES).zip(src.chunks(LANES)) {
+            for l in 0..LANES {
+                if mask >> l & 1 == 1 {
+                    d[l] = s[l];
+                }
+            }
+        }
+    }
+
     fn cond_mask(words: &[u32]) -> u64 {
         let mut m = 0u64;
         for (l, w) in words.iter().take(LANES).enumerate() {
@@ -174,6 +266,9 @@ impl Machine<'_, '_> {
     }
 
     fn stmt(&mut self, fid: FunctionId, c: &Code, frame: &mut Frame, mask: u64) -> Result<u64, EvalError> {
+        if let Some(st) = self.bounds.as_mut() {
+            st.live = mask & !frame.returned;
+        }
         let comp = &self.program.functions[fid.index()];
         let module = self.program.module;
         let func = &self.program.ir[fid.index()];
@@ -187,9 +282,16 @@ impl Machine<'_, '_> {
                 if mask == u64::MAX {
                     let (src, dst) = ((value.0 as usize * LANES), dst.0 as usize * LANES);
                     frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
+                    if frame.bounded() {
+                        frame.bounds.copy_within(src..src + value.1 as usize * LANES, dst);
+                    }
                 } else {
                     let src = frame.slice(*value).to_vec();
                     Self::masked_copy(frame.slice_mut(dst), &src, mask);
+                    if frame.bounded() {
+                        let src = frame.bound_slice(*value).to_vec();
+                        Self::masked_copy_bounds(frame.bound_slice_mut(dst), &src, mask);
+                    }
                 }
                 Ok(mask)
             }
@@ -199,9 +301,13 @@ impl Machine<'_, '_> {
                 if place.path.is_empty() && mask == u64::MAX {
                     let (src, dst) = ((value.0 as usize * LANES), base_off as usize * LANES);
                     frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
+                    if frame.bounded() {
+                        frame.bounds.copy_within(src..src + value.1 as usize * LANES, dst);
+                    }
                     return Ok(mask);
                 }
                 let src = frame.slice(*value).to_vec();
+                let src_b = if frame.bounded() { frame.bound_slice(*value).to_vec() } else { Vec::new() };
                 let mut ty = func.locals[place.local].ty;
                 // Word offset within the local, per lane when an index is dynamic.
                 let mut lane_off = [0u32; LANES];
@@ -232,6 +338,9 @@ impl Machine<'_, '_> {
                                     if mask >> l & 1 == 1 {
                                         let w = (base_off + lane_off[l] + u32::from(c)) as usize;
                                         frame.words[w * LANES + l] = src[k * LANES + l];
+                                        if !src_b.is_empty() {
+                                            frame.bounds[w * LANES + l] = src_b[k * LANES + l];
+                                        }
                                     }
                                 }
                             }
@@ -245,6 +354,9 @@ impl Machine<'_, '_> {
                         if mask >> l & 1 == 1 {
                             let dst = (base_off + lane_off[l]) as usize + w;
                             frame.words[dst * LANES + l] = src[w * LANES + l];
+                            if !src_b.is_empty() {
+                                frame.bounds[dst * LANES + l] = src_b[w * LANES + l];
+                            }
                         }
                     }
                 }
@@ -309,6 +421,10 @@ impl Machine<'_, '_> {
                 let src = frame.slice(*value).to_vec();
                 let slot = frame.ret_slot;
                 Self::masked_copy(frame.slice_mut(slot), &src, live);
+                if frame.bounded() {
+                    let src = frame.bound_slice(*value).to_vec();
+                    Self::masked_copy_bounds(frame.bound_slice_mut(slot), &src, live);
+                }
                 frame.returned |= live;
                 Ok(0)
             }
@@ -328,6 +444,12 @@ impl Machine<'_, '_> {
             let n = inst.words as usize * LANES;
             let mut out = std::mem::take(&mut self.scratch);
             out.resize(n, 0);
+            let bounded = frame.bounded();
+            let mut out_b = match self.bounds.as_mut() {
+                Some(st) if bounded => std::mem::take(&mut st.scratch),
+                _ => Vec::new(),
+            };
+            out_b.resize(if bounded { n } else { 0 }, 0.0);
             // Replaced inputs hold for the callee and everything it calls, then the caller's return.
             let saved = if inputs.is_empty() {
                 None
@@ -343,11 +465,45 @@ impl Machine<'_, '_> {
                 }
                 Some(std::mem::replace(&mut self.inputs, std::borrow::Cow::Owned(replaced)))
             };
-            let r = self.call(*function, Some((frame, ops)), &mut out[..n], u64::MAX);
+            // The bounds of replaced inputs, likewise.
+            let saved_bounds = match self.bounds.as_mut() {
+                Some(st) if bounded && !inputs.is_empty() => {
+                    let mut replaced = st.inputs.clone();
+                    for ((bi, _), slot) in inputs.iter().zip(&ops[args.len()..]) {
+                        let b = frame.bound_slice(*slot);
+                        if let Some(parts) = replaced.get_mut(input_index(*bi)) {
+                            for (w, part) in parts.iter_mut().enumerate() {
+                                part.copy_from_slice(&b[w * LANES..(w + 1) * LANES]);
+                            }
+                        }
+                    }
+                    Some(std::mem::replace(&mut st.inputs, replaced))
+                }
+                _ => None,
+            };
+            // In the bounded mode a call runs for the live lanes only, so that lanes
+            // which do not take this path are not marked by it.
+            let call_mask = match self.bounds.as_ref() {
+                Some(st) if bounded => st.live,
+                _ => u64::MAX,
+            };
+            let r = self.call(*function, Some((frame, ops)), &mut out[..n], &mut out_b[..], call_mask);
             if let Some(saved) = saved {
                 self.inputs = saved;
             }
+            if let (Some(saved), Some(st)) = (saved_bounds, self.bounds.as_mut()) {
+                st.inputs = saved;
+            }
+            if let Some(st) = self.bounds.as_mut() {
+                st.live = call_mask;
+            }
             frame.slice_mut((inst.dst, inst.words)).copy_from_slice(&out[..n]);
+            if bounded {
+                frame.bound_slice_mut((inst.dst, inst.words)).copy_from_slice(&out_b[..n]);
+                if let Some(st) = self.bounds.as_mut() {
+                    st.scratch = out_b;
+                }
+            }
             self.scratch = out;
             return r;
         }
@@ -469,17 +625,261 @@ impl Machine<'_, '_> {
                             out[w * LANES + l] = table[k * ew + w];
                         }
                     }
-                    return Ok(());
-                }
-                let src = op(0);
-                for l in 0..LANES {
-                    let k = clamp_index(idx[l], signed, len) as usize;
-                    for w in 0..ew {
-                        out[w * LANES + l] = src[(k * ew + w) * LANES + l];
+                } else {
+                    let src = op(0);
+                    for l in 0..LANES {
+                        let k = clamp_index(idx[l], signed, len) as usize;
+                        for w in 0..ew {
+                            out[w * LANES + l] = src[(k * ew + w) * LANES + l];
+                        }
                     }
                 }
             }
         }
+        if frame.bounded() {
+            self.bound(fid, frame, inst);
+        }
         Ok(())
+    }
+}
+
+/// The index of a built-in input in [`BoundState::inputs`].
+pub(super) fn input_index(b: BuiltinInput) -> usize {
+    BuiltinInput::ALL.iter().position(|x| *x == b).unwrap_or(0)
+}
+
+impl Machine<'_, '_> {
+    /// The bounds of instruction `inst`'s result, from its operands' bounds, in
+    /// the bounded mode; marks the lanes it takes out of the bounded state.
+    fn bound(&mut self, fid: FunctionId, frame: &mut Frame, inst: &Inst) {
+        let module = self.program.module;
+        let func = &self.program.ir[fid.index()];
+        let comp = &self.program.functions[fid.index()];
+        let Some(st) = self.bounds.as_mut() else { return };
+        let e = inst.expr;
+        let ty = func.expr_type(e);
+        let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
+        let fw = &frame.words;
+        let (ob, regs) = Regs::split(&mut frame.bounds, inst.dst, inst.words);
+        let out = &fw[inst.dst as usize * LANES..(inst.dst + inst.words) as usize * LANES];
+        let op = |k: usize| &fw[ops[k].0 as usize * LANES..(ops[k].0 + ops[k].1) as usize * LANES];
+        let opb = |k: usize| regs.get(ops[k].0, ops[k].1 as usize * LANES);
+        let live = st.live;
+        let mut marks = Marks::default();
+        let is_float = |t| scalar_of(module, t) == Scalar::Float;
+        match &func.exprs[e] {
+            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) | Expr::Uniform(_) | Expr::Call { .. } => {
+                if !matches!(func.exprs[e], Expr::Call { .. }) {
+                    ob.fill(0.0);
+                }
+            }
+            Expr::Local(l) => ob.copy_from_slice(regs.get(comp.local_slot[l.index()].0, ob.len())),
+            Expr::Builtin(bi) => match st.inputs.get(input_index(*bi)) {
+                Some(parts) if *bi != BuiltinInput::Time => {
+                    for (w, part) in parts.iter().enumerate().take(inst.words as usize) {
+                        ob[w * LANES..(w + 1) * LANES].copy_from_slice(part);
+                    }
+                }
+                _ => ob.fill(0.0),
+            },
+            Expr::Unary { op: uop, .. } => {
+                if *uop == UnaryOp::Neg && is_float(ty) {
+                    ob.copy_from_slice(opb(0));
+                } else {
+                    ob.fill(0.0);
+                }
+            }
+            Expr::Binary { op: bop, left, right } => {
+                let (lt, rt) = (func.expr_type(*left), func.expr_type(*right));
+                if !is_float(lt) {
+                    ob.fill(0.0);
+                } else {
+                    let (profile, lr) = (st.profile, ((op(0), opb(0)), (op(1), opb(1))));
+                    binary_bounds(module, *bop, (lt, rt), lr, out, ob, profile, live, &mut marks);
+                }
+            }
+            Expr::Intrinsic { fun, .. } if fun.is_texture() => ob.fill(0.0),
+            Expr::Intrinsic { fun, args } => {
+                let t0 = func.expr_type(args[0]);
+                if !is_float(t0) && !matches!(fun, patina_compiler::intrinsics::Intrinsic::Select) {
+                    // Integer, boolean and bit operations are exact; a bitcast to float may give a NaN.
+                    ob.fill(0.0);
+                } else {
+                    let n = args.len().min(3);
+                    let mut a: [&[u32]; 3] = [&[]; 3];
+                    let mut ab: [&[f32]; 3] = [&[]; 3];
+                    for k in 0..n {
+                        a[k] = op(k);
+                        ab[k] = opb(k);
+                    }
+                    let comps = words_of(module, t0);
+                    bounds::intrinsic(*fun, comps, &a[..n], &ab[..n], out, ob, st.profile, live, &mut marks);
+                }
+            }
+            Expr::Compose { components, .. } => {
+                let mut at = 0;
+                for k in 0..components.len() {
+                    let src = opb(k);
+                    ob[at..at + src.len()].copy_from_slice(src);
+                    at += src.len();
+                }
+            }
+            Expr::Splat { .. } => {
+                let src = opb(0);
+                for chunk in ob.chunks_mut(LANES) {
+                    chunk.copy_from_slice(src);
+                }
+            }
+            Expr::Convert { value, to } => {
+                let from = scalar_of(module, func.expr_type(*value));
+                let (x, xb) = (op(0), opb(0));
+                ob.fill(0.0);
+                if from == Scalar::Float {
+                    for i in 0..out.len() {
+                        let (v, b) = (f32::from_bits(x[i]), xb[i]);
+                        let lane = i % LANES;
+                        let why = match to {
+                            Scalar::Float => {
+                                ob[i] = b;
+                                None
+                            }
+                            _ if v.is_nan() => Some(Why::NanToInt),
+                            Scalar::Bool if b > 0.0 && v.abs() <= b => Some(Why::Comparison),
+                            Scalar::Int | Scalar::Uint
+                                if b > 0.0 && (v.trunc() != (v + b).trunc() || v.trunc() != (v - b).trunc()) =>
+                            {
+                                Some(Why::Conversion)
+                            }
+                            _ => None,
+                        };
+                        if let Some(why) = why {
+                            if live >> lane & 1 == 1 {
+                                marks.lanes.push((1 << lane, why));
+                            }
+                        }
+                    }
+                }
+            }
+            Expr::Swizzle { pattern, len, .. } => {
+                let src = opb(0);
+                for (k, &c) in pattern[..*len as usize].iter().enumerate() {
+                    let c = c as usize;
+                    ob[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
+                }
+            }
+            Expr::Field { base, index } => {
+                let bt = func.expr_type(*base);
+                if let Type::Struct(s) = module.ty(bt) {
+                    let skip: u32 =
+                        module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
+                    let src = opb(0);
+                    let n = ob.len();
+                    ob.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
+                }
+            }
+            Expr::Index { base, index } => {
+                let bt = func.expr_type(*base);
+                let (len, elem) = index_info(module, bt);
+                let ew = words(module, elem) as usize;
+                let idx = op(1);
+                let signed = scalar_of(module, func.expr_type(*index)) == Scalar::Int;
+                if let Expr::Const(_) = &func.exprs[*base] {
+                    ob.fill(0.0);
+                } else {
+                    let src = opb(0);
+                    for l in 0..LANES {
+                        let k = clamp_index(idx[l], signed, len) as usize;
+                        for w in 0..ew {
+                            ob[w * LANES + l] = src[(k * ew + w) * LANES + l];
+                        }
+                    }
+                }
+            }
+        }
+        // A NaN or infinity that arises is indeterminate on a GPU (the Finite Math Assumption).
+        if is_float(ty) || matches!(module.ty(ty), Type::Matrix { .. }) {
+            for (i, w) in out.iter().enumerate() {
+                let lane = i % LANES;
+                if !f32::from_bits(*w).is_finite() && live >> lane & 1 == 1 {
+                    marks.lanes.push((1 << lane, Why::NonFinite));
+                }
+            }
+        }
+        if !marks.lanes.is_empty() {
+            st.take(fid, e, &marks);
+        }
+    }
+}
+
+/// Components of a value of type `t` (its words).
+fn words_of(module: &patina_compiler::tir::Module, t: patina_compiler::tir::TypeId) -> usize {
+    words(module, t) as usize
+}
+
+/// Bounds of a float binary operation, matrix products included.
+#[allow(clippy::too_many_arguments)]
+fn binary_bounds(
+    module: &patina_compiler::tir::Module,
+    op: BinaryOp,
+    (lt, rt): (patina_compiler::tir::TypeId, patina_compiler::tir::TypeId),
+    ((l, lb), (r, rb)): ((&[u32], &[f32]), (&[u32], &[f32])),
+    out: &[u32],
+    ob: &mut [f32],
+    profile: Profile,
+    live: u64,
+    marks: &mut Marks,
+) {
+    let g = |w: &[u32], i: usize| f32::from_bits(w[i]);
+    match (op, module.ty(lt), module.ty(rt)) {
+        (BinaryOp::Mul, Type::Matrix { size }, Type::Matrix { .. }) => {
+            let n = size as usize;
+            for c in 0..n {
+                for row in 0..n {
+                    for lane in 0..LANES {
+                        let x: Vec<f32> = (0..n).map(|k| g(l, (k * n + row) * LANES + lane)).collect();
+                        let ex: Vec<f32> = (0..n).map(|k| lb[(k * n + row) * LANES + lane]).collect();
+                        let y: Vec<f32> = (0..n).map(|k| g(r, (c * n + k) * LANES + lane)).collect();
+                        let ey: Vec<f32> = (0..n).map(|k| rb[(c * n + k) * LANES + lane]).collect();
+                        ob[(c * n + row) * LANES + lane] = bounds::dot_bound(&x, &y, &ex, &ey);
+                    }
+                }
+            }
+        }
+        (BinaryOp::Mul, Type::Matrix { size }, Type::Vector { .. }) => {
+            let n = size as usize;
+            for row in 0..n {
+                for lane in 0..LANES {
+                    let x: Vec<f32> = (0..n).map(|k| g(l, (k * n + row) * LANES + lane)).collect();
+                    let ex: Vec<f32> = (0..n).map(|k| lb[(k * n + row) * LANES + lane]).collect();
+                    let y: Vec<f32> = (0..n).map(|k| g(r, k * LANES + lane)).collect();
+                    let ey: Vec<f32> = (0..n).map(|k| rb[k * LANES + lane]).collect();
+                    ob[row * LANES + lane] = bounds::dot_bound(&x, &y, &ex, &ey);
+                }
+            }
+        }
+        (BinaryOp::Mul, Type::Vector { .. }, Type::Matrix { size }) => {
+            let n = size as usize;
+            for c in 0..n {
+                for lane in 0..LANES {
+                    let x: Vec<f32> = (0..n).map(|k| g(l, k * LANES + lane)).collect();
+                    let ex: Vec<f32> = (0..n).map(|k| lb[k * LANES + lane]).collect();
+                    let y: Vec<f32> = (0..n).map(|k| g(r, (c * n + k) * LANES + lane)).collect();
+                    let ey: Vec<f32> = (0..n).map(|k| rb[(c * n + k) * LANES + lane]).collect();
+                    ob[c * LANES + lane] = bounds::dot_bound(&x, &y, &ex, &ey);
+                }
+            }
+        }
+        (BinaryOp::Mul, Type::Matrix { .. }, Type::Scalar(_))
+        | (BinaryOp::Mul, Type::Scalar(_), Type::Matrix { .. }) => {
+            let scalar_right = matches!(module.ty(rt), Type::Scalar(_));
+            let n = out.len();
+            let spread = |w: &[u32], b: &[f32]| -> (Vec<u32>, Vec<f32>) {
+                ((0..n).map(|i| w[i % LANES]).collect(), (0..n).map(|i| b[i % LANES]).collect())
+            };
+            let (sw, sb) = if scalar_right { spread(r, rb) } else { spread(l, lb) };
+            let (mw, mb) = if scalar_right { (l, lb) } else { (r, rb) };
+            bounds::binary(op, mw, &sw, mb, &sb, out, ob, profile, live, marks);
+        }
+        _ => bounds::binary(op, l, r, lb, rb, out, ob, profile, live, marks),
     }
 }

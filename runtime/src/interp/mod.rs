@@ -43,6 +43,7 @@
 //! fast form, and `lanes` holds the lane loops of the fast forms, which repeat
 //! some definitions of `semantics` and agree with them to the bit.
 
+pub mod bounds;
 mod compile;
 mod lanes;
 mod machine;
@@ -235,12 +236,61 @@ pub fn eval_batch(
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
     let (pool, scratch) = (std::mem::take(&mut ws.pool), std::mem::take(&mut ws.scratch));
     let inputs = std::borrow::Cow::Borrowed(inputs);
-    let mut m = Machine { program, inputs, uniforms, textures, steps: 0, budget, pool, scratch };
+    let mut m = Machine { program, inputs, uniforms, textures, steps: 0, budget, pool, scratch, bounds: None };
     let mut out = vec![0u32; words(module, program.ir[ep.function.index()].ret) as usize * LANES];
-    let r = m.call(ep.function, None, &mut out, u64::MAX);
+    let r = m.call(ep.function, None, &mut out, &mut [], u64::MAX);
     ws.pool = m.pool;
     ws.scratch = m.scratch;
     r.map(|()| out)
+}
+
+/// One batch evaluated in the bounded mode (see [`bounds`]).
+#[derive(Debug, Clone)]
+pub struct BoundedBatch {
+    /// The result words, as [`eval_batch`] gives them.
+    pub words: Vec<u32>,
+    /// The bound of each result word (meaningful for float words of lanes still bounded).
+    pub bounds: Vec<f32>,
+    /// For each lane no longer bounded: the function and expression that made it so, and why.
+    pub first: [Option<(FunctionId, tir::ExprId, bounds::Why)>; LANES],
+}
+
+/// Bounds of the built-in inputs of one batch, per component, in the order
+/// of [`BuiltinInput::ALL`] (`time` has none).
+pub type InputBounds = Vec<Vec<[f32; LANES]>>;
+
+/// Evaluates entry point `entry` for one batch in the bounded mode. The
+/// program should be built with [`Program::uninlined`], so that reported spans are in their own files.
+#[allow(clippy::too_many_arguments)]
+pub fn eval_batch_bounded(
+    program: &Program<'_>,
+    entry: usize,
+    uniforms: &[Vec<u32>],
+    textures: &[Option<&Texture>],
+    inputs: &Inputs,
+    input_bounds: InputBounds,
+    profile: bounds::Profile,
+    budget: u64,
+) -> Result<BoundedBatch, EvalError> {
+    let module = program.module;
+    let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
+    let state = machine::BoundState::new(profile, input_bounds);
+    let mut m = Machine {
+        program,
+        inputs: std::borrow::Cow::Borrowed(inputs),
+        uniforms,
+        textures,
+        steps: 0,
+        budget,
+        pool: Vec::new(),
+        scratch: Vec::new(),
+        bounds: Some(Box::new(state)),
+    };
+    let n = words(module, program.ir[ep.function.index()].ret) as usize * LANES;
+    let (mut out, mut out_b) = (vec![0u32; n], vec![0.0f32; n]);
+    m.call(ep.function, None, &mut out, &mut out_b, u64::MAX)?;
+    let first = m.bounds.map(|st| st.first).unwrap_or([None; LANES]);
+    Ok(BoundedBatch { words: out, bounds: out_b, first })
 }
 
 /// Evaluates a function without parameters for one batch (used by `patina eval -e`).
@@ -254,10 +304,11 @@ pub fn eval_function(program: &Program<'_>, function: FunctionId, inputs: &Input
         budget: STEP_BUDGET,
         pool: Vec::new(),
         scratch: Vec::new(),
+        bounds: None,
     };
     let module = program.module;
     let mut out = vec![0u32; words(module, program.ir[function.index()].ret) as usize * LANES];
-    m.call(function, None, &mut out, u64::MAX)?;
+    m.call(function, None, &mut out, &mut [], u64::MAX)?;
     Ok(out)
 }
 

@@ -1,0 +1,414 @@
+//! Bounded renders: the interpreter's image with, for every pixel and
+//! channel, a bound on how far a conforming GPU's value may be from it, and
+//! each pixel's state (stable, unstable or unspecified; see
+//! `interp::bounds`). [`BoundedImage::judge`] checks any other render of the
+//! same request against it, which is what `patina diff` does.
+
+// Lane loops index several structure-of-arrays buffers by the same lane.
+#![allow(clippy::needless_range_loop)]
+
+use crate::error::Error;
+use crate::interp::bounds::{self, Why};
+use crate::interp::{self, Inputs, Program, LANES};
+use crate::render::{bound_textures, check_size, Image, Request};
+use patina_compiler::ast::EntryKind;
+use patina_compiler::span::{FileId, Span};
+use patina_compiler::tir::{BuiltinInput, Module};
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+pub use bounds::Profile;
+
+/// A stable pixel passes when every channel is within this many times its bound
+/// (the bound is itself computed in f32 and to first order).
+pub const SAFETY_FACTOR: f32 = 2.0;
+
+/// What a pixel's value means on a conforming GPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PixelState {
+    /// Within its bound on every conforming GPU.
+    Stable,
+    /// A conforming GPU may take the other side of a jump: cause index into [`BoundedImage::causes`].
+    Unstable(u32),
+    /// WGSL leaves the value indeterminate: cause index into [`BoundedImage::causes`].
+    Unspecified(u32),
+}
+
+/// An operation that took pixels out of the bounded state.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Cause {
+    /// The file and span of the operation.
+    pub file: FileId,
+    pub span: Span,
+    /// The function it is in (`module::name`).
+    pub function: String,
+    /// What happened, in a sentence.
+    pub reason: &'static str,
+    /// Whether WGSL leaves the value indeterminate (else the GPU may take the other side).
+    pub unspecified: bool,
+    /// Pixels it was the first cause for.
+    pub pixels: u64,
+    /// The first such pixel: column, row, slice.
+    pub first_pixel: (u32, u32, u32),
+}
+
+/// An interpreter render with a bound and a state for every pixel.
+#[derive(Debug, Clone)]
+pub struct BoundedImage {
+    /// The interpreter's image.
+    pub image: Image,
+    /// The bound of each channel of each pixel (meaningful where the pixel is stable).
+    pub bounds: Vec<[f32; 4]>,
+    /// Each pixel's state.
+    pub states: Vec<PixelState>,
+    /// The operations that made pixels unstable or unspecified, most pixels first.
+    pub causes: Vec<Cause>,
+    /// The profile the bounds were computed under.
+    pub profile: Profile,
+}
+
+/// The worst stable pixel of a judgement: its error against its bound.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Judged {
+    /// Column, row, slice and channel.
+    pub x: u32,
+    pub y: u32,
+    pub slice: u32,
+    pub channel: usize,
+    /// The interpreter's value, the other render's, and the bound.
+    pub cpu: f32,
+    pub gpu: f32,
+    pub bound: f32,
+}
+
+impl Judged {
+    /// Error over bound: at most [`SAFETY_FACTOR`] passes.
+    pub fn ratio(&self) -> f32 {
+        Judged::ratio_of(self.cpu, self.gpu, self.bound)
+    }
+
+    fn ratio_of(cpu: f32, gpu: f32, bound: f32) -> f32 {
+        let err = (gpu - cpu).abs();
+        if err == 0.0 {
+            0.0
+        } else if bound == 0.0 || err.is_nan() {
+            f32::INFINITY
+        } else {
+            err / bound
+        }
+    }
+}
+
+/// Another render judged against a bounded one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Verdict {
+    /// Pixels by state.
+    pub stable: u64,
+    pub unstable: u64,
+    pub unspecified: u64,
+    /// Stable pixels outside [`SAFETY_FACTOR`] times their bound (a NaN counts as outside).
+    pub failures: u64,
+    /// The stable pixel with the largest error over bound.
+    pub worst: Option<Judged>,
+    /// The median and 99th percentile of the stable channels' bounds.
+    pub median_bound: f32,
+    pub p99_bound: f32,
+}
+
+impl Verdict {
+    /// Whether every stable pixel is within its bound.
+    pub fn passes(&self) -> bool {
+        self.failures == 0
+    }
+}
+
+/// The bounds of the built-in inputs of one batch: `uv` and `position` come from
+/// `(frag_coord + offset) / size` on the GPU, a division within 2.5 ULP, where
+/// the interpreter's is correctly rounded. `sizes` are the request's; in the
+/// practical profile a power-of-two size divides exactly.
+fn input_bounds(inputs: &Inputs, sizes: [u32; 3], profile: Profile) -> interp::InputBounds {
+    let bound = |v: f32, size: u32| {
+        if profile == Profile::Practical && size.is_power_of_two() {
+            0.0
+        } else {
+            3.0 * bounds::ulp(v)
+        }
+    };
+    let comps = |parts: &[[f32; LANES]]| -> Vec<[f32; LANES]> {
+        parts.iter().zip(sizes).map(|(c, s)| c.map(|v| bound(v, s))).collect()
+    };
+    BuiltinInput::ALL
+        .iter()
+        .map(|b| match b {
+            BuiltinInput::Uv => comps(&inputs.uv),
+            BuiltinInput::Position => comps(&inputs.position),
+            BuiltinInput::Time => Vec::new(),
+            _ => vec![[0.0; LANES]; 3],
+        })
+        .collect()
+}
+
+/// Renders `r` on the CPU with bounds (see the module docs).
+pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> Result<BoundedImage, Error> {
+    check_size(r).map_err(Error::Request)?;
+    let ep = module.entry_points.get(r.entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
+    let textures = bound_textures(module, r.entry, &r.textures).map_err(Error::Parameter)?;
+    let program = Program::uninlined(module);
+    let uniforms = interp::uniform_words(module, r.entry, &r.overrides);
+    let out_words = interp::words(module, ep.output) as usize;
+    let (w, h, d) = (r.width, r.height, r.depth);
+    let range = r.slice_range();
+    let n = w as usize * h as usize * range.len();
+    type Strip<'a> = (u32, u32, &'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [Option<(u32, u32)>]);
+    let mut pixels = vec![[0.0f32; 4]; n];
+    let mut bounds_px = vec![[0.0f32; 4]; n];
+    // Per pixel: the function and expression index of its first cause, packed.
+    let mut firsts: Vec<Option<(u32, u32)>> = vec![None; n];
+    let whys: std::sync::Mutex<HashMap<(u32, u32), Why>> = std::sync::Mutex::new(HashMap::new());
+    let mut strips: Vec<Strip<'_>> = Vec::new();
+    let slice_px = w as usize * h as usize;
+    for (((z, slice), bslice), fslice) in range
+        .clone()
+        .zip(pixels.chunks_mut(slice_px))
+        .zip(bounds_px.chunks_mut(slice_px))
+        .zip(firsts.chunks_mut(slice_px))
+    {
+        for (s, ((rows, brows), frows)) in slice
+            .chunks_mut(2 * w as usize)
+            .zip(bslice.chunks_mut(2 * w as usize))
+            .zip(fslice.chunks_mut(2 * w as usize))
+            .enumerate()
+        {
+            strips.push((z, 2 * s as u32, rows, brows, frows));
+        }
+    }
+    let result: Result<(), interp::EvalError> = strips.into_par_iter().try_for_each(|(z, y0, row, brow, frow)| {
+        let mut inputs = Inputs { time: r.time, ..Inputs::default() };
+        for x0 in (0..w).step_by(LANES / 2) {
+            for lane in 0..LANES {
+                let (q, i) = (lane / 4, lane % 4);
+                let px = x0 + 2 * q as u32 + (i as u32 & 1);
+                let py = y0 + (i as u32 >> 1);
+                let u = (px as f32 + 0.5) / w as f32;
+                let v = (py as f32 + 0.5) / h as f32;
+                let wz = if ep.kind == EntryKind::Volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
+                inputs.uv[0][lane] = u;
+                inputs.uv[1][lane] = v;
+                inputs.position[0][lane] = u;
+                inputs.position[1][lane] = v;
+                inputs.position[2][lane] = wz;
+                inputs.normal[2][lane] = 1.0;
+            }
+            let ib = input_bounds(&inputs, [w, h, d], profile);
+            let out = interp::eval_batch_bounded(
+                &program,
+                r.entry,
+                &uniforms,
+                &textures,
+                &inputs,
+                ib,
+                profile,
+                r.step_budget,
+            )?;
+            for lane in 0..LANES {
+                let (q, i) = (lane / 4, lane % 4);
+                let px = x0 + 2 * q as u32 + (i as u32 & 1);
+                let py = y0 + (i as u32 >> 1);
+                if px >= w || py >= h {
+                    continue;
+                }
+                let c = |k: usize| f32::from_bits(out.words[k * LANES + lane]);
+                let e = |k: usize| out.bounds[k * LANES + lane];
+                let (rgba, brgba) = match out_words {
+                    1 => ([c(0), c(0), c(0), 1.0], [e(0), e(0), e(0), 0.0]),
+                    2 => ([c(0), c(1), 0.0, 1.0], [e(0), e(1), 0.0, 0.0]),
+                    3 => ([c(0), c(1), c(2), 1.0], [e(0), e(1), e(2), 0.0]),
+                    _ => ([c(0), c(1), c(2), c(3)], [e(0), e(1), e(2), e(3)]),
+                };
+                let at = ((py - y0) * w + px) as usize;
+                row[at] = rgba;
+                brow[at] = brgba;
+                if let Some((fid, expr, why)) = out.first[lane] {
+                    let key = (fid.index() as u32, expr.index() as u32);
+                    frow[at] = Some(key);
+                    if let Ok(mut m) = whys.lock() {
+                        m.entry(key).or_insert(why);
+                    }
+                }
+            }
+        }
+        Ok(())
+    });
+    result?;
+    let whys = whys.into_inner().unwrap_or_default();
+    // Causes, most pixels first; each pixel's state points at its cause.
+    let mut counts: HashMap<(u32, u32), (u64, usize)> = HashMap::new();
+    for (i, f) in firsts.iter().enumerate() {
+        if let Some(k) = f {
+            let e = counts.entry(*k).or_insert((0, i));
+            e.0 += 1;
+        }
+    }
+    let mut keys: Vec<((u32, u32), (u64, usize))> = counts.into_iter().collect();
+    keys.sort_by(|a, b| b.1 .0.cmp(&a.1 .0).then(a.1 .1.cmp(&b.1 .1)));
+    let index: HashMap<(u32, u32), u32> = keys.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
+    let causes: Vec<Cause> = keys
+        .iter()
+        .map(|((fid, expr), (count, first))| {
+            let func = &program.function(*fid as usize);
+            let why = whys.get(&(*fid, *expr)).copied().unwrap_or(Why::NonFinite);
+            let span = func.exprs.span(patina_compiler::tir::ExprId::from_index(*expr as usize));
+            let (x, y, z) = (*first as u32 % w, (*first as u32 / w) % h, *first as u32 / (w * h));
+            Cause {
+                file: func.file,
+                span,
+                function: format!("{}::{}", func.module, func.name),
+                reason: why.describe(),
+                unspecified: why.is_unspecified(),
+                pixels: *count,
+                first_pixel: (x, y, range.start + z),
+            }
+        })
+        .collect();
+    let states = firsts
+        .iter()
+        .map(|f| match f {
+            None => PixelState::Stable,
+            Some(k) => {
+                let i = index[k];
+                if causes[i as usize].unspecified {
+                    PixelState::Unspecified(i)
+                } else {
+                    PixelState::Unstable(i)
+                }
+            }
+        })
+        .collect();
+    let image = Image {
+        width: w,
+        height: h,
+        depth: range.len() as u32,
+        pixels,
+        is_color: ep.output_is_color,
+        components: out_words as u32,
+    };
+    Ok(BoundedImage { image, bounds: bounds_px, states, causes, profile })
+}
+
+impl BoundedImage {
+    /// Judges `other` (the same request rendered elsewhere): every stable pixel
+    /// must be within [`SAFETY_FACTOR`] times its bound; unstable and
+    /// unspecified pixels are counted, not judged. Images of another size are refused.
+    pub fn judge(&self, other: &Image) -> Result<Verdict, Error> {
+        let a = &self.image;
+        if (a.width, a.height, a.depth) != (other.width, other.height, other.depth) {
+            return Err(Error::Request(format!(
+                "the image is {}x{}x{}, the render {}x{}x{}",
+                other.width, other.height, other.depth, a.width, a.height, a.depth
+            )));
+        }
+        let (mut stable, mut unstable, mut unspecified, mut failures) = (0u64, 0u64, 0u64, 0u64);
+        let mut worst: Option<(f32, Judged)> = None;
+        let mut all_bounds: Vec<f32> = Vec::new();
+        let (w, h) = (a.width, a.height);
+        // The bound statistics count the channels the entry point writes.
+        let stats_channels = match a.components {
+            1 => 1,
+            2 => 2,
+            3 => 3,
+            _ => 4,
+        };
+        for (i, ((cpu, gpu), (b, state))) in
+            a.pixels.iter().zip(&other.pixels).zip(self.bounds.iter().zip(&self.states)).enumerate()
+        {
+            match state {
+                PixelState::Unstable(_) => {
+                    unstable += 1;
+                    continue;
+                }
+                PixelState::Unspecified(_) => {
+                    unspecified += 1;
+                    continue;
+                }
+                PixelState::Stable => stable += 1,
+            }
+            let mut failed = false;
+            for k in 0..4 {
+                if k < stats_channels {
+                    all_bounds.push(b[k]);
+                }
+                let err = (gpu[k] - cpu[k]).abs();
+                let ok = err <= SAFETY_FACTOR * b[k] + f32::MIN_POSITIVE;
+                failed |= !ok;
+                let ratio = if ok || !err.is_nan() { Judged::ratio_of(cpu[k], gpu[k], b[k]) } else { f32::INFINITY };
+                if ratio > 0.0 && worst.as_ref().is_none_or(|(r, _)| ratio > *r) {
+                    let judged = Judged {
+                        x: i as u32 % w,
+                        y: (i as u32 / w) % h,
+                        slice: i as u32 / (w * h),
+                        channel: k,
+                        cpu: cpu[k],
+                        gpu: gpu[k],
+                        bound: b[k],
+                    };
+                    worst = Some((ratio, judged));
+                }
+            }
+            failures += u64::from(failed);
+        }
+        all_bounds.sort_by(f32::total_cmp);
+        let pick =
+            |q: f64| all_bounds.get(((all_bounds.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+        Ok(Verdict {
+            stable,
+            unstable,
+            unspecified,
+            failures,
+            worst: worst.map(|w| w.1),
+            median_bound: pick(0.5),
+            p99_bound: pick(0.99),
+        })
+    }
+
+    /// A picture of a judgement: stable pixels from black (exact) through red
+    /// to yellow (at the bound) and white (beyond it); unstable pixels blue,
+    /// unspecified ones magenta.
+    pub fn heatmap(&self, other: &Image) -> Image {
+        let a = &self.image;
+        let pixels = a
+            .pixels
+            .iter()
+            .zip(&other.pixels)
+            .zip(self.bounds.iter().zip(&self.states))
+            .map(|((cpu, gpu), (b, state))| match state {
+                PixelState::Unstable(_) => [0.1, 0.3, 1.0, 1.0],
+                PixelState::Unspecified(_) => [1.0, 0.0, 1.0, 1.0],
+                PixelState::Stable => {
+                    let mut r = 0.0f32;
+                    for k in 0..4 {
+                        let err = (gpu[k] - cpu[k]).abs();
+                        let t = if err == 0.0 {
+                            0.0
+                        } else if b[k] == 0.0 || err.is_nan() {
+                            f32::INFINITY
+                        } else {
+                            err / (SAFETY_FACTOR * b[k])
+                        };
+                        r = r.max(t);
+                    }
+                    if r > 1.0 {
+                        [1.0, 1.0, 1.0, 1.0]
+                    } else {
+                        [r.sqrt().min(1.0), r * r, 0.0, 1.0]
+                    }
+                }
+            })
+            .collect();
+        Image { width: a.width, height: a.height, depth: a.depth, pixels, is_color: false, components: 4 }
+    }
+
+    /// The pixels whose state is not stable.
+    pub fn unbounded_pixels(&self) -> usize {
+        self.states.iter().filter(|s| **s != PixelState::Stable).count()
+    }
+}
