@@ -1,30 +1,23 @@
-//! CPU-GPU agreement: every valid test case and every example is rendered on
-//! both backends and must agree within its tolerance (`runtime/src/compare.rs`:
-//! 1e-4 by default, wider only with a `// tolerance:` comment that says why),
-//! with NaN at the same pixels. The measured worst error of each entry point
-//! is snapshotted, rounded to its order of magnitude, so drift shows in review.
+//! CPU-GPU agreement: every valid test case and every example (and each
+//! material on every scene shape) is rendered on the GPU and judged against the
+//! interpreter's bounded render (docs/ACCURACY.md): every stable pixel within
+//! its bound. The snapshot holds, per entry point, the bounds' median and 99th
+//! percentile and the share of unstable and unspecified pixels (the
+//! interpreter's, exact) and the worst error over bound, rounded to its order
+//! of magnitude (the driver's), so drift in either shows in review.
 //!
 //! Without a GPU adapter these tests print one line and pass, unless
 //! `PATINA_REQUIRE_GPU=1` (as in CI), which makes a missing adapter a failure.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_runtime::{compare, Backend, Error, Program, Request, Runtime, SceneOptions, Tolerance};
+use patina_runtime::{compare, Backend, Error, Profile, Program, Request, Runtime, SceneOptions, Tolerance};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::Path;
 
 /// The GPU these tests share (see `Runtime::shared_for_tests`).
 fn gpu() -> Option<&'static Runtime> {
     Runtime::shared_for_tests()
-}
-
-/// Orders of magnitude read better in a snapshot than digits that vary by driver.
-fn magnitude(e: f32) -> String {
-    if e == 0.0 {
-        "0 (identical)".into()
-    } else {
-        format!("< 1e{}", e.log10().floor() as i32 + 1)
-    }
 }
 
 fn agree(path: &Path, report: &mut String) -> Result<(), String> {
@@ -67,27 +60,53 @@ fn agree_entry(
     } else {
         program.request_at(i, 64, 64)
     };
-    let cpu = program.render(gpu, Backend::Cpu, &r).map_err(|e| format!("{label}: CPU: {e}"))?;
     let on_gpu = program.render(gpu, Backend::Gpu, &r).map_err(|e| format!("{label}: GPU: {e}"))?;
-    let cmp = compare(&cpu, &on_gpu);
-    // Integer results (hashes, counts, conversions) must be exact: wherever the
-    // interpreter produced a whole number below 2^24, the GPU must produce it too.
-    let inexact = cpu
-        .pixels
-        .iter()
-        .zip(&on_gpu.pixels)
-        .flat_map(|(a, b)| a.iter().zip(b))
-        .filter(|(a, b)| a.fract() == 0.0 && a.abs() < 16_777_216.0 && a.to_bits() != b.to_bits() && **a != **b)
-        .count();
-    if inexact > 0 {
-        return Err(format!("{label}: {inexact} whole-number results differ on the GPU"));
+    let bounded = program.render_bounded(&r, Profile::Practical).map_err(|e| format!("{label}: bounded: {e}"))?;
+    let v = bounded.judge(&on_gpu).map_err(|e| format!("{label}: {e}"))?;
+    if !tolerance.reason.is_empty() {
+        // An explicit override: the flat rule it declares.
+        let cmp = compare(&bounded.image, &on_gpu);
+        if !cmp.passes(tolerance) {
+            return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
+        }
+    } else if !v.passes() {
+        let causes: Vec<String> =
+            bounded.causes.iter().take(3).map(|c| format!("{} ({})", c.function, c.reason)).collect();
+        return Err(format!(
+            "{label}: {} stable pixels beyond their bound; worst {:?}; causes {causes:?}",
+            v.failures, v.worst
+        ));
     }
-    if !cmp.passes(tolerance) {
-        return Err(format!("{label}: CPU and GPU differ beyond {}: {cmp:?}", tolerance.max_abs));
-    }
-    let why = if tolerance.reason.is_empty() { String::new() } else { format!(" (tolerance {})", tolerance.max_abs) };
-    report.push_str(&format!("{label}: max abs error {}{why}\n", magnitude(cmp.max_abs)));
+    report.push_str(&format!("{label}: {}\n", summary(&v, &bounded)));
     Ok(())
+}
+
+/// One line of the agreement snapshot.
+fn summary(v: &patina_runtime::Verdict, b: &patina_runtime::BoundedImage) -> String {
+    let total = (v.stable + v.unstable + v.unspecified).max(1) as f64;
+    let share = |n: u64| {
+        if n == 0 {
+            "0".to_string()
+        } else {
+            format!("{:.1}%", n as f64 * 100.0 / total)
+        }
+    };
+    let worst = v.worst.as_ref().map_or("0 (identical)".to_string(), |w| {
+        let r = w.ratio();
+        if r == 0.0 {
+            "0 (identical)".into()
+        } else {
+            format!("< 1e{}", r.log10().floor() as i32 + 1)
+        }
+    });
+    let _ = b;
+    format!(
+        "error/bound {worst}; bound median {:.1e}, p99 {:.1e}; unstable {}, unspecified {}",
+        v.median_bound,
+        v.p99_bound,
+        share(v.unstable),
+        share(v.unspecified)
+    )
 }
 
 #[test]

@@ -977,7 +977,7 @@ fn diff(job_args: JobArgs<'_>, o: DiffOptions<'_>) -> Outcome {
             .causes
             .iter()
             .map(|k| {
-                serde_json::json!({"at": place(k), "function": k.function, "reason": k.reason,
+                serde_json::json!({"at": place(k), "function": k.function, "reason": k.reason, "operands": k.operands_text(),
                     "state": if k.unspecified { "unspecified" } else { "unstable" }, "pixels": k.pixels,
                     "first_pixel": [k.first_pixel.0, k.first_pixel.1, k.first_pixel.2]})
             })
@@ -1029,13 +1029,14 @@ fn diff(job_args: JobArgs<'_>, o: DiffOptions<'_>) -> Outcome {
         for k in bounded.causes.iter().take(8) {
             let (x, y, z) = k.first_pixel;
             say_out!(
-                "{:<15} {} px at {} in {}: {} (first at {})\n",
+                "{:<15} {} px at {} in {}: {} (first at {}: {})\n",
                 if k.unspecified { "unspecified:" } else { "unstable:" },
                 k.pixels,
                 place(k),
                 k.function,
                 k.reason,
-                at_pixel(x, y, z)
+                at_pixel(x, y, z),
+                k.operands_text()
             );
         }
         if bounded.causes.len() > 8 {

@@ -35,7 +35,7 @@ pub enum PixelState {
 }
 
 /// An operation that took pixels out of the bounded state.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Cause {
     /// The file and span of the operation.
     pub file: FileId,
@@ -50,6 +50,18 @@ pub struct Cause {
     pub pixels: u64,
     /// The first such pixel: column, row, slice.
     pub first_pixel: (u32, u32, u32),
+    /// At that pixel, the first component of the operation's first two
+    /// operands and their bounds (`[x, ex, y, ey]`, NaN where there is none).
+    pub operands: [f32; 4],
+}
+
+impl Cause {
+    /// The operands at the first pixel as text: `0.999 ± 6.0e-8, 1 ± 0`.
+    pub fn operands_text(&self) -> String {
+        let [x, ex, y, ey] = self.operands;
+        let one = |v: f32, e: f32| if v.is_nan() && e.is_nan() { None } else { Some(format!("{v} ± {e:.1e}")) };
+        [one(x, ex), one(y, ey)].into_iter().flatten().collect::<Vec<_>>().join(", ")
+    }
 }
 
 /// An interpreter render with a bound and a state for every pixel.
@@ -159,11 +171,11 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     let (w, h, d) = (r.width, r.height, r.depth);
     let range = r.slice_range();
     let n = w as usize * h as usize * range.len();
-    type Strip<'a> = (u32, u32, &'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [Option<(u32, u32)>]);
+    type Strip<'a> = (u32, u32, &'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [Option<(u32, u32, [f32; 4])>]);
     let mut pixels = vec![[0.0f32; 4]; n];
     let mut bounds_px = vec![[0.0f32; 4]; n];
     // Per pixel: the function and expression index of its first cause, packed.
-    let mut firsts: Vec<Option<(u32, u32)>> = vec![None; n];
+    let mut firsts: Vec<Option<(u32, u32, [f32; 4])>> = vec![None; n];
     let whys: std::sync::Mutex<HashMap<(u32, u32), Why>> = std::sync::Mutex::new(HashMap::new());
     let mut strips: Vec<Strip<'_>> = Vec::new();
     let slice_px = w as usize * h as usize;
@@ -230,7 +242,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
                 brow[at] = brgba;
                 if let Some((fid, expr, why)) = out.first[lane] {
                     let key = (fid.index() as u32, expr.index() as u32);
-                    frow[at] = Some(key);
+                    frow[at] = Some((key.0, key.1, out.detail[lane]));
                     if let Ok(mut m) = whys.lock() {
                         m.entry(key).or_insert(why);
                     }
@@ -244,8 +256,8 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     // Causes, most pixels first; each pixel's state points at its cause.
     let mut counts: HashMap<(u32, u32), (u64, usize)> = HashMap::new();
     for (i, f) in firsts.iter().enumerate() {
-        if let Some(k) = f {
-            let e = counts.entry(*k).or_insert((0, i));
+        if let Some((a, b, _)) = f {
+            let e = counts.entry((*a, *b)).or_insert((0, i));
             e.0 += 1;
         }
     }
@@ -267,6 +279,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
                 unspecified: why.is_unspecified(),
                 pixels: *count,
                 first_pixel: (x, y, range.start + z),
+                operands: firsts[*first].map_or([f32::NAN; 4], |f| f.2),
             }
         })
         .collect();
@@ -274,8 +287,8 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
         .iter()
         .map(|f| match f {
             None => PixelState::Stable,
-            Some(k) => {
-                let i = index[k];
+            Some((a, b, _)) => {
+                let i = index[&(*a, *b)];
                 if causes[i as usize].unspecified {
                     PixelState::Unspecified(i)
                 } else {

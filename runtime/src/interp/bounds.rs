@@ -25,9 +25,11 @@
 //!
 //! The state is sticky per pixel: once unstable or unspecified, later
 //! operations do not change it, and the first operation that made it so is kept.
-//! The bounds assume an implementation evaluates each operation as written
-//! (it may fuse a product into the following addition, which the product's
-//! own error covers) and do not cover reassociation.
+//! Every inexact operation's rounding counts, even when its operands are
+//! exact: a GPU compiler may fuse a product into the following addition or
+//! fold a constant into the next operation (`(x + 0.2) - 0.3` as `x - 0.1`),
+//! so the rounded intermediate the interpreter computes may never exist on the
+//! GPU. Longer reassociations (of sums of variables) are not covered.
 
 // Lane loops index several structure-of-arrays buffers by the same lane.
 #![allow(clippy::needless_range_loop)]
@@ -125,18 +127,40 @@ pub fn binary_accuracy(op: BinaryOp) -> Accuracy {
     }
 }
 
+/// How far a GPU's decoding of a block-compressed (BC) texel may be from the
+/// interpreter's, in steps of the 8-bit encoded value (the D3D functional
+/// specification lets BC1-BC3 interpolation round either way; measured: one step).
+pub const BC_DECODE_STEPS: f32 = 1.0;
+
+/// The bound of a BC-decoded linear texel value `v` (encoded with sRGB when `srgb`).
+pub fn bc_texel_bound(v: f32, srgb: bool) -> f32 {
+    let d = BC_DECODE_STEPS * 1.5 / 255.0;
+    if srgb {
+        let e = patina_compiler::color::linear_to_srgb(v.clamp(0.0, 1.0));
+        let hi = patina_compiler::color::srgb_to_linear((e + d).min(1.0));
+        let lo = patina_compiler::color::srgb_to_linear((e - d).max(0.0));
+        (hi - v).abs().max((v - lo).abs())
+    } else {
+        d
+    }
+}
+
 /// The practical profile's absolute error of `sin`/`cos` outside [-pi, pi]:
 /// 2^-11 plus this factor times |x|. Measured (docs/ACCURACY.md): lavapipe
 /// stays within 6e-8 up to |x| = 5e4; SwiftShader's error grows as about
 /// 1.9e-4 + 7e-8 |x| (3.5e-3 at |x| = 5e4). 2^-22 per unit is 3.4 times that slope.
 pub const SIN_COS_PER_UNIT: f32 = 1.0 / 4_194_304.0;
 
-/// The spacing of f32 values at `x`; the smallest subnormal for zero.
+/// The spacing of f32 values at `x`, as a unit of error: 0 for zero (an
+/// error of n ULP at an exact zero is none), the smallest subnormal below the normal range.
 #[inline]
 pub fn ulp(x: f32) -> f32 {
     let a = x.abs();
     if !a.is_finite() {
         return f32::INFINITY;
+    }
+    if a == 0.0 {
+        return 0.0;
     }
     if a < f32::MIN_POSITIVE {
         return f32::from_bits(1);
@@ -200,11 +224,20 @@ impl Why {
 #[derive(Clone, Debug, Default)]
 pub struct Marks {
     pub lanes: Vec<(u64, Why)>,
+    /// Result words computed from compile-time constants alone: a GPU
+    /// compiler folds those once, correctly rounded, so their jumps are not
+    /// marked (their rounding still counts in the bounds of what uses them).
+    pub skip: Vec<bool>,
 }
 
 impl Marks {
+    /// Marks the lane of word-lane index `i` (word `i / LANES`).
     #[inline]
-    fn mark(&mut self, lane: usize, why: Why) {
+    pub fn mark(&mut self, i: usize, why: Why) {
+        if self.skip.get(i / LANES).copied().unwrap_or(false) {
+            return;
+        }
+        let lane = i % LANES;
         match self.lanes.iter_mut().find(|(_, w)| *w == why) {
             Some((m, _)) => *m |= 1 << lane,
             None => self.lanes.push((1 << lane, why)),
@@ -274,10 +307,13 @@ pub(super) fn binary(
         let live_lane = live >> lane & 1 == 1;
         let v = match op {
             BinaryOp::Add | BinaryOp::Sub => {
-                // Equal operands round alike; operands apart by their bounds may round a ULP apart.
-                ex + ey + if bounded { ulp(res) } else { 0.0 }
+                // An inexact sum's rounding counts even for exact operands: a GPU compiler may fold it
+                // into the next operation (`(x + 0.2) - 0.3` as `x - 0.1`; lavapipe's NIR does).
+                let exact = x as f64 + if op == BinaryOp::Add { y as f64 } else { -(y as f64) } == res as f64;
+                ex + ey + if bounded || !exact { ulp(res) } else { 0.0 }
             }
             BinaryOp::Mul => {
+                // Likewise a product's, which may be fused into the following addition.
                 let exact = x as f64 * y as f64 == res as f64;
                 let own = if !exact || bounded { ulp(res) } else { 0.0 };
                 y.abs() * ex + x.abs() * ey + ex * ey + own
@@ -285,7 +321,7 @@ pub(super) fn binary(
             BinaryOp::Div => {
                 if bounded && y.abs() <= ey {
                     if live_lane {
-                        marks.mark(lane, Why::Domain);
+                        marks.mark(i, Why::Domain);
                     }
                     f32::INFINITY
                 } else {
@@ -313,7 +349,7 @@ pub(super) fn binary(
                 let eq = (x.abs() * ey + y.abs() * ex) / (y.abs() * (y.abs() - ey).max(0.0)) + 3.0 * ulp(q);
                 if bounded && (y.abs() <= ey || straddles_integer(q, eq)) {
                     if live_lane {
-                        marks.mark(lane, Why::Jump);
+                        marks.mark(i, Why::Jump);
                     }
                     f32::INFINITY
                 } else {
@@ -324,8 +360,11 @@ pub(super) fn binary(
                 }
             }
             BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge | BinaryOp::Eq | BinaryOp::Ne => {
-                if bounded && ((x - y).abs() as f64) <= ex as f64 + ey as f64 && live_lane {
-                    marks.mark(lane, Why::Comparison);
+                // Equal values compare equal on the GPU too when they are one value (a min and the
+                // operand it picked, a copy): an assumption, documented; other near values may not.
+                let same = x.to_bits() == y.to_bits() && ex == ey && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
+                if bounded && !same && ((x - y).abs() as f64) <= ex as f64 + ey as f64 && live_lane {
+                    marks.mark(i, Why::Comparison);
                 }
                 0.0
             }
@@ -383,9 +422,8 @@ pub(super) fn intrinsic(
     let g = |k: usize, i: usize| f(a[k][i]);
     let e = |k: usize, i: usize| ab[k][i];
     let mark = |marks: &mut Marks, i: usize, why: Why| {
-        let lane = i % LANES;
-        if live >> lane & 1 == 1 {
-            marks.mark(lane, why);
+        if live >> (i % LANES) & 1 == 1 {
+            marks.mark(i, why);
         }
     };
     match fun {
@@ -711,10 +749,13 @@ fn vector(
                 } else if ne * 2.0 >= len {
                     mark(Why::Domain);
                 }
+                // x_c / |x|: the component's own bound over the length, plus its share of the length's.
+                let el = ne + (2.0 * n as f32 + 6.0) * ulp(len);
                 for c in 0..n {
                     let r = f(out[c * LANES + lane]);
-                    ob[c * LANES + lane] =
-                        2.0 * ne / len.max(f32::MIN_POSITIVE) + (2.0 * n as f32 + 10.0) * ulp(r.abs().max(0.5));
+                    let p = ex[c] / len + x[c].abs() * el / (len * len);
+                    let own = if x[c] == 0.0 && ex[c] == 0.0 { 0.0 } else { (2.0 * n as f32 + 10.0) * ulp(r) };
+                    ob[c * LANES + lane] = finite_or_inf(p as f64) + own;
                 }
             }
             I::Cross => {
@@ -851,7 +892,8 @@ mod tests {
         assert_eq!(ulp(1.0), f32::EPSILON);
         assert_eq!(ulp(1.5), f32::EPSILON);
         assert_eq!(ulp(2.0), 2.0 * f32::EPSILON);
-        assert_eq!(ulp(0.0), f32::from_bits(1));
+        assert_eq!(ulp(0.0), 0.0);
+        assert_eq!(ulp(1e-40), f32::from_bits(1));
     }
 
     #[test]

@@ -40,11 +40,15 @@ pub(super) struct BoundState {
     /// Lanes no longer bounded, and the first operation that made each so.
     pub(super) out: u64,
     pub(super) first: [Option<(FunctionId, ExprId, Why)>; LANES],
+    /// The first operands of each lane's first cause there, and their bounds: `[x, ex, y, ey]`.
+    pub(super) detail: [[f32; 4]; LANES],
     /// Bounds of each built-in input's components, in the order of `Inputs::lanes`.
     pub(super) inputs: Vec<Vec<[f32; LANES]>>,
     /// Frame bound buffers of finished calls.
     pub(super) pool: Vec<Vec<f32>>,
     pub(super) scratch: Vec<f32>,
+    /// The constness of the last call's result words.
+    pub(super) ret_consts: Vec<bool>,
 }
 
 impl BoundState {
@@ -54,18 +58,21 @@ impl BoundState {
             live: u64::MAX,
             out: 0,
             first: [None; LANES],
+            detail: [[f32::NAN; 4]; LANES],
             inputs,
             pool: Vec::new(),
             scratch: Vec::new(),
+            ret_consts: Vec::new(),
         }
     }
 
-    fn take(&mut self, fid: FunctionId, e: ExprId, marks: &Marks) {
+    fn take(&mut self, fid: FunctionId, e: ExprId, marks: &Marks, operands: &dyn Fn(usize) -> [f32; 4]) {
         for &(m, why) in &marks.lanes {
             let fresh = m & self.live & !self.out;
             for l in 0..LANES {
                 if fresh >> l & 1 == 1 {
                     self.first[l] = Some((fid, e, why));
+                    self.detail[l] = operands(l);
                 }
             }
             self.out |= fresh;
@@ -78,6 +85,12 @@ pub(super) struct Frame {
     words: Vec<u32>,
     /// The bound of every word, in the bounded mode (else empty).
     bounds: Vec<f32>,
+    /// Per register word (not per lane), in the bounded mode: the value is a
+    /// compile-time constant (made of literals and constants only), which a
+    /// GPU compiler folds exactly as the interpreter computes it.
+    consts: Vec<bool>,
+    /// Whether a `return` has written the return slot yet.
+    ret_written: bool,
     returned: u64,
     ret_slot: (u32, u32),
     loop_breaks: Vec<u64>,
@@ -170,9 +183,12 @@ impl Machine<'_, '_> {
             }
             None => Vec::new(),
         };
+        let consts = if bounds.is_empty() { Vec::new() } else { vec![false; comp.total_words + ret_words as usize] };
         let mut frame = Frame {
             words: buf,
             bounds,
+            consts,
+            ret_written: false,
             returned: 0,
             ret_slot: (comp.total_words as u32, ret_words),
             loop_breaks: Vec::new(),
@@ -183,6 +199,8 @@ impl Machine<'_, '_> {
                 frame.slice_mut(dst).copy_from_slice(caller.slice(*slot));
                 if frame.bounded() {
                     frame.bound_slice_mut(dst).copy_from_slice(caller.bound_slice(*slot));
+                    let (d, sl) = (dst.0 as usize, slot.0 as usize);
+                    frame.consts[d..d + dst.1 as usize].copy_from_slice(&caller.consts[sl..sl + dst.1 as usize]);
                 }
             }
         }
@@ -194,6 +212,11 @@ impl Machine<'_, '_> {
         out.copy_from_slice(frame.slice(frame.ret_slot));
         if frame.bounded() {
             out_bounds.copy_from_slice(frame.bound_slice(frame.ret_slot));
+            let (r, n) = (frame.ret_slot.0 as usize, frame.ret_slot.1 as usize);
+            let ret_consts = frame.consts[r..r + n].iter().map(|c| *c && frame.ret_written).collect();
+            if let Some(st) = self.bounds.as_mut() {
+                st.ret_consts = ret_consts;
+            }
         }
         self.pool.push(frame.words);
         if let Some(st) = self.bounds.as_mut() {
@@ -247,6 +270,16 @@ impl Machine<'_, '_> {
         }
     }
 
+    /// Moves the constness of register `src` to `dst`: replacing it, or (for a
+    /// store under a mask, where other lanes keep theirs) combining both.
+    fn move_consts(frame: &mut Frame, src: (u32, u32), dst: (u32, u32), replace: bool) {
+        for k in 0..src.1.min(dst.1) as usize {
+            let c = frame.consts[src.0 as usize + k];
+            let d = &mut frame.consts[dst.0 as usize + k];
+            *d = if replace { c } else { *d && c };
+        }
+    }
+
     fn masked_copy_bounds(dst: &mut [f32], src: &[f32], mask: u64) {
         for (d, s) in dst.chunks_mut(LANES).zip(src.chunks(LANES)) {
             for l in 0..LANES {
@@ -284,6 +317,7 @@ impl Machine<'_, '_> {
                     frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
                     if frame.bounded() {
                         frame.bounds.copy_within(src..src + value.1 as usize * LANES, dst);
+                        Self::move_consts(frame, *value, comp.local_slot[local.index()], true);
                     }
                 } else {
                     let src = frame.slice(*value).to_vec();
@@ -291,6 +325,7 @@ impl Machine<'_, '_> {
                     if frame.bounded() {
                         let src = frame.bound_slice(*value).to_vec();
                         Self::masked_copy_bounds(frame.bound_slice_mut(dst), &src, mask);
+                        Self::move_consts(frame, *value, dst, false);
                     }
                 }
                 Ok(mask)
@@ -303,11 +338,18 @@ impl Machine<'_, '_> {
                     frame.words.copy_within(src..src + value.1 as usize * LANES, dst);
                     if frame.bounded() {
                         frame.bounds.copy_within(src..src + value.1 as usize * LANES, dst);
+                        Self::move_consts(frame, *value, comp.local_slot[place.local.index()], true);
                     }
                     return Ok(mask);
                 }
                 let src = frame.slice(*value).to_vec();
                 let src_b = if frame.bounded() { frame.bound_slice(*value).to_vec() } else { Vec::new() };
+                if frame.bounded() {
+                    // A partial store keeps the local constant only if the stored value is.
+                    let src_const = frame.consts[value.0 as usize..(value.0 + value.1) as usize].iter().all(|c| *c);
+                    let (b, n) = comp.local_slot[place.local.index()];
+                    frame.consts[b as usize..(b + n) as usize].iter_mut().for_each(|c| *c &= src_const);
+                }
                 let mut ty = func.locals[place.local].ty;
                 // Word offset within the local, per lane when an index is dynamic.
                 let mut lane_off = [0u32; LANES];
@@ -424,6 +466,9 @@ impl Machine<'_, '_> {
                 if frame.bounded() {
                     let src = frame.bound_slice(*value).to_vec();
                     Self::masked_copy_bounds(frame.bound_slice_mut(slot), &src, live);
+                    let first = !frame.ret_written;
+                    Self::move_consts(frame, *value, slot, first);
+                    frame.ret_written = true;
                 }
                 frame.returned |= live;
                 Ok(0)
@@ -502,6 +547,10 @@ impl Machine<'_, '_> {
                 frame.bound_slice_mut((inst.dst, inst.words)).copy_from_slice(&out_b[..n]);
                 if let Some(st) = self.bounds.as_mut() {
                     st.scratch = out_b;
+                    let d = inst.dst as usize;
+                    for (k, c) in st.ret_consts.iter().enumerate().take(inst.words as usize) {
+                        frame.consts[d + k] = *c;
+                    }
                 }
             }
             self.scratch = out;
@@ -666,6 +715,28 @@ impl Machine<'_, '_> {
         let opb = |k: usize| regs.get(ops[k].0, ops[k].1 as usize * LANES);
         let live = st.live;
         let mut marks = Marks::default();
+        {
+            // Per result word: are all operands' words there constants? (Component-wise
+            // operations read word w of each operand; the others read them all.)
+            let n = inst.words as usize;
+            let const_at = |k: usize, w: usize| -> bool {
+                let (o, len) = (ops[k].0 as usize, ops[k].1 as usize);
+                let idx = if len == n { o + w } else { usize::MAX };
+                match frame.consts.get(o..o + len) {
+                    None => true,
+                    Some(all) if idx == usize::MAX => all.iter().all(|c| *c),
+                    Some(_) => frame.consts[idx],
+                }
+            };
+            let computed = matches!(
+                func.exprs[e],
+                Expr::Unary { .. } | Expr::Binary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
+            );
+            let texture = matches!(&func.exprs[e], Expr::Intrinsic { fun, .. } if fun.is_texture());
+            if computed && !texture && !ops.is_empty() {
+                marks.skip = (0..n).map(|w| (0..ops.len()).all(|k| const_at(k, w))).collect();
+            }
+        }
         let is_float = |t| scalar_of(module, t) == Scalar::Float;
         match &func.exprs[e] {
             Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) | Expr::Uniform(_) | Expr::Call { .. } => {
@@ -698,7 +769,22 @@ impl Machine<'_, '_> {
                     binary_bounds(module, *bop, (lt, rt), lr, out, ob, profile, live, &mut marks);
                 }
             }
-            Expr::Intrinsic { fun, .. } if fun.is_texture() => ob.fill(0.0),
+            Expr::Intrinsic { fun, .. } if fun.is_texture() => {
+                ob.fill(0.0);
+                // A GPU decodes block-compressed texels itself, within a step of the encoding.
+                if *fun == patina_compiler::intrinsics::Intrinsic::TexelFetch {
+                    let which = op(0);
+                    for l in 0..LANES {
+                        let tex = self.textures.get(which[l] as usize).copied().flatten();
+                        if let Some(blocks) = tex.and_then(|t| t.blocks.as_ref()) {
+                            for c in 0..inst.words as usize {
+                                let v = f32::from_bits(out[c * LANES + l]);
+                                ob[c * LANES + l] = bounds::bc_texel_bound(v, blocks.srgb && c < 3);
+                            }
+                        }
+                    }
+                }
+            }
             Expr::Intrinsic { fun, args } => {
                 let t0 = func.expr_type(args[0]);
                 if !is_float(t0) && !matches!(fun, patina_compiler::intrinsics::Intrinsic::Select) {
@@ -754,7 +840,7 @@ impl Machine<'_, '_> {
                         };
                         if let Some(why) = why {
                             if live >> lane & 1 == 1 {
-                                marks.lanes.push((1 << lane, why));
+                                marks.mark(i, why);
                             }
                         }
                     }
@@ -796,17 +882,89 @@ impl Machine<'_, '_> {
                 }
             }
         }
+        // Constness: literals and constants are; anything computed from constants alone is,
+        // and a GPU compiler folds it as the interpreter computes it (correctly rounded, or
+        // for the functions WGSL does not round correctly, within a ULP of each other's libm).
+        // An operand without a register (a constant table read in place) is constant.
+        let all_const = |k: usize| {
+            let (o, len) = (ops[k].0 as usize, ops[k].1 as usize);
+            frame.consts.get(o..o + len).is_none_or(|c| c.iter().all(|c| *c))
+        };
+        let n = inst.words as usize;
+        let result_consts: Vec<bool> = match &func.exprs[e] {
+            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => vec![true; n],
+            Expr::Uniform(_) | Expr::Builtin(_) | Expr::Call { .. } => vec![false; n],
+            Expr::Intrinsic { fun, .. } if fun.is_texture() => vec![false; n],
+            Expr::Local(l) => {
+                let (o, _) = comp.local_slot[l.index()];
+                frame.consts[o as usize..o as usize + n].to_vec()
+            }
+            Expr::Swizzle { pattern, len, .. } => pattern[..*len as usize]
+                .iter()
+                .map(|c| frame.consts.get(ops[0].0 as usize + *c as usize).copied().unwrap_or(true))
+                .collect(),
+            Expr::Compose { .. } => (0..ops.len())
+                .flat_map(|k| {
+                    let (o, len) = (ops[k].0 as usize, ops[k].1 as usize);
+                    frame.consts.get(o..o + len).map_or(vec![true; len], <[bool]>::to_vec)
+                })
+                .collect(),
+            Expr::Splat { .. } => vec![all_const(0); n],
+            Expr::Field { base, index } => match module.ty(func.expr_type(*base)) {
+                Type::Struct(s) => {
+                    let skip: u32 =
+                        module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
+                    let o = ops[0].0 as usize + skip as usize;
+                    frame.consts.get(o..o + n).map_or(vec![true; n], <[bool]>::to_vec)
+                }
+                _ => vec![false; n],
+            },
+            _ => vec![(0..ops.len()).all(all_const); n],
+        };
+        // A constant's transcendental function is folded by the GPU compiler with its own
+        // libm, within a ULP or two of the interpreter's, not within WGSL's runtime bound.
+        if let Expr::Intrinsic { fun, .. } = &func.exprs[e] {
+            let rounded = matches!(
+                bounds::accuracy(*fun),
+                bounds::Accuracy::Exact | bounds::Accuracy::CorrectlyRounded | bounds::Accuracy::NotFloat
+            );
+            if !rounded && comps_consts_exact(&marks.skip, ops, &regs) {
+                for (w, (b, v)) in ob.chunks_mut(LANES).zip(out.chunks(LANES)).enumerate() {
+                    if marks.skip.get(w).copied().unwrap_or(false) {
+                        for (b, v) in b.iter_mut().zip(v) {
+                            *b = 2.0 * bounds::ulp(f32::from_bits(*v));
+                        }
+                    }
+                }
+            }
+        }
         // A NaN or infinity that arises is indeterminate on a GPU (the Finite Math Assumption).
         if is_float(ty) || matches!(module.ty(ty), Type::Matrix { .. }) {
             for (i, w) in out.iter().enumerate() {
                 let lane = i % LANES;
                 if !f32::from_bits(*w).is_finite() && live >> lane & 1 == 1 {
-                    marks.lanes.push((1 << lane, Why::NonFinite));
+                    marks.skip.clear();
+                    marks.mark(i, Why::NonFinite);
                 }
             }
         }
+        let d = inst.dst as usize;
+        frame.consts[d..d + n].copy_from_slice(&result_consts);
         if !marks.lanes.is_empty() {
-            st.take(fid, e, &marks);
+            // The first component of the first two operands, for the report.
+            let detail = |l: usize| {
+                let pick = |k: usize| -> (f32, f32) {
+                    if k < ops.len() && is_float(func.expr_type(func.exprs[e].operands().get(k).copied().unwrap_or(e)))
+                    {
+                        (f32::from_bits(op(k)[l]), opb(k)[l])
+                    } else {
+                        (f32::NAN, f32::NAN)
+                    }
+                };
+                let ((x, ex), (y, ey)) = (pick(0), pick(1));
+                [x, ex, y, ey]
+            };
+            st.take(fid, e, &marks, &detail);
         }
     }
 }
@@ -882,4 +1040,13 @@ fn binary_bounds(
         }
         _ => bounds::binary(op, l, r, lb, rb, out, ob, profile, live, marks),
     }
+}
+
+/// Whether every operand of a constant computation is exact (bound zero in every lane).
+fn comps_consts_exact(skip: &[bool], ops: &[(u32, u32)], regs: &Regs<'_, f32>) -> bool {
+    skip.iter().all(|c| *c)
+        && ops
+            .iter()
+            .filter(|(o, _)| *o != u32::MAX)
+            .all(|(o, n)| regs.get(*o, *n as usize * LANES).iter().all(|b| *b == 0.0))
 }

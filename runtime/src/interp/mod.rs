@@ -253,6 +253,8 @@ pub struct BoundedBatch {
     pub bounds: Vec<f32>,
     /// For each lane no longer bounded: the function and expression that made it so, and why.
     pub first: [Option<(FunctionId, tir::ExprId, bounds::Why)>; LANES],
+    /// The first component of that operation's first two operands and their bounds, `[x, ex, y, ey]`.
+    pub detail: [[f32; 4]; LANES],
 }
 
 /// Bounds of the built-in inputs of one batch, per component, in the order
@@ -289,8 +291,8 @@ pub fn eval_batch_bounded(
     let n = words(module, program.ir[ep.function.index()].ret) as usize * LANES;
     let (mut out, mut out_b) = (vec![0u32; n], vec![0.0f32; n]);
     m.call(ep.function, None, &mut out, &mut out_b, u64::MAX)?;
-    let first = m.bounds.map(|st| st.first).unwrap_or([None; LANES]);
-    Ok(BoundedBatch { words: out, bounds: out_b, first })
+    let (first, detail) = m.bounds.map(|st| (st.first, st.detail)).unwrap_or(([None; LANES], [[0.0; 4]; LANES]));
+    Ok(BoundedBatch { words: out, bounds: out_b, first, detail })
 }
 
 /// Evaluates a function without parameters for one batch (used by `patina eval -e`).
