@@ -362,7 +362,7 @@ pub(super) fn binary(
             BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge | BinaryOp::Eq | BinaryOp::Ne => {
                 // Equal values compare equal on the GPU too when they are one value (a min and the
                 // operand it picked, a copy): an assumption, documented; other near values may not.
-                let same = x.to_bits() == y.to_bits() && ex == ey && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
+                let same = x.to_bits() == y.to_bits() && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
                 if bounded && !same && ((x - y).abs() as f64) <= ex as f64 + ey as f64 && live_lane {
                     marks.mark(i, Why::Comparison);
                 }
@@ -500,12 +500,16 @@ pub(super) fn intrinsic(
                 }
             }),
             I::Asin | I::Acos => {
-                if ex > 0.0 && (x.abs() + ex) >= 1.0 {
+                let abs = if fun == I::Asin { 6.81e-5 } else { 6.77e-5 };
+                if ex > 0.0 && x.abs() == 1.0 {
+                    // At the domain's edge exactly (a clamped value: the GPU's clamp keeps it inside),
+                    // |acos(1) - acos(1 - e)| <= sqrt(2e) * 1.0001.
+                    Some((2.0 * ex).sqrt() * 1.0001 + abs + 8.0 * ulp(r))
+                } else if ex > 0.0 && (x.abs() + ex) >= 1.0 {
                     None
                 } else {
                     let gf = if fun == I::Asin { f64::asin } else { f64::acos };
                     // The worse of the absolute error and the formula's, which for |x| < 1 is a few ULP of the result.
-                    let abs = if fun == I::Asin { 6.81e-5 } else { 6.77e-5 };
                     unary_f64(gf, x, ex).map(|p| p + abs + 8.0 * ulp(r))
                 }
             }
@@ -576,7 +580,9 @@ pub(super) fn intrinsic(
                     unary_f64(|v| 1.0 / v.sqrt(), x, ex).map(|p| p + 3.0 * ulp(r))
                 }
             }
-            I::Abs | I::Saturate => Some(ex),
+            I::Abs => Some(ex),
+            // A value beyond an edge by more than its bound is the edge on the GPU too.
+            I::Saturate => Some(if x - ex > 1.0 || x + ex < 0.0 { 0.0 } else { ex }),
             I::Sign => {
                 if ex > 0.0 && x.abs() <= ex {
                     mark(marks, i, Why::Jump);
@@ -608,8 +614,26 @@ pub(super) fn intrinsic(
                 }
                 Some(0.0)
             }
-            I::Min | I::Max => Some(ex.max(e(1, i))),
-            I::Clamp => Some(ex.max(e(1, i)).max(e(2, i))),
+            I::Min | I::Max => {
+                let (y, ey) = (g(1, i), e(1, i));
+                // An operand that wins by more than both bounds wins on the GPU too.
+                let (lo_wins, apart) = (x < y, (x - y).abs() > ex + ey);
+                Some(match (apart, lo_wins == (fun == I::Min)) {
+                    (true, true) => ex,
+                    (true, false) => ey,
+                    (false, _) => ex.max(ey),
+                })
+            }
+            I::Clamp => {
+                let (lo, hi, elo, ehi) = (g(1, i), g(2, i), e(1, i), e(2, i));
+                Some(if x - ex > hi + ehi {
+                    ehi
+                } else if x + ex < lo - elo {
+                    elo
+                } else {
+                    ex.max(elo).max(ehi)
+                })
+            }
             I::Select => Some(if a[2].len() == out.len() {
                 if a[2][i] != 0 {
                     e(1, i)
