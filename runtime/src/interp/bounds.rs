@@ -582,13 +582,15 @@ pub(super) fn intrinsic(
             }
             I::Abs => Some(ex),
             // A value beyond an edge by more than its bound is the edge on the GPU too.
-            I::Saturate => Some(if x - ex > 1.0 || x + ex < 0.0 { 0.0 } else { ex }),
+            I::Saturate => Some(clamp_bound(x, ex, (0.0, 0.0), (1.0, 0.0), r)),
             I::Sign => {
                 if ex > 0.0 && x.abs() <= ex {
                     mark(marks, i, Why::Jump);
                 }
                 Some(0.0)
             }
+            // From 2^23 on every f32 is an integer: these are the identity there.
+            I::Floor | I::Ceil | I::Trunc | I::Round if x.abs() >= 8_388_608.0 && x.abs() - ex >= 8_388_608.0 => Some(ex),
             I::Floor | I::Ceil | I::Trunc => {
                 if straddles_integer(x, ex) {
                     mark(marks, i, Why::Jump);
@@ -614,26 +616,15 @@ pub(super) fn intrinsic(
                 }
                 Some(0.0)
             }
+            // Interval arithmetic: the GPU's min of values within their bounds lies between
+            // the mins of the intervals' ends (so a max with a constant never goes below it).
             I::Min | I::Max => {
                 let (y, ey) = (g(1, i), e(1, i));
-                // An operand that wins by more than both bounds wins on the GPU too.
-                let (lo_wins, apart) = (x < y, (x - y).abs() > ex + ey);
-                Some(match (apart, lo_wins == (fun == I::Min)) {
-                    (true, true) => ex,
-                    (true, false) => ey,
-                    (false, _) => ex.max(ey),
-                })
+                let pick = if fun == I::Min { f32::min } else { f32::max };
+                let (lo, hi) = (pick(x - ex, y - ey), pick(x + ex, y + ey));
+                Some((hi - r).max(r - lo).max(0.0))
             }
-            I::Clamp => {
-                let (lo, hi, elo, ehi) = (g(1, i), g(2, i), e(1, i), e(2, i));
-                Some(if x - ex > hi + ehi {
-                    ehi
-                } else if x + ex < lo - elo {
-                    elo
-                } else {
-                    ex.max(elo).max(ehi)
-                })
-            }
+            I::Clamp => Some(clamp_bound(x, ex, (g(1, i), e(1, i)), (g(2, i), e(2, i)), r)),
             I::Select => Some(if a[2].len() == out.len() {
                 if a[2][i] != 0 {
                     e(1, i)
@@ -725,6 +716,13 @@ pub(super) fn intrinsic(
             }
         };
     }
+}
+
+/// The bound of `clamp(x, lo, hi)` (value `r`) by interval arithmetic on `min(max(x, lo), hi)`.
+fn clamp_bound(x: f32, ex: f32, (lo, elo): (f32, f32), (hi, ehi): (f32, f32), r: f32) -> f32 {
+    let low = (x - ex).max(lo - elo).min(hi - ehi);
+    let high = (x + ex).max(lo + elo).min(hi + ehi);
+    (high - r).max(r - low).max(0.0)
 }
 
 /// Vector intrinsics, per lane, through their defining formulas.

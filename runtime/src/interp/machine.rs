@@ -939,7 +939,13 @@ impl Machine<'_, '_> {
             }
         }
         // A NaN or infinity that arises is indeterminate on a GPU (the Finite Math Assumption).
-        if is_float(ty) || matches!(module.ty(ty), Type::Matrix { .. }) {
+        // Computed float values only: a struct may hold integer bits that look like NaN.
+        let float_value = matches!(module.ty(ty), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. } | Type::Matrix { .. });
+        let computes = matches!(
+            func.exprs[e],
+            Expr::Unary { .. } | Expr::Binary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
+        );
+        if float_value && computes {
             for (i, w) in out.iter().enumerate() {
                 let lane = i % LANES;
                 if !f32::from_bits(*w).is_finite() && live >> lane & 1 == 1 {
