@@ -1,10 +1,12 @@
 //! The second GPU stack: every valid case and example (and each material in
 //! its declared scene) rendered in headless Chromium's WebGPU, Tint compiling
 //! the generated WGSL for SwiftShader, through the browser host module
-//! `web/patina.js`, and compared with the interpreter by the rule of the
-//! lavapipe suite (`tests/gpu.rs`). The measured worst error of each entry
-//! point is snapshotted (`snapshots/browser_agreement.snap`), beside the
-//! lavapipe stack's `gpu_agreement.snap`.
+//! `web/patina.js`, and judged against the interpreter's bounded render by
+//! the rule of the lavapipe suite (`tests/gpu.rs`, docs/ACCURACY.md): every
+//! stable pixel within its bound. The page writes the texels it read back; the
+//! judgement is `BoundedImage::judge`, as `patina diff --against` does. Each
+//! entry point's line is snapshotted (`snapshots/browser_agreement.snap`),
+//! beside the lavapipe stack's `gpu_agreement.snap`.
 //!
 //! Each entry point is given to the page as the bundle `patina compile --emit
 //! bundle` writes (`Program::write_bundle`: the WGSL, the reflection and the
@@ -20,59 +22,10 @@
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_runtime::{Backend, Program, Runtime, SceneOptions, Tolerance};
+use patina_runtime::{BoundedImage, Image, Profile, Program, SceneOptions, Tolerance};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-/// Entry points whose difference on this stack exceeds the lavapipe suite's
-/// tolerance, with the bound they are held to and why. The bounds are twice
-/// what was measured on SwiftShader; the conformance-bounds work (per-pixel
-/// bounds from WGSL's accuracy rules) is to replace them with derived ones.
-const EXPLAINED: &[(&str, f32, &str)] = &[
-    (
-        "ok/textures::projected",
-        9e-4,
-        "texture coordinates from projections (atan2, acos, division), a few ULP apart on SwiftShader, read \
-         across texel edges of the image, which magnify them (measured 4.5e-4)",
-    ),
-    (
-        "examples/decal::decal_demo_scene",
-        2.4e-3,
-        "the decal's coordinates come from the lit scene's hit point (a ray-quad intersection and a projection), \
-         ULPs apart on SwiftShader, and are read across texel edges of the sticker image (measured 1.2e-3)",
-    ),
-    (
-        "examples/relief::relief_scene",
-        2.7e-3,
-        "parallax mapping steps through the height image along the view ray from the hit point; ULPs in the ray \
-         move a step across a texel edge of the height map (measured 1.3e-3)",
-    ),
-    (
-        "examples/volume_slice::oblique",
-        1.2e-3,
-        "the oblique plane's coordinates are rotated with sin and cos (SwiftShader's differ by up to 1e-4 at \
-         these angles) and read trilinearly from a 16^3 volume whose texels change steeply (measured 5.6e-4)",
-    ),
-    (
-        "ok/builtins::inputs",
-        4.9e-4,
-        "sin of an angle in [-pi, pi]: SwiftShader is off by up to 1.1e-4, inside WGSL's absolute bound of 2^-11",
-    ),
-    (
-        "examples/gobo::wall_scene",
-        7.5e-3,
-        "the gobo is read at a point projected with divisions and a normalize, a few ULP apart on SwiftShader, and \
-         its slats are hard-edged, so a pixel at an edge takes the other side (measured 3.7e-3)",
-    ),
-    (
-        "examples/metal_bricks::metal_bricks_scene",
-        6.5e-2,
-        "the bump-mapped normal comes from screen-space derivatives of a procedural height and feeds GGX's pow; \
-         SwiftShader's pow and its rounding of the height differ by ULPs that the derivative and a rough-metal \
-         highlight magnify (measured 3.2e-2 at a value of 1.2, relative)",
-    ),
-];
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -99,18 +52,13 @@ fn browser_available() -> bool {
     false
 }
 
-/// Orders of magnitude read better in a snapshot than digits that vary by driver.
-fn magnitude(e: f64) -> String {
-    if e == 0.0 {
-        "0 (identical)".into()
-    } else {
-        format!("< 1e{}", e.log10().floor() as i32 + 1)
-    }
-}
-
 struct Job {
     label: String,
-    tolerance: f32,
+    /// A declared `// tolerance:` (an explicit override), else none.
+    tolerance: Option<Tolerance>,
+    bounded: BoundedImage,
+    out: PathBuf,
+    size: (u32, u32, u32),
     json: serde_json::Value,
 }
 
@@ -120,7 +68,7 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>) {
     let folder = path.parent().and_then(Path::file_name).map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
     let name = format!("{folder}/{}", path.file_stem().unwrap().to_string_lossy());
     let mut program = Program::from_compilation(c, path.parent().map(Path::to_path_buf)).unwrap();
-    let tolerance = Tolerance::declared(program.directives()).max_abs;
+    let tolerance = program.directives().tolerance.is_some().then(|| Tolerance::declared(program.directives()));
     // Images a `// bind:` line names, else generated test patterns, as on lavapipe.
     program.bind_declared().unwrap();
     program.bind_test_patterns();
@@ -132,23 +80,24 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>) {
             entries.push(shown);
         }
     }
-    let cpu = Runtime::cpu();
     for i in entries {
         let entry = program.entry_points()[i].to_string();
         let label = format!("{name}::{entry}");
         let volume = program.is_volume(i);
         let (w, depth) = if volume { (32, 4) } else { (64, 1) };
         let request = patina_runtime::Request { depth, ..program.request_at(i, w, w) };
-        let image = program.render(&cpu, Backend::Cpu, &request).unwrap();
+        let bounded = program.render_bounded(&request, Profile::Practical).unwrap();
+        let image = &bounded.image;
         // The page renders from what `patina compile --emit bundle` writes, and nothing else.
         let bundle = dir.join(label.replace(['/', ':'], "_"));
         program.write_bundle(&request, &bundle).unwrap();
         let cpu_path = bundle.join("cpu.raw");
         std::fs::write(&cpu_path, image.texel_bytes()).unwrap();
+        let out = bundle.join("browser.raw");
         let json = serde_json::json!({
-            "label": label, "width": w, "height": w, "depth": depth, "bundle": bundle, "cpu": cpu_path,
+            "label": label, "width": w, "height": w, "depth": depth, "bundle": bundle, "cpu": cpu_path, "out": out,
         });
-        jobs.push(Job { label, tolerance, json });
+        jobs.push(Job { label, tolerance: tolerance.clone(), bounded, out, size: (w, w, depth), json });
     }
 }
 
@@ -181,18 +130,25 @@ fn cases_and_examples_agree_in_chromium() {
             failures.push(format!("{}: {e}", job.label));
             continue;
         }
-        let worst = r["worst"].as_f64().unwrap_or(f64::INFINITY);
         pipelines.push((r["pipeline_ms"].as_f64().unwrap_or(0.0), job.label.clone()));
-        let explained = EXPLAINED.iter().find(|(l, ..)| *l == job.label);
-        let bound = explained.map_or(f64::from(job.tolerance), |(_, b, _)| f64::from(*b));
-        if worst > bound || r["nan"].as_u64() != Some(0) {
-            failures.push(format!(
-                "{}: differs by {worst:e} (bound {bound:e}), NaN mismatches {}; {}",
-                job.label, r["nan"], r["worst_at"]
-            ));
+        let (w, h, d) = job.size;
+        let browser = match Image::read_for(&job.out, w, h, d) {
+            Ok(i) => i,
+            Err(e) => {
+                failures.push(format!("{}: the page's texels: {e}", job.label));
+                continue;
+            }
+        };
+        let v = job.bounded.judge(&browser).unwrap();
+        let pass = match &job.tolerance {
+            Some(t) => patina_runtime::compare(&job.bounded.image, &browser).passes(t),
+            None => v.passes(),
+        };
+        if !pass {
+            failures
+                .push(format!("{}: {} stable pixels beyond their bound; worst {:?}", job.label, v.failures, v.worst));
         }
-        let why = explained.map_or(String::new(), |(_, _, w)| format!(" (explained: {w})"));
-        report.push_str(&format!("{}: max abs error {}{why}\n", job.label, magnitude(worst)));
+        report.push_str(&format!("{}: {}\n", job.label, patina_tests::verdict_line(&v)));
     }
     pipelines.sort_by(|a, b| a.0.total_cmp(&b.0));
     if let (Some(median), Some(slowest)) = (pipelines.get(pipelines.len() / 2), pipelines.last()) {

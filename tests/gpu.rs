@@ -77,36 +77,8 @@ fn agree_entry(
             v.failures, v.worst
         ));
     }
-    report.push_str(&format!("{label}: {}\n", summary(&v, &bounded)));
+    report.push_str(&format!("{label}: {}\n", patina_tests::verdict_line(&v)));
     Ok(())
-}
-
-/// One line of the agreement snapshot.
-fn summary(v: &patina_runtime::Verdict, b: &patina_runtime::BoundedImage) -> String {
-    let total = (v.stable + v.unstable + v.unspecified).max(1) as f64;
-    let share = |n: u64| {
-        if n == 0 {
-            "0".to_string()
-        } else {
-            format!("{:.1}%", n as f64 * 100.0 / total)
-        }
-    };
-    let worst = v.worst.as_ref().map_or("0 (identical)".to_string(), |w| {
-        let r = w.ratio();
-        if r == 0.0 {
-            "0 (identical)".into()
-        } else {
-            format!("< 1e{}", r.log10().floor() as i32 + 1)
-        }
-    });
-    let _ = b;
-    format!(
-        "error/bound {worst}; bound median {:.1e}, p99 {:.1e}; unstable {}, unspecified {}",
-        v.median_bound,
-        v.p99_bound,
-        share(v.unstable),
-        share(v.unspecified)
-    )
 }
 
 #[test]

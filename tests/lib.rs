@@ -189,3 +189,27 @@ pub fn tool(name: &str, args: &[&str], package: &str) -> Result<(), String> {
         }
     }
 }
+
+/// One line of the agreement snapshots (`gpu_agreement.snap`,
+/// `browser_agreement.snap`): the worst error over bound, rounded to its order
+/// of magnitude (it depends on the driver), and the interpreter's bound
+/// statistics and unstable and unspecified shares (exact).
+pub fn verdict_line(v: &patina_runtime::Verdict) -> String {
+    let total = (v.stable + v.unstable + v.unspecified).max(1) as f64;
+    let share = |n: u64| if n == 0 { "0".to_string() } else { format!("{:.1}%", n as f64 * 100.0 / total) };
+    let worst = v.worst.as_ref().map_or(0.0, patina_runtime::Judged::ratio);
+    let worst = if worst == 0.0 {
+        "0 (identical)".to_string()
+    } else if !worst.is_finite() {
+        "infinite (an exact value differs)".to_string()
+    } else {
+        format!("< 1e{}", worst.log10().floor() as i32 + 1)
+    };
+    format!(
+        "error/bound {worst}; bound median {:.1e}, p99 {:.1e}; unstable {}, unspecified {}",
+        v.median_bound,
+        v.p99_bound,
+        share(v.unstable),
+        share(v.unspecified)
+    )
+}

@@ -388,8 +388,10 @@ pub(super) fn dot_bound(x: &[f32], y: &[f32], ex: &[f32], ey: &[f32]) -> f32 {
         rounded += x[k] * y[k];
     }
     let bounded = prop > 0.0;
-    // Any order and any fusing of the products gives the same value when no step rounds.
-    let own = if bounded || exact != rounded as f64 { 2.0 * x.len() as f32 * ulp(mag) } else { 0.0 };
+    // A GPU may sum in any order and fuse products: only a dot product of at most one
+    // nonzero term is exact in every order.
+    let terms = x.iter().zip(y).filter(|(a, b)| **a * **b != 0.0).count();
+    let own = if bounded || terms > 1 || exact != rounded as f64 { 2.0 * x.len() as f32 * ulp(mag) } else { 0.0 };
     prop + own
 }
 
@@ -590,7 +592,9 @@ pub(super) fn intrinsic(
                 Some(0.0)
             }
             // From 2^23 on every f32 is an integer: these are the identity there.
-            I::Floor | I::Ceil | I::Trunc | I::Round if x.abs() >= 8_388_608.0 && x.abs() - ex >= 8_388_608.0 => Some(ex),
+            I::Floor | I::Ceil | I::Trunc | I::Round if x.abs() >= 8_388_608.0 && x.abs() - ex >= 8_388_608.0 => {
+                Some(ex)
+            }
             I::Floor | I::Ceil | I::Trunc => {
                 if straddles_integer(x, ex) {
                     mark(marks, i, Why::Jump);
@@ -640,8 +644,11 @@ pub(super) fn intrinsic(
                 let (y, t, ey, et) = (g(1, i), g(2, i), e(1, i), e(2, i));
                 let p = (1.0 - t).abs() * ex + t.abs() * ey + (y - x).abs() * et + et * (ex + ey);
                 let mag = (x * (1.0 - t)).abs() + (y * t).abs();
-                let exact = x as f64 * (1.0 - t as f64) + y as f64 * t as f64 == r as f64;
-                Some(p + if p > 0.0 || !exact { 4.0 * ulp(mag) } else { 0.0 })
+                // The formula's roundings count whenever it blends, even where this evaluation is
+                // exact: a GPU may evaluate `x + t * (y - x)` instead, which at t = 1 is not y
+                // (SwiftShader does), and this form is not x at x = y. Only t = 0 is exact in both.
+                let blends = t != 0.0;
+                Some(p + if p > 0.0 || blends { 4.0 * ulp(mag) } else { 0.0 })
             }
             I::Fma => {
                 let (y, z, ey, ez) = (g(1, i), g(2, i), e(1, i), e(2, i));
@@ -750,17 +757,16 @@ fn vector(
         match fun {
             I::Dot => ob[lane] = dot_bound(&v(0)[..n], &v(1)[..n], &eb(0)[..n], &eb(1)[..n]),
             I::Length | I::Distance => {
-                let (x, ex) = if fun == I::Length {
+                let (_, ex) = if fun == I::Length {
                     (v(0), eb(0))
                 } else {
                     let (p, q, ep, eq) = (v(0), v(1), eb(0), eb(1));
                     (std::array::from_fn(|c| p[c] - q[c]), std::array::from_fn(|c| ep[c] + eq[c] + ulp(p[c] - q[c])))
                 };
                 // | |x| - |x'| | <= |x - x'|, plus sqrt(dot(x, x))'s roundings.
+                // WGSL's sqrt is 1 / inverseSqrt: never exact by rule, so its roundings always count.
                 let r = f(out[lane]);
-                let any = ex.iter().any(|e| *e > 0.0);
-                let exact = (x[..n].iter().map(|c| (*c as f64).powi(2)).sum::<f64>()).sqrt() == r as f64;
-                ob[lane] = norm(&ex) + if any || !exact { (2.0 * n as f32 + 6.0) * ulp(r) } else { 0.0 };
+                ob[lane] = norm(&ex) + (2.0 * n as f32 + 6.0) * ulp(r);
             }
             I::Normalize => {
                 let (x, ex) = (v(0), eb(0));

@@ -49,6 +49,8 @@ pub(super) struct BoundState {
     pub(super) scratch: Vec<f32>,
     /// The constness of the last call's result words.
     pub(super) ret_consts: Vec<bool>,
+    /// A lane whose every operation is printed to standard error (`PATINA_TRACE_PIXEL`, a developer's aid).
+    pub(super) trace: Option<usize>,
 }
 
 impl BoundState {
@@ -63,6 +65,7 @@ impl BoundState {
             pool: Vec::new(),
             scratch: Vec::new(),
             ret_consts: Vec::new(),
+            trace: None,
         }
     }
 
@@ -940,7 +943,10 @@ impl Machine<'_, '_> {
         }
         // A NaN or infinity that arises is indeterminate on a GPU (the Finite Math Assumption).
         // Computed float values only: a struct may hold integer bits that look like NaN.
-        let float_value = matches!(module.ty(ty), Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. } | Type::Matrix { .. });
+        let float_value = matches!(
+            module.ty(ty),
+            Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. } | Type::Matrix { .. }
+        );
         let computes = matches!(
             func.exprs[e],
             Expr::Unary { .. } | Expr::Binary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
@@ -956,6 +962,23 @@ impl Machine<'_, '_> {
         }
         let d = inst.dst as usize;
         frame.consts[d..d + n].copy_from_slice(&result_consts);
+        if let Some(l) = st.trace {
+            let span = func.exprs.span(e);
+            let vals: Vec<String> = (0..n.min(4))
+                .map(|w| format!("{} ± {:e}", f32::from_bits(out[w * LANES + l]), ob[w * LANES + l]))
+                .collect();
+            let kind = format!("{:?}", func.exprs[e]);
+            eprintln!(
+                "trace {}:{}..{} {:.60}: [{}]{}{}",
+                func.name,
+                span.start,
+                span.end,
+                kind,
+                vals.join(", "),
+                if result_consts.iter().all(|c| *c) { " const" } else { "" },
+                if marks.lanes.iter().any(|(m, _)| m >> l & 1 == 1) { " MARKED" } else { "" }
+            );
+        }
         if !marks.lanes.is_empty() {
             // The first component of the first two operands, for the report.
             let detail = |l: usize| {

@@ -276,7 +276,8 @@ pub fn eval_batch_bounded(
 ) -> Result<BoundedBatch, EvalError> {
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
-    let state = machine::BoundState::new(profile, input_bounds);
+    let mut state = machine::BoundState::new(profile, input_bounds);
+    state.trace = trace_lane(inputs);
     let mut m = Machine {
         program,
         inputs: std::borrow::Cow::Borrowed(inputs),
@@ -293,6 +294,19 @@ pub fn eval_batch_bounded(
     m.call(ep.function, None, &mut out, &mut out_b, u64::MAX)?;
     let (first, detail) = m.bounds.map(|st| (st.first, st.detail)).unwrap_or(([None; LANES], [[0.0; 4]; LANES]));
     Ok(BoundedBatch { words: out, bounds: out_b, first, detail })
+}
+
+/// The lane of the pixel `PATINA_TRACE_PIXEL=X,Y` names, if this batch holds it.
+fn trace_lane(inputs: &Inputs) -> Option<usize> {
+    let spec = std::env::var("PATINA_TRACE_PIXEL").ok()?;
+    let (x, y) = spec.split_once(',')?;
+    let (x, y): (f32, f32) = (x.trim().parse().ok()?, y.trim().parse().ok()?);
+    // uv = (pixel + 0.5) / size: the lane whose uv, scaled back, is that pixel (any size: by nearest match).
+    (0..LANES).find(|&l| {
+        let (u, v) = (inputs.uv[0][l], inputs.uv[1][l]);
+        let size = std::env::var("PATINA_TRACE_SIZE").ok().and_then(|s| s.parse::<f32>().ok()).unwrap_or(64.0);
+        ((u * size - 0.5) - x).abs() < 0.01 && ((v * size - 0.5) - y).abs() < 0.01
+    })
 }
 
 /// Evaluates a function without parameters for one batch (used by `patina eval -e`).
