@@ -105,6 +105,10 @@ enum Command {
         /// Say which backend ran.
         #[arg(long)]
         verbose: bool,
+        /// Also run the interpreter's sanitizer: report every operation that made a pixel's value
+        /// one WGSL leaves indeterminate (a NaN or infinity, sqrt of a negative, ...); exit 1 if any.
+        #[arg(long)]
+        sanitize: bool,
     },
     /// Render on the GPU (or read an image rendered elsewhere) and judge it
     /// against the interpreter's bounded render: every stable pixel must be
@@ -716,6 +720,8 @@ fn save(image: &Image, output: &Path, format: FileFormat) -> Outcome {
 
 /// The options of `patina render`.
 struct RenderArgs {
+    /// Also report operations whose values WGSL leaves indeterminate (`--sanitize`).
+    sanitize: bool,
     backend: RenderBackend,
     format: Option<ImageFormat>,
     output: PathBuf,
@@ -727,7 +733,41 @@ fn render(job_args: JobArgs<'_>, args: &RenderArgs) -> Outcome {
     let format = image_format(args.format, &args.output)?;
     let (runtime, backend) = runtime_for(args.backend, args.verbose)?;
     let image = render_job(&runtime, backend, &job, args.verbose)?;
-    save(&image, &args.output, format)
+    save(&image, &args.output, format)?;
+    if args.sanitize {
+        sanitize(&job)?;
+    }
+    Ok(())
+}
+
+/// `render --sanitize`: the operations whose values WGSL leaves indeterminate, by source position.
+fn sanitize(job: &Job) -> Outcome {
+    let bounded = job.program.render_bounded(&job.request, Profile::Practical)?;
+    let sources = job.program.sources();
+    let found: Vec<&patina_runtime::Cause> = bounded.causes.iter().filter(|c| c.unspecified).collect();
+    let total: u64 = found.iter().map(|c| c.pixels).sum();
+    for c in &found {
+        let (x, y, z) = c.first_pixel;
+        let at = if job.request.depth > 1 { format!("({x}, {y}, slice {z})") } else { format!("({x}, {y})") };
+        say_err!(
+            "sanitize: {} in {}: {}: {} pixels, first at {at} ({})",
+            sources.locate(c.file, c.span),
+            c.function,
+            c.reason,
+            c.pixels,
+            c.operands_text()
+        );
+    }
+    if found.is_empty() {
+        say_err!("sanitize: clean: no operation's value is one WGSL leaves indeterminate");
+        Ok(())
+    } else {
+        say_err!(
+            "error[E1103]: {total} pixels depend on values WGSL leaves indeterminate ({} operations); their colours may differ on every GPU",
+            found.len()
+        );
+        Err(Failure::Reported(1))
+    }
 }
 
 /// The options of `patina bake` beyond those it shares with `render`.
@@ -1146,9 +1186,9 @@ fn run(command: Command) -> Outcome {
         Command::Compile { file, entry, emit, output, color, scene } => {
             compile(&file, entry.as_deref(), emit, output.as_deref(), color, &scene.into())
         }
-        Command::Render { file, entry, size, backend, inputs, time, format, scene, output, verbose } => {
+        Command::Render { file, entry, size, backend, inputs, time, format, scene, output, verbose, sanitize } => {
             let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };
-            render(job, &RenderArgs { backend, format, output, verbose })
+            render(job, &RenderArgs { backend, format, output, verbose, sanitize })
         }
         Command::Diff { file, entry, size, inputs, time, scene, heatmap, against, profile, json } => {
             let job = JobArgs { scene: scene.into(), time, ..JobArgs::new(&file, entry.as_deref(), &size, &inputs) };

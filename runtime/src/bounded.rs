@@ -37,8 +37,9 @@ pub enum PixelState {
 /// An operation that took pixels out of the bounded state.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cause {
-    /// The file and span of the operation.
+    /// The file of the operation ([`crate::Program::sources`] names it).
     pub file: FileId,
+    /// Its span in that file.
     pub span: Span,
     /// The function it is in (`module::name`).
     pub function: String,
@@ -82,14 +83,19 @@ pub struct BoundedImage {
 /// The worst stable pixel of a judgement: its error against its bound.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Judged {
-    /// Column, row, slice and channel.
+    /// Column, from the left.
     pub x: u32,
+    /// Row, from the top.
     pub y: u32,
+    /// Slice of a volume; 0 for a texture.
     pub slice: u32,
+    /// 0 to 3: red, green, blue, alpha.
     pub channel: usize,
-    /// The interpreter's value, the other render's, and the bound.
+    /// The interpreter's value.
     pub cpu: f32,
+    /// The other render's value.
     pub gpu: f32,
+    /// The interpreter's bound for it.
     pub bound: f32,
 }
 
@@ -114,16 +120,19 @@ impl Judged {
 /// Another render judged against a bounded one.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Verdict {
-    /// Pixels by state.
+    /// Pixels whose every channel is bounded.
     pub stable: u64,
+    /// Pixels where a conforming GPU may take the other side of a jump.
     pub unstable: u64,
+    /// Pixels whose value WGSL leaves indeterminate.
     pub unspecified: u64,
     /// Stable pixels outside [`SAFETY_FACTOR`] times their bound (a NaN counts as outside).
     pub failures: u64,
     /// The stable pixel with the largest error over bound.
     pub worst: Option<Judged>,
-    /// The median and 99th percentile of the stable channels' bounds.
+    /// The median of the stable pixels' bounds, over the channels the entry point writes.
     pub median_bound: f32,
+    /// Their 99th percentile.
     pub p99_bound: f32,
 }
 

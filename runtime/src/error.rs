@@ -142,7 +142,12 @@ pub const ERROR_CODES: &[ErrorCode] = &[
     code("E1007", "a texture that cannot be baked in the format asked for", 2),
     code("E1008", "a command line that `patina` does not accept", 2),
     code("E1101", "the interpreter stopped the program: it ran past its step budget", 1),
-    code("E1102", "the GPU's image differs from the interpreter's beyond the tolerance", 1),
+    code(
+        "E1102",
+        "an image differs from the interpreter's beyond the bounds a conforming GPU keeps (or a declared tolerance)",
+        1,
+    ),
+    code("E1103", "the sanitizer found operations whose values WGSL leaves indeterminate", 1),
     code("E1201", "no GPU adapter could be opened", 3),
     code("E1202", "the GPU reported an error (validation, out of memory, a lost device, a time limit)", 3),
     code("E9999", "a bug in Patina: an invariant did not hold", 4),

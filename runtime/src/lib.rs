@@ -61,6 +61,12 @@ pub fn encode_ktx2(format: ktx2::Format, size: Ktx2Extent, levels: &[Vec<u8>]) -
     ktx2_file::encode(format, size, levels).map_err(Error::Bake)
 }
 
+/// WGSL's f32 accuracy for every operator and intrinsic, as the bounded
+/// interpreter applies it: Markdown table rows (docs/ACCURACY.md prints them).
+pub fn accuracy_table() -> String {
+    interp::bounds::accuracy_table()
+}
+
 /// Turns the interpreter's AVX2 lane loops on or off (they are on where the
 /// CPU has AVX2). Both give the same bits; benchmarks and tests compare them.
 pub fn set_simd(enabled: bool) {

@@ -123,7 +123,8 @@ pub fn binary_accuracy(op: BinaryOp) -> Accuracy {
         BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul => Accuracy::CorrectlyRounded,
         BinaryOp::Div => Accuracy::Ulp(2.5),
         BinaryOp::Rem => Accuracy::Inherited("x - y * trunc(x / y)"),
-        _ => Accuracy::Exact,
+        BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge | BinaryOp::Eq | BinaryOp::Ne => Accuracy::Exact,
+        _ => Accuracy::NotFloat,
     }
 }
 
@@ -143,6 +144,55 @@ pub fn bc_texel_bound(v: f32, srgb: bool) -> f32 {
     } else {
         d
     }
+}
+
+impl Accuracy {
+    /// The bound as the accuracy table (docs/ACCURACY.md) states it.
+    pub fn describe(self) -> String {
+        match self {
+            Accuracy::Exact => "exact (an operand, a selection or an integer)".into(),
+            Accuracy::CorrectlyRounded => "correctly rounded".into(),
+            Accuracy::Ulp(n) => format!("{n} ULP"),
+            Accuracy::ExpUlp => "3 + 2 abs(x) ULP".into(),
+            Accuracy::AbsoluteOnPi => format!(
+                "absolute 2^-11 on [-pi, pi]; outside: none (strict), 2^-11 + 2^-22 abs(x) (practical, measured)"
+            ),
+            Accuracy::Log => "absolute 2^-21 on [0.5, 2], else 3 ULP".into(),
+            Accuracy::AbsoluteOrInherited(a) => format!("the worse of absolute {a:e} and the formula's"),
+            Accuracy::Inherited(formula) => format!("inherited from `{formula}`"),
+            Accuracy::Unbounded => {
+                "none in WGSL: unstable (strict); by the formula or the neighbours' bounds (practical)".into()
+            }
+            Accuracy::NotFloat => "exact (not a float operation)".into(),
+        }
+    }
+}
+
+/// The accuracy table: every operator and intrinsic with its f32 bound, as
+/// Markdown table rows (`| operation | bound |`), in the order of the
+/// specification's table and then the intrinsics' declaration.
+pub fn accuracy_table() -> String {
+    let mut rows = String::from("| operation | f32 bound |\n| --- | --- |\n");
+    for (name, op) in [
+        ("x + y", BinaryOp::Add),
+        ("x - y", BinaryOp::Sub),
+        ("x * y", BinaryOp::Mul),
+        ("x / y", BinaryOp::Div),
+        ("x % y", BinaryOp::Rem),
+        ("comparisons", BinaryOp::Lt),
+    ] {
+        let text =
+            if name == "comparisons" { "the correct result".to_string() } else { binary_accuracy(op).describe() };
+        rows.push_str(&format!("| `{name}` | {text} |\n"));
+    }
+    rows.push_str("| conversions | correctly rounded; float to integer by WGSL's saturating rule |\n");
+    for d in patina_compiler::intrinsics::TABLE {
+        rows.push_str(&format!("| `{}` | {} |\n", d.name, accuracy(d.fun).describe()));
+    }
+    rows.push_str(&format!(
+        "| `texel_fetch` of a BC-compressed texture | {BC_DECODE_STEPS} step of the 8-bit encoding (times 1.5), through sRGB where the texture is sRGB |\n"
+    ));
+    rows
 }
 
 /// The practical profile's absolute error of `sin`/`cos` outside [-pi, pi]:
@@ -194,12 +244,34 @@ pub enum Why {
     PowDomain,
     /// `atan2(0, 0)`.
     Atan2Origin,
+    /// `sqrt` of a negative number.
+    SqrtOfNegative,
+    /// `inverseSqrt` of zero or a negative number.
+    InverseSqrtDomain,
+    /// `log` or `log2` of zero or a negative number.
+    LogDomain,
+    /// `asin` or `acos` outside [-1, 1].
+    AsinAcosDomain,
+    /// A float division by zero.
+    DivisionByZero,
 }
 
 impl Why {
     /// Whether WGSL leaves the value indeterminate (else the GPU may just take the other side).
     pub fn is_unspecified(self) -> bool {
-        matches!(self, Why::NonFinite | Why::NanToInt | Why::SmoothstepEdges | Why::PowDomain | Why::Atan2Origin)
+        matches!(
+            self,
+            Why::NonFinite
+                | Why::NanToInt
+                | Why::SmoothstepEdges
+                | Why::PowDomain
+                | Why::Atan2Origin
+                | Why::SqrtOfNegative
+                | Why::InverseSqrtDomain
+                | Why::LogDomain
+                | Why::AsinAcosDomain
+                | Why::DivisionByZero
+        )
     }
 
     /// A sentence for the report.
@@ -216,6 +288,11 @@ impl Why {
             Why::SmoothstepEdges => "smoothstep with edge0 >= edge1 (indeterminate in WGSL)",
             Why::PowDomain => "pow(x, y) with x <= 0 (indeterminate in WGSL)",
             Why::Atan2Origin => "atan2(0, 0) (indeterminate in WGSL)",
+            Why::SqrtOfNegative => "sqrt of a negative number (indeterminate in WGSL)",
+            Why::InverseSqrtDomain => "inverseSqrt of zero or a negative number (indeterminate in WGSL)",
+            Why::LogDomain => "log of zero or a negative number (indeterminate in WGSL)",
+            Why::AsinAcosDomain => "asin or acos outside [-1, 1] (indeterminate in WGSL)",
+            Why::DivisionByZero => "a division by zero (indeterminate in WGSL)",
         }
     }
 }
@@ -319,6 +396,9 @@ pub(super) fn binary(
                 y.abs() * ex + x.abs() * ey + ex * ey + own
             }
             BinaryOp::Div => {
+                if y == 0.0 && live_lane {
+                    marks.mark(i, Why::DivisionByZero);
+                }
                 if bounded && y.abs() <= ey {
                     if live_lane {
                         marks.mark(i, Why::Domain);
@@ -474,6 +554,17 @@ pub(super) fn intrinsic(
         let r = f(out[i]);
         let x = g(0, i);
         let ex = e(0, i);
+        // Arguments outside a function's domain, named before the NaN they give.
+        let outside = match fun {
+            I::Sqrt => (x < 0.0).then_some(Why::SqrtOfNegative),
+            I::InverseSqrt => (x <= 0.0).then_some(Why::InverseSqrtDomain),
+            I::Log | I::Log2 => (x <= 0.0).then_some(Why::LogDomain),
+            I::Asin | I::Acos => (x.abs() > 1.0).then_some(Why::AsinAcosDomain),
+            _ => None,
+        };
+        if let Some(why) = outside {
+            mark(marks, i, why);
+        }
         let v: Option<f32> = match fun {
             I::Sin | I::Cos => {
                 let p = unary_f64(if fun == I::Sin { f64::sin } else { f64::cos }, x, ex).map(|p| p.min(2.0 * ex));
