@@ -1,5 +1,5 @@
-//! CPU-GPU agreement: every valid test case and every example (and each
-//! material on every scene shape) is rendered on the GPU and judged against the
+//! CPU-GPU agreement: every valid test case and every example (each material
+//! in its declared scene and on every scene shape) is rendered on the GPU and judged against the
 //! interpreter's bounded render (docs/ACCURACY.md): every stable pixel within
 //! its bound. The snapshot holds, per entry point, the bounds' median and 99th
 //! percentile and the share of unstable and unspecified pixels (the
@@ -40,11 +40,26 @@ fn agree(path: &Path, report: &mut String) -> Result<(), String> {
             entries.push(shown);
         }
     }
-    for i in entries {
+    for &i in &entries {
         agree_entry(gpu, &program, i, &name, &tolerance, report)?;
+    }
+    // Each material on every scene shape, each in a program of its own (a scene entry is named after its material).
+    for i in (0..declared).filter(|&i| program.is_material(i)) {
+        for shape in SHAPES {
+            let (_, c) = check_file(path);
+            let mut p = Program::from_compilation(c, path.parent().map(Path::to_path_buf)).map_err(fail)?;
+            p.bind_declared().map_err(fail)?;
+            p.bind_test_patterns();
+            let given = SceneOptions { scene: Some(shape.to_string()), ..SceneOptions::default() };
+            let shown = p.prepare(i, &given, 48, 48).map_err(fail)?;
+            agree_entry(gpu, &p, shown, &format!("{name}@{shape}"), &tolerance, report)?;
+        }
     }
     Ok(())
 }
+
+/// The scene shapes every material is rendered on.
+const SHAPES: [&str; 5] = ["sphere", "plane", "cube", "torus", "quad"];
 
 fn agree_entry(
     gpu: &Runtime,
