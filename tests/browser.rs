@@ -31,27 +31,6 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// Whether Chromium, node and playwright-core are there; `PATINA_REQUIRE_GPU=1` makes their absence a failure.
-fn browser_available() -> bool {
-    let chromium = std::env::var("PATINA_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    let missing: Vec<&str> = [
-        (!Path::new(&chromium).exists()).then_some("chromium (Debian package `chromium`)"),
-        Command::new("node").arg("--version").output().is_err().then_some("node (Debian package `nodejs`)"),
-        (!repo().join("web/node_modules/playwright-core").exists())
-            .then_some("playwright-core (`npm ci --prefix web`)"),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
-    if missing.is_empty() {
-        return true;
-    }
-    let msg = format!("the browser tests need {}", missing.join(", "));
-    assert!(std::env::var("PATINA_REQUIRE_GPU").as_deref() != Ok("1"), "PATINA_REQUIRE_GPU=1 but {msg}");
-    eprintln!("skipping: {msg}");
-    false
-}
-
 struct Job {
     label: String,
     /// A declared `// tolerance:` (an explicit override), else none.
@@ -103,7 +82,7 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>) {
 
 #[test]
 fn cases_and_examples_agree_in_chromium() {
-    if !browser_available() {
+    if !patina_tests::browser_available() {
         return;
     }
     let dir = std::env::temp_dir().join(format!("patina-browser-{}", std::process::id()));

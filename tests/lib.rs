@@ -213,3 +213,26 @@ pub fn verdict_line(v: &patina_runtime::Verdict) -> String {
         share(v.unspecified)
     )
 }
+
+/// Whether Chromium, node and playwright-core (in `web/node_modules`) are there
+/// for the browser tests; `PATINA_REQUIRE_GPU=1` makes their absence a failure.
+pub fn browser_available() -> bool {
+    use std::process::Command;
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let chromium = std::env::var("PATINA_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let missing: Vec<&str> = [
+        (!Path::new(&chromium).exists()).then_some("chromium (Debian package `chromium`)"),
+        Command::new("node").arg("--version").output().is_err().then_some("node (Debian package `nodejs`)"),
+        (!repo.join("web/node_modules/playwright-core").exists()).then_some("playwright-core (`npm ci --prefix web`)"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if missing.is_empty() {
+        return true;
+    }
+    let msg = format!("the browser tests need {}", missing.join(", "));
+    assert!(std::env::var("PATINA_REQUIRE_GPU").as_deref() != Ok("1"), "PATINA_REQUIRE_GPU=1 but {msg}");
+    eprintln!("skipping: {msg}");
+    false
+}
