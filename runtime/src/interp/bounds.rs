@@ -212,11 +212,14 @@ pub fn ulp(x: f32) -> f32 {
     if a == 0.0 {
         return 0.0;
     }
-    if a < f32::MIN_POSITIVE {
-        return f32::from_bits(1);
+    // The biased exponent E gives a spacing of 2^(E - 150): a normal float's bits
+    // from E - 23 on, a subnormal's 1 << (E - 1) below that; E = 0 is subnormal.
+    let e = (a.to_bits() >> 23).max(1);
+    if e > 23 {
+        f32::from_bits((e - 23) << 23)
+    } else {
+        f32::from_bits(1 << (e - 1))
     }
-    let e = (a.to_bits() >> 23) as i32 - 127;
-    (2.0f32).powi(e - 23)
 }
 
 /// Why a lane's value is no longer bounded.
@@ -376,6 +379,43 @@ pub(super) fn binary(
     live: u64,
     marks: &mut Marks,
 ) {
+    // The common operations in loops of their own (the same rules as below).
+    match op {
+        BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul => {
+            let n = out.len().min(l.len()).min(r.len()).min(lb.len()).min(rb.len()).min(ob.len());
+            for i in 0..n {
+                let (x, y, ex, ey, res) = (f(l[i]) as f64, f(r[i]) as f64, lb[i], rb[i], f(out[i]));
+                let exact_value = match op {
+                    BinaryOp::Add => x + y,
+                    BinaryOp::Sub => x - y,
+                    _ => x * y,
+                };
+                let own = if ex > 0.0 || ey > 0.0 || exact_value != res as f64 { ulp(res) } else { 0.0 };
+                ob[i] = if op == BinaryOp::Mul {
+                    (y.abs() as f32) * ex + (x.abs() as f32) * ey + ex * ey + own
+                } else {
+                    ex + ey + own
+                };
+            }
+            return;
+        }
+        BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge | BinaryOp::Eq | BinaryOp::Ne => {
+            ob[..out.len()].fill(0.0);
+            for i in 0..out.len() {
+                let (ex, ey) = (lb[i], rb[i]);
+                if ex == 0.0 && ey == 0.0 || live >> (i % LANES) & 1 == 0 {
+                    continue;
+                }
+                let (x, y) = (f(l[i]), f(r[i]));
+                let same = x.to_bits() == y.to_bits() && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
+                if !same && ((x - y).abs() as f64) <= ex as f64 + ey as f64 {
+                    marks.mark(i, Why::Comparison);
+                }
+            }
+            return;
+        }
+        _ => {}
+    }
     for i in 0..out.len() {
         let lane = i % LANES;
         let (x, y, ex, ey) = (f(l[i]), f(r[i]), lb[i], rb[i]);

@@ -51,6 +51,9 @@ pub(super) struct BoundState {
     pub(super) ret_consts: Vec<bool>,
     /// A lane whose every operation is printed to standard error (`PATINA_TRACE_PIXEL`, a developer's aid).
     pub(super) trace: Option<usize>,
+    /// Buffers reused by every instruction: the marks and the result's constness.
+    marks: Marks,
+    const_buf: Vec<bool>,
 }
 
 impl BoundState {
@@ -66,6 +69,8 @@ impl BoundState {
             scratch: Vec::new(),
             ret_consts: Vec::new(),
             trace: None,
+            marks: Marks::default(),
+            const_buf: Vec::new(),
         }
     }
 
@@ -233,10 +238,23 @@ impl Machine<'_, '_> {
         if self.steps > self.budget {
             return Err(EvalError::StepBudget(self.budget));
         }
+        if frame.bounded() {
+            // One instruction at a time, each followed by its bounds (a later one of a
+            // run may reuse an operand's register); values still take the fast loops.
+            for (k, inst) in code.iter().enumerate() {
+                if inst.fast_run == 0 {
+                    self.general(fid, frame, inst)?;
+                } else {
+                    run_fast(&self.program.consts, &mut frame.words, &code[k..=k]);
+                    self.bound(fid, frame, inst);
+                }
+            }
+            return Ok(());
+        }
         let mut i = 0;
         while let Some(inst) = code.get(i) {
             // Runs of fast instructions go to one loop compiled for the CPU's vector width.
-            let n = if frame.bounded() { 0 } else { inst.fast_run as usize };
+            let n = inst.fast_run as usize;
             if n == 0 {
                 self.general(fid, frame, inst)?;
                 i += 1;
@@ -717,7 +735,9 @@ impl Machine<'_, '_> {
         let op = |k: usize| &fw[ops[k].0 as usize * LANES..(ops[k].0 + ops[k].1) as usize * LANES];
         let opb = |k: usize| regs.get(ops[k].0, ops[k].1 as usize * LANES);
         let live = st.live;
-        let mut marks = Marks::default();
+        let mut marks = std::mem::take(&mut st.marks);
+        marks.lanes.clear();
+        marks.skip.clear();
         {
             // Per result word: are all operands' words there constants? (Component-wise
             // operations read word w of each operand; the others read them all.)
@@ -737,7 +757,7 @@ impl Machine<'_, '_> {
             );
             let texture = matches!(&func.exprs[e], Expr::Intrinsic { fun, .. } if fun.is_texture());
             if computed && !texture && !ops.is_empty() {
-                marks.skip = (0..n).map(|w| (0..ops.len()).all(|k| const_at(k, w))).collect();
+                marks.skip.extend((0..n).map(|w| (0..ops.len()).all(|k| const_at(k, w))));
             }
         }
         let is_float = |t| scalar_of(module, t) == Scalar::Float;
@@ -894,36 +914,45 @@ impl Machine<'_, '_> {
             frame.consts.get(o..o + len).is_none_or(|c| c.iter().all(|c| *c))
         };
         let n = inst.words as usize;
-        let result_consts: Vec<bool> = match &func.exprs[e] {
-            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => vec![true; n],
-            Expr::Uniform(_) | Expr::Builtin(_) | Expr::Call { .. } => vec![false; n],
-            Expr::Intrinsic { fun, .. } if fun.is_texture() => vec![false; n],
+        let mut result_consts = std::mem::take(&mut st.const_buf);
+        result_consts.clear();
+        match &func.exprs[e] {
+            Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => result_consts.resize(n, true),
+            Expr::Uniform(_) | Expr::Builtin(_) | Expr::Call { .. } => result_consts.resize(n, false),
+            Expr::Intrinsic { fun, .. } if fun.is_texture() => result_consts.resize(n, false),
             Expr::Local(l) => {
                 let (o, _) = comp.local_slot[l.index()];
-                frame.consts[o as usize..o as usize + n].to_vec()
+                result_consts.extend_from_slice(&frame.consts[o as usize..o as usize + n]);
             }
-            Expr::Swizzle { pattern, len, .. } => pattern[..*len as usize]
-                .iter()
-                .map(|c| frame.consts.get(ops[0].0 as usize + *c as usize).copied().unwrap_or(true))
-                .collect(),
-            Expr::Compose { .. } => (0..ops.len())
-                .flat_map(|k| {
+            Expr::Swizzle { pattern, len, .. } => result_consts.extend(
+                pattern[..*len as usize]
+                    .iter()
+                    .map(|c| frame.consts.get(ops[0].0 as usize + *c as usize).copied().unwrap_or(true)),
+            ),
+            Expr::Compose { .. } => {
+                for k in 0..ops.len() {
                     let (o, len) = (ops[k].0 as usize, ops[k].1 as usize);
-                    frame.consts.get(o..o + len).map_or(vec![true; len], <[bool]>::to_vec)
-                })
-                .collect(),
-            Expr::Splat { .. } => vec![all_const(0); n],
+                    match frame.consts.get(o..o + len) {
+                        Some(c) => result_consts.extend_from_slice(c),
+                        None => result_consts.resize(result_consts.len() + len, true),
+                    }
+                }
+            }
+            Expr::Splat { .. } => result_consts.resize(n, all_const(0)),
             Expr::Field { base, index } => match module.ty(func.expr_type(*base)) {
                 Type::Struct(s) => {
                     let skip: u32 =
                         module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
                     let o = ops[0].0 as usize + skip as usize;
-                    frame.consts.get(o..o + n).map_or(vec![true; n], <[bool]>::to_vec)
+                    match frame.consts.get(o..o + n) {
+                        Some(c) => result_consts.extend_from_slice(c),
+                        None => result_consts.resize(n, true),
+                    }
                 }
-                _ => vec![false; n],
+                _ => result_consts.resize(n, false),
             },
-            _ => vec![(0..ops.len()).all(all_const); n],
-        };
+            _ => result_consts.resize(n, (0..ops.len()).all(all_const)),
+        }
         // A constant's transcendental function is folded by the GPU compiler with its own
         // libm, within a ULP or two of the interpreter's, not within WGSL's runtime bound.
         if let Expr::Intrinsic { fun, .. } = &func.exprs[e] {
@@ -961,7 +990,7 @@ impl Machine<'_, '_> {
             }
         }
         let d = inst.dst as usize;
-        frame.consts[d..d + n].copy_from_slice(&result_consts);
+        frame.consts[d..d + n].copy_from_slice(&result_consts[..n]);
         if let Some(l) = st.trace {
             let span = func.exprs.span(e);
             let vals: Vec<String> = (0..n.min(4))
@@ -995,6 +1024,8 @@ impl Machine<'_, '_> {
             };
             st.take(fid, e, &marks, &detail);
         }
+        st.marks = marks;
+        st.const_buf = result_consts;
     }
 }
 
