@@ -3,9 +3,9 @@
 //! front end, `spirv-val` and `glslangValidator`, and rendered on the
 //! interpreter and the GPU. A crash, an internal error (E9999), a validator's
 //! rejection, a GPU fault or a message without a stable code fails the test,
-//! with the program minimised to the lines that still fail; value
-//! differences between the interpreter and the GPU are reported (they are
-//! judged by WGSL's accuracy bounds in a later stage, not by a flat tolerance).
+//! with the program minimised to the lines that still fail; so does a stable
+//! pixel of the GPU's image beyond the bound the interpreter gives it from
+//! WGSL's accuracy rules (docs/ACCURACY.md).
 //!
 //! `PATINA_FUZZ_COUNT` (default 200) and `PATINA_FUZZ_SEED` (default 1) choose
 //! the programs; a long campaign is
@@ -17,7 +17,7 @@
 
 use patina_compiler::back::Target;
 use patina_compiler::naga;
-use patina_runtime::{Backend, Emit, Emitted, Error, Program, Request, Runtime};
+use patina_runtime::{Backend, Emit, Emitted, Error, Profile, Program, Request, Runtime};
 use patina_tests::gen::{minimise, Gen};
 use patina_tests::tool;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -32,6 +32,8 @@ struct Outcome {
     failure: Option<String>,
     /// The largest CPU/GPU difference of a channel, when both rendered.
     difference: Option<f32>,
+    /// Pixels stable, unstable and unspecified in the bounded render.
+    states: (u64, u64, u64),
 }
 
 fn env_number(name: &str, default: u64) -> u64 {
@@ -95,7 +97,24 @@ fn run(source: &str, gpu: Option<&Runtime>, dir: &Path) -> Outcome {
                 Ok(()) => format!("render {}: {e}", e.code()),
             })
         }
-        (Ok(Ok(a)), Ok(Ok(b))) => out.difference = Some(patina_runtime::compare(&a, &b).max_abs),
+        (Ok(Ok(a)), Ok(Ok(b))) => {
+            out.difference = Some(patina_runtime::compare(&a, &b).max_abs);
+            // The GPU judged against the interpreter's per-pixel bounds (docs/ACCURACY.md).
+            match catch_unwind(AssertUnwindSafe(|| program.render_bounded(&request, Profile::Practical))) {
+                Err(_) => out.failure = Some("panic: the bounded render panicked".into()),
+                Ok(Err(e)) => out.failure = Some(format!("bounded {}: {e}", e.code())),
+                Ok(Ok(bounded)) => {
+                    let v = bounded.judge(&b).unwrap();
+                    out.states = (v.stable, v.unstable, v.unspecified);
+                    if !v.passes() {
+                        out.failure = Some(format!(
+                            "bounds: {} stable pixels beyond their bound; worst {:?}",
+                            v.failures, v.worst
+                        ));
+                    }
+                }
+            }
+        }
     }
     out
 }
@@ -142,6 +161,7 @@ fn random_programs_compile_validate_and_render() {
     let gpu = Runtime::shared_for_tests();
     let dir = scratch();
     let (mut accepted, mut failures, mut differences) = (0u64, Vec::new(), Vec::new());
+    let mut states = (0u64, 0u64, 0u64);
     for k in 0..count {
         let source = Gen::new(seed + k).program();
         let outcome = run(&source, gpu, &dir);
@@ -149,6 +169,7 @@ fn random_programs_compile_validate_and_render() {
         if let Some(d) = outcome.difference {
             differences.push((d, seed + k));
         }
+        states = (states.0 + outcome.states.0, states.1 + outcome.states.1, states.2 + outcome.states.2);
         if let Some(f) = outcome.failure {
             let want = kind(&f).to_string();
             let small = minimise(&source, &mut |s| run(s, gpu, &dir).failure.is_some_and(|g| kind(&g) == want));
@@ -159,9 +180,13 @@ fn random_programs_compile_validate_and_render() {
     let beyond = differences.iter().filter(|d| d.0 > 1e-4).count();
     eprintln!(
         "{count} programs from seed {seed}: {accepted} accepted by the checker; {} rendered on both backends, \
-         {beyond} differ by more than 1e-4 (largest: {:?})",
+         {beyond} differ by more than 1e-4 (largest: {:?}); pixels {} stable, {} unstable, {} unspecified, \
+         every stable one within its bound",
         differences.len(),
-        &differences[..differences.len().min(5)]
+        &differences[..differences.len().min(5)],
+        states.0,
+        states.1,
+        states.2
     );
     assert!(failures.is_empty(), "{} failing program(s):\n\n{}", failures.len(), failures.join("\n\n"));
     // The generator writes well-typed programs; a low rate means it drifted from the language.

@@ -766,3 +766,20 @@ fn papercuts_of_a_first_time_user_stay_fixed() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(report.lines().last().is_some_and(|l| l.contains("1x1x1")), "{report}");
 }
+
+#[test]
+fn render_sanitize_names_indeterminate_operations() {
+    let bad = scratch("sqrt.ptn", b"texture t() -> float {\n    let d = uv.x - 0.5;\n    sqrt(d)\n}\n");
+    let png = std::env::temp_dir().join(format!("patina-sanitize-{}.png", std::process::id()));
+    let out =
+        patina(&["render", &bad.display().to_string(), "--size", "8", "-o", &png.display().to_string(), "--sanitize"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("sqrt.ptn:3:5") && err.contains("sqrt of a negative") && err.contains("32 pixels"), "{err}");
+    assert!(err.contains("error[E1103]"), "{err}");
+    assert!(png.exists(), "the image is written before the sanitizer's verdict");
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let out = patina(&["render", &marble, "--size", "16", "-o", &png.display().to_string(), "--sanitize"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sanitize: clean"));
+}

@@ -1,15 +1,11 @@
-//! Comparing a CPU render with a GPU render of the same request.
+//! Flat statistics of two renders of the same request, and the flat-tolerance
+//! rule a `// tolerance:` line declares.
 //!
-//! The interpreter defines the semantics; the GPU must match it within a
-//! tolerance. The default, [`DEFAULT_TOLERANCE`], is a maximum error of 1e-4
-//! per channel, absolute for values up to 1 and relative to the CPU's value
-//! above (HDR results such as specular highlights): f32 arithmetic is the same on both sides, but GPU
-//! drivers compute `sin`, `exp`, `pow` and friends with their own
-//! approximations (WGSL allows a few ULP, and absolute errors around 1e-4 for
-//! `sin`/`cos` of large arguments), and they may fuse `a * b + c`.
-//!
-//! A program whose results amplify those differences (a `fract` of a large
-//! product, say) may declare a wider tolerance with a comment that says why:
+//! The check of a GPU is per-pixel bounds (`bounded.rs`, docs/ACCURACY.md);
+//! this module gives the numbers `patina diff` prints beside it (maximum and
+//! mean error, PSNR, the worst pixel) and the rule a program may declare
+//! instead, as an explicit override with a reason, where it is compared against
+//! something that is not a WGSL implementation:
 //!
 //! ```text
 //! // tolerance: 2e-3 fract(sin(x) * 43758) magnifies the drivers' sin error

@@ -154,9 +154,9 @@ impl Accuracy {
             Accuracy::CorrectlyRounded => "correctly rounded".into(),
             Accuracy::Ulp(n) => format!("{n} ULP"),
             Accuracy::ExpUlp => "3 + 2 abs(x) ULP".into(),
-            Accuracy::AbsoluteOnPi => format!(
-                "absolute 2^-11 on [-pi, pi]; outside: none (strict), 2^-11 + 2^-22 abs(x) (practical, measured)"
-            ),
+            Accuracy::AbsoluteOnPi => {
+                "absolute 2^-11 on [-pi, pi]; outside: none (strict), 2^-11 + 2^-22 abs(x) (practical, measured)".into()
+            }
             Accuracy::Log => "absolute 2^-21 on [0.5, 2], else 3 ULP".into(),
             Accuracy::AbsoluteOrInherited(a) => format!("the worse of absolute {a:e} and the formula's"),
             Accuracy::Inherited(formula) => format!("inherited from `{formula}`"),

@@ -1034,13 +1034,16 @@ fn words_of(module: &patina_compiler::tir::Module, t: patina_compiler::tir::Type
     words(module, t) as usize
 }
 
+/// An operand's words and their bounds.
+type Operand<'a> = (&'a [u32], &'a [f32]);
+
 /// Bounds of a float binary operation, matrix products included.
 #[allow(clippy::too_many_arguments)]
 fn binary_bounds(
     module: &patina_compiler::tir::Module,
     op: BinaryOp,
     (lt, rt): (patina_compiler::tir::TypeId, patina_compiler::tir::TypeId),
-    ((l, lb), (r, rb)): ((&[u32], &[f32]), (&[u32], &[f32])),
+    ((l, lb), (r, rb)): (Operand<'_>, Operand<'_>),
     out: &[u32],
     ob: &mut [f32],
     profile: Profile,
