@@ -1,5 +1,5 @@
-//! The second GPU stack: every valid case and example (and each material in
-//! its declared scene) rendered in headless Chromium's WebGPU, Tint compiling
+//! The second GPU stack: every valid case and example (each material in its
+//! declared scene and on every scene shape) rendered in headless Chromium's WebGPU, Tint compiling
 //! the generated WGSL for SwiftShader, through the browser host module
 //! `web/patina.js`, and judged against the interpreter's bounded render by
 //! the rule of the lavapipe suite (`tests/gpu.rs`, docs/ACCURACY.md): every
@@ -60,24 +60,48 @@ fn jobs(path: &Path, dir: &Path, jobs: &mut Vec<Job>) {
         }
     }
     for i in entries {
-        let entry = program.entry_points()[i].to_string();
-        let label = format!("{name}::{entry}");
-        let volume = program.is_volume(i);
-        let (w, depth) = if volume { (32, 4) } else { (64, 1) };
-        let request = patina_runtime::Request { depth, ..program.request_at(i, w, w) };
-        let bounded = program.render_bounded(&request, Profile::Practical).unwrap();
-        let image = &bounded.image;
-        // The page renders from what `patina compile --emit bundle` writes, and nothing else.
-        let bundle = dir.join(label.replace(['/', ':'], "_"));
-        program.write_bundle(&request, &bundle).unwrap();
-        let cpu_path = bundle.join("cpu.raw");
-        std::fs::write(&cpu_path, image.texel_bytes()).unwrap();
-        let out = bundle.join("browser.raw");
-        let json = serde_json::json!({
-            "label": label, "width": w, "height": w, "depth": depth, "bundle": bundle, "cpu": cpu_path, "out": out,
-        });
-        jobs.push(Job { label, tolerance: tolerance.clone(), bounded, out, size: (w, w, depth), json });
+        let label = format!("{name}::{}", program.entry_points()[i]);
+        let w = if program.is_volume(i) { 32 } else { 64 };
+        job(&program, i, label, w, &tolerance, dir, jobs);
     }
+    // Each material on every scene shape, each in a program of its own (a scene entry is named after its material).
+    for i in (0..declared).filter(|&i| program.is_material(i)) {
+        for shape in ["sphere", "plane", "cube", "torus", "quad"] {
+            let (_, c) = check_file(path);
+            let mut p = Program::from_compilation(c, path.parent().map(Path::to_path_buf)).unwrap();
+            p.bind_declared().unwrap();
+            p.bind_test_patterns();
+            let given = SceneOptions { scene: Some(shape.to_string()), ..SceneOptions::default() };
+            let shown = p.prepare(i, &given, 48, 48).unwrap();
+            let label = format!("{name}@{shape}::{}", p.entry_points()[shown]);
+            job(&p, shown, label, 48, &tolerance, dir, jobs);
+        }
+    }
+}
+
+/// One job: entry point `i` of `program` at `w` x `w` (4 slices for a volume), rendered bounded on the CPU.
+fn job(
+    program: &Program,
+    i: usize,
+    label: String,
+    w: u32,
+    tolerance: &Option<Tolerance>,
+    dir: &Path,
+    jobs: &mut Vec<Job>,
+) {
+    let depth = if program.is_volume(i) { 4 } else { 1 };
+    let request = patina_runtime::Request { depth, ..program.request_at(i, w, w) };
+    let bounded = program.render_bounded(&request, Profile::Practical).unwrap();
+    // The page renders from what `patina compile --emit bundle` writes, and nothing else.
+    let bundle = dir.join(label.replace(['/', ':', '@'], "_"));
+    program.write_bundle(&request, &bundle).unwrap();
+    let cpu_path = bundle.join("cpu.raw");
+    std::fs::write(&cpu_path, bounded.image.texel_bytes()).unwrap();
+    let out = bundle.join("browser.raw");
+    let json = serde_json::json!({
+        "label": label, "width": w, "height": w, "depth": depth, "bundle": bundle, "cpu": cpu_path, "out": out,
+    });
+    jobs.push(Job { label, tolerance: tolerance.clone(), bounded, out, size: (w, w, depth), json });
 }
 
 #[test]

@@ -953,23 +953,6 @@ impl Machine<'_, '_> {
             },
             _ => result_consts.resize(n, (0..ops.len()).all(all_const)),
         }
-        // A constant's transcendental function is folded by the GPU compiler with its own
-        // libm, within a ULP or two of the interpreter's, not within WGSL's runtime bound.
-        if let Expr::Intrinsic { fun, .. } = &func.exprs[e] {
-            let rounded = matches!(
-                bounds::accuracy(*fun),
-                bounds::Accuracy::Exact | bounds::Accuracy::CorrectlyRounded | bounds::Accuracy::NotFloat
-            );
-            if !rounded && comps_consts_exact(&marks.skip, ops, &regs) {
-                for (w, (b, v)) in ob.chunks_mut(LANES).zip(out.chunks(LANES)).enumerate() {
-                    if marks.skip.get(w).copied().unwrap_or(false) {
-                        for (b, v) in b.iter_mut().zip(v) {
-                            *b = 2.0 * bounds::ulp(f32::from_bits(*v));
-                        }
-                    }
-                }
-            }
-        }
         // A NaN or infinity that arises is indeterminate on a GPU (the Finite Math Assumption).
         // Computed float values only: a struct may hold integer bits that look like NaN.
         let float_value = matches!(
@@ -1103,13 +1086,4 @@ fn binary_bounds(
         }
         _ => bounds::binary(op, l, r, lb, rb, out, ob, profile, live, marks),
     }
-}
-
-/// Whether every operand of a constant computation is exact (bound zero in every lane).
-fn comps_consts_exact(skip: &[bool], ops: &[(u32, u32)], regs: &Regs<'_, f32>) -> bool {
-    skip.iter().all(|c| *c)
-        && ops
-            .iter()
-            .filter(|(o, _)| *o != u32::MAX)
-            .all(|(o, n)| regs.get(*o, *n as usize * LANES).iter().all(|b| *b == 0.0))
 }
