@@ -222,6 +222,17 @@ pub fn ulp(x: f32) -> f32 {
     }
 }
 
+/// [`ulp`] without branches, for the lane loops: the same for finite values
+/// (2^105 for infinities, which are marked as non-finite anyway).
+#[inline(always)]
+fn ulp_branchless(x: f32) -> f32 {
+    let e = (x.to_bits() >> 23) & 0xff;
+    let normal = f32::from_bits(e.saturating_sub(23) << 23);
+    let sub = f32::from_bits(1u32 << (e.max(1) - 1).min(22));
+    let v = if e > 23 { normal } else { sub };
+    v * f32::from(u8::from(x != 0.0))
+}
+
 /// Why a lane's value is no longer bounded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Why {
@@ -383,19 +394,29 @@ pub(super) fn binary(
     match op {
         BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul => {
             let n = out.len().min(l.len()).min(r.len()).min(lb.len()).min(rb.len()).min(ob.len());
-            for i in 0..n {
-                let (x, y, ex, ey, res) = (f(l[i]) as f64, f(r[i]) as f64, lb[i], rb[i], f(out[i]));
-                let exact_value = match op {
-                    BinaryOp::Add => x + y,
-                    BinaryOp::Sub => x - y,
-                    _ => x * y,
-                };
-                let own = if ex > 0.0 || ey > 0.0 || exact_value != res as f64 { ulp(res) } else { 0.0 };
-                ob[i] = if op == BinaryOp::Mul {
-                    (y.abs() as f32) * ex + (x.abs() as f32) * ey + ex * ey + own
-                } else {
-                    ex + ey + own
-                };
+            let (l, r, lb, rb, out, ob) = (&l[..n], &r[..n], &lb[..n], &rb[..n], &out[..n], &mut ob[..n]);
+            // Branch-free, so the loops vectorize: the own ULP counts where an operand is
+            // bounded or the f32 result is not the exact one (f64 holds sums and products of f32 exactly).
+            match op {
+                BinaryOp::Mul => {
+                    for i in 0..n {
+                        let (x, y, res) = (f(l[i]), f(r[i]), f(out[i]));
+                        let (ex, ey) = (lb[i], rb[i]);
+                        let inexact = (x as f64 * y as f64 != res as f64) | (ex > 0.0) | (ey > 0.0);
+                        ob[i] =
+                            y.abs() * ex + x.abs() * ey + ex * ey + ulp_branchless(res) * f32::from(u8::from(inexact));
+                    }
+                }
+                _ => {
+                    let sub = op == BinaryOp::Sub;
+                    for i in 0..n {
+                        let (x, y, res) = (f(l[i]), f(r[i]), f(out[i]));
+                        let (ex, ey) = (lb[i], rb[i]);
+                        let y64 = if sub { -(y as f64) } else { y as f64 };
+                        let inexact = (x as f64 + y64 != res as f64) | (ex > 0.0) | (ey > 0.0);
+                        ob[i] = ex + ey + ulp_branchless(res) * f32::from(u8::from(inexact));
+                    }
+                }
             }
             return;
         }
@@ -1045,6 +1066,13 @@ fn determinant(words: usize, m: &[u32], mb: &[f32], out: &[u32], ob: &mut [f32])
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn branch_free_ulp_agrees() {
+        for x in [1.0f32, 1.5, 2.0, 1e-40, 1e-38, 3e-39, 0.0, -7.25, 1e30, f32::MIN_POSITIVE, 8.5e-38] {
+            assert_eq!(ulp_branchless(x), ulp(x), "{x}");
+        }
+    }
 
     #[test]
     fn ulp_is_the_spacing_of_floats() {
