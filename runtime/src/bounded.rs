@@ -10,7 +10,7 @@
 use crate::error::Error;
 use crate::interp::bounds::{self, Why};
 use crate::interp::{self, Inputs, Program, LANES};
-use crate::render::{bound_textures, check_size, Image, Request};
+use crate::render::{bound_textures, check_size, fill_batch, lane_pixel, Image, Request};
 use patina_compiler::ast::EntryKind;
 use patina_compiler::span::{FileId, Span};
 use patina_compiler::tir::{BuiltinInput, Module};
@@ -206,20 +206,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     let result: Result<(), interp::EvalError> = strips.into_par_iter().try_for_each(|(z, y0, row, brow, frow)| {
         let mut inputs = Inputs { time: r.time, ..Inputs::default() };
         for x0 in (0..w).step_by(LANES / 2) {
-            for lane in 0..LANES {
-                let (q, i) = (lane / 4, lane % 4);
-                let px = x0 + 2 * q as u32 + (i as u32 & 1);
-                let py = y0 + (i as u32 >> 1);
-                let u = (px as f32 + 0.5) / w as f32;
-                let v = (py as f32 + 0.5) / h as f32;
-                let wz = if ep.kind == EntryKind::Volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
-                inputs.uv[0][lane] = u;
-                inputs.uv[1][lane] = v;
-                inputs.position[0][lane] = u;
-                inputs.position[1][lane] = v;
-                inputs.position[2][lane] = wz;
-                inputs.normal[2][lane] = 1.0;
-            }
+            fill_batch(&mut inputs, (x0, y0, z), (w, h, d), ep.kind == EntryKind::Volume);
             let ib = input_bounds(&inputs, [w, h, d], profile);
             let out = interp::eval_batch_bounded(
                 &program,
@@ -232,9 +219,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
                 r.step_budget,
             )?;
             for lane in 0..LANES {
-                let (q, i) = (lane / 4, lane % 4);
-                let px = x0 + 2 * q as u32 + (i as u32 & 1);
-                let py = y0 + (i as u32 >> 1);
+                let (px, py) = lane_pixel(x0, y0, lane);
                 if px >= w || py >= h {
                     continue;
                 }

@@ -300,6 +300,30 @@ pub(crate) fn check_size(r: &Request) -> Result<(), String> {
     Ok(())
 }
 
+/// The pixel of lane `lane` in the batch at column `x0`, row `y0`: lanes form 2x2
+/// quads (lanes 4k..4k+3 are (x, y), (x+1, y), (x, y+1), (x+1, y+1)) along a strip of two rows.
+pub(crate) fn lane_pixel(x0: u32, y0: u32, lane: usize) -> (u32, u32) {
+    let (q, i) = (lane / 4, lane % 4);
+    (x0 + 2 * q as u32 + (i as u32 & 1), y0 + (i as u32 >> 1))
+}
+
+/// Sets the built-in inputs of the batch at `(x0, y0)` of slice `z` of a `w x h x d`
+/// render: `uv` and `position` at pixel centres (`position.z` the slice's centre for a volume).
+pub(crate) fn fill_batch(inputs: &mut Inputs, (x0, y0, z): (u32, u32, u32), (w, h, d): (u32, u32, u32), volume: bool) {
+    for lane in 0..LANES {
+        let (px, py) = lane_pixel(x0, y0, lane);
+        let u = (px as f32 + 0.5) / w as f32;
+        let v = (py as f32 + 0.5) / h as f32;
+        let wz = if volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
+        inputs.uv[0][lane] = u;
+        inputs.uv[1][lane] = v;
+        inputs.position[0][lane] = u;
+        inputs.position[1][lane] = v;
+        inputs.position[2][lane] = wz;
+        inputs.normal[2][lane] = 1.0;
+    }
+}
+
 /// Renders on the CPU, calling `progress(done, total)` as strips of pixels finish
 /// (from worker threads, in no particular order).
 pub(crate) fn render_cpu_with_progress(
@@ -329,25 +353,10 @@ pub(crate) fn render_cpu_with_progress(
         strips.into_par_iter().try_for_each_init(interp::Workspace::default, |ws, (z, y0, row)| {
             let mut inputs = Inputs { time: r.time, ..Inputs::default() };
             for x0 in (0..w).step_by(LANES / 2) {
-                for lane in 0..LANES {
-                    let (q, i) = (lane / 4, lane % 4);
-                    let px = x0 + 2 * q as u32 + (i as u32 & 1);
-                    let py = y0 + (i as u32 >> 1);
-                    let u = (px as f32 + 0.5) / w as f32;
-                    let v = (py as f32 + 0.5) / h as f32;
-                    let wz = if ep.kind == EntryKind::Volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
-                    inputs.uv[0][lane] = u;
-                    inputs.uv[1][lane] = v;
-                    inputs.position[0][lane] = u;
-                    inputs.position[1][lane] = v;
-                    inputs.position[2][lane] = wz;
-                    inputs.normal[2][lane] = 1.0;
-                }
+                fill_batch(&mut inputs, (x0, y0, z), (w, h, d), ep.kind == EntryKind::Volume);
                 let out = interp::eval_batch(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws)?;
                 for lane in 0..LANES {
-                    let (q, i) = (lane / 4, lane % 4);
-                    let px = x0 + 2 * q as u32 + (i as u32 & 1);
-                    let py = y0 + (i as u32 >> 1);
+                    let (px, py) = lane_pixel(x0, y0, lane);
                     if px >= w || py >= h {
                         continue;
                     }

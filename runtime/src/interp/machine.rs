@@ -663,23 +663,8 @@ impl Machine<'_, '_> {
                     *o = convert(x, from, *to);
                 }
             }
-            Expr::Swizzle { pattern, len, .. } => {
-                let src = op(0);
-                for (k, &c) in pattern[..*len as usize].iter().enumerate() {
-                    let c = c as usize;
-                    out[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
-                }
-            }
-            Expr::Field { base, index } => {
-                let bt = func.expr_type(*base);
-                if let Type::Struct(s) = module.ty(bt) {
-                    let skip: u32 =
-                        module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
-                    let src = op(0);
-                    let n = out.len();
-                    out.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
-                }
-            }
+            Expr::Swizzle { pattern, len, .. } => swizzle(op(0), &pattern[..*len as usize], out),
+            Expr::Field { base, index } => field(module, func.expr_type(*base), *index, op(0), out),
             Expr::Index { base, index } => {
                 let bt = func.expr_type(*base);
                 let (len, elem) = index_info(module, bt);
@@ -710,6 +695,29 @@ impl Machine<'_, '_> {
             self.bound(fid, frame, inst);
         }
         Ok(())
+    }
+}
+
+/// A swizzle's components of `src`, into `out`: for values and for their bounds alike.
+fn swizzle<T: Copy>(src: &[T], pattern: &[u8], out: &mut [T]) {
+    for (k, &c) in pattern.iter().enumerate() {
+        let c = c as usize;
+        out[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
+    }
+}
+
+/// Field `index` of a value of struct type `ty` in `src`, into `out`: for values and for their bounds alike.
+fn field<T: Copy>(
+    module: &patina_compiler::tir::Module,
+    ty: patina_compiler::tir::TypeId,
+    index: u32,
+    src: &[T],
+    out: &mut [T],
+) {
+    if let Type::Struct(s) = module.ty(ty) {
+        let skip: u32 = module.structs[s].fields[..index as usize].iter().map(|fd| words(module, fd.ty)).sum();
+        let n = out.len();
+        out.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
     }
 }
 
@@ -869,23 +877,8 @@ impl Machine<'_, '_> {
                     }
                 }
             }
-            Expr::Swizzle { pattern, len, .. } => {
-                let src = opb(0);
-                for (k, &c) in pattern[..*len as usize].iter().enumerate() {
-                    let c = c as usize;
-                    ob[k * LANES..(k + 1) * LANES].copy_from_slice(&src[c * LANES..(c + 1) * LANES]);
-                }
-            }
-            Expr::Field { base, index } => {
-                let bt = func.expr_type(*base);
-                if let Type::Struct(s) = module.ty(bt) {
-                    let skip: u32 =
-                        module.structs[s].fields[..*index as usize].iter().map(|fd| words(module, fd.ty)).sum();
-                    let src = opb(0);
-                    let n = ob.len();
-                    ob.copy_from_slice(&src[skip as usize * LANES..skip as usize * LANES + n]);
-                }
-            }
+            Expr::Swizzle { pattern, len, .. } => swizzle(opb(0), &pattern[..*len as usize], ob),
+            Expr::Field { base, index } => field(module, func.expr_type(*base), *index, opb(0), ob),
             Expr::Index { base, index } => {
                 let bt = func.expr_type(*base);
                 let (len, elem) = index_info(module, bt);
