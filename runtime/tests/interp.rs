@@ -119,7 +119,9 @@ fn integer_rules_follow_wgsl() {
     assert_eq!(value("reverseBits(1u)"), "2147483648u");
     assert_eq!(value("bitcast_uint(1.0)"), "1065353216u");
     assert_eq!(value("int(-2.9)"), "-2");
-    assert_eq!(value("int(1e20)"), "2147483647");
+    // WGSL's rule: saturation at the closest value also representable in f32.
+    assert_eq!(value("int(1e20)"), "2147483520");
+    assert_eq!(value("uint(1e20)"), "4294967040u");
     assert_eq!(value("uint(-5.0)"), "0u");
     assert_eq!(value(&format!("{z} let a = [10, 20, 30]; a[z - 5] + a[z + 9]")), "40");
 }
