@@ -643,20 +643,8 @@ impl Machine<'_, '_> {
                 }
                 intrinsic(module, *fun, &arg_types[..n], &arg_words[..n], ty, out);
             }
-            Expr::Compose { components, .. } => {
-                let mut at = 0;
-                for k in 0..components.len() {
-                    let src = op(k);
-                    out[at..at + src.len()].copy_from_slice(src);
-                    at += src.len();
-                }
-            }
-            Expr::Splat { .. } => {
-                let src = op(0);
-                for chunk in out.chunks_mut(LANES) {
-                    chunk.copy_from_slice(src);
-                }
-            }
+            Expr::Compose { components, .. } => compose((0..components.len()).map(op), out),
+            Expr::Splat { .. } => splat(op(0), out),
             Expr::Convert { value, to } => {
                 let from = scalar_of(module, func.expr_type(*value));
                 for (o, &x) in out.iter_mut().zip(op(0)) {
@@ -695,6 +683,22 @@ impl Machine<'_, '_> {
             self.bound(fid, frame, inst);
         }
         Ok(())
+    }
+}
+
+/// The parts of a composite, one after another, into `out`: for values and for their bounds alike.
+fn compose<'s, T: Copy + 's>(parts: impl Iterator<Item = &'s [T]>, out: &mut [T]) {
+    let mut at = 0;
+    for src in parts {
+        out[at..at + src.len()].copy_from_slice(src);
+        at += src.len();
+    }
+}
+
+/// A scalar's words repeated into every component of `out`: for values and for their bounds alike.
+fn splat<T: Copy>(src: &[T], out: &mut [T]) {
+    for chunk in out.chunks_mut(LANES) {
+        chunk.copy_from_slice(src);
     }
 }
 
@@ -833,20 +837,8 @@ impl Machine<'_, '_> {
                     bounds::intrinsic(*fun, comps, &a[..n], &ab[..n], out, ob, st.profile, live, &mut marks);
                 }
             }
-            Expr::Compose { components, .. } => {
-                let mut at = 0;
-                for k in 0..components.len() {
-                    let src = opb(k);
-                    ob[at..at + src.len()].copy_from_slice(src);
-                    at += src.len();
-                }
-            }
-            Expr::Splat { .. } => {
-                let src = opb(0);
-                for chunk in ob.chunks_mut(LANES) {
-                    chunk.copy_from_slice(src);
-                }
-            }
+            Expr::Compose { components, .. } => compose((0..components.len()).map(opb), ob),
+            Expr::Splat { .. } => splat(opb(0), ob),
             Expr::Convert { value, to } => {
                 let from = scalar_of(module, func.expr_type(*value));
                 let (x, xb) = (op(0), opb(0));
