@@ -186,3 +186,19 @@ fn accuracy_md_prints_the_table_the_interpreter_applies() {
     }
     assert_eq!(&doc[start..end], table, "docs/ACCURACY.md's table is stale: rerun with PATINA_BLESS=1");
 }
+
+#[test]
+fn lanes_that_returned_early_are_not_marked_by_what_follows() {
+    // The pixels left of 0.5 return before the sqrt, which is defined for the rest.
+    let src =
+        "texture t() -> float {\n    if uv.x < 0.5 {\n        return 0.0;\n    }\n    return sqrt(uv.x - 0.25);\n}\n";
+    let p = Program::compile("t.ptn", src).unwrap();
+    let b = p.render_bounded(&p.request("t", 16, 2).unwrap(), Profile::Practical).unwrap();
+    assert!(b.causes.is_empty(), "{:?}", b.causes);
+    // And an untaken branch marks nothing either.
+    let src =
+        "texture u() -> float {\n    if uv.x > 0.5 {\n        return sqrt(uv.x - 0.75);\n    }\n    return 0.0;\n}\n";
+    let p = Program::compile("u.ptn", src).unwrap();
+    let b = p.render_bounded(&p.request("u", 16, 2).unwrap(), Profile::Practical).unwrap();
+    assert_eq!((b.causes.len(), b.causes[0].pixels, b.causes[0].first_pixel), (1, 8, (8, 0, 0)));
+}

@@ -570,7 +570,10 @@ impl FunctionCompiler<'_> {
     }
 }
 
-fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
+/// With `hoist`, invariant expressions go to the prologue; the bounded mode
+/// turns it off, so every expression is evaluated (and its lanes marked) only
+/// where its statement runs: a prologue runs for lanes that return early too.
+fn compile_function(module: &Module, f: &tir::Function, hoist: bool) -> Compiled {
     let n = f.exprs.len();
     let skip = indexed_constants(f);
     // Invariant expressions: operands precede users, so one pass in arena order decides them.
@@ -625,7 +628,9 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
     // The invariant expressions statements reach, outermost first. Those only
     // inside an `if` stay there: hoisting them would do the work of untaken branches.
     let mut roots = Vec::new();
-    unconditional_roots(&f.body, &mut roots);
+    if hoist {
+        unconditional_roots(&f.body, &mut roots);
+    }
     let mut hoisted = Vec::new();
     let mut visited = vec![false; n];
     while let Some(e) = roots.pop() {
@@ -661,13 +666,14 @@ fn compile_function(module: &Module, f: &tir::Function) -> Compiled {
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
-        Program::build(module, crate::inline::inline_module(module))
+        Program::build(module, crate::inline::inline_module(module), true)
     }
 
-    /// Compiles every function as written, without inlining, so that each
-    /// expression's span is in its own function's file (for the bounded mode's reports).
+    /// Compiles every function as written, for the bounded mode: without
+    /// inlining, so that each expression's span is in its own function's file,
+    /// and without hoisting, so that each is evaluated only where it runs.
     pub fn uninlined(module: &'m Module) -> Program<'m> {
-        Program::build(module, module.functions.iter().map(|(_, f)| f.clone()).collect())
+        Program::build(module, module.functions.iter().map(|(_, f)| f.clone()).collect(), false)
     }
 
     /// Function `i` as this program runs it.
@@ -675,8 +681,8 @@ impl<'m> Program<'m> {
         &self.ir[i]
     }
 
-    fn build(module: &'m Module, ir: Vec<tir::Function>) -> Program<'m> {
-        let functions = ir.iter().map(|f| compile_function(module, f)).collect();
+    fn build(module: &'m Module, ir: Vec<tir::Function>, hoist: bool) -> Program<'m> {
+        let functions = ir.iter().map(|f| compile_function(module, f, hoist)).collect();
         let consts = module
             .consts
             .iter()
