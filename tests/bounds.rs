@@ -120,10 +120,9 @@ fn indeterminate_operations_are_each_named() {
 
 #[test]
 fn jumps_near_their_edge_are_unstable_and_far_from_it_stable() {
-    // step at 0.5 of a value with a bound: pixels whose x is within the bound of 0.5 are unstable.
+    // step at 0.5 of values -0.75, -0.25, ..., 1.75 (six columns): none is within its bound of the edge.
     let p = Program::compile("j.ptn", "texture j() -> float {\n    step(0.5, uv.x * 3.0 - 1.0)\n}\n").unwrap();
     let b = p.render_bounded(&p.request("j", 6, 2).unwrap(), Profile::Practical).unwrap();
-    // uv.x * 3 - 1 at x = 3 of 6 is 0.75 - 1... only exact hits on the edge are ambiguous; none here.
     assert_eq!(b.unbounded_pixels(), 0);
     let p = Program::compile("k.ptn", "texture k() -> float {\n    floor(uv.x * 6.0 + 0.1 * sin(uv.y))\n}\n").unwrap();
     let b = p.render_bounded(&p.request("k", 12, 2).unwrap(), Profile::Practical).unwrap();

@@ -38,8 +38,7 @@ const PROGRAMS: &[(&str, &str)] = &[
 
 /// Up to `n` sites of `pattern` in `text`, spread evenly: their byte offsets.
 fn sites(text: &str, pattern: &str, n: usize) -> Vec<usize> {
-    let all: Vec<usize> =
-        text.match_indices(pattern).map(|(i, _)| i).filter(|i| !in_constant_table(text, *i)).collect();
+    let all: Vec<usize> = text.match_indices(pattern).map(|(i, _)| i).filter(|i| !excluded_site(text, *i)).collect();
     if all.len() <= n {
         return all;
     }
@@ -48,7 +47,7 @@ fn sites(text: &str, pattern: &str, n: usize) -> Vec<usize> {
 
 /// Whether offset `i` is on a line declaring a module-scope table (mutating those is not interesting),
 /// or in a loop's `continuing` block (a counter stepped backwards would loop 2^31 times).
-fn in_constant_table(text: &str, i: usize) -> bool {
+fn excluded_site(text: &str, i: usize) -> bool {
     let start = text[..i].rfind('\n').map_or(0, |s| s + 1);
     if text[start..].starts_with("var<private>") || text[start..].starts_with("const ") {
         return true;
@@ -80,7 +79,7 @@ fn mutants(wgsl: &str) -> Vec<(String, String)> {
             {
                 j += 1;
             }
-            if j < bytes.len() && bytes[j] == b'f' && !in_constant_table(wgsl, i) {
+            if j < bytes.len() && bytes[j] == b'f' && !excluded_site(wgsl, i) {
                 if let Ok(v) = wgsl[i..j].parse::<f32>() {
                     if v != 0.0 {
                         literals.push((i, j + 1, v));

@@ -65,6 +65,16 @@ impl Cause {
     }
 }
 
+/// A cause: the function and expression (by index) and why.
+type CauseKey = (u32, u32, Why);
+
+/// A pixel's first cause, and that operation's first operands and bounds there.
+#[derive(Clone, Copy)]
+struct First {
+    key: CauseKey,
+    operands: [f32; 4],
+}
+
 /// An interpreter render with a bound and a state for every pixel.
 #[derive(Debug, Clone)]
 pub struct BoundedImage {
@@ -180,12 +190,11 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     let (w, h, d) = (r.width, r.height, r.depth);
     let range = r.slice_range();
     let n = w as usize * h as usize * range.len();
-    type Strip<'a> = (u32, u32, &'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [Option<(u32, u32, [f32; 4])>]);
+    type Strip<'a> = (u32, u32, &'a mut [[f32; 4]], &'a mut [[f32; 4]], &'a mut [Option<First>]);
     let mut pixels = vec![[0.0f32; 4]; n];
     let mut bounds_px = vec![[0.0f32; 4]; n];
-    // Per pixel: the function and expression index of its first cause, packed.
-    let mut firsts: Vec<Option<(u32, u32, [f32; 4])>> = vec![None; n];
-    let whys: std::sync::Mutex<HashMap<(u32, u32), Why>> = std::sync::Mutex::new(HashMap::new());
+    // Per pixel: its first cause and that operation's operands there.
+    let mut firsts: Vec<Option<First>> = vec![None; n];
     let mut strips: Vec<Strip<'_>> = Vec::new();
     let slice_px = w as usize * h as usize;
     for (((z, slice), bslice), fslice) in range
@@ -234,35 +243,29 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
                 let at = ((py - y0) * w + px) as usize;
                 row[at] = rgba;
                 brow[at] = brgba;
-                if let Some((fid, expr, why)) = out.first[lane] {
-                    let key = (fid.index() as u32, expr.index() as u32);
-                    frow[at] = Some((key.0, key.1, out.detail[lane]));
-                    if let Ok(mut m) = whys.lock() {
-                        m.entry(key).or_insert(why);
-                    }
-                }
+                frow[at] = out.first[lane].map(|(fid, expr, why)| First {
+                    key: (fid.index() as u32, expr.index() as u32, why),
+                    operands: out.detail[lane],
+                });
             }
         }
         Ok(())
     });
     result?;
-    let whys = whys.into_inner().unwrap_or_default();
-    // Causes, most pixels first; each pixel's state points at its cause.
-    let mut counts: HashMap<(u32, u32), (u64, usize)> = HashMap::new();
+    // Causes (an operation and why), most pixels first; each pixel's state points at its cause.
+    let mut counts: HashMap<CauseKey, (u64, usize)> = HashMap::new();
     for (i, f) in firsts.iter().enumerate() {
-        if let Some((a, b, _)) = f {
-            let e = counts.entry((*a, *b)).or_insert((0, i));
-            e.0 += 1;
+        if let Some(f) = f {
+            counts.entry(f.key).or_insert((0, i)).0 += 1;
         }
     }
-    let mut keys: Vec<((u32, u32), (u64, usize))> = counts.into_iter().collect();
+    let mut keys: Vec<(CauseKey, (u64, usize))> = counts.into_iter().collect();
     keys.sort_by(|a, b| b.1 .0.cmp(&a.1 .0).then(a.1 .1.cmp(&b.1 .1)));
-    let index: HashMap<(u32, u32), u32> = keys.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
+    let index: HashMap<CauseKey, u32> = keys.iter().enumerate().map(|(i, (k, _))| (*k, i as u32)).collect();
     let causes: Vec<Cause> = keys
         .iter()
-        .map(|((fid, expr), (count, first))| {
+        .map(|((fid, expr, why), (count, first))| {
             let func = &program.function(*fid as usize);
-            let why = whys.get(&(*fid, *expr)).copied().unwrap_or(Why::NonFinite);
             let span = func.exprs.span(patina_compiler::tir::ExprId::from_index(*expr as usize));
             let (x, y, z) = (*first as u32 % w, (*first as u32 / w) % h, *first as u32 / (w * h));
             Cause {
@@ -273,7 +276,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
                 unspecified: why.is_unspecified(),
                 pixels: *count,
                 first_pixel: (x, y, range.start + z),
-                operands: firsts[*first].map_or([f32::NAN; 4], |f| f.2),
+                operands: firsts[*first].map_or([f32::NAN; 4], |f| f.operands),
             }
         })
         .collect();
@@ -281,8 +284,8 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
         .iter()
         .map(|f| match f {
             None => PixelState::Stable,
-            Some((a, b, _)) => {
-                let i = index[&(*a, *b)];
+            Some(f) => {
+                let i = index[&f.key];
                 if causes[i as usize].unspecified {
                     PixelState::Unspecified(i)
                 } else {
@@ -319,12 +322,7 @@ impl BoundedImage {
         let mut all_bounds: Vec<f32> = Vec::new();
         let (w, h) = (a.width, a.height);
         // The bound statistics count the channels the entry point writes.
-        let stats_channels = match a.components {
-            1 => 1,
-            2 => 2,
-            3 => 3,
-            _ => 4,
-        };
+        let stats_channels = a.components.clamp(1, 4) as usize;
         for (i, ((cpu, gpu), (b, state))) in
             a.pixels.iter().zip(&other.pixels).zip(self.bounds.iter().zip(&self.states)).enumerate()
         {
@@ -347,7 +345,7 @@ impl BoundedImage {
                 let err = (gpu[k] - cpu[k]).abs();
                 let ok = err <= SAFETY_FACTOR * b[k] + f32::MIN_POSITIVE;
                 failed |= !ok;
-                let ratio = if ok || !err.is_nan() { Judged::ratio_of(cpu[k], gpu[k], b[k]) } else { f32::INFINITY };
+                let ratio = Judged::ratio_of(cpu[k], gpu[k], b[k]);
                 if ratio > 0.0 && worst.as_ref().is_none_or(|(r, _)| ratio > *r) {
                     let judged = Judged {
                         x: i as u32 % w,
@@ -391,18 +389,8 @@ impl BoundedImage {
                 PixelState::Unstable(_) => [0.1, 0.3, 1.0, 1.0],
                 PixelState::Unspecified(_) => [1.0, 0.0, 1.0, 1.0],
                 PixelState::Stable => {
-                    let mut r = 0.0f32;
-                    for k in 0..4 {
-                        let err = (gpu[k] - cpu[k]).abs();
-                        let t = if err == 0.0 {
-                            0.0
-                        } else if b[k] == 0.0 || err.is_nan() {
-                            f32::INFINITY
-                        } else {
-                            err / (SAFETY_FACTOR * b[k])
-                        };
-                        r = r.max(t);
-                    }
+                    let r =
+                        (0..4).map(|k| Judged::ratio_of(cpu[k], gpu[k], b[k]) / SAFETY_FACTOR).fold(0.0f32, f32::max);
                     if r > 1.0 {
                         [1.0, 1.0, 1.0, 1.0]
                     } else {

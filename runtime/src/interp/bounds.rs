@@ -117,6 +117,22 @@ pub fn accuracy(fun: Intrinsic) -> Accuracy {
     }
 }
 
+/// The ULP bound the table gives `fun` (0 where it gives none in ULP).
+fn table_ulp(fun: Intrinsic) -> f32 {
+    match accuracy(fun) {
+        Accuracy::Ulp(n) => n,
+        _ => 0.0,
+    }
+}
+
+/// The absolute part of the bound the table gives `fun` (0 where it gives none).
+fn table_absolute(fun: Intrinsic) -> f32 {
+    match accuracy(fun) {
+        Accuracy::AbsoluteOrInherited(a) => a,
+        _ => 0.0,
+    }
+}
+
 /// WGSL's accuracy for a float binary operator.
 pub fn binary_accuracy(op: BinaryOp) -> Accuracy {
     match op {
@@ -130,7 +146,9 @@ pub fn binary_accuracy(op: BinaryOp) -> Accuracy {
 
 /// How far a GPU's decoding of a block-compressed (BC) texel may be from the
 /// interpreter's, in steps of the 8-bit encoded value (the D3D functional
-/// specification lets BC1-BC3 interpolation round either way; measured: one step).
+/// specification lets BC1-BC3 interpolation round either way). The bound is 1.5
+/// such steps; that lavapipe's and SwiftShader's decoders keep it is checked on
+/// `examples/compression.ptn` by both GPU suites, not measured texel by texel.
 pub const BC_DECODE_STEPS: f32 = 1.0;
 
 /// The bound of a BC-decoded linear texel value `v` (encoded with sRGB when `srgb`).
@@ -234,7 +252,7 @@ fn ulp_branchless(x: f32) -> f32 {
 }
 
 /// Why a lane's value is no longer bounded.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Why {
     /// A comparison's operands may order differently on a GPU.
     Comparison,
@@ -390,13 +408,16 @@ pub(super) fn binary(
     live: u64,
     marks: &mut Marks,
 ) {
-    // The common operations in loops of their own (the same rules as below).
+    // The common operations in loops of their own; division and remainder below.
     match op {
         BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul => {
             let n = out.len().min(l.len()).min(r.len()).min(lb.len()).min(rb.len()).min(ob.len());
             let (l, r, lb, rb, out, ob) = (&l[..n], &r[..n], &lb[..n], &rb[..n], &out[..n], &mut ob[..n]);
             // Branch-free, so the loops vectorize: the own ULP counts where an operand is
-            // bounded or the f32 result is not the exact one (f64 holds sums and products of f32 exactly).
+            // bounded or the f32 result is not the exact one (f64 holds sums and products of f32
+            // exactly). An inexact result's rounding counts even for exact operands: a GPU compiler
+            // may fuse a product into the next addition or fold a sum into the next operation
+            // (`(x + 0.2) - 0.3` as `x - 0.1`; lavapipe's NIR does).
             match op {
                 BinaryOp::Mul => {
                     for i in 0..n {
@@ -428,6 +449,8 @@ pub(super) fn binary(
                     continue;
                 }
                 let (x, y) = (f(l[i]), f(r[i]));
+                // Equal values compare equal on the GPU too when they are one value (a min and the
+                // operand it picked, a copy): an assumption, documented; other near values may not.
                 let same = x.to_bits() == y.to_bits() && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
                 if !same && ((x - y).abs() as f64) <= ex as f64 + ey as f64 {
                     marks.mark(i, Why::Comparison);
@@ -444,18 +467,6 @@ pub(super) fn binary(
         let bounded = ex > 0.0 || ey > 0.0;
         let live_lane = live >> lane & 1 == 1;
         let v = match op {
-            BinaryOp::Add | BinaryOp::Sub => {
-                // An inexact sum's rounding counts even for exact operands: a GPU compiler may fold it
-                // into the next operation (`(x + 0.2) - 0.3` as `x - 0.1`; lavapipe's NIR does).
-                let exact = x as f64 + if op == BinaryOp::Add { y as f64 } else { -(y as f64) } == res as f64;
-                ex + ey + if bounded || !exact { ulp(res) } else { 0.0 }
-            }
-            BinaryOp::Mul => {
-                // Likewise a product's, which may be fused into the following addition.
-                let exact = x as f64 * y as f64 == res as f64;
-                let own = if !exact || bounded { ulp(res) } else { 0.0 };
-                y.abs() * ex + x.abs() * ey + ex * ey + own
-            }
             BinaryOp::Div => {
                 if y == 0.0 && live_lane {
                     marks.mark(i, Why::DivisionByZero);
@@ -499,15 +510,6 @@ pub(super) fn binary(
                     let own = 3.0 * ulp(q) * y.abs() + 2.0 * ulp(res) + ulp(y * t);
                     ex + t * ey + own
                 }
-            }
-            BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge | BinaryOp::Eq | BinaryOp::Ne => {
-                // Equal values compare equal on the GPU too when they are one value (a min and the
-                // operand it picked, a copy): an assumption, documented; other near values may not.
-                let same = x.to_bits() == y.to_bits() && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
-                if bounded && !same && ((x - y).abs() as f64) <= ex as f64 + ey as f64 && live_lane {
-                    marks.mark(i, Why::Comparison);
-                }
-                0.0
             }
             _ => 0.0,
         };
@@ -654,7 +656,7 @@ pub(super) fn intrinsic(
                 }
             }),
             I::Asin | I::Acos => {
-                let abs = if fun == I::Asin { 6.81e-5 } else { 6.77e-5 };
+                let abs = table_absolute(fun);
                 if ex > 0.0 && x.abs() == 1.0 {
                     // At the domain's edge exactly (a clamped value: the GPU's clamp keeps it inside),
                     // |acos(1) - acos(1 - e)| <= sqrt(2e) * 1.0001.
@@ -667,7 +669,8 @@ pub(super) fn intrinsic(
                     unary_f64(gf, x, ex).map(|p| p + abs + 8.0 * ulp(r))
                 }
             }
-            I::Atan => unary_f64(f64::atan, x, ex).map(|p| p + 4097.0 * ulp(r)),
+            // The table's ULP, and the interpreter's own rounding.
+            I::Atan => unary_f64(f64::atan, x, ex).map(|p| p + (table_ulp(fun) + 1.0) * ulp(r)),
             I::Atan2 => {
                 let (y, xx, ey, exx) = (g(0, i), g(1, i), e(0, i), e(1, i));
                 if y == 0.0 && xx == 0.0 {
@@ -680,8 +683,8 @@ pub(super) fn intrinsic(
                     None
                 } else {
                     let p = perturb(|[y, x]| y.atan2(x), [y as f64, xx as f64], [ey as f64, exx as f64]);
-                    // 4096 ULP; the spec bounds it for normal |x| only, and we take the same bound at x = 0.
-                    p.map(|p| finite_or_inf(p) + 4097.0 * ulp(r))
+                    // The spec bounds it for normal |x| only; we take the same bound at x = 0.
+                    p.map(|p| finite_or_inf(p) + (table_ulp(fun) + 1.0) * ulp(r))
                 }
             }
             I::Sinh | I::Cosh | I::Tanh => {
@@ -694,7 +697,7 @@ pub(super) fn intrinsic(
                     // From (exp(x) -/+ exp(-x)) / 2 with each exp within 3 + 2|x| ULP.
                     let ee = (3.0 + 2.0 * x.abs()) * ulp(x.abs().exp());
                     let own = match fun {
-                        I::Tanh => (1e-5f32).max(2.0 * ee / x.cosh().max(1.0)),
+                        I::Tanh => table_absolute(fun).max(2.0 * ee / x.cosh().max(1.0)),
                         _ => ee + 2.0 * ulp(r),
                     };
                     p + own
@@ -731,7 +734,7 @@ pub(super) fn intrinsic(
                 if ex > 0.0 && x <= ex {
                     None
                 } else {
-                    unary_f64(|v| 1.0 / v.sqrt(), x, ex).map(|p| p + 3.0 * ulp(r))
+                    unary_f64(|v| 1.0 / v.sqrt(), x, ex).map(|p| p + (table_ulp(fun) + 1.0) * ulp(r))
                 }
             }
             I::Abs => Some(ex),

@@ -669,13 +669,7 @@ impl Machine<'_, '_> {
                         }
                     }
                 } else {
-                    let src = op(0);
-                    for l in 0..LANES {
-                        let k = clamp_index(idx[l], signed, len) as usize;
-                        for w in 0..ew {
-                            out[w * LANES + l] = src[(k * ew + w) * LANES + l];
-                        }
-                    }
+                    gather(op(0), idx, signed, len, ew, out);
                 }
             }
         }
@@ -699,6 +693,17 @@ fn compose<'s, T: Copy + 's>(parts: impl Iterator<Item = &'s [T]>, out: &mut [T]
 fn splat<T: Copy>(src: &[T], out: &mut [T]) {
     for chunk in out.chunks_mut(LANES) {
         chunk.copy_from_slice(src);
+    }
+}
+
+/// Element `idx` (clamped into `0..len`, per lane) of `ew` words each from array `src`, into
+/// `out`: for values and for their bounds alike.
+fn gather<T: Copy>(src: &[T], idx: &[u32], signed: bool, len: u32, ew: usize, out: &mut [T]) {
+    for l in 0..LANES {
+        let k = clamp_index(idx[l], signed, len) as usize;
+        for w in 0..ew {
+            out[w * LANES + l] = src[(k * ew + w) * LANES + l];
+        }
     }
 }
 
@@ -750,6 +755,11 @@ impl Machine<'_, '_> {
         let mut marks = std::mem::take(&mut st.marks);
         marks.lanes.clear();
         marks.skip.clear();
+        // An operation that computes a value (rather than moving or reading one).
+        let computed = matches!(
+            func.exprs[e],
+            Expr::Unary { .. } | Expr::Binary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
+        );
         {
             // Per result word: are all operands' words there constants? (Component-wise
             // operations read word w of each operand; the others read them all.)
@@ -763,10 +773,6 @@ impl Machine<'_, '_> {
                     Some(_) => frame.consts[idx],
                 }
             };
-            let computed = matches!(
-                func.exprs[e],
-                Expr::Unary { .. } | Expr::Binary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
-            );
             let texture = matches!(&func.exprs[e], Expr::Intrinsic { fun, .. } if fun.is_texture());
             if computed && !texture && !ops.is_empty() {
                 marks.skip.extend((0..n).map(|w| (0..ops.len()).all(|k| const_at(k, w))));
@@ -833,7 +839,7 @@ impl Machine<'_, '_> {
                         a[k] = op(k);
                         ab[k] = opb(k);
                     }
-                    let comps = words_of(module, t0);
+                    let comps = words(module, t0) as usize;
                     bounds::intrinsic(*fun, comps, &a[..n], &ab[..n], out, ob, st.profile, live, &mut marks);
                 }
             }
@@ -880,13 +886,7 @@ impl Machine<'_, '_> {
                 if let Expr::Const(_) = &func.exprs[*base] {
                     ob.fill(0.0);
                 } else {
-                    let src = opb(0);
-                    for l in 0..LANES {
-                        let k = clamp_index(idx[l], signed, len) as usize;
-                        for w in 0..ew {
-                            ob[w * LANES + l] = src[(k * ew + w) * LANES + l];
-                        }
-                    }
+                    gather(opb(0), idx, signed, len, ew, ob);
                 }
             }
         }
@@ -944,11 +944,7 @@ impl Machine<'_, '_> {
             module.ty(ty),
             Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. } | Type::Matrix { .. }
         );
-        let computes = matches!(
-            func.exprs[e],
-            Expr::Unary { .. } | Expr::Binary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
-        );
-        if float_value && computes {
+        if float_value && computed {
             for (i, w) in out.iter().enumerate() {
                 let lane = i % LANES;
                 if !f32::from_bits(*w).is_finite() && live >> lane & 1 == 1 {
@@ -995,11 +991,6 @@ impl Machine<'_, '_> {
         st.marks = marks;
         st.const_buf = result_consts;
     }
-}
-
-/// Components of a value of type `t` (its words).
-fn words_of(module: &patina_compiler::tir::Module, t: patina_compiler::tir::TypeId) -> usize {
-    words(module, t) as usize
 }
 
 /// An operand's words and their bounds.

@@ -296,15 +296,19 @@ pub fn eval_batch_bounded(
     Ok(BoundedBatch { words: out, bounds: out_b, first, detail })
 }
 
-/// The lane of the pixel `PATINA_TRACE_PIXEL=X,Y` names, if this batch holds it.
+/// The lane of the pixel `PATINA_TRACE_PIXEL=X,Y` names (of an image of side
+/// `PATINA_TRACE_SIZE`, default 64), if this batch holds it. The variables are read once.
 fn trace_lane(inputs: &Inputs) -> Option<usize> {
-    let spec = std::env::var("PATINA_TRACE_PIXEL").ok()?;
-    let (x, y) = spec.split_once(',')?;
-    let (x, y): (f32, f32) = (x.trim().parse().ok()?, y.trim().parse().ok()?);
-    // uv = (pixel + 0.5) / size: the lane whose uv, scaled back, is that pixel (any size: by nearest match).
+    static PIXEL: std::sync::OnceLock<Option<(f32, f32, f32)>> = std::sync::OnceLock::new();
+    let (x, y, size) = (*PIXEL.get_or_init(|| {
+        let spec = std::env::var("PATINA_TRACE_PIXEL").ok()?;
+        let (x, y) = spec.split_once(',')?;
+        let size = std::env::var("PATINA_TRACE_SIZE").ok().and_then(|s| s.parse().ok()).unwrap_or(64.0);
+        Some((x.trim().parse().ok()?, y.trim().parse().ok()?, size))
+    }))?;
+    // uv = (pixel + 0.5) / size: the lane whose uv, scaled back, is that pixel.
     (0..LANES).find(|&l| {
         let (u, v) = (inputs.uv[0][l], inputs.uv[1][l]);
-        let size = std::env::var("PATINA_TRACE_SIZE").ok().and_then(|s| s.parse::<f32>().ok()).unwrap_or(64.0);
         ((u * size - 0.5) - x).abs() < 0.01 && ((v * size - 0.5) - y).abs() < 0.01
     })
 }
