@@ -1,7 +1,8 @@
 //! The bounded interpreter (docs/ACCURACY.md) without a GPU: it computes the
 //! same values as the plain interpreter, bit for bit; every example is
 //! sanitizer-clean; the sanitizer names the operation that makes a value
-//! indeterminate; the strict profile refuses what WGSL does not bound.
+//! indeterminate; the strict profile refuses what WGSL does not bound; the
+//! bounded mode's lane loops agree with its general rules.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
@@ -61,6 +62,31 @@ fn bounded_values_are_the_interpreters_bit_for_bit() {
                 .count();
             if differ > 0 {
                 failures.push(format!("{label}: {differ} pixels differ"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The lane loops of the bounded mode apply the general rules' formulas: the
+/// same bounds, states and causes with them and without.
+#[test]
+fn bound_lanes_agree_with_the_general_rules() {
+    let mut failures = Vec::new();
+    for f in all_programs() {
+        let (program, list) = requests(&f);
+        for (label, r) in list {
+            let fast = program.render_bounded(&r, Profile::Practical).unwrap();
+            patina_runtime::set_bound_lanes(false);
+            let general = program.render_bounded(&r, Profile::Practical);
+            patina_runtime::set_bound_lanes(true);
+            let general = general.unwrap();
+            let bits = |b: &[[f32; 4]]| b.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+            if bits(&fast.bounds) != bits(&general.bounds) {
+                failures.push(format!("{label}: bounds differ"));
+            }
+            if fast.states != general.states || format!("{:?}", fast.causes) != format!("{:?}", general.causes) {
+                failures.push(format!("{label}: states or causes differ"));
             }
         }
     }

@@ -72,3 +72,10 @@ pub fn accuracy_table() -> String {
 pub fn set_simd(enabled: bool) {
     interp::set_simd(enabled);
 }
+
+/// Turns the bounded mode's lane loops on or off (on by default): off, every
+/// bound goes through the general rules. Both give the same bounds and the same
+/// causes; tests and benchmarks compare them.
+pub fn set_bound_lanes(enabled: bool) {
+    interp::set_bound_lanes(enabled);
+}

@@ -356,7 +356,7 @@ impl Marks {
 
 /// Whether the interval `x ± e` holds an integer other than at its centre's own integer value.
 #[inline]
-fn straddles_integer(x: f32, e: f32) -> bool {
+pub(super) fn straddles_integer(x: f32, e: f32) -> bool {
     e > 0.0 && ((x as f64 - e as f64).floor() != (x as f64 + e as f64).floor() || x.fract() == 0.0)
 }
 
@@ -394,6 +394,94 @@ fn perturb<const N: usize>(g: impl Fn([f64; N]) -> f64, x: [f64; N], e: [f64; N]
     Some(total)
 }
 
+/// The bound of `x + y` (or `x - y`) with value `res`. Branch-free, so loops
+/// of it vectorize: the own ULP counts where an operand is bounded or the f32
+/// result is not the exact one (f64 holds sums and products of f32 exactly). An
+/// inexact result's rounding counts even for exact operands: a GPU compiler may
+/// fuse a product into the next addition or fold a sum into the next operation
+/// (`(x + 0.2) - 0.3` as `x - 0.1`; lavapipe's NIR does).
+#[inline(always)]
+pub(super) fn add_bound(x: f32, y: f32, res: f32, ex: f32, ey: f32, sub: bool) -> f32 {
+    let y64 = if sub { -(y as f64) } else { y as f64 };
+    let inexact = (x as f64 + y64 != res as f64) | (ex > 0.0) | (ey > 0.0);
+    ex + ey + ulp_branchless(res) * f32::from(u8::from(inexact))
+}
+
+/// The bound of `x * y` with value `res`, as [`add_bound`].
+#[inline(always)]
+pub(super) fn mul_bound(x: f32, y: f32, res: f32, ex: f32, ey: f32) -> f32 {
+    let inexact = (x as f64 * y as f64 != res as f64) | (ex > 0.0) | (ey > 0.0);
+    y.abs() * ex + x.abs() * ey + ex * ey + ulp_branchless(res) * f32::from(u8::from(inexact))
+}
+
+/// The bound of `x / y` with value `res`, for `y` nonzero and farther from
+/// zero than its bound: |x/y - x'/y'| <= (|x| ey + |y| ex) / (|y| (|y| - ey)),
+/// and 2.5 ULP for the GPU's division.
+#[inline(always)]
+pub(super) fn div_bound(x: f32, y: f32, res: f32, ex: f32, ey: f32, profile: Profile) -> f32 {
+    let ay = y.abs() as f64;
+    let p = (x.abs() as f64 * ey as f64 + ay * ex as f64) / (ay * (ay - ey as f64));
+    // Practical: a division by a power of two is exact on GPUs (a multiply by 2^-k).
+    let by_power_of_two = profile == Profile::Practical
+        && ey == 0.0
+        && y != 0.0
+        && y.abs().to_bits() & 0x007f_ffff == 0
+        && res.abs() >= f32::MIN_POSITIVE;
+    let own = if !by_power_of_two {
+        3.0 * ulp(res)
+    } else if ex > 0.0 || ey > 0.0 {
+        ulp(res)
+    } else {
+        0.0
+    };
+    finite_or_inf(p) + own
+}
+
+/// Whether a comparison of `x` and `y` may go the other way on a GPU: an
+/// operand is bounded and they are within their bounds of each other.
+#[inline(always)]
+pub(super) fn comparison_near(x: f32, y: f32, ex: f32, ey: f32) -> bool {
+    !(ex == 0.0 && ey == 0.0) && ((x - y).abs() as f64) <= ex as f64 + ey as f64
+}
+
+/// Whether converting `v`, within `e`, to an integer may give another
+/// integer (or a NaN's), on a GPU.
+#[inline(always)]
+pub(super) fn conversion_jumps(v: f32, e: f32) -> bool {
+    v.is_nan() || e > 0.0 && (v.trunc() != (v + e).trunc() || v.trunc() != (v - e).trunc())
+}
+
+/// The bound of `mix(x, y, t)`.
+#[inline(always)]
+pub(super) fn mix_bound(x: f32, y: f32, t: f32, ex: f32, ey: f32, et: f32) -> f32 {
+    let p = (1.0 - t).abs() * ex + t.abs() * ey + (y - x).abs() * et + et * (ex + ey);
+    let mag = (x * (1.0 - t)).abs() + (y * t).abs();
+    // The formula's roundings count whenever it blends, even where this evaluation is
+    // exact: a GPU may evaluate `x + t * (y - x)` instead, which at t = 1 is not y
+    // (SwiftShader does), and this form is not x at x = y. Only t = 0 is exact in both.
+    let blends = t != 0.0;
+    p + if p > 0.0 || blends { 4.0 * ulp(mag) } else { 0.0 }
+}
+
+/// The bound of `fract(x)` (value `r`) where `x`'s interval holds no integer.
+#[inline(always)]
+pub(super) fn fract_bound(x: f32, r: f32, ex: f32) -> f32 {
+    if ex > 0.0 {
+        ex + ulp(r) + ulp(x)
+    } else {
+        0.0
+    }
+}
+
+/// The bound of `min` or `max` (`pick`, value `r`) by interval arithmetic: the
+/// GPU's min of values within their bounds lies between the mins of the
+/// intervals' ends (so a max with a constant never goes below it).
+#[inline(always)]
+pub(super) fn min_max_bound(pick: fn(f32, f32) -> f32, x: f32, y: f32, r: f32, ex: f32, ey: f32) -> f32 {
+    let (lo, hi) = (pick(x - ex, y - ey), pick(x + ex, y + ey));
+    (hi - r).max(r - lo).max(0.0)
+}
+
 /// Bounds of a float binary operation, component-wise (`l`, `r` and `out` of one shape).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn binary(
@@ -421,21 +509,13 @@ pub(super) fn binary(
             match op {
                 BinaryOp::Mul => {
                     for i in 0..n {
-                        let (x, y, res) = (f(l[i]), f(r[i]), f(out[i]));
-                        let (ex, ey) = (lb[i], rb[i]);
-                        let inexact = (x as f64 * y as f64 != res as f64) | (ex > 0.0) | (ey > 0.0);
-                        ob[i] =
-                            y.abs() * ex + x.abs() * ey + ex * ey + ulp_branchless(res) * f32::from(u8::from(inexact));
+                        ob[i] = mul_bound(f(l[i]), f(r[i]), f(out[i]), lb[i], rb[i]);
                     }
                 }
                 _ => {
                     let sub = op == BinaryOp::Sub;
                     for i in 0..n {
-                        let (x, y, res) = (f(l[i]), f(r[i]), f(out[i]));
-                        let (ex, ey) = (lb[i], rb[i]);
-                        let y64 = if sub { -(y as f64) } else { y as f64 };
-                        let inexact = (x as f64 + y64 != res as f64) | (ex > 0.0) | (ey > 0.0);
-                        ob[i] = ex + ey + ulp_branchless(res) * f32::from(u8::from(inexact));
+                        ob[i] = add_bound(f(l[i]), f(r[i]), f(out[i]), lb[i], rb[i], sub);
                     }
                 }
             }
@@ -444,15 +524,14 @@ pub(super) fn binary(
         BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge | BinaryOp::Eq | BinaryOp::Ne => {
             ob[..out.len()].fill(0.0);
             for i in 0..out.len() {
-                let (ex, ey) = (lb[i], rb[i]);
-                if ex == 0.0 && ey == 0.0 || live >> (i % LANES) & 1 == 0 {
+                if live >> (i % LANES) & 1 == 0 {
                     continue;
                 }
                 let (x, y) = (f(l[i]), f(r[i]));
                 // Equal values compare equal on the GPU too when they are one value (a min and the
                 // operand it picked, a copy): an assumption, documented; other near values may not.
                 let same = x.to_bits() == y.to_bits() && matches!(op, BinaryOp::Eq | BinaryOp::Ne);
-                if !same && ((x - y).abs() as f64) <= ex as f64 + ey as f64 {
+                if !same && comparison_near(x, y, lb[i], rb[i]) {
                     marks.mark(i, Why::Comparison);
                 }
             }
@@ -477,23 +556,7 @@ pub(super) fn binary(
                     }
                     f32::INFINITY
                 } else {
-                    // |x/y - x'/y'| <= (|x| ey + |y| ex) / (|y| (|y| - ey)), and 2.5 ULP for the GPU's division.
-                    let ay = y.abs() as f64;
-                    let p = (x.abs() as f64 * ey as f64 + ay * ex as f64) / (ay * (ay - ey as f64));
-                    // Practical: a division by a power of two is exact on GPUs (a multiply by 2^-k).
-                    let by_power_of_two = profile == Profile::Practical
-                        && ey == 0.0
-                        && y != 0.0
-                        && y.abs().to_bits() & 0x007f_ffff == 0
-                        && res.abs() >= f32::MIN_POSITIVE;
-                    let own = if !by_power_of_two {
-                        3.0 * ulp(res)
-                    } else if bounded {
-                        ulp(res)
-                    } else {
-                        0.0
-                    };
-                    finite_or_inf(p) + own
+                    div_bound(x, y, res, ex, ey, profile)
                 }
             }
             BinaryOp::Rem => {
@@ -766,7 +829,7 @@ pub(super) fn intrinsic(
                 if straddles_integer(x, ex) {
                     mark(marks, i, Why::Jump);
                 }
-                Some(if ex > 0.0 { ex + ulp(r) + ulp(x) } else { 0.0 })
+                Some(fract_bound(x, r, ex))
             }
             I::Step => {
                 let (edge, xx, ee, exx) = (g(0, i), g(1, i), e(0, i), e(1, i));
@@ -778,10 +841,8 @@ pub(super) fn intrinsic(
             // Interval arithmetic: the GPU's min of values within their bounds lies between
             // the mins of the intervals' ends (so a max with a constant never goes below it).
             I::Min | I::Max => {
-                let (y, ey) = (g(1, i), e(1, i));
                 let pick = if fun == I::Min { f32::min } else { f32::max };
-                let (lo, hi) = (pick(x - ex, y - ey), pick(x + ex, y + ey));
-                Some((hi - r).max(r - lo).max(0.0))
+                Some(min_max_bound(pick, x, g(1, i), r, ex, e(1, i)))
             }
             I::Clamp => Some(clamp_bound(x, ex, (g(1, i), e(1, i)), (g(2, i), e(2, i)), r)),
             I::Select => Some(if a[2].len() == out.len() {
@@ -795,16 +856,7 @@ pub(super) fn intrinsic(
             } else {
                 ex
             }),
-            I::Mix => {
-                let (y, t, ey, et) = (g(1, i), g(2, i), e(1, i), e(2, i));
-                let p = (1.0 - t).abs() * ex + t.abs() * ey + (y - x).abs() * et + et * (ex + ey);
-                let mag = (x * (1.0 - t)).abs() + (y * t).abs();
-                // The formula's roundings count whenever it blends, even where this evaluation is
-                // exact: a GPU may evaluate `x + t * (y - x)` instead, which at t = 1 is not y
-                // (SwiftShader does), and this form is not x at x = y. Only t = 0 is exact in both.
-                let blends = t != 0.0;
-                Some(p + if p > 0.0 || blends { 4.0 * ulp(mag) } else { 0.0 })
-            }
+            I::Mix => Some(mix_bound(x, g(1, i), g(2, i), ex, e(1, i), e(2, i))),
             I::Fma => {
                 let (y, z, ey, ez) = (g(1, i), g(2, i), e(1, i), e(2, i));
                 let p = y.abs() * ex + x.abs() * ey + ex * ey + ez;
@@ -881,7 +933,7 @@ pub(super) fn intrinsic(
 }
 
 /// The bound of `clamp(x, lo, hi)` (value `r`) by interval arithmetic on `min(max(x, lo), hi)`.
-fn clamp_bound(x: f32, ex: f32, (lo, elo): (f32, f32), (hi, ehi): (f32, f32), r: f32) -> f32 {
+pub(super) fn clamp_bound(x: f32, ex: f32, (lo, elo): (f32, f32), (hi, ehi): (f32, f32), r: f32) -> f32 {
     let low = (x - ex).max(lo - elo).min(hi - ehi);
     let high = (x + ex).max(lo + elo).min(hi + ehi);
     (high - r).max(r - low).max(0.0)

@@ -68,6 +68,72 @@ pub(super) struct Compiled {
     pub(super) prologue: Vec<Inst>,
     pub(super) total_words: usize,
     pub(super) body: Vec<Code>,
+    /// Per expression: what the bounded mode does for it.
+    pub(super) plans: Vec<BoundPlan>,
+}
+
+/// What the bounded mode does for an expression's result, decided once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum BoundPlan {
+    /// A literal, constant or zero value: exact, and a compile-time constant.
+    Constant,
+    /// A value that holds no float, computed by an operation that cannot leave
+    /// the bounded state (integer and boolean arithmetic, an integer array's
+    /// element): exact, constant where all its operands are.
+    Exact,
+    /// An operation with lane loops for some of its fast forms
+    /// ([`super::bound_lanes`]); `finite`: its result is a float value, which
+    /// leaves the bounded state where it is not finite.
+    Lanes { finite: bool },
+    /// A swizzle, splat or composition of floats: bounds and constness move with the words.
+    Move,
+    /// Everything else: the rules of the bounded mode.
+    General,
+}
+
+/// Whether a value of type `ty` holds a float anywhere.
+fn holds_float(module: &Module, ty: tir::TypeId) -> bool {
+    match module.ty(ty) {
+        Type::Scalar(s) | Type::Vector { scalar: s, .. } => s == tir::Scalar::Float,
+        Type::Matrix { .. } => true,
+        Type::Array { base, .. } => holds_float(module, base),
+        Type::Struct(st) => module.structs[st].fields.iter().any(|fd| holds_float(module, fd.ty)),
+        Type::Texture(_) => false,
+    }
+}
+
+/// The bounded mode's plan for each expression of `f`.
+fn bound_plans(module: &Module, f: &tir::Function) -> Vec<BoundPlan> {
+    f.exprs
+        .iter()
+        .map(|(e, x)| {
+            let float_in = |o: &ExprId| holds_float(module, f.expr_type(*o));
+            match x {
+                Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => BoundPlan::Constant,
+                Expr::Swizzle { .. } | Expr::Splat { .. } | Expr::Compose { .. }
+                    if holds_float(module, f.expr_type(e)) =>
+                {
+                    BoundPlan::Move
+                }
+                Expr::Binary { .. } | Expr::Unary { .. } | Expr::Intrinsic { .. } | Expr::Convert { .. }
+                    if holds_float(module, f.expr_type(e)) || x.operands().iter().any(float_in) =>
+                {
+                    let finite = matches!(
+                        module.ty(f.expr_type(e)),
+                        Type::Scalar(Scalar::Float) | Type::Vector { scalar: Scalar::Float, .. } | Type::Matrix { .. }
+                    );
+                    BoundPlan::Lanes { finite }
+                }
+                _ if holds_float(module, f.expr_type(e)) => BoundPlan::General,
+                // A comparison of floats, a conversion or bitcast from one may jump.
+                Expr::Binary { left, .. } if !float_in(left) => BoundPlan::Exact,
+                Expr::Unary { arg: expr, .. } | Expr::Convert { value: expr, .. } if !float_in(expr) => BoundPlan::Exact,
+                Expr::Intrinsic { args, .. } if !args.iter().any(float_in) => BoundPlan::Exact,
+                Expr::Index { .. } | Expr::Splat { .. } => BoundPlan::Exact,
+                _ => BoundPlan::General,
+            }
+        })
+        .collect()
 }
 
 /// An operation decoded once, so evaluating it needs no type lookups. Fields are
@@ -660,7 +726,8 @@ fn compile_function(module: &Module, f: &tir::Function, hoist: bool) -> Compiled
         c.fixed[e.index()] = Some(*at);
     }
     let body = c.block(&f.body);
-    Compiled { local_slot, operands: c.operands, prologue, total_words: (c.base + c.peak) as usize, body }
+    let plans = bound_plans(module, f);
+    Compiled { local_slot, operands: c.operands, prologue, total_words: (c.base + c.peak) as usize, body, plans }
 }
 
 impl<'m> Program<'m> {

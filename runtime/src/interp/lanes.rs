@@ -18,6 +18,11 @@ pub fn set_simd(enabled: bool) {
     SIMD.store(enabled, std::sync::atomic::Ordering::Relaxed);
 }
 
+/// Whether [`set_simd`] leaves the vector extensions on.
+pub(super) fn simd_enabled() -> bool {
+    SIMD.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Runs instructions that all have fast forms, on the widest vectors the CPU has.
 pub(super) fn run_fast(consts: &[Vec<u32>], words: &mut [u32], code: &[Inst]) {
     #[cfg(target_arch = "x86_64")]

@@ -6,7 +6,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::bounds::{self, Marks, Profile, Why};
-use super::compile::{Code, Inst};
+use super::bound_lanes::{fast_bounds, Outcome};
+use super::compile::{BoundPlan, Code, Fast, Inst};
 use super::lanes::run_fast;
 use super::semantics::{b, binary, clamp_index, convert, f, index_info, intrinsic, scalar_of, texture_op};
 use super::{words, EvalError, Inputs, Program, LANES};
@@ -744,6 +745,50 @@ impl Machine<'_, '_> {
         let comp = &self.program.functions[fid.index()];
         let Some(st) = self.bounds.as_mut() else { return };
         let e = inst.expr;
+        let plan = if st.trace.is_some() { BoundPlan::General } else { comp.plans[e.index()] };
+        let live = st.live;
+        if let BoundPlan::Lanes { .. } | BoundPlan::Move = plan {
+            let finite = matches!(plan, BoundPlan::Lanes { finite: true });
+            let profile = st.profile;
+            if fast_bounds(&frame.words, &mut frame.bounds, inst, live, finite, profile) == Outcome::Done {
+                let (d, n) = (inst.dst as usize, inst.words as usize);
+                let c = &mut frame.consts;
+                match inst.fast {
+                    Fast::Swizzle(src, pattern, len) => {
+                        for (k, &p) in pattern[..len as usize].iter().enumerate() {
+                            c[d + k] = c[src as usize + p as usize];
+                        }
+                    }
+                    Fast::Compose2(a, b) => [c[d], c[d + 1]] = [c[a as usize], c[b as usize]],
+                    Fast::Compose3(a, b, x) => {
+                        [c[d], c[d + 1], c[d + 2]] = [c[a as usize], c[b as usize], c[x as usize]];
+                    }
+                    Fast::Compose4(a, b, x, y) => {
+                        [c[d], c[d + 1], c[d + 2], c[d + 3]] =
+                            [c[a as usize], c[b as usize], c[x as usize], c[y as usize]];
+                    }
+                    _ => {
+                        // Computed from constants alone, as the general rule below decides.
+                        let all = comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize]
+                            .iter()
+                            .all(|&(o, len)| c.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c)));
+                        c[d..d + n].fill(all);
+                    }
+                }
+                return;
+            }
+        }
+        if let BoundPlan::Constant | BoundPlan::Exact = plan {
+            // Exact values: no bound, and constant as the general rule below decides.
+            let (d, n) = (inst.dst as usize, inst.words as usize);
+            frame.bounds[d * LANES..(d + n) * LANES].fill(0.0);
+            let c = plan == BoundPlan::Constant
+                || comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize]
+                    .iter()
+                    .all(|&(o, len)| frame.consts.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c)));
+            frame.consts[d..d + n].fill(c);
+            return;
+        }
         let ty = func.expr_type(e);
         let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         let fw = &frame.words;

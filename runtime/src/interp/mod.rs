@@ -46,9 +46,11 @@
 pub mod bounds;
 mod compile;
 mod lanes;
+mod bound_lanes;
 mod machine;
 mod semantics;
 
+pub use bound_lanes::set_bound_lanes;
 pub use lanes::set_simd;
 
 use crate::texture::Texture;
