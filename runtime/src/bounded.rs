@@ -214,6 +214,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     }
     let result: Result<(), interp::EvalError> = strips.into_par_iter().try_for_each(|(z, y0, row, brow, frow)| {
         let mut inputs = Inputs { time: r.time, ..Inputs::default() };
+        let mut ws = interp::Workspace::default();
         for x0 in (0..w).step_by(LANES / 2) {
             fill_batch(&mut inputs, (x0, y0, z), (w, h, d), ep.kind == EntryKind::Volume);
             let ib = input_bounds(&inputs, [w, h, d], profile);
@@ -226,6 +227,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
                 ib,
                 profile,
                 r.step_budget,
+                &mut ws,
             )?;
             for lane in 0..LANES {
                 let (px, py) = lane_pixel(x0, y0, lane);

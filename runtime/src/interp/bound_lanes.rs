@@ -31,52 +31,221 @@ pub(super) enum Outcome {
     General,
 }
 
-/// Writes the bounds of `inst`'s result (already in `words`) from its
-/// operands' bounds, where its fast form has a lane loop and no live lane in
-/// `live` leaves the bounded state; `finite` asks for the result's finiteness
-/// to be checked.
-pub(super) fn fast_bounds(
-    words: &[u32],
+/// How the bounded mode runs lane loops, decided once per batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Lanes {
+    /// Not at all: every bound goes through the general rules.
+    Off,
+    Portable,
+    /// Compiled for AVX2 and FMA (which tests products' exactness in one instruction).
+    Avx2Fma,
+}
+
+impl Lanes {
+    /// What this CPU and the switches allow.
+    pub(super) fn detect() -> Lanes {
+        if !ENABLED.load(std::sync::atomic::Ordering::Relaxed) {
+            return Lanes::Off;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if super::lanes::simd_enabled()
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Lanes::Avx2Fma;
+        }
+        Lanes::Portable
+    }
+}
+
+/// Evaluates fast instruction `inst` into `words`, and writes the bounds of
+/// its result from its operands' bounds where its fast form has a lane loop
+/// and no live lane in `live` leaves the bounded state (else the caller runs
+/// the general rules). `finite` asks for the result's finiteness to be checked.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn fast_bounded(
+    lanes: Lanes,
+    consts: &[Vec<u32>],
+    words: &mut [u32],
     bounds: &mut [f32],
     inst: &Inst,
     live: u64,
     finite: bool,
     profile: Profile,
 ) -> Outcome {
-    if !ENABLED.load(std::sync::atomic::Ordering::Relaxed) {
-        return Outcome::General;
-    }
-    #[cfg(target_arch = "x86_64")]
-    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, as just checked.
+    match lanes {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Lanes::detect` gives `Avx2Fma` only where the CPU has AVX2 and FMA.
         #[allow(unsafe_code)]
-        unsafe {
-            return fast_bounds_avx2(words, bounds, inst, live, finite, profile);
+        Lanes::Avx2Fma => unsafe { fast_bounded_avx2(consts, words, bounds, inst, live, finite, profile) },
+        Lanes::Off => {
+            super::lanes::fast::<false>(consts, words, inst);
+            Outcome::General
+        }
+        _ => {
+            super::lanes::fast::<false>(consts, words, inst);
+            kernel::<false>(words, bounds, inst, live, finite, profile)
         }
     }
-    kernel(words, bounds, inst, live, finite, profile)
 }
 
+/// [`fast_bounded`] compiled for AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn fast_bounds_avx2(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: bool, p: Profile) -> Outcome {
-    kernel(words, bounds, inst, live, finite, p)
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn fast_bounded_avx2(
+    consts: &[Vec<u32>],
+    words: &mut [u32],
+    bounds: &mut [f32],
+    inst: &Inst,
+    live: u64,
+    finite: bool,
+    profile: Profile,
+) -> Outcome {
+    super::lanes::fast::<true>(consts, words, inst);
+    if let Fast::FAdd(l, r) | Fast::FSub(l, r) | Fast::FMul(l, r) = inst.fast {
+        // The commonest operations, in explicit vector code.
+        let n = inst.words as usize * LANES;
+        let at = inst.dst as usize * LANES;
+        let (ob, regs) = Regs::split(bounds, inst.dst, inst.words);
+        let v = |off: u32| &words[off as usize * LANES..off as usize * LANES + n];
+        let (x, y, ex, ey) = (v(l), v(r), regs.get(l, n), regs.get(r, n));
+        let out = &words[at..at + n];
+        let op = match inst.fast {
+            Fast::FAdd(..) => Arith::Add,
+            Fast::FSub(..) => Arith::Sub,
+            _ => Arith::Mul,
+        };
+        // SAFETY: this function runs only where the CPU has AVX2 and FMA.
+        #[allow(unsafe_code)]
+        let not_finite = unsafe { avx2::arith_bounds(op, x, y, out, ex, ey, ob) };
+        return if finite && not_finite & live != 0 { Outcome::General } else { Outcome::Done };
+    }
+    kernel::<true>(words, bounds, inst, live, finite, profile)
 }
 
-/// The lanes (bit `l` for lane `l`) of a register where `pred` holds, over all its words.
+/// The operation of [`avx2::arith_bounds`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Arith {
+    Add,
+    Sub,
+    Mul,
+}
+
+/// [`rules::add_bound`] and [`rules::mul_bound`] (with FMA) in AVX2
+/// instructions, eight lanes at a time, operation for operation.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx2 {
+    use super::{Arith, LANES};
+    use std::arch::x86_64::*;
+
+    /// Writes the bounds of `x op y` (value `p`) into `ob`; returns the lanes
+    /// (bit `l` for lane `l`) whose value is not finite. All slices have the
+    /// same length, a multiple of the lanes.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn arith_bounds(
+        op: Arith,
+        x: &[u32],
+        y: &[u32],
+        p: &[u32],
+        ex: &[f32],
+        ey: &[f32],
+        ob: &mut [f32],
+    ) -> u64 {
+        let n = ob.len();
+        assert!(x.len() == n && y.len() == n && p.len() == n && ex.len() == n && ey.len() == n && n % LANES == 0);
+        let zero = _mm256_setzero_ps();
+        let sign = _mm256_set1_ps(-0.0);
+        let exponent = _mm256_castsi256_ps(_mm256_set1_epi32(0x7f80_0000));
+        let epsilon = _mm256_set1_ps(f32::EPSILON);
+        let smallest = _mm256_castsi256_ps(_mm256_set1_epi32(1));
+        let tiny = _mm256_set1_ps(super::rules::TINY_PRODUCT);
+        let mut not_finite = 0u64;
+        let mut i = 0;
+        while i < n {
+            // SAFETY: `i + 8 <= n`, the length of every slice.
+            let ld = |s: &[u32]| unsafe { _mm256_loadu_ps(s.as_ptr().add(i).cast::<f32>()) };
+            let (xv, yv, pv) = (ld(x), ld(y), ld(p));
+            let (exv, eyv) = unsafe { (_mm256_loadu_ps(ex.as_ptr().add(i)), _mm256_loadu_ps(ey.as_ptr().add(i))) };
+            // ulp_branchless(p).
+            let spacing = _mm256_max_ps(_mm256_mul_ps(_mm256_and_ps(pv, exponent), epsilon), smallest);
+            let ulp = _mm256_andnot_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(pv, zero), spacing);
+            let bounded =
+                _mm256_or_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(exv, zero), _mm256_cmp_ps::<_CMP_GT_OQ>(eyv, zero));
+            let (prop, exact) = match op {
+                Arith::Add | Arith::Sub => {
+                    let yv = if op == Arith::Sub { _mm256_xor_ps(yv, sign) } else { yv };
+                    // sum_is_exact: TwoSum's error is zero.
+                    let bb = _mm256_sub_ps(pv, xv);
+                    let err = _mm256_add_ps(_mm256_sub_ps(xv, _mm256_sub_ps(pv, bb)), _mm256_sub_ps(yv, bb));
+                    (_mm256_add_ps(exv, eyv), _mm256_cmp_ps::<_CMP_EQ_OQ>(err, zero))
+                }
+                Arith::Mul => {
+                    let (ax, ay) = (_mm256_andnot_ps(sign, xv), _mm256_andnot_ps(sign, yv));
+                    let prop = _mm256_add_ps(
+                        _mm256_add_ps(_mm256_mul_ps(ay, exv), _mm256_mul_ps(ax, eyv)),
+                        _mm256_mul_ps(exv, eyv),
+                    );
+                    // product_is_exact::<true>.
+                    let resid = _mm256_fmsub_ps(xv, yv, pv);
+                    let fits = _mm256_and_ps(
+                        _mm256_cmp_ps::<_CMP_EQ_OQ>(resid, zero),
+                        _mm256_cmp_ps::<_CMP_GE_OQ>(_mm256_andnot_ps(sign, pv), tiny),
+                    );
+                    let by_zero =
+                        _mm256_or_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(xv, zero), _mm256_cmp_ps::<_CMP_EQ_OQ>(yv, zero));
+                    (prop, _mm256_or_ps(by_zero, fits))
+                }
+            };
+            // inexact = !exact | bounded: the rounding counts.
+            let own = _mm256_and_ps(ulp, _mm256_or_ps(_mm256_andnot_ps(exact, _mm256_castsi256_ps(_mm256_set1_epi32(-1))), bounded));
+            // SAFETY: as the loads.
+            unsafe { _mm256_storeu_ps(ob.as_mut_ptr().add(i), _mm256_add_ps(prop, own)) };
+            let inf = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                _mm256_castps_si256(_mm256_and_ps(pv, exponent)),
+                _mm256_castps_si256(exponent),
+            ));
+            not_finite |= (_mm256_movemask_ps(inf) as u32 as u64) << (i % LANES);
+            i += 8;
+        }
+        not_finite
+    }
+}
+
+/// Whether `pred` holds at a live lane (bit `l` of `live` for lane `l`) of
+/// any word of a register `n` words times lanes long. With every lane live (the
+/// common case) it is one reduction, which vectorizes.
 #[inline(always)]
-fn lanes_where(n: usize, pred: impl Fn(usize) -> bool) -> u64 {
+fn any_live(n: usize, live: u64, pred: impl Fn(usize) -> bool) -> bool {
+    if live == u64::MAX {
+        let mut any = 0u32;
+        for i in 0..n {
+            any |= u32::from(pred(i));
+        }
+        return any != 0;
+    }
     let mut m = 0u64;
     for w in (0..n).step_by(LANES) {
         for l in 0..LANES {
             m |= u64::from(pred(w + l)) << l;
         }
     }
-    m
+    m & live != 0
+}
+
+/// Whether every element has an operand with a nonzero bound.
+#[inline(always)]
+fn all_bounded(ex: &[f32], ey: &[f32]) -> bool {
+    let mut none = 0u32;
+    for (a, b) in ex.iter().zip(ey) {
+        none |= u32::from(*a == 0.0 && *b == 0.0);
+    }
+    none == 0
 }
 
 #[inline(always)]
-fn kernel(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: bool, profile: Profile) -> Outcome {
+fn kernel<const FMA: bool>(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: bool, profile: Profile) -> Outcome {
     let n = inst.words as usize * LANES;
     let at = inst.dst as usize * LANES;
     let out = &words[at..at + n];
@@ -84,26 +253,39 @@ fn kernel(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: boo
     let v = |off: u32| &words[off as usize * LANES..off as usize * LANES + n];
     let e = |off: u32| regs.get(off, n);
     // Results that are not finite leave the bounded state (the general path says so).
-    if finite && lanes_where(n, |i| !f(out[i]).is_finite()) & live != 0 {
+    if finite && any_live(n, live, |i| !f(out[i]).is_finite()) {
         return Outcome::General;
     }
     match inst.fast {
         Fast::FAdd(l, r) | Fast::FSub(l, r) => {
             let sub = matches!(inst.fast, Fast::FSub(..));
             let (x, y, ex, ey) = (v(l), v(r), e(l), e(r));
-            for i in 0..n {
-                ob[i] = rules::add_bound(f(x[i]), f(y[i]), f(out[i]), ex[i], ey[i], sub);
+            // Where every lane has a bounded operand, exactness needs no test.
+            if all_bounded(ex, ey) {
+                for i in 0..n {
+                    ob[i] = rules::add_bound_inexact(f(out[i]), ex[i], ey[i]);
+                }
+            } else {
+                for i in 0..n {
+                    ob[i] = rules::add_bound(f(x[i]), f(y[i]), f(out[i]), ex[i], ey[i], sub);
+                }
             }
         }
         Fast::FMul(l, r) => {
             let (x, y, ex, ey) = (v(l), v(r), e(l), e(r));
-            for i in 0..n {
-                ob[i] = rules::mul_bound(f(x[i]), f(y[i]), f(out[i]), ex[i], ey[i]);
+            if all_bounded(ex, ey) {
+                for i in 0..n {
+                    ob[i] = rules::mul_bound_inexact(f(x[i]), f(y[i]), f(out[i]), ex[i], ey[i]);
+                }
+            } else {
+                for i in 0..n {
+                    ob[i] = rules::mul_bound::<FMA>(f(x[i]), f(y[i]), f(out[i]), ex[i], ey[i]);
+                }
             }
         }
         Fast::FDiv(l, r) => {
             let (x, y, ex, ey) = (v(l), v(r), e(l), e(r));
-            if lanes_where(n, |i| f(y[i]) == 0.0 || (ex[i] > 0.0 || ey[i] > 0.0) && f(y[i]).abs() <= ey[i]) & live != 0
+            if any_live(n, live, |i| f(y[i]) == 0.0 || (ex[i] > 0.0 || ey[i] > 0.0) && f(y[i]).abs() <= ey[i])
             {
                 return Outcome::General;
             }
@@ -113,7 +295,7 @@ fn kernel(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: boo
         }
         Fast::FLt(l, r) | Fast::FLe(l, r) | Fast::FGt(l, r) | Fast::FGe(l, r) => {
             let (x, y, ex, ey) = (v(l), v(r), e(l), e(r));
-            if lanes_where(n, |i| rules::comparison_near(f(x[i]), f(y[i]), ex[i], ey[i])) & live != 0 {
+            if any_live(n, live, |i| rules::comparison_near(f(x[i]), f(y[i]), ex[i], ey[i])) {
                 return Outcome::General;
             }
             ob.fill(0.0);
@@ -140,7 +322,7 @@ fn kernel(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: boo
             let (xs, ex) = (v(x), e(x));
             // From 2^23 on every f32 is an integer, and floor the identity.
             let big = |i: usize| f(xs[i]).abs() >= 8_388_608.0 && f(xs[i]).abs() - ex[i] >= 8_388_608.0;
-            if lanes_where(n, |i| !big(i) && straddles_integer(f(xs[i]), ex[i])) & live != 0 {
+            if any_live(n, live, |i| !big(i) && straddles_integer(f(xs[i]), ex[i])) {
                 return Outcome::General;
             }
             for i in 0..n {
@@ -149,7 +331,7 @@ fn kernel(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: boo
         }
         Fast::Fract(x) => {
             let (xs, ex) = (v(x), e(x));
-            if lanes_where(n, |i| straddles_integer(f(xs[i]), ex[i])) & live != 0 {
+            if any_live(n, live, |i| straddles_integer(f(xs[i]), ex[i])) {
                 return Outcome::General;
             }
             for i in 0..n {
@@ -173,7 +355,7 @@ fn kernel(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: boo
         Fast::IntToFloat(_) | Fast::UintToFloat(_) => ob.fill(0.0),
         Fast::FloatToInt(x) | Fast::FloatToUint(x) => {
             let (xs, ex) = (v(x), e(x));
-            if lanes_where(n, |i| rules::conversion_jumps(f(xs[i]), ex[i])) & live != 0 {
+            if any_live(n, live, |i| rules::conversion_jumps(f(xs[i]), ex[i])) {
                 return Outcome::General;
             }
             ob.fill(0.0);

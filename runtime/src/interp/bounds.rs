@@ -244,11 +244,15 @@ pub fn ulp(x: f32) -> f32 {
 /// (2^105 for infinities, which are marked as non-finite anyway).
 #[inline(always)]
 fn ulp_branchless(x: f32) -> f32 {
-    let e = (x.to_bits() >> 23) & 0xff;
-    let normal = f32::from_bits(e.saturating_sub(23) << 23);
-    let sub = f32::from_bits(1u32 << (e.max(1) - 1).min(22));
-    let v = if e > 23 { normal } else { sub };
-    v * f32::from(u8::from(x != 0.0))
+    // 2^(E - 127) * 2^-23 is the spacing for biased exponents E from 1 on (a
+    // power of two times a power of two: exact, subnormal below E = 24), and
+    // the smallest subnormal is the spacing of subnormals (E = 0).
+    let spacing = (f32::from_bits(x.to_bits() & 0x7f80_0000) * f32::EPSILON).max(f32::from_bits(1));
+    if x == 0.0 {
+        0.0
+    } else {
+        spacing
+    }
 }
 
 /// Why a lane's value is no longer bounded.
@@ -402,16 +406,49 @@ fn perturb<const N: usize>(g: impl Fn([f64; N]) -> f64, x: [f64; N], e: [f64; N]
 /// (`(x + 0.2) - 0.3` as `x - 0.1`; lavapipe's NIR does).
 #[inline(always)]
 pub(super) fn add_bound(x: f32, y: f32, res: f32, ex: f32, ey: f32, sub: bool) -> f32 {
-    let y64 = if sub { -(y as f64) } else { y as f64 };
-    let inexact = (x as f64 + y64 != res as f64) | (ex > 0.0) | (ey > 0.0);
-    ex + ey + ulp_branchless(res) * f32::from(u8::from(inexact))
+    let y = if sub { -y } else { y };
+    let inexact = !sum_is_exact(x, y, res) | (ex > 0.0) | (ey > 0.0);
+    ex + ey + if inexact { ulp_branchless(res) } else { 0.0 }
+}
+
+/// Whether `s`, the f32 sum of `x` and `y`, is their exact sum: Knuth's
+/// TwoSum gives the rounding error exactly (for finite values).
+#[inline(always)]
+fn sum_is_exact(x: f32, y: f32, s: f32) -> bool {
+    let bb = s - x;
+    (x - (s - bb)) + (y - bb) == 0.0
+}
+
+/// Whether `p`, the f32 product of `x` and `y`, is their exact product (f64
+/// holds products of f32 exactly; with `FMA`, the fused `x * y - p` is the
+/// rounding error, exactly where the product is not tiny). Products below
+/// 2^-100 count as inexact either way, so both give the same answer.
+#[inline(always)]
+pub(super) fn product_is_exact<const FMA: bool>(x: f32, y: f32, p: f32) -> bool {
+    let exact = if FMA { x.mul_add(y, -p) == 0.0 } else { x as f64 * y as f64 == p as f64 };
+    x == 0.0 || y == 0.0 || exact && p.abs() >= TINY_PRODUCT
+}
+
+/// The magnitude below which a product's exactness is not tested.
+pub(super) const TINY_PRODUCT: f32 = 7.888_609e-31; // 2^-100
+
+/// [`add_bound`] where an operand is bounded (so the result's rounding counts).
+#[inline(always)]
+pub(super) fn add_bound_inexact(res: f32, ex: f32, ey: f32) -> f32 {
+    ex + ey + ulp_branchless(res)
 }
 
 /// The bound of `x * y` with value `res`, as [`add_bound`].
 #[inline(always)]
-pub(super) fn mul_bound(x: f32, y: f32, res: f32, ex: f32, ey: f32) -> f32 {
-    let inexact = (x as f64 * y as f64 != res as f64) | (ex > 0.0) | (ey > 0.0);
-    y.abs() * ex + x.abs() * ey + ex * ey + ulp_branchless(res) * f32::from(u8::from(inexact))
+pub(super) fn mul_bound<const FMA: bool>(x: f32, y: f32, res: f32, ex: f32, ey: f32) -> f32 {
+    let inexact = !product_is_exact::<FMA>(x, y, res) | (ex > 0.0) | (ey > 0.0);
+    y.abs() * ex + x.abs() * ey + ex * ey + if inexact { ulp_branchless(res) } else { 0.0 }
+}
+
+/// [`mul_bound`] where an operand is bounded (so the result's rounding counts).
+#[inline(always)]
+pub(super) fn mul_bound_inexact(x: f32, y: f32, res: f32, ex: f32, ey: f32) -> f32 {
+    y.abs() * ex + x.abs() * ey + ex * ey + ulp_branchless(res)
 }
 
 /// The bound of `x / y` with value `res`, for `y` nonzero and farther from
@@ -509,7 +546,7 @@ pub(super) fn binary(
             match op {
                 BinaryOp::Mul => {
                     for i in 0..n {
-                        ob[i] = mul_bound(f(l[i]), f(r[i]), f(out[i]), lb[i], rb[i]);
+                        ob[i] = mul_bound::<false>(f(l[i]), f(r[i]), f(out[i]), lb[i], rb[i]);
                     }
                 }
                 _ => {
@@ -693,7 +730,16 @@ pub(super) fn intrinsic(
         }
         let v: Option<f32> = match fun {
             I::Sin | I::Cos => {
-                let p = unary_f64(if fun == I::Sin { f64::sin } else { f64::cos }, x, ex).map(|p| p.min(2.0 * ex));
+                // |sin(x + d) - sin(x)| <= |d| |cos(x)| + d^2 / 2 (Taylor, with the remainder's bound), and
+                // |cos(x)| = sqrt(1 - sin(x)^2) from the value itself, within 1e-3 for libm's rounding (and
+                // the same for cos); never more than |d|.
+                let p = if ex == 0.0 {
+                    Some(0.0)
+                } else {
+                    let other = (1.0 - (r as f64) * (r as f64)).max(0.0).sqrt() + 1e-3;
+                    let (d, d2) = (ex as f64, ex as f64 * ex as f64);
+                    Some(finite_or_inf((d * other + d2 * 0.5).min(d) * (1.0 + 1e-6)))
+                };
                 let own = if x.abs() <= std::f32::consts::PI {
                     1.0 / 2048.0
                 } else if profile == Profile::Strict {
@@ -871,14 +917,23 @@ pub(super) fn intrinsic(
                     Some(0.0)
                 } else {
                     let eb = [ex as f64, e(1, i) as f64, e(2, i) as f64];
-                    let s = |[lo, hi, v]: [f64; 3]| {
-                        let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
-                        t * t * (3.0 - 2.0 * t)
-                    };
                     if e1 - e0 <= eb[0] as f32 + eb[1] as f32 {
                         None
                     } else {
-                        let p = perturb(s, [e0 as f64, e1 as f64, xx as f64], eb).map(finite_or_inf);
+                        // Interval arithmetic on t = (x - edge0) / (edge1 - edge0), through the
+                        // polynomial, which is monotone in t on [0, 1].
+                        let s = |t: f64| {
+                            let t = t.clamp(0.0, 1.0);
+                            t * t * (3.0 - 2.0 * t)
+                        };
+                        let (num, en) = (xx as f64 - e0 as f64, eb[2] + eb[0]);
+                        let (den, ed) = (e1 as f64 - e0 as f64, eb[0] + eb[1]);
+                        let corners = [(num - en) / (den - ed), (num - en) / (den + ed), (num + en) / (den - ed)];
+                        let (lo, hi) = corners.iter().fold(((num + en) / (den + ed), (num + en) / (den + ed)), |(lo, hi), c| {
+                            (lo.min(*c), hi.max(*c))
+                        });
+                        let mid = s(num / den);
+                        let p = Some(finite_or_inf((s(hi) - mid).max(mid - s(lo)) * (1.0 + 1e-9)));
                         // The division (2.5 ULP of t) moves the result by up to 1.5 per unit of t, plus 6 roundings.
                         p.map(|p| {
                             let t = ((xx - e0) / (e1 - e0)).clamp(0.0, 1.0);

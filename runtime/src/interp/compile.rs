@@ -77,6 +77,8 @@ pub(super) struct Compiled {
 pub(super) enum BoundPlan {
     /// A literal, constant or zero value: exact, and a compile-time constant.
     Constant,
+    /// A parameter: exact (the host's value on both sides), and not a constant.
+    Uniform,
     /// A value that holds no float, computed by an operation that cannot leave
     /// the bounded state (integer and boolean arithmetic, an integer array's
     /// element): exact, constant where all its operands are.
@@ -110,6 +112,7 @@ fn bound_plans(module: &Module, f: &tir::Function) -> Vec<BoundPlan> {
             let float_in = |o: &ExprId| holds_float(module, f.expr_type(*o));
             match x {
                 Expr::Literal(_) | Expr::Const(_) | Expr::ZeroValue(_) => BoundPlan::Constant,
+                Expr::Uniform(_) => BoundPlan::Uniform,
                 Expr::Swizzle { .. } | Expr::Splat { .. } | Expr::Compose { .. }
                     if holds_float(module, f.expr_type(e)) =>
                 {

@@ -81,7 +81,7 @@ fn gather_avx2(out: &mut [u32], idx: &[u32], table: &[u32], signed: bool) {
 
 /// Runs an instruction with a fast form; `AVX2` when called from code compiled for it.
 #[inline(always)]
-fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
+pub(super) fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], inst: &Inst) {
     let n = inst.words as usize * LANES;
     let (out, regs) = Regs::split(words, inst.dst, inst.words);
     let g = |off: u32| regs.get(off, n);

@@ -6,7 +6,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::bounds::{self, Marks, Profile, Why};
-use super::bound_lanes::{fast_bounds, Outcome};
+use super::bound_lanes::{fast_bounded, Lanes, Outcome};
 use super::compile::{BoundPlan, Code, Fast, Inst};
 use super::lanes::run_fast;
 use super::semantics::{b, binary, clamp_index, convert, f, index_info, intrinsic, scalar_of, texture_op};
@@ -34,6 +34,7 @@ pub(super) struct Machine<'p, 'm> {
 }
 
 /// Per-batch state of the bounded mode.
+#[derive(Debug)]
 pub(super) struct BoundState {
     pub(super) profile: Profile,
     /// The lanes the statement being run is live for: only those are marked.
@@ -47,11 +48,15 @@ pub(super) struct BoundState {
     pub(super) inputs: Vec<Vec<[f32; LANES]>>,
     /// Frame bound buffers of finished calls.
     pub(super) pool: Vec<Vec<f32>>,
+    /// Reused constness buffers of finished frames.
+    pub(super) const_pool: Vec<Vec<bool>>,
     pub(super) scratch: Vec<f32>,
     /// The constness of the last call's result words.
     pub(super) ret_consts: Vec<bool>,
     /// A lane whose every operation is printed to standard error (`PATINA_TRACE_PIXEL`, a developer's aid).
     pub(super) trace: Option<usize>,
+    /// How lane loops run.
+    pub(super) lanes: Lanes,
     /// Buffers reused by every instruction: the marks and the result's constness.
     marks: Marks,
     const_buf: Vec<bool>,
@@ -67,12 +72,26 @@ impl BoundState {
             detail: [[f32::NAN; 4]; LANES],
             inputs,
             pool: Vec::new(),
+            const_pool: Vec::new(),
             scratch: Vec::new(),
             ret_consts: Vec::new(),
             trace: None,
+            lanes: Lanes::detect(),
             marks: Marks::default(),
             const_buf: Vec::new(),
         }
+    }
+
+    /// Ready for another batch, keeping the buffers.
+    pub(super) fn reset(&mut self, profile: Profile, inputs: Vec<Vec<[f32; LANES]>>) {
+        self.profile = profile;
+        self.live = u64::MAX;
+        self.out = 0;
+        self.first = [None; LANES];
+        self.detail = [[f32::NAN; 4]; LANES];
+        self.inputs = inputs;
+        self.trace = None;
+        self.lanes = Lanes::detect();
     }
 
     fn take(&mut self, fid: FunctionId, e: ExprId, marks: &Marks, operands: &dyn Fn(usize) -> [f32; 4]) {
@@ -183,16 +202,20 @@ impl Machine<'_, '_> {
         if buf.len() < need {
             buf.resize(need, 0);
         }
-        let bounds = match self.bounds.as_mut() {
+        // Bounds and constness, like the registers, are written before they are read.
+        let (bounds, consts) = match self.bounds.as_mut() {
             Some(st) => {
                 let mut b = st.pool.pop().unwrap_or_default();
-                b.clear();
-                b.resize(need, 0.0);
-                b
+                if b.len() < need {
+                    b.resize(need, 0.0);
+                }
+                let mut c = st.const_pool.pop().unwrap_or_default();
+                c.clear();
+                c.resize(comp.total_words + ret_words as usize, false);
+                (b, c)
             }
-            None => Vec::new(),
+            None => (Vec::new(), Vec::new()),
         };
-        let consts = if bounds.is_empty() { Vec::new() } else { vec![false; comp.total_words + ret_words as usize] };
         let mut frame = Frame {
             words: buf,
             bounds,
@@ -222,14 +245,15 @@ impl Machine<'_, '_> {
         if frame.bounded() {
             out_bounds.copy_from_slice(frame.bound_slice(frame.ret_slot));
             let (r, n) = (frame.ret_slot.0 as usize, frame.ret_slot.1 as usize);
-            let ret_consts = frame.consts[r..r + n].iter().map(|c| *c && frame.ret_written).collect();
             if let Some(st) = self.bounds.as_mut() {
-                st.ret_consts = ret_consts;
+                st.ret_consts.clear();
+                st.ret_consts.extend(frame.consts[r..r + n].iter().map(|c| *c && frame.ret_written));
             }
         }
         self.pool.push(frame.words);
         if let Some(st) = self.bounds.as_mut() {
             st.pool.push(frame.bounds);
+            st.const_pool.push(frame.consts);
         }
         result.map(|_| ())
     }
@@ -242,12 +266,11 @@ impl Machine<'_, '_> {
         if frame.bounded() {
             // One instruction at a time, each followed by its bounds (a later one of a
             // run may reuse an operand's register); values still take the fast loops.
-            for (k, inst) in code.iter().enumerate() {
+            for inst in code {
                 if inst.fast_run == 0 {
                     self.general(fid, frame, inst)?;
                 } else {
-                    run_fast(&self.program.consts, &mut frame.words, &code[k..=k]);
-                    self.bound(fid, frame, inst);
+                    self.fast_bounded(fid, frame, inst);
                 }
             }
             return Ok(());
@@ -285,9 +308,7 @@ impl Machine<'_, '_> {
         }
         for (d, s) in dst.chunks_mut(LANES).zip(src.chunks(LANES)) {
             for l in 0..LANES {
-                if mask >> l & 1 == 1 {
-                    d[l] = s[l];
-                }
+                d[l] = if mask >> l & 1 == 1 { s[l] } else { d[l] };
             }
         }
     }
@@ -303,11 +324,13 @@ impl Machine<'_, '_> {
     }
 
     fn masked_copy_bounds(dst: &mut [f32], src: &[f32], mask: u64) {
+        if mask == u64::MAX {
+            dst.copy_from_slice(src);
+            return;
+        }
         for (d, s) in dst.chunks_mut(LANES).zip(src.chunks(LANES)) {
             for l in 0..LANES {
-                if mask >> l & 1 == 1 {
-                    d[l] = s[l];
-                }
+                d[l] = if mask >> l & 1 == 1 { s[l] } else { d[l] };
             }
         }
     }
@@ -737,20 +760,29 @@ pub(super) fn input_index(b: BuiltinInput) -> usize {
 }
 
 impl Machine<'_, '_> {
-    /// The bounds of instruction `inst`'s result, from its operands' bounds, in
-    /// the bounded mode; marks the lanes it takes out of the bounded state.
-    fn bound(&mut self, fid: FunctionId, frame: &mut Frame, inst: &Inst) {
-        let module = self.program.module;
-        let func = &self.program.ir[fid.index()];
+    /// A fast instruction in the bounded mode: its value, then its bounds.
+    #[inline]
+    fn fast_bounded(&mut self, fid: FunctionId, frame: &mut Frame, inst: &Inst) {
         let comp = &self.program.functions[fid.index()];
-        let Some(st) = self.bounds.as_mut() else { return };
-        let e = inst.expr;
-        let plan = if st.trace.is_some() { BoundPlan::General } else { comp.plans[e.index()] };
-        let live = st.live;
+        let Some(st) = self.bounds.as_mut() else {
+            run_fast(&self.program.consts, &mut frame.words, std::slice::from_ref(inst));
+            return;
+        };
+        let plan = if st.trace.is_some() { BoundPlan::General } else { comp.plans[inst.expr.index()] };
         if let BoundPlan::Lanes { .. } | BoundPlan::Move = plan {
             let finite = matches!(plan, BoundPlan::Lanes { finite: true });
-            let profile = st.profile;
-            if fast_bounds(&frame.words, &mut frame.bounds, inst, live, finite, profile) == Outcome::Done {
+            let (live, profile) = (st.live, st.profile);
+            let outcome = fast_bounded(
+                st.lanes,
+                &self.program.consts,
+                &mut frame.words,
+                &mut frame.bounds,
+                inst,
+                live,
+                finite,
+                profile,
+            );
+            if outcome == Outcome::Done {
                 let (d, n) = (inst.dst as usize, inst.words as usize);
                 let c = &mut frame.consts;
                 match inst.fast {
@@ -775,20 +807,53 @@ impl Machine<'_, '_> {
                         c[d..d + n].fill(all);
                     }
                 }
-                return;
+            } else {
+                self.bound_general(fid, frame, inst);
             }
+            return;
         }
-        if let BoundPlan::Constant | BoundPlan::Exact = plan {
+        run_fast(&self.program.consts, &mut frame.words, std::slice::from_ref(inst));
+        if !Self::bound_exact(comp, frame, inst, plan) {
+            self.bound_general(fid, frame, inst);
+        }
+    }
+
+    /// The bounds and constness of an exact value; false for another plan.
+    #[inline]
+    fn bound_exact(comp: &super::compile::Compiled, frame: &mut Frame, inst: &Inst, plan: BoundPlan) -> bool {
+        if let BoundPlan::Constant | BoundPlan::Uniform | BoundPlan::Exact = plan {
             // Exact values: no bound, and constant as the general rule below decides.
             let (d, n) = (inst.dst as usize, inst.words as usize);
             frame.bounds[d * LANES..(d + n) * LANES].fill(0.0);
             let c = plan == BoundPlan::Constant
-                || comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize]
+                || plan == BoundPlan::Exact && comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize]
                     .iter()
                     .all(|&(o, len)| frame.consts.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c)));
             frame.consts[d..d + n].fill(c);
-            return;
+            return true;
         }
+        false
+    }
+
+    /// The bounds of instruction `inst`'s result, from its operands' bounds, in
+    /// the bounded mode; marks the lanes it takes out of the bounded state.
+    fn bound(&mut self, fid: FunctionId, frame: &mut Frame, inst: &Inst) {
+        let comp = &self.program.functions[fid.index()];
+        let Some(st) = self.bounds.as_ref() else { return };
+        let plan = if st.trace.is_some() { BoundPlan::General } else { comp.plans[inst.expr.index()] };
+        if !Self::bound_exact(comp, frame, inst, plan) {
+            self.bound_general(fid, frame, inst);
+        }
+    }
+
+    /// The general rules of [`Machine::bound`].
+    #[inline(never)]
+    fn bound_general(&mut self, fid: FunctionId, frame: &mut Frame, inst: &Inst) {
+        let module = self.program.module;
+        let func = &self.program.ir[fid.index()];
+        let comp = &self.program.functions[fid.index()];
+        let Some(st) = self.bounds.as_mut() else { return };
+        let e = inst.expr;
         let ty = func.expr_type(e);
         let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         let fw = &frame.words;

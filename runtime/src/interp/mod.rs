@@ -221,6 +221,8 @@ pub fn uniform_words(module: &Module, entry: usize, overrides: &[(usize, ConstVa
 pub struct Workspace {
     pool: Vec<Vec<u32>>,
     scratch: Vec<u32>,
+    /// The bounded mode's state and buffers, once it has run.
+    bounds: Option<Box<machine::BoundState>>,
 }
 
 /// Evaluates entry point `entry` for one batch: returns `words(output) * LANES` words.
@@ -275,10 +277,17 @@ pub fn eval_batch_bounded(
     input_bounds: InputBounds,
     profile: bounds::Profile,
     budget: u64,
+    ws: &mut Workspace,
 ) -> Result<BoundedBatch, EvalError> {
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
-    let mut state = machine::BoundState::new(profile, input_bounds);
+    let mut state = match ws.bounds.take() {
+        Some(mut st) => {
+            st.reset(profile, input_bounds);
+            st
+        }
+        None => Box::new(machine::BoundState::new(profile, input_bounds)),
+    };
     state.trace = trace_lane(inputs);
     let mut m = Machine {
         program,
@@ -287,14 +296,19 @@ pub fn eval_batch_bounded(
         textures,
         steps: 0,
         budget,
-        pool: Vec::new(),
-        scratch: Vec::new(),
-        bounds: Some(Box::new(state)),
+        pool: std::mem::take(&mut ws.pool),
+        scratch: std::mem::take(&mut ws.scratch),
+        bounds: Some(state),
     };
     let n = words(module, program.ir[ep.function.index()].ret) as usize * LANES;
     let (mut out, mut out_b) = (vec![0u32; n], vec![0.0f32; n]);
-    m.call(ep.function, None, &mut out, &mut out_b, u64::MAX)?;
-    let (first, detail) = m.bounds.map(|st| (st.first, st.detail)).unwrap_or(([None; LANES], [[0.0; 4]; LANES]));
+    let r = m.call(ep.function, None, &mut out, &mut out_b, u64::MAX);
+    ws.pool = m.pool;
+    ws.scratch = m.scratch;
+    let st = m.bounds;
+    let (first, detail) = st.as_ref().map_or(([None; LANES], [[0.0; 4]; LANES]), |st| (st.first, st.detail));
+    ws.bounds = st;
+    r?;
     Ok(BoundedBatch { words: out, bounds: out_b, first, detail })
 }
 
