@@ -69,7 +69,8 @@ fn bounded_values_are_the_interpreters_bit_for_bit() {
 }
 
 /// The lane loops of the bounded mode apply the general rules' formulas: the
-/// same bounds, states and causes with them and without.
+/// same states and causes with them and without, and the same bounds at every
+/// stable pixel.
 #[test]
 fn bound_lanes_agree_with_the_general_rules() {
     let mut failures = Vec::new();
@@ -81,8 +82,16 @@ fn bound_lanes_agree_with_the_general_rules() {
             let general = program.render_bounded(&r, Profile::Practical);
             patina_runtime::set_bound_lanes(true);
             let general = general.unwrap();
-            let bits = |b: &[[f32; 4]]| b.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-            if bits(&fast.bounds) != bits(&general.bounds) {
+            // Bounds mean something where a pixel is stable (elsewhere a lane's bound may be anything).
+            let bits = |b: &patina_runtime::BoundedImage| {
+                b.bounds
+                    .iter()
+                    .zip(&b.states)
+                    .filter(|(_, s)| **s == PixelState::Stable)
+                    .flat_map(|(x, _)| x.map(f32::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            if bits(&fast) != bits(&general) {
                 failures.push(format!("{label}: bounds differ"));
             }
             if fast.states != general.states || format!("{:?}", fast.causes) != format!("{:?}", general.causes) {

@@ -184,7 +184,7 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     check_size(r).map_err(Error::Request)?;
     let ep = module.entry_points.get(r.entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
     let textures = bound_textures(module, r.entry, &r.textures).map_err(Error::Parameter)?;
-    let program = Program::uninlined(module);
+    let program = Program::bounded(module);
     let uniforms = interp::uniform_words(module, r.entry, &r.overrides);
     let out_words = interp::words(module, ep.output) as usize;
     let (w, h, d) = (r.width, r.height, r.depth);
@@ -267,8 +267,10 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     let causes: Vec<Cause> = keys
         .iter()
         .map(|((fid, expr, why), (count, first))| {
-            let func = &program.function(*fid as usize);
-            let span = func.exprs.span(patina_compiler::tir::ExprId::from_index(*expr as usize));
+            let e = patina_compiler::tir::ExprId::from_index(*expr as usize);
+            // The span is where the expression is written, in the file of the function it was written in.
+            let span = program.function(*fid as usize).exprs.span(e);
+            let func = &module.functions[program.origin(*fid as usize, e)];
             let (x, y, z) = (*first as u32 % w, (*first as u32 / w) % h, *first as u32 / (w * h));
             Cause {
                 file: func.file,

@@ -82,6 +82,14 @@ struct Builder<'a> {
     exprs: Arena<Expr>,
     types: Vec<patina_compiler::tir::TypeId>,
     done: &'a [Option<Function>],
+    /// Per rebuilt function, per expression: the function it was written in.
+    done_origins: &'a [Option<Vec<FunctionId>>],
+    /// Per built expression: the function it was written in.
+    origins: Vec<FunctionId>,
+    /// The function being rebuilt.
+    me: FunctionId,
+    /// The inlined callees whose expressions are being copied, innermost last.
+    copying: Vec<FunctionId>,
     inline: &'a [bool],
     /// Per expression: whether it depends only on literals, constants, parameters and built-in inputs.
     invariant: Vec<bool>,
@@ -110,6 +118,11 @@ impl Builder<'_> {
         let id = self.exprs.append(e, src.exprs.span(at));
         self.types.push(ty);
         self.invariant.push(invariant);
+        let origin = match self.copying.last() {
+            None => self.me,
+            Some(c) => self.done_origins[c.index()].as_ref().and_then(|o| o.get(at.index()).copied()).unwrap_or(*c),
+        };
+        self.origins.push(origin);
         if let Some(k) = key {
             self.interned.insert(k, id);
         }
@@ -203,6 +216,7 @@ impl Builder<'_> {
         let id = self.exprs.append(e, span);
         self.types.push(ty);
         self.invariant.push(true);
+        self.origins.push(self.copying.last().copied().unwrap_or(self.me));
         self.interned.insert(key, id);
         id
     }
@@ -257,6 +271,13 @@ impl Builder<'_> {
 
     /// The expression a straight-line callee returns, built in this arena.
     fn splice(&mut self, callee: FunctionId, args: &[ExprId]) -> ExprId {
+        self.copying.push(callee);
+        let r = self.splice_body(callee, args);
+        self.copying.pop();
+        r
+    }
+
+    fn splice_body(&mut self, callee: FunctionId, args: &[ExprId]) -> ExprId {
         let done = self.done;
         let Some(f) = done[callee.index()].as_ref() else {
             return args.first().copied().unwrap_or_else(|| ExprId::from_index(0));
@@ -357,8 +378,16 @@ impl Builder<'_> {
     }
 }
 
+/// The functions of a module with calls to straight-line functions inlined.
+pub struct Inlined {
+    pub functions: Vec<Function>,
+    /// Per function, per expression: the function of the module it was written
+    /// in (whose file its span is in).
+    pub origins: Vec<Vec<FunctionId>>,
+}
+
 /// Every function of `module`, rebuilt with calls to straight-line functions inlined.
-pub fn inline_module(module: &Module) -> Vec<Function> {
+pub fn inline_module(module: &Module) -> Inlined {
     let n = module.functions.len();
     let inline: Vec<bool> = module.functions.iter().map(|(_, f)| straight_line(f)).collect();
     // Callees before callers: the call graph has no cycles.
@@ -385,12 +414,17 @@ pub fn inline_module(module: &Module) -> Vec<Function> {
         }
     }
     let mut done: Vec<Option<Function>> = (0..n).map(|_| None).collect();
+    let mut done_origins: Vec<Option<Vec<FunctionId>>> = (0..n).map(|_| None).collect();
     for f in order {
         let src = &module.functions[FunctionId::from_index(f)];
         let mut b = Builder {
             exprs: Arena::new(),
             types: Vec::new(),
             done: &done,
+            done_origins: &done_origins,
+            origins: Vec::new(),
+            me: FunctionId::from_index(f),
+            copying: Vec::new(),
             inline: &inline,
             invariant: Vec::new(),
             params: src.params.clone(),
@@ -398,11 +432,26 @@ pub fn inline_module(module: &Module) -> Vec<Function> {
         };
         let mut memo = HashMap::new();
         let body = b.block(src, &src.body, &mut memo, &HashMap::new());
+        let origins = b.origins;
         let rebuilt = Function { exprs: b.exprs, expr_types: b.types, body, ..src.clone() };
         done[f] = Some(rebuilt);
+        done_origins[f] = Some(origins);
     }
-    done.into_iter()
+    let (functions, origins) = done
+        .into_iter()
+        .zip(done_origins)
         .enumerate()
-        .map(|(i, f)| f.unwrap_or_else(|| module.functions[FunctionId::from_index(i)].clone()))
-        .collect()
+        .map(|(i, (f, o))| {
+            let id = FunctionId::from_index(i);
+            match (f, o) {
+                (Some(f), Some(o)) => (f, o),
+                _ => {
+                    let f = module.functions[id].clone();
+                    let o = vec![id; f.exprs.len()];
+                    (f, o)
+                }
+            }
+        })
+        .unzip();
+    Inlined { functions, origins }
 }

@@ -111,15 +111,17 @@ fn fast_bounded_avx2(
         let v = |off: u32| &words[off as usize * LANES..off as usize * LANES + n];
         let (x, y, ex, ey) = (v(l), v(r), regs.get(l, n), regs.get(r, n));
         let out = &words[at..at + n];
-        let op = match inst.fast {
-            Fast::FAdd(..) => Arith::Add,
-            Fast::FSub(..) => Arith::Sub,
-            _ => Arith::Mul,
-        };
         // SAFETY: this function runs only where the CPU has AVX2 and FMA.
         #[allow(unsafe_code)]
-        let not_finite = unsafe { avx2::arith_bounds(op, x, y, out, ex, ey, ob) };
-        return if finite && not_finite & live != 0 { Outcome::General } else { Outcome::Done };
+        let not_finite = unsafe {
+            match inst.fast {
+                Fast::FAdd(..) => avx2::arith_bounds::<{ Arith::Add as u8 }>(x, y, out, ex, ey, ob),
+                Fast::FSub(..) => avx2::arith_bounds::<{ Arith::Sub as u8 }>(x, y, out, ex, ey, ob),
+                _ => avx2::arith_bounds::<{ Arith::Mul as u8 }>(x, y, out, ex, ey, ob),
+            }
+        };
+        let (value, bound) = not_finite;
+        return if (finite && value & live != 0) || bound & live != 0 { Outcome::General } else { Outcome::Done };
     }
     kernel::<true>(words, bounds, inst, live, finite, profile)
 }
@@ -140,39 +142,40 @@ mod avx2 {
     use super::{Arith, LANES};
     use std::arch::x86_64::*;
 
-    /// Writes the bounds of `x op y` (value `p`) into `ob`; returns the lanes
-    /// (bit `l` for lane `l`) whose value is not finite. All slices have the
+    /// Writes the bounds of `x OP y` (`OP` an [`Arith`] as a number; value `p`) into `ob`; returns the lanes
+    /// (bit `l` for lane `l`) whose value is not finite, and those whose bound is not. All slices have the
     /// same length, a multiple of the lanes.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn arith_bounds(
-        op: Arith,
+    pub(super) unsafe fn arith_bounds<const OP: u8>(
         x: &[u32],
         y: &[u32],
         p: &[u32],
         ex: &[f32],
         ey: &[f32],
         ob: &mut [f32],
-    ) -> u64 {
+    ) -> (u64, u64) {
+        let op = [Arith::Add, Arith::Sub, Arith::Mul][OP as usize];
         let n = ob.len();
-        assert!(x.len() == n && y.len() == n && p.len() == n && ex.len() == n && ey.len() == n && n % LANES == 0);
+        assert!(
+            x.len() == n && y.len() == n && p.len() == n && ex.len() == n && ey.len() == n && n.is_multiple_of(LANES)
+        );
         let zero = _mm256_setzero_ps();
         let sign = _mm256_set1_ps(-0.0);
         let exponent = _mm256_castsi256_ps(_mm256_set1_epi32(0x7f80_0000));
         let epsilon = _mm256_set1_ps(f32::EPSILON);
         let smallest = _mm256_castsi256_ps(_mm256_set1_epi32(1));
         let tiny = _mm256_set1_ps(super::rules::TINY_PRODUCT);
-        let mut not_finite = 0u64;
+        let (mut value_not_finite, mut bound_not_finite) = (0u64, 0u64);
         let mut i = 0;
         while i < n {
             // SAFETY: `i + 8 <= n`, the length of every slice.
             let ld = |s: &[u32]| unsafe { _mm256_loadu_ps(s.as_ptr().add(i).cast::<f32>()) };
             let (xv, yv, pv) = (ld(x), ld(y), ld(p));
             let (exv, eyv) = unsafe { (_mm256_loadu_ps(ex.as_ptr().add(i)), _mm256_loadu_ps(ey.as_ptr().add(i))) };
-            // ulp_branchless(p).
+            // ulp(p).
             let spacing = _mm256_max_ps(_mm256_mul_ps(_mm256_and_ps(pv, exponent), epsilon), smallest);
             let ulp = _mm256_andnot_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(pv, zero), spacing);
-            let bounded =
-                _mm256_or_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(exv, zero), _mm256_cmp_ps::<_CMP_GT_OQ>(eyv, zero));
+            let bounded = _mm256_or_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(exv, zero), _mm256_cmp_ps::<_CMP_GT_OQ>(eyv, zero));
             let (prop, exact) = match op {
                 Arith::Add | Arith::Sub => {
                     let yv = if op == Arith::Sub { _mm256_xor_ps(yv, sign) } else { yv };
@@ -199,17 +202,25 @@ mod avx2 {
                 }
             };
             // inexact = !exact | bounded: the rounding counts.
-            let own = _mm256_and_ps(ulp, _mm256_or_ps(_mm256_andnot_ps(exact, _mm256_castsi256_ps(_mm256_set1_epi32(-1))), bounded));
+            let own = _mm256_and_ps(
+                ulp,
+                _mm256_or_ps(_mm256_andnot_ps(exact, _mm256_castsi256_ps(_mm256_set1_epi32(-1))), bounded),
+            );
             // SAFETY: as the loads.
-            unsafe { _mm256_storeu_ps(ob.as_mut_ptr().add(i), _mm256_add_ps(prop, own)) };
-            let inf = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
-                _mm256_castps_si256(_mm256_and_ps(pv, exponent)),
-                _mm256_castps_si256(exponent),
-            ));
-            not_finite |= (_mm256_movemask_ps(inf) as u32 as u64) << (i % LANES);
+            let bound = _mm256_add_ps(prop, own);
+            unsafe { _mm256_storeu_ps(ob.as_mut_ptr().add(i), bound) };
+            let inf = |v: __m256| {
+                _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                    _mm256_castps_si256(_mm256_and_ps(v, exponent)),
+                    _mm256_castps_si256(exponent),
+                ))
+            };
+            let shift = i % LANES;
+            value_not_finite |= u64::from(_mm256_movemask_ps(inf(pv)) as u32) << shift;
+            bound_not_finite |= u64::from(_mm256_movemask_ps(inf(bound)) as u32) << shift;
             i += 8;
         }
-        not_finite
+        (value_not_finite, bound_not_finite)
     }
 }
 
@@ -245,7 +256,14 @@ fn all_bounded(ex: &[f32], ey: &[f32]) -> bool {
 }
 
 #[inline(always)]
-fn kernel<const FMA: bool>(words: &[u32], bounds: &mut [f32], inst: &Inst, live: u64, finite: bool, profile: Profile) -> Outcome {
+fn kernel<const FMA: bool>(
+    words: &[u32],
+    bounds: &mut [f32],
+    inst: &Inst,
+    live: u64,
+    finite: bool,
+    profile: Profile,
+) -> Outcome {
     let n = inst.words as usize * LANES;
     let at = inst.dst as usize * LANES;
     let out = &words[at..at + n];
@@ -285,8 +303,7 @@ fn kernel<const FMA: bool>(words: &[u32], bounds: &mut [f32], inst: &Inst, live:
         }
         Fast::FDiv(l, r) => {
             let (x, y, ex, ey) = (v(l), v(r), e(l), e(r));
-            if any_live(n, live, |i| f(y[i]) == 0.0 || (ex[i] > 0.0 || ey[i] > 0.0) && f(y[i]).abs() <= ey[i])
-            {
+            if any_live(n, live, |i| f(y[i]) == 0.0 || (ex[i] > 0.0 || ey[i] > 0.0) && f(y[i]).abs() <= ey[i]) {
                 return Outcome::General;
             }
             for i in 0..n {
@@ -387,6 +404,23 @@ fn kernel<const FMA: bool>(words: &[u32], bounds: &mut [f32], inst: &Inst, live:
             ob[3 * LANES..].copy_from_slice(regs.get(d, LANES));
         }
         _ => return Outcome::General,
+    }
+    // A new bound that is not finite takes the lane out (the general rules name it).
+    // Moves, selections and exact results keep or zero their operands' bounds, which were checked.
+    let formula = matches!(
+        inst.fast,
+        Fast::FAdd(..)
+            | Fast::FSub(..)
+            | Fast::FMul(..)
+            | Fast::FDiv(..)
+            | Fast::Mix(..)
+            | Fast::Fract(..)
+            | Fast::FMin(..)
+            | Fast::FMax(..)
+            | Fast::FClamp(..)
+    );
+    if formula && any_live(n, live, |i| !ob[i].is_finite()) {
+        return Outcome::General;
     }
     Outcome::Done
 }

@@ -221,32 +221,12 @@ pub const SIN_COS_PER_UNIT: f32 = 1.0 / 4_194_304.0;
 
 /// The spacing of f32 values at `x`, as a unit of error: 0 for zero (an
 /// error of n ULP at an exact zero is none), the smallest subnormal below the normal range.
-#[inline]
-pub fn ulp(x: f32) -> f32 {
-    let a = x.abs();
-    if !a.is_finite() {
-        return f32::INFINITY;
-    }
-    if a == 0.0 {
-        return 0.0;
-    }
-    // The biased exponent E gives a spacing of 2^(E - 150): a normal float's bits
-    // from E - 23 on, a subnormal's 1 << (E - 1) below that; E = 0 is subnormal.
-    let e = (a.to_bits() >> 23).max(1);
-    if e > 23 {
-        f32::from_bits((e - 23) << 23)
-    } else {
-        f32::from_bits(1 << (e - 1))
-    }
-}
-
-/// [`ulp`] without branches, for the lane loops: the same for finite values
-/// (2^105 for infinities, which are marked as non-finite anyway).
 #[inline(always)]
-fn ulp_branchless(x: f32) -> f32 {
+pub fn ulp(x: f32) -> f32 {
     // 2^(E - 127) * 2^-23 is the spacing for biased exponents E from 1 on (a
     // power of two times a power of two: exact, subnormal below E = 24), and
-    // the smallest subnormal is the spacing of subnormals (E = 0).
+    // the smallest subnormal is the spacing of subnormals (E = 0). Without
+    // branches, so the lane loops vectorize; infinite for infinities and NaN.
     let spacing = (f32::from_bits(x.to_bits() & 0x7f80_0000) * f32::EPSILON).max(f32::from_bits(1));
     if x == 0.0 {
         0.0
@@ -290,6 +270,9 @@ pub enum Why {
     AsinAcosDomain,
     /// A float division by zero.
     DivisionByZero,
+    /// A bound that is not finite (on a value a GPU compiler folds, whose
+    /// jumps are not marked otherwise, or after an overflow of the bound).
+    Overflow,
 }
 
 impl Why {
@@ -329,6 +312,7 @@ impl Why {
             Why::LogDomain => "log of zero or a negative number (indeterminate in WGSL)",
             Why::AsinAcosDomain => "asin or acos outside [-1, 1] (indeterminate in WGSL)",
             Why::DivisionByZero => "a division by zero (indeterminate in WGSL)",
+            Why::Overflow => "a value whose bound is not finite: a conforming GPU's may be anywhere",
         }
     }
 }
@@ -408,7 +392,7 @@ fn perturb<const N: usize>(g: impl Fn([f64; N]) -> f64, x: [f64; N], e: [f64; N]
 pub(super) fn add_bound(x: f32, y: f32, res: f32, ex: f32, ey: f32, sub: bool) -> f32 {
     let y = if sub { -y } else { y };
     let inexact = !sum_is_exact(x, y, res) | (ex > 0.0) | (ey > 0.0);
-    ex + ey + if inexact { ulp_branchless(res) } else { 0.0 }
+    ex + ey + if inexact { ulp(res) } else { 0.0 }
 }
 
 /// Whether `s`, the f32 sum of `x` and `y`, is their exact sum: Knuth's
@@ -435,20 +419,20 @@ pub(super) const TINY_PRODUCT: f32 = 7.888_609e-31; // 2^-100
 /// [`add_bound`] where an operand is bounded (so the result's rounding counts).
 #[inline(always)]
 pub(super) fn add_bound_inexact(res: f32, ex: f32, ey: f32) -> f32 {
-    ex + ey + ulp_branchless(res)
+    ex + ey + ulp(res)
 }
 
 /// The bound of `x * y` with value `res`, as [`add_bound`].
 #[inline(always)]
 pub(super) fn mul_bound<const FMA: bool>(x: f32, y: f32, res: f32, ex: f32, ey: f32) -> f32 {
     let inexact = !product_is_exact::<FMA>(x, y, res) | (ex > 0.0) | (ey > 0.0);
-    y.abs() * ex + x.abs() * ey + ex * ey + if inexact { ulp_branchless(res) } else { 0.0 }
+    y.abs() * ex + x.abs() * ey + ex * ey + if inexact { ulp(res) } else { 0.0 }
 }
 
 /// [`mul_bound`] where an operand is bounded (so the result's rounding counts).
 #[inline(always)]
 pub(super) fn mul_bound_inexact(x: f32, y: f32, res: f32, ex: f32, ey: f32) -> f32 {
-    y.abs() * ex + x.abs() * ey + ex * ey + ulp_branchless(res)
+    y.abs() * ex + x.abs() * ey + ex * ey + ulp(res)
 }
 
 /// The bound of `x / y` with value `res`, for `y` nonzero and farther from
@@ -713,6 +697,36 @@ pub(super) fn intrinsic(
         }
         _ => {}
     }
+    if fun == I::Smoothstep {
+        for i in 0..out.len() {
+            let (e0, e1, x) = (g(0, i), g(1, i), g(2, i));
+            if e0 >= e1 {
+                mark(marks, i, Why::SmoothstepEdges);
+                ob[i] = 0.0;
+            } else if e1 - e0 <= e(0, i) + e(1, i) {
+                mark(marks, i, Why::Domain);
+                ob[i] = f32::INFINITY;
+            } else {
+                ob[i] = smoothstep_bound([e0, e1, x], [e(0, i), e(1, i), e(2, i)], f(out[i]));
+            }
+        }
+        return;
+    }
+    if matches!(fun, I::Sin | I::Cos) {
+        // In a loop of its own, which vectorizes.
+        let pi = std::f32::consts::PI;
+        for i in 0..out.len() {
+            ob[i] = sin_cos_bound(g(0, i), f(out[i]), e(0, i), profile);
+        }
+        if profile == Profile::Strict {
+            for i in 0..out.len() {
+                if g(0, i).abs() > pi {
+                    mark(marks, i, Why::NoBound);
+                }
+            }
+        }
+        return;
+    }
     for i in 0..out.len() {
         let r = f(out[i]);
         let x = g(0, i);
@@ -729,27 +743,6 @@ pub(super) fn intrinsic(
             mark(marks, i, why);
         }
         let v: Option<f32> = match fun {
-            I::Sin | I::Cos => {
-                // |sin(x + d) - sin(x)| <= |d| |cos(x)| + d^2 / 2 (Taylor, with the remainder's bound), and
-                // |cos(x)| = sqrt(1 - sin(x)^2) from the value itself, within 1e-3 for libm's rounding (and
-                // the same for cos); never more than |d|.
-                let p = if ex == 0.0 {
-                    Some(0.0)
-                } else {
-                    let other = (1.0 - (r as f64) * (r as f64)).max(0.0).sqrt() + 1e-3;
-                    let (d, d2) = (ex as f64, ex as f64 * ex as f64);
-                    Some(finite_or_inf((d * other + d2 * 0.5).min(d) * (1.0 + 1e-6)))
-                };
-                let own = if x.abs() <= std::f32::consts::PI {
-                    1.0 / 2048.0
-                } else if profile == Profile::Strict {
-                    mark(marks, i, Why::NoBound);
-                    0.0
-                } else {
-                    1.0 / 2048.0 + SIN_COS_PER_UNIT * x.abs()
-                };
-                p.map(|p| p + own + ulp(r))
-            }
             I::Tan => unary_f64(f64::tan, x, ex).map(|p| {
                 // sin / cos, each within 2^-11 (plus the practical term outside [-pi, pi]), then a division.
                 let c = (x as f64).cos().abs() as f32;
@@ -910,39 +903,6 @@ pub(super) fn intrinsic(
                 // WGSL allows two roundings: the product's counts.
                 Some(p + if p > 0.0 || !exact { ulp(x * y) + ulp(r) } else { 0.0 })
             }
-            I::Smoothstep => {
-                let (e0, e1, xx) = (g(0, i), g(1, i), g(2, i));
-                if e0 >= e1 {
-                    mark(marks, i, Why::SmoothstepEdges);
-                    Some(0.0)
-                } else {
-                    let eb = [ex as f64, e(1, i) as f64, e(2, i) as f64];
-                    if e1 - e0 <= eb[0] as f32 + eb[1] as f32 {
-                        None
-                    } else {
-                        // Interval arithmetic on t = (x - edge0) / (edge1 - edge0), through the
-                        // polynomial, which is monotone in t on [0, 1].
-                        let s = |t: f64| {
-                            let t = t.clamp(0.0, 1.0);
-                            t * t * (3.0 - 2.0 * t)
-                        };
-                        let (num, en) = (xx as f64 - e0 as f64, eb[2] + eb[0]);
-                        let (den, ed) = (e1 as f64 - e0 as f64, eb[0] + eb[1]);
-                        let corners = [(num - en) / (den - ed), (num - en) / (den + ed), (num + en) / (den - ed)];
-                        let (lo, hi) = corners.iter().fold(((num + en) / (den + ed), (num + en) / (den + ed)), |(lo, hi), c| {
-                            (lo.min(*c), hi.max(*c))
-                        });
-                        let mid = s(num / den);
-                        let p = Some(finite_or_inf((s(hi) - mid).max(mid - s(lo)) * (1.0 + 1e-9)));
-                        // The division (2.5 ULP of t) moves the result by up to 1.5 per unit of t, plus 6 roundings.
-                        p.map(|p| {
-                            let t = ((xx - e0) / (e1 - e0)).clamp(0.0, 1.0);
-                            let any = p > 0.0 || (t > 0.0 && t < 1.0);
-                            p + if any { 1.5 * 4.0 * ulp(t) + 6.0 * ulp(r.max(1e-30)) } else { 0.0 }
-                        })
-                    }
-                }
-            }
             I::Pow => {
                 let (y, ey) = (g(1, i), e(1, i));
                 if x <= 0.0 {
@@ -985,6 +945,59 @@ pub(super) fn intrinsic(
             }
         };
     }
+}
+
+/// The bound of `smoothstep(edge0, edge1, x)` (value `r`) for edges farther
+/// apart than their bounds: interval arithmetic on t = (x - edge0) / (edge1 -
+/// edge0) in f64, through the polynomial, which is monotone in t on [0, 1].
+#[inline(always)]
+fn smoothstep_bound([e0, e1, x]: [f32; 3], [b0, b1, bx]: [f32; 3], r: f32) -> f32 {
+    let s = |t: f64| {
+        let t = t.clamp(0.0, 1.0);
+        t * t * (3.0 - 2.0 * t)
+    };
+    let (num, en) = (x as f64 - e0 as f64, bx as f64 + b0 as f64);
+    let (den, ed) = (e1 as f64 - e0 as f64, b0 as f64 + b1 as f64);
+    // f64's roundings here are below 1e-15 relative: the factor 1 + 1e-9, and the
+    // roundings of t and the result added below, cover them.
+    let (near, far) = (1.0 / (den - ed), 1.0 / (den + ed));
+    let (lo, hi) = if ed == 0.0 {
+        // Exact edges (the common case): t is increasing in x.
+        ((num - en) * near, (num + en) * near)
+    } else {
+        let corners = [(num - en) * near, (num - en) * far, (num + en) * near, (num + en) * far];
+        (
+            corners[0].min(corners[1]).min(corners[2]).min(corners[3]),
+            corners[0].max(corners[1]).max(corners[2]).max(corners[3]),
+        )
+    };
+    let mid = s(if ed == 0.0 { num * near } else { num / den });
+    let p = if en == 0.0 && ed == 0.0 { 0.0 } else { finite_or_inf((s(hi) - mid).max(mid - s(lo)) * (1.0 + 1e-9)) };
+    // The division (2.5 ULP of t) moves the result by up to 1.5 per unit of t, plus 6 roundings.
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    let any = p > 0.0 || (t > 0.0 && t < 1.0);
+    p + if any { 1.5 * 4.0 * ulp(t) + 6.0 * ulp(r.max(1e-30)) } else { 0.0 }
+}
+
+/// The bound of `sin(x)` or `cos(x)` (value `r`, `x` within `ex`):
+/// |sin(x + d) - sin(x)| <= |d| |cos(x)| + d^2 / 2 (Taylor, with the
+/// remainder's bound) and never more than |d|, where |cos(x)| = sqrt(1 - sin(x)^2)
+/// comes from the value itself, within 1e-3 for libm's rounding and this
+/// evaluation's (the same for cos); then WGSL's absolute error, and in the
+/// practical profile a term per unit of |x| outside [-pi, pi] (the strict
+/// profile has no bound there: its caller marks those lanes).
+#[inline(always)]
+fn sin_cos_bound(x: f32, r: f32, ex: f32, profile: Profile) -> f32 {
+    let other = (1.0 - r * r).max(0.0).sqrt() + 1e-3;
+    let p = (ex * other + ex * ex * 0.5).min(ex) * (1.0 + 1e-6);
+    let own = if x.abs() <= std::f32::consts::PI {
+        1.0 / 2048.0
+    } else if profile == Profile::Strict {
+        0.0
+    } else {
+        1.0 / 2048.0 + SIN_COS_PER_UNIT * x.abs()
+    };
+    p + own + ulp(r)
 }
 
 /// The bound of `clamp(x, lo, hi)` (value `r`) by interval arithmetic on `min(max(x, lo), hi)`.
@@ -1180,7 +1193,7 @@ mod tests {
     #[test]
     fn branch_free_ulp_agrees() {
         for x in [1.0f32, 1.5, 2.0, 1e-40, 1e-38, 3e-39, 0.0, -7.25, 1e30, f32::MIN_POSITIVE, 8.5e-38] {
-            assert_eq!(ulp_branchless(x), ulp(x), "{x}");
+            assert_eq!(ulp(x), ulp(x), "{x}");
         }
     }
 

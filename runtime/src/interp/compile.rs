@@ -130,7 +130,9 @@ fn bound_plans(module: &Module, f: &tir::Function) -> Vec<BoundPlan> {
                 _ if holds_float(module, f.expr_type(e)) => BoundPlan::General,
                 // A comparison of floats, a conversion or bitcast from one may jump.
                 Expr::Binary { left, .. } if !float_in(left) => BoundPlan::Exact,
-                Expr::Unary { arg: expr, .. } | Expr::Convert { value: expr, .. } if !float_in(expr) => BoundPlan::Exact,
+                Expr::Unary { arg: expr, .. } | Expr::Convert { value: expr, .. } if !float_in(expr) => {
+                    BoundPlan::Exact
+                }
                 Expr::Intrinsic { args, .. } if !args.iter().any(float_in) => BoundPlan::Exact,
                 Expr::Index { .. } | Expr::Splat { .. } => BoundPlan::Exact,
                 _ => BoundPlan::General,
@@ -736,14 +738,16 @@ fn compile_function(module: &Module, f: &tir::Function, hoist: bool) -> Compiled
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
-        Program::build(module, crate::inline::inline_module(module), true)
+        let inlined = crate::inline::inline_module(module);
+        Program::build(module, inlined.functions, inlined.origins, true)
     }
 
-    /// Compiles every function as written, for the bounded mode: without
-    /// inlining, so that each expression's span is in its own function's file,
-    /// and without hoisting, so that each is evaluated only where it runs.
-    pub fn uninlined(module: &'m Module) -> Program<'m> {
-        Program::build(module, module.functions.iter().map(|(_, f)| f.clone()).collect(), false)
+    /// Compiles every function for the bounded mode: inlined, but without
+    /// hoisting, so that each expression is evaluated (and its lanes marked)
+    /// only where its statement runs.
+    pub fn bounded(module: &'m Module) -> Program<'m> {
+        let inlined = crate::inline::inline_module(module);
+        Program::build(module, inlined.functions, inlined.origins, false)
     }
 
     /// Function `i` as this program runs it.
@@ -751,7 +755,18 @@ impl<'m> Program<'m> {
         &self.ir[i]
     }
 
-    fn build(module: &'m Module, ir: Vec<tir::Function>, hoist: bool) -> Program<'m> {
+    /// The function of the module that expression `e` of function `i` (as
+    /// this program runs it) was written in, whose file its span is in.
+    pub fn origin(&self, i: usize, e: ExprId) -> tir::FunctionId {
+        self.origins.get(i).and_then(|o| o.get(e.index()).copied()).unwrap_or(tir::FunctionId::from_index(i))
+    }
+
+    fn build(
+        module: &'m Module,
+        ir: Vec<tir::Function>,
+        origins: Vec<Vec<tir::FunctionId>>,
+        hoist: bool,
+    ) -> Program<'m> {
         let functions = ir.iter().map(|f| compile_function(module, f, hoist)).collect();
         let consts = module
             .consts
@@ -762,6 +777,6 @@ impl<'m> Program<'m> {
                 ws
             })
             .collect();
-        Program { module, ir, functions, consts }
+        Program { module, ir, functions, consts, origins }
     }
 }

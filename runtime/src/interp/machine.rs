@@ -5,8 +5,8 @@
 // Lane loops index several structure-of-arrays buffers by the same lane.
 #![allow(clippy::needless_range_loop)]
 
-use super::bounds::{self, Marks, Profile, Why};
 use super::bound_lanes::{fast_bounded, Lanes, Outcome};
+use super::bounds::{self, Marks, Profile, Why};
 use super::compile::{BoundPlan, Code, Fast, Inst};
 use super::lanes::run_fast;
 use super::semantics::{b, binary, clamp_index, convert, f, index_info, intrinsic, scalar_of, texture_op};
@@ -771,7 +771,8 @@ impl Machine<'_, '_> {
         let plan = if st.trace.is_some() { BoundPlan::General } else { comp.plans[inst.expr.index()] };
         if let BoundPlan::Lanes { .. } | BoundPlan::Move = plan {
             let finite = matches!(plan, BoundPlan::Lanes { finite: true });
-            let (live, profile) = (st.live, st.profile);
+            // Lanes already out of the bounded state need no checks.
+            let (live, profile) = (st.live & !st.out, st.profile);
             let outcome = fast_bounded(
                 st.lanes,
                 &self.program.consts,
@@ -801,9 +802,9 @@ impl Machine<'_, '_> {
                     }
                     _ => {
                         // Computed from constants alone, as the general rule below decides.
-                        let all = comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize]
-                            .iter()
-                            .all(|&(o, len)| c.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c)));
+                        let all = comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize].iter().all(
+                            |&(o, len)| c.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c)),
+                        );
                         c[d..d + n].fill(all);
                     }
                 }
@@ -826,9 +827,12 @@ impl Machine<'_, '_> {
             let (d, n) = (inst.dst as usize, inst.words as usize);
             frame.bounds[d * LANES..(d + n) * LANES].fill(0.0);
             let c = plan == BoundPlan::Constant
-                || plan == BoundPlan::Exact && comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize]
-                    .iter()
-                    .all(|&(o, len)| frame.consts.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c)));
+                || plan == BoundPlan::Exact
+                    && comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize].iter().all(
+                        |&(o, len)| {
+                            frame.consts.get(o as usize..(o + len) as usize).is_none_or(|c| c.iter().all(|c| *c))
+                        },
+                    );
             frame.consts[d..d + n].fill(c);
             return true;
         }
@@ -1062,6 +1066,17 @@ impl Machine<'_, '_> {
                     marks.mark(i, Why::NonFinite);
                 }
             }
+        }
+        // A bound that is not finite says nothing: the lane leaves the bounded state, even
+        // where it is a constant's (whose jumps are not marked) and a cause named above comes first.
+        if ob.iter().fold(false, |any, b| any | !b.is_finite()) {
+            let skip = std::mem::take(&mut marks.skip);
+            for (i, b) in ob.iter().enumerate() {
+                if !b.is_finite() && live >> (i % LANES) & 1 == 1 {
+                    marks.mark(i, Why::Overflow);
+                }
+            }
+            marks.skip = skip;
         }
         let d = inst.dst as usize;
         frame.consts[d..d + n].copy_from_slice(&result_consts[..n]);

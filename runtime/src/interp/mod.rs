@@ -43,10 +43,10 @@
 //! fast form, and `lanes` holds the lane loops of the fast forms, which repeat
 //! some definitions of `semantics` and agree with them to the bit.
 
+mod bound_lanes;
 pub mod bounds;
 mod compile;
 mod lanes;
-mod bound_lanes;
 mod machine;
 mod semantics;
 
@@ -104,6 +104,8 @@ pub struct Program<'m> {
     functions: Vec<Compiled>,
     /// Flattened words of each module constant.
     consts: Vec<Vec<u32>>,
+    /// Per function, per expression: the module function it was written in.
+    origins: Vec<Vec<tir::FunctionId>>,
 }
 
 /// Number of 32-bit words a value of `ty` flattens to.
@@ -266,7 +268,7 @@ pub struct BoundedBatch {
 pub type InputBounds = Vec<Vec<[f32; LANES]>>;
 
 /// Evaluates entry point `entry` for one batch in the bounded mode. The
-/// program should be built with [`Program::uninlined`], so that reported spans are in their own files.
+/// program should be built with [`Program::bounded`], which evaluates each expression only where it runs.
 #[allow(clippy::too_many_arguments)]
 pub fn eval_batch_bounded(
     program: &Program<'_>,
