@@ -7,6 +7,8 @@
 //! render or comparison fails; 2 for usage, input and IO errors and a
 //! missing GPU.
 
+mod serve;
+
 use clap::{Parser, Subcommand, ValueEnum};
 use patina_runtime::compiler::diagnostic::{self, termcolor, Severity};
 use patina_runtime::{
@@ -186,6 +188,18 @@ enum Command {
     },
     /// List the GPU adapters wgpu can see, best first.
     Adapters,
+    /// Serve a directory of programs for live editing and checking in the browser.
+    Serve {
+        /// The directory to serve, or a program in it to open first.
+        #[arg(default_value = ".")]
+        target: PathBuf,
+        /// The port (0 picks a free one; the address is printed).
+        #[arg(long, default_value_t = 7878)]
+        port: u16,
+        /// The address to listen on; without it, 127.0.0.1 only.
+        #[arg(long)]
+        host: Option<String>,
+    },
     /// Render every example in a directory to `DIR/ref/NAME.png` (256x256; a volume
     /// as a sheet of 16 slices) and write `DIR/README.md` with the thumbnails.
     Gallery {
@@ -1200,6 +1214,9 @@ fn run(command: Command) -> Outcome {
             bake(job, &BakeArgs { channel, mips, format, ycocg, cutout, report, backend, output })
         }
         Command::Adapters => adapters(),
+        Command::Serve { target, port, host } => {
+            serve::serve(serve::ServeOptions { target, port, host }).map_err(Failure::Usage)
+        }
         Command::Gallery { dir, markdown } => gallery(&dir, markdown),
         Command::Doc { output } => doc(output.as_deref()),
         Command::Eval { file, entry, at, inputs, expr, json } => {

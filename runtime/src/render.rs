@@ -177,6 +177,45 @@ impl Image {
         Ok(Image { width, height, depth, pixels, is_color: false, components: 4 })
     }
 
+    /// An image of `width` x `height` x `depth` from little-endian f32 RGBA
+    /// texels (the layout of [`FileFormat::Raw`]), as a browser reads back a
+    /// render; the byte count must match the size.
+    pub fn from_texel_bytes(width: u32, height: u32, depth: u32, bytes: &[u8]) -> Result<Image, Error> {
+        let n = width as u64 * height as u64 * depth as u64;
+        if bytes.len() as u64 != n * 16 {
+            return Err(Error::Image(format!(
+                "{} bytes, but {width}x{height}x{depth} RGBA f32 texels are {} bytes",
+                bytes.len(),
+                n * 16
+            )));
+        }
+        let pixels = bytes
+            .chunks_exact(16)
+            .map(|t| std::array::from_fn(|k| f32::from_le_bytes([t[4 * k], t[4 * k + 1], t[4 * k + 2], t[4 * k + 3]])))
+            .collect();
+        Ok(Image { width, height, depth, pixels, is_color: false, components: 4 })
+    }
+
+    /// The image as an 8-bit RGBA PNG file, encoded as [`FileFormat::Png`]
+    /// writes it (sRGB for colour outputs, clamped values otherwise).
+    pub fn png_bytes(&self) -> Result<Vec<u8>, Error> {
+        let srgb = self.is_color;
+        let display = |v: f32, alpha: bool| {
+            if srgb && !alpha {
+                patina_compiler::color::linear_to_srgb(v)
+            } else {
+                v.clamp(0.0, 1.0)
+            }
+        };
+        let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
+        let bytes = v.iter().map(|x| *x as u8).collect();
+        let img = image::RgbaImage::from_raw(w, h, bytes).ok_or_else(|| Error::Image("image size overflow".into()))?;
+        let mut out = std::io::Cursor::new(Vec::new());
+        img.write_to(&mut out, image::ImageFormat::Png)
+            .map_err(|e| Error::Image(format!("cannot encode a PNG: {e}")))?;
+        Ok(out.into_inner())
+    }
+
     /// The texels as little-endian f32 RGBA, slice after slice.
     pub fn texel_bytes(&self) -> Vec<u8> {
         self.pixels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()

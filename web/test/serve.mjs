@@ -1,0 +1,120 @@
+// Drives the page of `patina serve` in headless Chromium (WebGPU on
+// SwiftShader) and prints one JSON object of what it saw:
+//
+//   node web/test/serve.mjs URL ROOT EDITS [SCREENSHOT]
+//
+// URL is the server's address; ROOT the directory it serves, holding the
+// examples and `edit.ptn`, a copy of marble that this script rewrites EDITS
+// times to time hot reloads. Exit status 3 when Chromium or its WebGPU adapter
+// is missing.
+
+import { chromium } from 'playwright-core';
+import { readFileSync, writeFileSync } from 'node:fs';
+import { join } from 'node:path';
+
+const [url, root, editsArg, screenshot] = process.argv.slice(2);
+const edits = Number(editsArg ?? 5);
+const executablePath = process.env.PATINA_CHROMIUM ?? '/usr/bin/chromium';
+let browser;
+try {
+  browser = await chromium.launch({
+    executablePath,
+    args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-features=Vulkan',
+      '--use-vulkan=swiftshader', '--no-sandbox', '--disable-background-networking'],
+  });
+} catch (e) {
+  console.error(`cannot start Chromium (${executablePath}): ${e.message}`);
+  process.exit(3);
+}
+const out = {};
+const page = await browser.newPage({ viewport: { width: 1200, height: 760 } });
+page.on('pageerror', (e) => { (out.pageErrors ??= []).push(e.message); });
+const waitFor = (fn, arg, timeout = 60000) => page.waitForFunction(fn, arg, { timeout, polling: 20 });
+
+// The index.
+await page.goto(`${url}/#/`);
+await waitFor(() => window.patina && window.patina.indexed);
+out.gpu = await page.evaluate(() => window.patina.gpu);
+if (!(await page.evaluate(() => window.patina.device !== null))) {
+  console.error(`the page has no WebGPU: ${out.gpu}`);
+  await browser.close();
+  process.exit(3);
+}
+out.indexed = await page.evaluate(() => window.patina.indexed);
+out.cards = await page.locator('.card').count();
+
+// Marble: it renders, agrees with the interpreter, and a wrong shader does not.
+await page.goto(`${url}/#/view?path=marble.ptn`);
+await waitFor(() => window.patina.view?.path === 'marble.ptn' && window.patina.view.renders > 0);
+out.marble = await page.evaluate(async () => {
+  const p = window.patina;
+  const texels = p.lastTexels;
+  const agree = await p.check();
+  // A deliberately wrong shader: uv off by half a pixel.
+  const wrong = await p.check({ wgsl: (w) => w.replace('(frag_coord.xy + ', '(frag_coord.xy + vec2<f32>(0.5f) + ') });
+  return {
+    nonzero: texels.some((x) => x > 0),
+    check: { pass: agree.pass, stable: agree.stable, failures: agree.failures },
+    wrong: { pass: wrong.pass, failures: wrong.failures },
+    verdictText: document.getElementById('verdict').textContent,
+  };
+});
+
+// A slider: moving it changes the image and the `--set` text.
+out.slider = await page.evaluate(async () => {
+  const p = window.patina;
+  const before = Array.from(p.lastTexels.slice(0, 4096));
+  const renders = p.renders;
+  const range = document.querySelector('.control[data-name="scale"] input[type=range]');
+  range.value = '9';
+  range.dispatchEvent(new Event('input'));
+  const start = performance.now();
+  while (p.renders === renders && performance.now() - start < 30000) await new Promise((r) => setTimeout(r, 20));
+  while (p.view.drawing) await new Promise((r) => setTimeout(r, 20));
+  const after = Array.from(p.lastTexels.slice(0, 4096));
+  return { changed: before.some((x, i) => x !== after[i]), set: document.getElementById('set').textContent };
+});
+if (screenshot) await page.screenshot({ path: screenshot });
+
+// A material in its scene.
+await page.goto(`${url}/#/view?path=metal_bricks.ptn`);
+await waitFor(() => window.patina.view?.path === 'metal_bricks.ptn' && (window.patina.view.renders > 0 || window.patina.errors.length > 0));
+out.material = await page.evaluate(() => ({
+  shown: window.patina.view.info?.shown,
+  errors: window.patina.errors,
+  nonzero: window.patina.lastTexels?.some((x) => x > 0) ?? false,
+}));
+
+// Hot reload: each save of edit.ptn reaches new pixels; a syntax error shows its code and keeps the image.
+const file = join(root, 'edit.ptn');
+const original = readFileSync(file, 'utf8');
+await page.goto(`${url}/#/view?path=edit.ptn`);
+await waitFor(() => window.patina.view?.path === 'edit.ptn' && window.patina.view.renders > 0);
+const reloads = [];
+for (let i = 0; i < edits; i++) {
+  // Saved when the page is idle; timed until its pixels are the new program's.
+  await waitFor(() => !window.patina.view.loading && !window.patina.view.drawing);
+  await page.evaluate(() => { window.patina.before = window.patina.lastTexels; });
+  const started = Date.now();
+  writeFileSync(file, original.replace('scale: float = 4.0', `scale: float = ${5 + i}.0`));
+  await waitFor(() => window.patina.lastTexels !== window.patina.before && window.patina.view.values.get('scale') !== undefined, null, 20000);
+  reloads.push(Date.now() - started);
+}
+out.reloadMs = reloads;
+await waitFor(() => !window.patina.view.loading && !window.patina.view.drawing);
+const kept = await page.evaluate(() => Array.from(window.patina.lastTexels.slice(0, 64)));
+writeFileSync(file, original.replace('-> color {', '-> color {{'));
+await waitFor(() => window.patina.errors.length > 0, null, 20000);
+out.broken = await page.evaluate((kept) => ({
+  errors: window.patina.errors,
+  shown: document.getElementById('diagnostics').textContent,
+  kept: Array.from(window.patina.lastTexels.slice(0, 64)).every((x, i) => x === kept[i]),
+  canvas: !!document.getElementById('view'),
+}), kept);
+const brokenVersion = await page.evaluate(() => window.patina.version);
+writeFileSync(file, original);
+await waitFor((v) => window.patina.version > v && window.patina.errors.length === 0, brokenVersion, 20000);
+out.fixed = await page.evaluate(() => ({ errors: window.patina.errors, diagnostics: document.getElementById('diagnostics').textContent }));
+
+console.log(JSON.stringify(out));
+await browser.close();
