@@ -105,7 +105,7 @@ async function openView(path, entry) {
   document.getElementById('where').textContent = path;
   const v = {
     path, entry, values: new Map(), time: 0, playing: false, drawing: false, dirty: false, renders: 0,
-    loading: false, reloadAgain: false,
+    loading: false, reloadAgain: false, binds: {},
   };
   state.view = v;
   const canvas = el('canvas', { id: 'view', width: SIZE, height: SIZE });
@@ -169,7 +169,7 @@ async function load() {
 }
 
 async function loadOnce(v) {
-  const q = new URLSearchParams({ path: v.path });
+  const q = new URLSearchParams({ path: v.path, bind: JSON.stringify(v.binds) });
   if (v.entry) q.set('entry', v.entry);
   let r;
   try {
@@ -192,7 +192,7 @@ async function loadOnce(v) {
     try {
       const program = await Program.create(state.device, r.wgsl, r.reflection);
       const entry = program.entry(r.shown);
-      const tq = new URLSearchParams({ path: v.path, entry: r.entry });
+      const tq = new URLSearchParams({ path: v.path, entry: r.entry, bind: JSON.stringify(v.binds) });
       for (const t of r.textures) {
         const levels = await Promise.all(t.levels.map(async (l, k) => {
           const bytes = await (await fetch(`/api/texels?${tq}&name=${encodeURIComponent(t.name)}&level=${k}`)).arrayBuffer();
@@ -243,11 +243,11 @@ function buildControls() {
       const range = el('input', { type: 'range', min: lo, max: hi, step, value });
       const num = el('input', { type: 'number', step: whole ? 1 : 'any', value });
       if (m.range) { num.min = lo; num.max = hi; }
-      range.addEventListener('input', () => { num.value = range.value; changed(Number(range.value)); });
+      range.addEventListener('input', () => { num.value = text(Number(range.value)); changed(Number(range.value)); });
       num.addEventListener('change', () => { range.value = num.value; changed(Number(num.value)); });
       box.append(range, ' ', num);
     } else if (/^[iu]?vec[234]$/.test(m.type) && Array.isArray(value)) {
-      const inputs = value.map((x) => el('input', { type: 'number', step: m.type.startsWith('vec') ? 'any' : 1, value: x }));
+      const inputs = value.map((x) => el('input', { type: 'number', step: m.type.startsWith('vec') ? 'any' : 1, value: text(x) }));
       inputs.forEach((input) => input.addEventListener('change', () => changed(inputs.map((i) => Number(i.value)))));
       box.append(...inputs);
       // A three-component float value within [0, 1] (a colour, most likely) also gets a picker, in sRGB.
@@ -266,8 +266,29 @@ function buildControls() {
     }
     v.controls.append(box);
   }
+  // Texture parameters: the image the source's `// bind:` line names, or one chosen here.
+  for (const t of v.reflection.textures) {
+    const file = el('input', { type: 'file', accept: '.png,.jpg,.jpeg,.exr,.hdr,.ktx2,.dds' });
+    file.addEventListener('change', async () => {
+      const f = file.files[0];
+      if (!f) return;
+      const r = await (await fetch(`/api/upload?name=${encodeURIComponent(f.name)}`, { method: 'POST', body: f })).json();
+      if (r.error) { v.diagnostics.textContent = r.error; return; }
+      await bindUpload(t.name, r.id);
+    });
+    const bound = v.binds[t.name] ? 'an uploaded image' : 'the image its // bind: line names';
+    v.controls.append(el('div', { class: 'control', 'data-texture': t.name },
+      el('label', {}, `${t.name} (${t.type}): ${bound}`), file));
+  }
   showSet();
 }
+
+/** Binds upload `id` to texture parameter `name` and reloads the view. */
+async function bindUpload(name, id) {
+  state.view.binds[name] = id;
+  await load();
+}
+state.bindUpload = bindUpload;
 
 /** The values that differ from their defaults, as `patina render` arguments. */
 function showSet() {
@@ -303,6 +324,7 @@ function queryOf(v, size) {
   const values = Object.fromEntries([...v.values].filter(([, x]) => x !== null && x !== undefined).map(([n, x]) => [n, text(x)]));
   return new URLSearchParams({
     path: v.path, entry: v.info.entry, width: size, height: size, time: v.time, values: JSON.stringify(values),
+    bind: JSON.stringify(v.binds),
   });
 }
 

@@ -70,7 +70,16 @@ struct AppState {
     renders: Arc<tokio::sync::Semaphore>,
     /// Thumbnails by path and modification time.
     thumbnails: Mutex<HashMap<(PathBuf, std::time::SystemTime), Vec<u8>>>,
+    /// Images uploaded from pages, by id: files in a directory of the server's own.
+    uploads: Mutex<HashMap<String, PathBuf>>,
+    uploads_dir: PathBuf,
 }
+
+/// The most images pages may upload in one run of the server.
+const MAX_UPLOADS: usize = 256;
+
+/// The image formats an upload may have, as `--bind` reads them.
+const UPLOAD_FORMATS: [&str; 8] = ["png", "jpg", "jpeg", "exr", "hdr", "ktx2", "dds", "raw"];
 
 type Shared = Arc<AppState>;
 
@@ -112,6 +121,8 @@ async fn run(root: PathBuf, first: Option<String>, port: u16, host: Option<Strin
         changes: changes.clone(),
         renders: Arc::new(tokio::sync::Semaphore::new(RENDER_SLOTS)),
         thumbnails: Mutex::new(HashMap::new()),
+        uploads: Mutex::new(HashMap::new()),
+        uploads_dir: std::env::temp_dir().join(format!("patina-serve-uploads-{}", std::process::id())),
     });
     // The watcher lives as long as the server: it sends each saved file's relative path.
     let watch_root = root.clone();
@@ -143,6 +154,7 @@ async fn run(root: PathBuf, first: Option<String>, port: u16, host: Option<Strin
         .route("/api/thumbnail", get(thumbnail))
         .route("/api/render", get(render_png))
         .route("/api/check", post(check))
+        .route("/api/upload", post(upload))
         .route("/api/events", get(events))
         .layer(DefaultBodyLimit::max(MAX_BODY))
         .with_state(state);
@@ -289,7 +301,7 @@ enum ViewError {
     Other { code: String, message: String },
 }
 
-fn view(path: &Path, entry: Option<&str>) -> Result<View, ViewError> {
+fn view(path: &Path, entry: Option<&str>, binds: &[(String, PathBuf)]) -> Result<View, ViewError> {
     let other = |e: Error| ViewError::Other { code: e.code().to_string(), message: e.to_string() };
     let mut program = match Program::load(path) {
         Ok(p) => p,
@@ -311,7 +323,12 @@ fn view(path: &Path, entry: Option<&str>) -> Result<View, ViewError> {
             None => program.default_entry().map_err(other)?,
         },
     };
-    program.bind_declared().map_err(other)?;
+    // Uploaded images replace what the source's `// bind:` lines name.
+    let replaced: Vec<String> = binds.iter().map(|(n, _)| n.clone()).collect();
+    program.bind_declared_except(&replaced).map_err(other)?;
+    for (name, file) in binds {
+        program.bind(name, file).map_err(other)?;
+    }
     let shown = program.prepare(index, &SceneOptions::default(), 256, 256).map_err(other)?;
     Ok(View { entry: declared[index].clone(), declared, shown, program })
 }
@@ -333,9 +350,10 @@ async fn program(
     Query(q): Query<HashMap<String, String>>,
 ) -> Result<Json<Value>, Refused> {
     let path = resolve_program(&state.root, &q)?;
+    let binds = uploaded(&state, &q)?;
     let entry = q.get("entry").cloned();
     let answer = blocking(&state, move || {
-        let v = match view(&path, entry.as_deref()) {
+        let v = match view(&path, entry.as_deref(), &binds) {
             Ok(v) => v,
             Err(e) => return Ok(view_error(e)),
         };
@@ -379,11 +397,12 @@ async fn program(
 /// One level of a bound texture's prepared texels: little-endian f32 RGBA.
 async fn texels(State(state): State<Shared>, Query(q): Query<HashMap<String, String>>) -> Result<Response, Refused> {
     let path = resolve_program(&state.root, &q)?;
+    let binds = uploaded(&state, &q)?;
     let entry = q.get("entry").cloned();
     let name = q.get("name").cloned().ok_or_else(|| bad("no texture `name`"))?;
     let level: usize = q.get("level").and_then(|l| l.parse().ok()).unwrap_or(0);
     let bytes = blocking(&state, move || {
-        let v = view(&path, entry.as_deref()).map_err(|_| bad("the program does not compile"))?;
+        let v = view(&path, entry.as_deref(), &binds).map_err(|_| bad("the program does not compile"))?;
         let request = v.program.request_at(v.shown, 1, 1);
         let ep = &v.program.module().entry_points[v.shown];
         let (_, t) = request
@@ -451,7 +470,7 @@ async fn thumbnail(State(state): State<Shared>, Query(q): Query<HashMap<String, 
         return Ok(([(header::CONTENT_TYPE, "image/png")], bytes).into_response());
     }
     let image = blocking(&state, move || {
-        let v = view(&path, None).map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "does not compile".into()))?;
+        let v = view(&path, None, &[]).map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "does not compile".into()))?;
         let r = page_request(&v, &HashMap::new(), THUMBNAIL)?;
         render_cpu(&v, &r)
     })
@@ -469,8 +488,9 @@ async fn render_png(
     Query(q): Query<HashMap<String, String>>,
 ) -> Result<Response, Refused> {
     let path = resolve_program(&state.root, &q)?;
+    let binds = uploaded(&state, &q)?;
     let image = blocking(&state, move || {
-        let v = view(&path, q.get("entry").map(String::as_str))
+        let v = view(&path, q.get("entry").map(String::as_str), &binds)
             .map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "the program does not compile".into()))?;
         let r = page_request(&v, &q, 256)?;
         render_cpu(&v, &r)
@@ -487,8 +507,9 @@ async fn check(
     body: Bytes,
 ) -> Result<Json<Value>, Refused> {
     let path = resolve_program(&state.root, &q)?;
+    let binds = uploaded(&state, &q)?;
     let answer = blocking(&state, move || {
-        let v = match view(&path, q.get("entry").map(String::as_str)) {
+        let v = match view(&path, q.get("entry").map(String::as_str), &binds) {
             Ok(v) => v,
             Err(e) => return Ok(view_error(e)),
         };
@@ -542,6 +563,46 @@ async fn events(State(state): State<Shared>) -> Sse<impl tokio_stream::Stream<It
         .filter_map(|m| m.ok())
         .map(|path| Ok(Event::default().event("change").data(path)));
     Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+}
+
+/// The uploads the query's `bind` (a JSON object of texture parameter names
+/// and upload ids) names.
+fn uploaded(state: &Shared, q: &HashMap<String, String>) -> Result<Vec<(String, PathBuf)>, Refused> {
+    let Some(bind) = q.get("bind") else { return Ok(Vec::new()) };
+    let bind: HashMap<String, String> =
+        serde_json::from_str(bind).map_err(|e| bad(format!("`bind` is not a JSON object of strings: {e}")))?;
+    let uploads = state.uploads.lock().map_err(|_| Refused(StatusCode::INTERNAL_SERVER_ERROR, "poisoned".into()))?;
+    bind.into_iter()
+        .map(|(name, id)| match uploads.get(&id) {
+            Some(file) => Ok((name, file.clone())),
+            None => Err(Refused(StatusCode::NOT_FOUND, format!("no upload `{id}`"))),
+        })
+        .collect()
+}
+
+/// An image from the page (the body), kept for `bind`: its `name`'s extension
+/// says its format, and binding it decodes it within the image limits as
+/// `--bind` does. Answers its id.
+async fn upload(
+    State(state): State<Shared>,
+    Query(q): Query<HashMap<String, String>>,
+    body: Bytes,
+) -> Result<Json<Value>, Refused> {
+    let name = q.get("name").ok_or_else(|| bad("no file `name`"))?;
+    let ext = Path::new(name).extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    if !UPLOAD_FORMATS.contains(&ext.as_str()) {
+        return Err(bad(format!("`{name}` is not an image this runtime reads ({})", UPLOAD_FORMATS.join(", "))));
+    }
+    let mut uploads = state.uploads.lock().map_err(|_| Refused(StatusCode::INTERNAL_SERVER_ERROR, "poisoned".into()))?;
+    if uploads.len() >= MAX_UPLOADS {
+        return Err(Refused(StatusCode::INSUFFICIENT_STORAGE, format!("{MAX_UPLOADS} uploads is the most one server keeps")));
+    }
+    let id = format!("u{}", uploads.len() + 1);
+    std::fs::create_dir_all(&state.uploads_dir).map_err(|e| Refused(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    let file = state.uploads_dir.join(format!("{id}.{ext}"));
+    std::fs::write(&file, &body).map_err(|e| Refused(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    uploads.insert(id.clone(), file);
+    Ok(Json(json!({ "id": id })))
 }
 
 /// Standard base64 of `bytes` (for the heatmap's data URL).

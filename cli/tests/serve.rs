@@ -216,6 +216,10 @@ fn the_page_works_in_chromium() {
     // The slider changed the image and the arguments.
     assert_eq!(r["slider"]["changed"], true);
     assert!(r["slider"]["set"].as_str().unwrap().contains("--set scale=9"), "{}", r["slider"]);
+    assert_eq!(r["sliderCheck"], true, "the check after moving the slider");
+    // An uploaded image is bound, changes the image, and the check still agrees.
+    assert_eq!(r["upload"]["changed"], true, "{}", r["upload"]);
+    assert_eq!(r["upload"]["pass"], true, "{}", r["upload"]);
     // A material shows in its scene.
     assert_eq!(r["material"]["shown"], "metal_bricks_scene");
     assert_eq!(r["material"]["errors"].as_array().unwrap().len(), 0);

@@ -74,7 +74,22 @@ out.slider = await page.evaluate(async () => {
   const after = Array.from(p.lastTexels.slice(0, 4096));
   return { changed: before.some((x, i) => x !== after[i]), set: document.getElementById('set').textContent };
 });
+out.sliderCheck = await page.evaluate(async () => (await window.patina.check()).pass);
 if (screenshot) await page.screenshot({ path: screenshot });
+
+// An image chosen on the page replaces the one the source binds.
+await page.goto(`${url}/#/view?path=magnification.ptn`);
+await waitFor(() => window.patina.view?.path === 'magnification.ptn' && window.patina.view.renders > 0);
+const beforeUpload = await page.evaluate(() => { window.patina.before = window.patina.lastTexels; return window.patina.version; });
+const input = page.locator('.control[data-texture] input[type=file]').first();
+await input.setInputFiles(join(root, 'images', 'leaf64.png'));
+await waitFor((v) => window.patina.version > v && window.patina.lastTexels !== window.patina.before, beforeUpload, 30000);
+out.upload = await page.evaluate(async () => {
+  const p = window.patina;
+  const changed = p.lastTexels.some((x, i) => x !== p.before[i]);
+  const check = await p.check();
+  return { binds: p.view.binds, changed, pass: check.pass, errors: p.errors };
+});
 
 // A material in its scene.
 await page.goto(`${url}/#/view?path=metal_bricks.ptn`);
