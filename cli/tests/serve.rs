@@ -191,6 +191,7 @@ fn the_page_works_in_chromium() {
     let edits = std::env::var("PATINA_SERVE_EDITS").unwrap_or_else(|_| "5".into());
     let mut cmd = Command::new("node");
     cmd.arg(repo().join("web/test/serve.mjs")).arg(format!("http://{}", server.addr)).arg(&root).arg(&edits);
+    cmd.env("PATINA_SERVER_PID", server.child.id().to_string());
     if let Ok(shot) = std::env::var("PATINA_SERVE_SCREENSHOT") {
         cmd.arg(shot);
     }
@@ -238,6 +239,14 @@ fn the_page_works_in_chromium() {
     assert!(r["broken"]["shown"].as_str().unwrap().contains("error[E0003]"));
     assert_eq!(r["broken"]["kept"], true);
     assert_eq!(r["fixed"]["errors"].as_array().unwrap().len(), 0);
+    // Without WebGPU the page shows the server's CPU renders, and they follow the controls.
+    assert_eq!(r["fallback"]["device"], false, "{}", r["fallback"]);
+    assert_eq!(r["fallback"]["width"], 256, "{}", r["fallback"]);
+    assert_eq!(r["fallback"]["src"], true, "{}", r["fallback"]);
+    let mut frames: Vec<f64> = r["fallback"]["frameMs"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    frames.sort_by(f64::total_cmp);
+    eprintln!("server memory: {} kB resident, {} kB with ten pages open", r["memoryKb"]["before"], r["memoryKb"]["tenPages"]);
+    eprintln!("CPU-render fallback: median frame {:.0} ms at 256 x 256", frames[frames.len() / 2]);
     drop(server);
     let _ = std::fs::remove_dir_all(&root);
 }

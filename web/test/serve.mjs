@@ -131,5 +131,44 @@ writeFileSync(file, original);
 await waitFor((v) => window.patina.version > v && window.patina.errors.length === 0, brokenVersion, 20000);
 out.fixed = await page.evaluate(() => ({ errors: window.patina.errors, diagnostics: document.getElementById('diagnostics').textContent }));
 
-console.log(JSON.stringify(out));
+// Ten open pages: the server's memory with all of them live (PATINA_SERVER_PID names it).
+if (process.env.PATINA_SERVER_PID) {
+  const rss = () => Number(/VmRSS:\s+(\d+)/.exec(readFileSync(`/proc/${process.env.PATINA_SERVER_PID}/status`, 'utf8'))[1]);
+  const before = rss();
+  const pages = [];
+  for (let i = 0; i < 10; i++) {
+    const p = await browser.newPage();
+    await p.goto(`${url}/#/view?path=marble.ptn`);
+    pages.push(p);
+  }
+  for (const p of pages) await p.waitForFunction(() => window.patina?.view?.renders > 0, null, { timeout: 120000 });
+  out.memoryKb = { before, tenPages: rss() };
+  for (const p of pages) await p.close();
+}
 await browser.close();
+
+// Without WebGPU (a browser launched without it): the page shows the server's CPU renders, still live.
+const plain = await chromium.launch({ executablePath, args: ['--no-sandbox', '--disable-background-networking', '--disable-gpu'] });
+const old = await plain.newPage();
+old.on('pageerror', (e) => { (out.pageErrors ??= []).push(e.message); });
+await old.goto(`${url}/#/view?path=marble.ptn`);
+await old.waitForFunction(() => window.patina?.view?.renders > 0, null, { timeout: 60000, polling: 20 });
+out.fallback = await old.evaluate(async () => {
+  const p = window.patina;
+  const img = document.getElementById('fallback');
+  const first = { device: p.device !== null, width: img.naturalWidth, gpu: p.gpu };
+  // Frame time: the slider's next CPU render, from input to the image loaded.
+  const times = [];
+  for (const scale of [5, 6, 7, 8, 9]) {
+    const renders = p.renders;
+    const range = document.querySelector('.control[data-name="scale"] input[type=range]');
+    const started = performance.now();
+    range.value = String(scale);
+    range.dispatchEvent(new Event('input'));
+    while (p.renders === renders) await new Promise((r) => setTimeout(r, 5));
+    times.push(performance.now() - started);
+  }
+  return { ...first, frameMs: times, src: img.src.includes('scale') };
+});
+await plain.close();
+console.log(JSON.stringify(out));
