@@ -105,7 +105,9 @@ async function openView(path, entry) {
   document.getElementById('where').textContent = path;
   const v = {
     path, entry, values: new Map(), time: 0, playing: false, drawing: false, dirty: false, renders: 0,
-    loading: false, reloadAgain: false, binds: {},
+    loading: false, reloadAgain: false, binds: {}, scene: null,
+    // The parameters set on the page: they keep their values across reloads; the others follow the source's defaults.
+    touched: new Set(),
   };
   state.view = v;
   const canvas = el('canvas', { id: 'view', width: SIZE, height: SIZE });
@@ -114,6 +116,7 @@ async function openView(path, entry) {
   v.fallback = fallback;
   v.entries = el('select', { id: 'entry', onchange: () => { v.entry = v.entries.value; load(); } });
   v.controls = el('div', { id: 'controls' });
+  v.scenePanel = el('div', { id: 'scene' });
   v.set = el('pre', { id: 'set' });
   v.diagnostics = el('pre', { id: 'diagnostics' });
   v.verdict = el('div', { id: 'verdict' });
@@ -127,7 +130,7 @@ async function openView(path, entry) {
     play.textContent = v.playing ? 'pause' : 'play';
     if (v.playing) animate();
   });
-  const reset = el('button', { id: 'reset', onclick: () => { v.values.clear(); buildControls(); schedule(); } }, 'defaults');
+  const reset = el('button', { id: 'reset', onclick: () => { v.values.clear(); v.touched.clear(); buildControls(); schedule(); } }, 'defaults');
   const copy = el('button', { onclick: () => navigator.clipboard?.writeText(v.set.textContent) }, 'copy');
   const checkButton = el('button', { id: 'check', onclick: () => check() }, 'Check on this GPU');
   if (!state.device) checkButton.disabled = true;
@@ -137,6 +140,7 @@ async function openView(path, entry) {
       el('div', { class: 'side' },
         el('div', {}, 'entry point ', v.entries, ' ', reset),
         v.diagnostics,
+        v.scenePanel,
         v.controls,
         el('div', {}, 'as arguments ', copy), v.set,
         el('div', {}, checkButton), v.verdict, v.heatmap)),
@@ -171,6 +175,7 @@ async function load() {
 async function loadOnce(v) {
   const q = new URLSearchParams({ path: v.path, bind: JSON.stringify(v.binds) });
   if (v.entry) q.set('entry', v.entry);
+  if (v.scene) q.set('scene', sceneText(v));
   let r;
   try {
     r = await (await fetch(`/api/program?${q}`)).json();
@@ -193,6 +198,7 @@ async function loadOnce(v) {
       const program = await Program.create(state.device, r.wgsl, r.reflection);
       const entry = program.entry(r.shown);
       const tq = new URLSearchParams({ path: v.path, entry: r.entry, bind: JSON.stringify(v.binds) });
+      if (v.scene) tq.set('scene', sceneText(v));
       for (const t of r.textures) {
         const levels = await Promise.all(t.levels.map(async (l, k) => {
           const bytes = await (await fetch(`/api/texels?${tq}&name=${encodeURIComponent(t.name)}&level=${k}`)).arrayBuffer();
@@ -212,9 +218,53 @@ async function loadOnce(v) {
   }
   v.diagnostics.textContent = '';
   state.errors = [];
+  if (r.material) buildScene(r.declared_scene);
+  else v.scenePanel.replaceChildren();
   buildControls();
   await draw();
   state.version++;
+}
+
+/** The view's scene as the server reads it: a flat material takes no camera or lights. */
+function sceneText(v) {
+  return JSON.stringify(v.scene.scene === 'flat' ? { scene: 'flat' } : v.scene);
+}
+
+/**
+ * A material's scene: the shape, the lights (one `--light` text a line, from
+ * the source's `// light:` lines), and the camera, orbited by dragging the view.
+ */
+function buildScene(declared) {
+  const v = state.view;
+  if (!v.scene) v.scene = { scene: declared.scene ?? 'sphere', lights: declared.lights ?? [], camera: declared.camera };
+  if (v.scenePanel.childElementCount) return;
+  const shape = el('select', { id: 'shape' }, ...['sphere', 'plane', 'cube', 'torus', 'quad', 'flat'].map((s) => el('option', { value: s }, s)));
+  shape.value = v.scene.scene;
+  shape.addEventListener('change', () => { v.scene.scene = shape.value; v.orbit = null; v.scene.camera = null; load(); });
+  const lights = el('textarea', { id: 'lights', rows: 3, cols: 50 });
+  lights.value = v.scene.lights.join('\n');
+  lights.addEventListener('change', () => { v.scene.lights = lights.value.split('\n').map((l) => l.trim()).filter(Boolean); load(); });
+  v.scenePanel.append(el('div', { class: 'control' }, el('label', {}, 'scene (drag the image to orbit the camera)'), shape),
+    el('div', { class: 'control' }, el('label', {}, 'lights, one a line: KIND:pos=X,Y,Z:color=R,G,B:intensity=I'), lights));
+  // Orbiting: azimuth and elevation around the target, from the shape's default eye.
+  const eyes = { plane: [0, 1.2, 2.6], quad: [0, 0, 2.8], cube: [2.6, 2.0, 3.4] };
+  const start = () => {
+    const e = eyes[v.scene.scene] ?? [0, 1, 2.8];
+    const r = Math.hypot(...e);
+    return { r, az: Math.atan2(e[0], e[2]), el: Math.asin(e[1] / r) };
+  };
+  let drag = null;
+  v.canvas.addEventListener('pointerdown', (e) => { drag = { x: e.clientX, y: e.clientY, o: v.orbit ?? start() }; });
+  window.addEventListener('pointerup', (e) => {
+    if (!drag || state.view !== v) return;
+    const o = drag.o;
+    v.orbit = { r: o.r, az: o.az - (e.clientX - drag.x) * 0.01, el: Math.max(-1.4, Math.min(1.4, o.el + (e.clientY - drag.y) * 0.01)) };
+    drag = null;
+    const { r, az, el: up } = v.orbit;
+    const eye = [r * Math.sin(az) * Math.cos(up), r * Math.sin(up), r * Math.cos(az) * Math.cos(up)];
+    v.scene.camera = `eye=${eye.map((x) => x.toFixed(4)).join(',')}:target=0,0,0`;
+    load();
+  });
 }
 
 /** One control per parameter, from the reflection: ranges, steps, checkboxes, colours. */
@@ -222,14 +272,16 @@ function buildControls() {
   const v = state.view;
   const members = v.reflection.params.members;
   // Values the page had keep where the parameter still exists.
-  for (const name of [...v.values.keys()]) if (!members.some((m) => m.name === name)) v.values.delete(name);
+  for (const name of [...v.values.keys()]) {
+    if (!members.some((m) => m.name === name) || !v.touched.has(name)) v.values.delete(name);
+  }
   v.controls.replaceChildren();
   for (const m of members) {
     if (!v.values.has(m.name)) v.values.set(m.name, m.default);
     const value = v.values.get(m.name);
     const label = el('label', {}, m.doc ? `${m.name}: ${m.doc}` : m.name);
     const box = el('div', { class: 'control', 'data-name': m.name }, label);
-    const changed = (x) => { v.values.set(m.name, x); schedule(); };
+    const changed = (x) => { v.values.set(m.name, x); v.touched.add(m.name); schedule(); };
     if (m.type === 'bool') {
       const c = el('input', { type: 'checkbox' });
       c.checked = value;
@@ -324,7 +376,7 @@ function queryOf(v, size) {
   const values = Object.fromEntries([...v.values].filter(([, x]) => x !== null && x !== undefined).map(([n, x]) => [n, text(x)]));
   return new URLSearchParams({
     path: v.path, entry: v.info.entry, width: size, height: size, time: v.time, values: JSON.stringify(values),
-    bind: JSON.stringify(v.binds),
+    bind: JSON.stringify(v.binds), ...(v.scene ? { scene: sceneText(v) } : {}),
   });
 }
 

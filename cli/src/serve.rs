@@ -301,7 +301,12 @@ enum ViewError {
     Other { code: String, message: String },
 }
 
-fn view(path: &Path, entry: Option<&str>, binds: &[(String, PathBuf)]) -> Result<View, ViewError> {
+fn view(
+    path: &Path,
+    entry: Option<&str>,
+    binds: &[(String, PathBuf)],
+    scene: &SceneOptions,
+) -> Result<View, ViewError> {
     let other = |e: Error| ViewError::Other { code: e.code().to_string(), message: e.to_string() };
     let mut program = match Program::load(path) {
         Ok(p) => p,
@@ -329,7 +334,7 @@ fn view(path: &Path, entry: Option<&str>, binds: &[(String, PathBuf)]) -> Result
     for (name, file) in binds {
         program.bind(name, file).map_err(other)?;
     }
-    let shown = program.prepare(index, &SceneOptions::default(), 256, 256).map_err(other)?;
+    let shown = program.prepare(index, scene, 256, 256).map_err(other)?;
     Ok(View { entry: declared[index].clone(), declared, shown, program })
 }
 
@@ -351,9 +356,10 @@ async fn program(
 ) -> Result<Json<Value>, Refused> {
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
+    let scene = scene_of(&q)?;
     let entry = q.get("entry").cloned();
     let answer = blocking(&state, move || {
-        let v = match view(&path, entry.as_deref(), &binds) {
+        let v = match view(&path, entry.as_deref(), &binds, &scene) {
             Ok(v) => v,
             Err(e) => return Ok(view_error(e)),
         };
@@ -379,8 +385,15 @@ async fn program(
                 json!({ "name": ep.params[*p].name, "type": module.type_name(ep.params[*p].ty), "levels": levels })
             })
             .collect();
+        let declared = &v.program.directives().scene;
+        let material = v.program.entry_index(&v.entry).is_ok_and(|e| v.program.is_material(e));
         Ok(json!({
             "ok": true,
+            "material": material,
+            "declared_scene": {
+                "scene": declared.scene, "camera": declared.camera, "lights": declared.lights,
+                "ambient": declared.ambient, "background": declared.background,
+            },
             "entries": v.declared,
             "entry": v.entry,
             "shown": shown,
@@ -398,11 +411,12 @@ async fn program(
 async fn texels(State(state): State<Shared>, Query(q): Query<HashMap<String, String>>) -> Result<Response, Refused> {
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
+    let scene = scene_of(&q)?;
     let entry = q.get("entry").cloned();
     let name = q.get("name").cloned().ok_or_else(|| bad("no texture `name`"))?;
     let level: usize = q.get("level").and_then(|l| l.parse().ok()).unwrap_or(0);
     let bytes = blocking(&state, move || {
-        let v = view(&path, entry.as_deref(), &binds).map_err(|_| bad("the program does not compile"))?;
+        let v = view(&path, entry.as_deref(), &binds, &scene).map_err(|_| bad("the program does not compile"))?;
         let request = v.program.request_at(v.shown, 1, 1);
         let ep = &v.program.module().entry_points[v.shown];
         let (_, t) = request
@@ -470,7 +484,8 @@ async fn thumbnail(State(state): State<Shared>, Query(q): Query<HashMap<String, 
         return Ok(([(header::CONTENT_TYPE, "image/png")], bytes).into_response());
     }
     let image = blocking(&state, move || {
-        let v = view(&path, None, &[]).map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "does not compile".into()))?;
+        let v = view(&path, None, &[], &SceneOptions::default())
+            .map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "does not compile".into()))?;
         let r = page_request(&v, &HashMap::new(), THUMBNAIL)?;
         render_cpu(&v, &r)
     })
@@ -489,8 +504,9 @@ async fn render_png(
 ) -> Result<Response, Refused> {
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
+    let scene = scene_of(&q)?;
     let image = blocking(&state, move || {
-        let v = view(&path, q.get("entry").map(String::as_str), &binds)
+        let v = view(&path, q.get("entry").map(String::as_str), &binds, &scene)
             .map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "the program does not compile".into()))?;
         let r = page_request(&v, &q, 256)?;
         render_cpu(&v, &r)
@@ -508,8 +524,9 @@ async fn check(
 ) -> Result<Json<Value>, Refused> {
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
+    let scene = scene_of(&q)?;
     let answer = blocking(&state, move || {
-        let v = match view(&path, q.get("entry").map(String::as_str), &binds) {
+        let v = match view(&path, q.get("entry").map(String::as_str), &binds, &scene) {
             Ok(v) => v,
             Err(e) => return Ok(view_error(e)),
         };
@@ -565,6 +582,26 @@ async fn events(State(state): State<Shared>) -> Sse<impl tokio_stream::Stream<It
     Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
 }
 
+/// The scene the query's `scene` (a JSON object of `--scene`, `--camera`,
+/// `--ambient` and `--background` texts and a list of `--light` texts) gives a material.
+fn scene_of(q: &HashMap<String, String>) -> Result<SceneOptions, Refused> {
+    let Some(text) = q.get("scene") else { return Ok(SceneOptions::default()) };
+    let v: Value = serde_json::from_str(text).map_err(|e| bad(format!("`scene` is not JSON: {e}")))?;
+    let field = |k: &str| v.get(k).and_then(Value::as_str).filter(|s| !s.is_empty()).map(str::to_string);
+    let lights = match v.get("lights") {
+        Some(Value::Array(l)) => l.iter().filter_map(Value::as_str).map(str::to_string).collect(),
+        _ => Vec::new(),
+    };
+    Ok(SceneOptions {
+        scene: field("scene"),
+        camera: field("camera"),
+        lights,
+        ambient: field("ambient"),
+        background: field("background"),
+        channel: None,
+    })
+}
+
 /// The uploads the query's `bind` (a JSON object of texture parameter names
 /// and upload ids) names.
 fn uploaded(state: &Shared, q: &HashMap<String, String>) -> Result<Vec<(String, PathBuf)>, Refused> {
@@ -593,12 +630,17 @@ async fn upload(
     if !UPLOAD_FORMATS.contains(&ext.as_str()) {
         return Err(bad(format!("`{name}` is not an image this runtime reads ({})", UPLOAD_FORMATS.join(", "))));
     }
-    let mut uploads = state.uploads.lock().map_err(|_| Refused(StatusCode::INTERNAL_SERVER_ERROR, "poisoned".into()))?;
+    let mut uploads =
+        state.uploads.lock().map_err(|_| Refused(StatusCode::INTERNAL_SERVER_ERROR, "poisoned".into()))?;
     if uploads.len() >= MAX_UPLOADS {
-        return Err(Refused(StatusCode::INSUFFICIENT_STORAGE, format!("{MAX_UPLOADS} uploads is the most one server keeps")));
+        return Err(Refused(
+            StatusCode::INSUFFICIENT_STORAGE,
+            format!("{MAX_UPLOADS} uploads is the most one server keeps"),
+        ));
     }
     let id = format!("u{}", uploads.len() + 1);
-    std::fs::create_dir_all(&state.uploads_dir).map_err(|e| Refused(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    std::fs::create_dir_all(&state.uploads_dir)
+        .map_err(|e| Refused(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
     let file = state.uploads_dir.join(format!("{id}.{ext}"));
     std::fs::write(&file, &body).map_err(|e| Refused(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
     uploads.insert(id.clone(), file);

@@ -225,10 +225,14 @@ fn the_page_works_in_chromium() {
     assert_eq!(r["material"]["shown"], "metal_bricks_scene");
     assert_eq!(r["material"]["errors"].as_array().unwrap().len(), 0);
     assert_eq!(r["material"]["nonzero"], true);
+    assert_eq!(r["shapeChanged"], true, "choosing the plane redraws");
+    assert_eq!(r["orbitChanged"], true, "dragging orbits the camera");
+    assert_eq!(r["sceneCheck"]["pass"], true, "{}", r["sceneCheck"]);
     // Saves reach the page within 2 seconds; a syntax error shows its code and keeps the image; a fix recovers.
     let mut reloads: Vec<u64> = r["reloadMs"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
     reloads.sort_unstable();
     assert!(reloads.iter().all(|ms| *ms < 2000), "reloads took {reloads:?} ms");
+    assert!(r["stale"].is_null(), "edits whose new default did not reach the pixels: {}", r["stale"]);
     eprintln!(
         "save to new pixels: median {} ms over {} edits (max {} ms)",
         reloads[reloads.len() / 2],
@@ -243,9 +247,13 @@ fn the_page_works_in_chromium() {
     assert_eq!(r["fallback"]["device"], false, "{}", r["fallback"]);
     assert_eq!(r["fallback"]["width"], 256, "{}", r["fallback"]);
     assert_eq!(r["fallback"]["src"], true, "{}", r["fallback"]);
-    let mut frames: Vec<f64> = r["fallback"]["frameMs"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let mut frames: Vec<f64> =
+        r["fallback"]["frameMs"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     frames.sort_by(f64::total_cmp);
-    eprintln!("server memory: {} kB resident, {} kB with ten pages open", r["memoryKb"]["before"], r["memoryKb"]["tenPages"]);
+    eprintln!(
+        "server memory: {} kB resident, {} kB with ten pages open",
+        r["memoryKb"]["before"], r["memoryKb"]["tenPages"]
+    );
     eprintln!("CPU-render fallback: median frame {:.0} ms at 256 x 256", frames[frames.len() / 2]);
     drop(server);
     let _ = std::fs::remove_dir_all(&root);

@@ -99,6 +99,26 @@ out.material = await page.evaluate(() => ({
   errors: window.patina.errors,
   nonzero: window.patina.lastTexels?.some((x) => x > 0) ?? false,
 }));
+// Another shape, then the camera orbited by a drag: each redraws, and the view still agrees with the interpreter.
+const sceneStep = async (act) => {
+  await waitFor(() => !window.patina.view.loading && !window.patina.view.drawing);
+  const v0 = await page.evaluate(() => { window.patina.before = window.patina.lastTexels; return window.patina.version; });
+  await act();
+  await waitFor((v) => window.patina.version > v && window.patina.lastTexels !== window.patina.before && !window.patina.view.drawing, v0, 60000);
+  return page.evaluate(() => window.patina.lastTexels.some((x, i) => x !== window.patina.before[i]));
+};
+out.shapeChanged = await sceneStep(() => page.selectOption('#shape', 'plane'));
+const box = await page.locator('#view').boundingBox();
+out.orbitChanged = await sceneStep(async () => {
+  await page.mouse.move(box.x + 200, box.y + 200);
+  await page.mouse.down();
+  await page.mouse.move(box.x + 260, box.y + 230, { steps: 4 });
+  await page.mouse.up();
+});
+out.sceneCheck = await page.evaluate(async () => {
+  const r = await window.patina.check();
+  return { pass: r.pass, stable: r.stable, unstable: r.unstable, camera: window.patina.view.scene.camera };
+});
 
 // Hot reload: each save of edit.ptn reaches new pixels; a syntax error shows its code and keeps the image.
 const file = join(root, 'edit.ptn');
@@ -114,6 +134,9 @@ for (let i = 0; i < edits; i++) {
   writeFileSync(file, original.replace('scale: float = 4.0', `scale: float = ${5 + i}.0`));
   await waitFor(() => window.patina.lastTexels !== window.patina.before && window.patina.view.values.get('scale') !== undefined, null, 20000);
   reloads.push(Date.now() - started);
+  // The new default reached the pixels (not only a redraw).
+  const moved = await page.evaluate(() => window.patina.lastTexels.some((x, i) => x !== window.patina.before[i]));
+  if (!moved) (out.stale ??= []).push(i);
 }
 out.reloadMs = reloads;
 await waitFor(() => !window.patina.view.loading && !window.patina.view.drawing);
