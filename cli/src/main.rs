@@ -199,6 +199,9 @@ enum Command {
         /// The address to listen on; without it, 127.0.0.1 only.
         #[arg(long)]
         host: Option<String>,
+        /// Open the page in the system's browser.
+        #[arg(long)]
+        open: bool,
     },
     /// Render every example in a directory to `DIR/ref/NAME.png` (256x256; a volume
     /// as a sheet of 16 slices) and write `DIR/README.md` with the thumbnails.
@@ -1214,8 +1217,8 @@ fn run(command: Command) -> Outcome {
             bake(job, &BakeArgs { channel, mips, format, ycocg, cutout, report, backend, output })
         }
         Command::Adapters => adapters(),
-        Command::Serve { target, port, host } => {
-            serve::serve(serve::ServeOptions { target, port, host }).map_err(Failure::Usage)
+        Command::Serve { target, port, host, open } => {
+            serve::serve(serve::ServeOptions { target, port, host, open }).map_err(Failure::Usage)
         }
         Command::Gallery { dir, markdown } => gallery(&dir, markdown),
         Command::Doc { output } => doc(output.as_deref()),

@@ -59,6 +59,8 @@ pub struct ServeOptions {
     pub port: u16,
     /// The address to bind; 127.0.0.1 when not given.
     pub host: Option<String>,
+    /// Open the page in the system's browser once the server listens.
+    pub open: bool,
 }
 
 #[derive(Debug)]
@@ -111,10 +113,24 @@ pub fn serve(o: ServeOptions) -> Result<(), String> {
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the server's runtime: {e}"))?;
-    runtime.block_on(run(root, first, o.port, o.host))
+    runtime.block_on(run(root, first, o.port, o.host, o.open))
 }
 
-async fn run(root: PathBuf, first: Option<String>, port: u16, host: Option<String>) -> Result<(), String> {
+/// Opens `url` with the platform's opener; a failure is only reported.
+fn open_browser(url: &str) {
+    let opener = if cfg!(target_os = "macos") {
+        std::process::Command::new("open").arg(url).spawn()
+    } else if cfg!(windows) {
+        std::process::Command::new("cmd").args(["/C", "start", "", url]).spawn()
+    } else {
+        std::process::Command::new("xdg-open").arg(url).spawn()
+    };
+    if let Err(e) = opener {
+        eprintln!("patina serve: cannot open a browser ({e}); open {url} yourself");
+    }
+}
+
+async fn run(root: PathBuf, first: Option<String>, port: u16, host: Option<String>, open: bool) -> Result<(), String> {
     let (changes, _) = tokio::sync::broadcast::channel(64);
     let state = Arc::new(AppState {
         root: root.clone(),
@@ -163,10 +179,13 @@ async fn run(root: PathBuf, first: Option<String>, port: u16, host: Option<Strin
         .await
         .map_err(|e| format!("cannot listen on {host}:{port}: {e}"))?;
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
-    let open = first.map(|f| format!("#/view?path={f}")).unwrap_or_default();
-    println!("patina serve: http://{addr}/{open} (serving {})", root.display());
+    let url = format!("http://{addr}/{}", first.map(|f| format!("#/view?path={f}")).unwrap_or_default());
+    println!("patina serve: {url} (serving {})", root.display());
     // The tests read the address from standard output.
     let _ = std::io::Write::flush(&mut std::io::stdout());
+    if open {
+        open_browser(&url);
+    }
     axum::serve(listener, app).await.map_err(|e| format!("the server stopped: {e}"))
 }
 
