@@ -302,8 +302,8 @@ function buildControls() {
       const inputs = value.map((x) => el('input', { type: 'number', step: m.type.startsWith('vec') ? 'any' : 1, value: text(x) }));
       inputs.forEach((input) => input.addEventListener('change', () => changed(inputs.map((i) => Number(i.value)))));
       box.append(...inputs);
-      // A three-component float value within [0, 1] (a colour, most likely) also gets a picker, in sRGB.
-      if (m.type === 'vec3' && value.every((x) => x >= 0 && x <= 1)) {
+      // A `color` parameter (linear RGB) also gets a picker, in sRGB.
+      if (m.color) {
         const hex = (vals) => '#' + vals.map((x) => Math.round(toSrgb(x) * 255).toString(16).padStart(2, '0')).join('');
         const pick = el('input', { type: 'color', value: hex(value) });
         pick.addEventListener('input', () => {

@@ -247,6 +247,7 @@ pub fn compose_scene(module: &Module, material: &str, scene: &Scene) -> Result<(
             default: Some(v),
             range: None,
             color_space: crate::tir::ColorSpace::Linear,
+            is_color: false,
             doc: Some(doc.to_string()),
             span: Span::default(),
         });

@@ -553,6 +553,8 @@ pub struct EntryParam {
     pub range: Option<(f64, f64)>,
     /// For a texture: how its image's values are encoded (`in srgb`, or linear by default).
     pub color_space: ColorSpace,
+    /// Declared `color` (linear RGB), not `vec3`: hosts may offer a colour picker.
+    pub is_color: bool,
     pub doc: Option<String>,
     pub span: Span,
 }

@@ -54,6 +54,7 @@ pub fn reflect(module: &tir::Module, built: &Built) -> Value {
                         "align": s.align,
                         "default": p.default.as_ref().map(const_json),
                         "range": p.range.map(|(lo, hi)| json!([lo as f32, hi as f32])),
+                        "color": p.is_color,
                         "doc": p.doc,
                     })
                 })

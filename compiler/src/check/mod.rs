@@ -1684,12 +1684,14 @@ impl Checker {
                 invalid_params.push(p.name.clone());
                 continue;
             }
+            let is_color = matches!(&p.ty.kind, TypeExprKind::Named(path) if path.segments.len() == 1 && path.segments[0].name == "color");
             entry_params.push(tir::EntryParam {
                 name,
                 ty,
                 default,
                 range,
                 color_space,
+                is_color,
                 doc: p.doc.clone(),
                 span: p.span,
             });
