@@ -218,6 +218,7 @@ fn the_page_works_in_chromium() {
     assert_eq!(r["slider"]["changed"], true);
     assert!(r["slider"]["set"].as_str().unwrap().contains("--set scale=9"), "{}", r["slider"]);
     assert_eq!(r["sliderCheck"], true, "the check after moving the slider");
+    assert_eq!(r["slider"]["pickers"], serde_json::json!(["base", "vein"]), "colour pickers for marble's colours");
     // An uploaded image is bound, changes the image, and the check still agrees.
     assert_eq!(r["upload"]["changed"], true, "{}", r["upload"]);
     assert_eq!(r["upload"]["pass"], true, "{}", r["upload"]);

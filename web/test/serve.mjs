@@ -72,7 +72,8 @@ out.slider = await page.evaluate(async () => {
   while (p.renders === renders && performance.now() - start < 30000) await new Promise((r) => setTimeout(r, 20));
   while (p.view.drawing) await new Promise((r) => setTimeout(r, 20));
   const after = Array.from(p.lastTexels.slice(0, 4096));
-  return { changed: before.some((x, i) => x !== after[i]), set: document.getElementById('set').textContent };
+  const pickers = [...document.querySelectorAll('.control')].filter((c) => c.querySelector('input[type=color]')).map((c) => c.dataset.name);
+  return { changed: before.some((x, i) => x !== after[i]), set: document.getElementById('set').textContent, pickers };
 });
 out.sliderCheck = await page.evaluate(async () => (await window.patina.check()).pass);
 if (screenshot) await page.screenshot({ path: screenshot });
