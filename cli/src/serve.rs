@@ -321,6 +321,7 @@ enum ViewError {
 }
 
 fn view(
+    root: &Path,
     path: &Path,
     entry: Option<&str>,
     binds: &[(String, PathBuf)],
@@ -347,8 +348,21 @@ fn view(
             None => program.default_entry().map_err(other)?,
         },
     };
-    // Uploaded images replace what the source's `// bind:` lines name.
+    // Uploaded images replace what the source's `// bind:` lines name, which must be under the root too.
     let replaced: Vec<String> = binds.iter().map(|(n, _)| n.clone()).collect();
+    let dir = path.parent().unwrap_or(root);
+    for b in &program.directives().bindings {
+        let inside = dir.join(&b.path).canonicalize().is_ok_and(|p| p.starts_with(root));
+        if !inside && !replaced.contains(&b.parameter) {
+            return Err(ViewError::Other {
+                code: "E1002".into(),
+                message: format!(
+                    "line {}: `// bind: {}={}` names no file under the served directory, the only files `patina serve` reads",
+                    b.line, b.parameter, b.path
+                ),
+            });
+        }
+    }
     program.bind_declared_except(&replaced).map_err(other)?;
     for (name, file) in binds {
         program.bind(name, file).map_err(other)?;
@@ -376,9 +390,10 @@ async fn program(
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
     let scene = scene_of(&q)?;
+    let root = state.root.clone();
     let entry = q.get("entry").cloned();
     let answer = blocking(&state, move || {
-        let v = match view(&path, entry.as_deref(), &binds, &scene) {
+        let v = match view(&root, &path, entry.as_deref(), &binds, &scene) {
             Ok(v) => v,
             Err(e) => return Ok(view_error(e)),
         };
@@ -431,11 +446,13 @@ async fn texels(State(state): State<Shared>, Query(q): Query<HashMap<String, Str
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
     let scene = scene_of(&q)?;
+    let root = state.root.clone();
     let entry = q.get("entry").cloned();
     let name = q.get("name").cloned().ok_or_else(|| bad("no texture `name`"))?;
     let level: usize = q.get("level").and_then(|l| l.parse().ok()).unwrap_or(0);
     let bytes = blocking(&state, move || {
-        let v = view(&path, entry.as_deref(), &binds, &scene).map_err(|_| bad("the program does not compile"))?;
+        let v =
+            view(&root, &path, entry.as_deref(), &binds, &scene).map_err(|_| bad("the program does not compile"))?;
         let request = v.program.request_at(v.shown, 1, 1);
         let ep = &v.program.module().entry_points[v.shown];
         let (_, t) = request
@@ -499,11 +516,12 @@ async fn thumbnail(State(state): State<Shared>, Query(q): Query<HashMap<String, 
     let path = resolve_program(&state.root, &q)?;
     let modified = std::fs::metadata(&path).and_then(|m| m.modified()).map_err(|e| bad(e.to_string()))?;
     let key = (path.clone(), modified);
+    let root = state.root.clone();
     if let Some(bytes) = state.thumbnails.lock().ok().and_then(|t| t.get(&key).cloned()) {
         return Ok(([(header::CONTENT_TYPE, "image/png")], bytes).into_response());
     }
     let image = blocking(&state, move || {
-        let v = view(&path, None, &[], &SceneOptions::default())
+        let v = view(&root, &path, None, &[], &SceneOptions::default())
             .map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "does not compile".into()))?;
         let r = page_request(&v, &HashMap::new(), THUMBNAIL)?;
         render_cpu(&v, &r)
@@ -524,8 +542,9 @@ async fn render_png(
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
     let scene = scene_of(&q)?;
+    let root = state.root.clone();
     let image = blocking(&state, move || {
-        let v = view(&path, q.get("entry").map(String::as_str), &binds, &scene)
+        let v = view(&root, &path, q.get("entry").map(String::as_str), &binds, &scene)
             .map_err(|_| Refused(StatusCode::UNPROCESSABLE_ENTITY, "the program does not compile".into()))?;
         let r = page_request(&v, &q, 256)?;
         render_cpu(&v, &r)
@@ -544,8 +563,9 @@ async fn check(
     let path = resolve_program(&state.root, &q)?;
     let binds = uploaded(&state, &q)?;
     let scene = scene_of(&q)?;
+    let root = state.root.clone();
     let answer = blocking(&state, move || {
-        let v = match view(&path, q.get("entry").map(String::as_str), &binds, &scene) {
+        let v = match view(&root, &path, q.get("entry").map(String::as_str), &binds, &scene) {
             Ok(v) => v,
             Err(e) => return Ok(view_error(e)),
         };

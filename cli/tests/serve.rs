@@ -119,6 +119,21 @@ fn the_server_refuses_what_is_outside_its_root_or_its_limits() {
     assert_eq!(status, 200);
     let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(v["pass"], true, "{v}");
+    // A program under the root cannot read outside it through its `// bind:` lines.
+    let sneaky = format!(
+        "// bind: img={}\ntexture s(img: texture2d) -> color {{ vec3(0.5) }}\n",
+        outside.join("secret.ptn").display()
+    );
+    std::fs::write(root.join("sneaky.ptn"), sneaky).unwrap();
+    let (status, body) = request(a, "GET", "/api/program?path=sneaky.ptn", b"");
+    let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(
+        (status, &v["ok"], &v["codes"][0]),
+        (200, &serde_json::json!(false), &serde_json::json!("E1002")),
+        "{v}"
+    );
+    let (status, _) = request(a, "GET", "/api/texels?path=sneaky.ptn&name=img", b"");
+    assert!((400..500).contains(&status), "texels of a file outside: {status}");
     // Nothing outside changed.
     assert_eq!(std::fs::read_to_string(outside.join("secret.ptn")).unwrap(), "texture s() -> float { 1.0 }\n");
     let _ = std::fs::remove_dir_all(&root);
