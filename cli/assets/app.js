@@ -240,7 +240,13 @@ function buildScene(declared) {
   if (v.scenePanel.childElementCount) return;
   const shape = el('select', { id: 'shape' }, ...['sphere', 'plane', 'cube', 'torus', 'quad', 'flat'].map((s) => el('option', { value: s }, s)));
   shape.value = v.scene.scene;
-  shape.addEventListener('change', () => { v.scene.scene = shape.value; v.orbit = null; v.scene.camera = null; load(); });
+  shape.addEventListener('change', () => {
+    v.scene.scene = shape.value;
+    v.orbit = null;
+    v.scene.camera = null;
+    v.touched.delete('camera_eye');
+    load();
+  });
   const lights = el('textarea', { id: 'lights', rows: 3, cols: 50 });
   lights.value = v.scene.lights.join('\n');
   lights.addEventListener('change', () => { v.scene.lights = lights.value.split('\n').map((l) => l.trim()).filter(Boolean); load(); });
@@ -254,16 +260,24 @@ function buildScene(declared) {
     return { r, az: Math.atan2(e[0], e[2]), el: Math.asin(e[1] / r) };
   };
   let drag = null;
-  v.canvas.addEventListener('pointerdown', (e) => { drag = { x: e.clientX, y: e.clientY, o: v.orbit ?? start() }; });
-  window.addEventListener('pointerup', (e) => {
-    if (!drag || state.view !== v) return;
+  // The scene's camera is a parameter of the entry point that shows it (`camera_eye`): orbiting sets it,
+  // redrawing as the pointer moves, with no recompilation.
+  const orbitTo = (e) => {
     const o = drag.o;
     v.orbit = { r: o.r, az: o.az - (e.clientX - drag.x) * 0.01, el: Math.max(-1.4, Math.min(1.4, o.el + (e.clientY - drag.y) * 0.01)) };
-    drag = null;
     const { r, az, el: up } = v.orbit;
-    const eye = [r * Math.sin(az) * Math.cos(up), r * Math.sin(up), r * Math.cos(az) * Math.cos(up)];
-    v.scene.camera = `eye=${eye.map((x) => x.toFixed(4)).join(',')}:target=0,0,0`;
-    load();
+    const eye = [r * Math.sin(az) * Math.cos(up), r * Math.sin(up), r * Math.cos(az) * Math.cos(up)].map((x) => Math.fround(x));
+    v.values.set('camera_eye', eye);
+    v.touched.add('camera_eye');
+    v.scene.camera = `eye=${eye.map(text).join(',')}:target=0,0,0`;
+    schedule();
+  };
+  v.canvas.addEventListener('pointerdown', (e) => { drag = { x: e.clientX, y: e.clientY, o: v.orbit ?? start() }; });
+  v.canvas.addEventListener('pointermove', (e) => { if (drag && state.view === v) orbitTo(e); });
+  window.addEventListener('pointerup', (e) => {
+    if (!drag || state.view !== v) return;
+    orbitTo(e);
+    drag = null;
   });
 }
 

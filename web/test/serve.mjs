@@ -103,9 +103,9 @@ out.material = await page.evaluate(() => ({
 // Another shape, then the camera orbited by a drag: each redraws, and the view still agrees with the interpreter.
 const sceneStep = async (act) => {
   await waitFor(() => !window.patina.view.loading && !window.patina.view.drawing);
-  const v0 = await page.evaluate(() => { window.patina.before = window.patina.lastTexels; return window.patina.version; });
+  await page.evaluate(() => { window.patina.before = window.patina.lastTexels; });
   await act();
-  await waitFor((v) => window.patina.version > v && window.patina.lastTexels !== window.patina.before && !window.patina.view.drawing, v0, 60000);
+  await waitFor(() => window.patina.lastTexels !== window.patina.before && !window.patina.view.drawing && !window.patina.view.loading, null, 60000);
   return page.evaluate(() => window.patina.lastTexels.some((x, i) => x !== window.patina.before[i]));
 };
 out.shapeChanged = await sceneStep(() => page.selectOption('#shape', 'plane'));
