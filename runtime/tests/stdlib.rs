@@ -61,6 +61,49 @@ fn signed_noises_stay_in_range_with_mean_zero_and_are_continuous() {
 }
 
 #[test]
+fn noise_gradients_match_central_differences() {
+    // Value and gradient in one call: the value is the noise's own, bit for bit, and the
+    // gradient agrees with central differences (h = 1e-3) to their truncation and rounding.
+    let h = "0.001";
+    for (grad, noise, dims) in [
+        ("perlin_grad", "perlin", 2),
+        ("perlin_grad", "perlin", 3),
+        ("simplex_grad", "simplex", 2),
+        ("simplex_grad", "simplex", 3),
+    ] {
+        let (point, axes, parts) = match dims {
+            2 => ("uv * 8.0 - 4.0", ["vec2(H, 0.0)", "vec2(0.0, H)", ""], ["y", "z", ""]),
+            _ => (
+                "vec3(uv * 8.0 - vec2(4.0123, 3.9629), 0.37 + uv.x)",
+                ["vec3(H, 0.0, 0.0)", "vec3(0.0, H, 0.0)", "vec3(0.0, 0.0, H)"],
+                ["y", "z", "w"],
+            ),
+        };
+        let mut body = format!("let p = {point}; let g = {grad}(p); var e = abs(g.x - {noise}(p)) * 1000.0;");
+        for (axis, part) in axes.iter().zip(parts).take(dims) {
+            let axis = axis.replace('H', h);
+            body += &format!(" e = max(e, abs(g.{part} - ({noise}(p + {axis}) - {noise}(p - {axis})) / (2.0 * {h})));");
+        }
+        body += " e";
+        let mut errors = grid("use noise::*;", &body, 64, 64);
+        errors.sort_by(f32::total_cmp);
+        let (p99, worst) = (errors[errors.len() * 99 / 100], errors[errors.len() - 1]);
+        // 3D simplex noise (radius^2 0.6, as Perlin's and Gustavson's) steps slightly where a
+        // corner's kernel is cut off at a simplex's face: differences across a step are not slopes.
+        let limit = if (grad, dims) == ("simplex_grad", 3) { p99 } else { worst };
+        assert!(limit.is_finite() && limit < 2e-3, "{grad} in {dims}D: difference {limit:e} (99th percentile {p99:e})");
+        // The gradient is not zero everywhere (the test would pass for a constant).
+        let slopes = grid(
+            "use noise::*;",
+            &format!("let p = {point}; length({grad}(p).{})", if dims == 2 { "yz" } else { "yzw" }),
+            64,
+            64,
+        );
+        assert!(slopes.iter().sum::<f32>() / slopes.len() as f32 > 0.3, "{grad} in {dims}D: flat gradient");
+    }
+}
+
+#[test]
 fn unsigned_noises_stay_in_their_ranges() {
     for (body, lo, hi, mean) in [
         ("value_noise(uv.x * 32.0 + uv.y * 300.0)", 0.0, 1.0, 0.5),
