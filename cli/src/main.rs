@@ -317,6 +317,10 @@ struct Inputs {
     /// Bind an image to a texture parameter: NAME=FILE (repeatable).
     #[arg(long = "bind", value_name = "NAME=FILE")]
     bind: Vec<String>,
+    /// A colour for image files that do not exist (#rrggbb in sRGB, or R,G,B[,A] linear), with a
+    /// warning; without it a missing file is an error.
+    #[arg(long = "missing-texture", value_name = "COLOR")]
+    missing_texture: Option<String>,
 }
 
 /// The scene options of `render` and `diff` (see `SceneOptions`).
@@ -599,6 +603,7 @@ struct JobArgs<'a> {
     size: &'a str,
     sets: &'a [String],
     binds: &'a [String],
+    missing_texture: Option<&'a str>,
     scene: SceneOptions,
     time: f32,
     /// Show a material in its scene (or channel), as the options and the
@@ -610,7 +615,18 @@ impl<'a> JobArgs<'a> {
     /// A job with no scene options at time 0, shown as the source declares.
     fn new(path: &'a Path, entry: Option<&'a str>, size: &'a str, inputs: &'a Inputs) -> JobArgs<'a> {
         let (sets, binds) = (&inputs.set[..], &inputs.bind[..]);
-        JobArgs { path, entry, size, sets, binds, scene: SceneOptions::default(), time: 0.0, show: true }
+        let missing_texture = inputs.missing_texture.as_deref();
+        JobArgs {
+            path,
+            entry,
+            size,
+            sets,
+            binds,
+            missing_texture,
+            scene: SceneOptions::default(),
+            time: 0.0,
+            show: true,
+        }
     }
 }
 
@@ -620,6 +636,9 @@ impl<'a> JobArgs<'a> {
 fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
     let (mut program, entry) = load_entry(a.path, a.entry)?;
     let (w, h, d) = parse_size(a.size, program.is_volume(entry))?;
+    if let Some(text) = a.missing_texture {
+        program.set_missing_texture(Some(parse_color(text)?));
+    }
     // Images named with `--bind` replace the declared ones and are not read twice.
     program.bind_declared_except(&bind_names(a.binds))?;
     let entry = if a.show { program.prepare(entry, &a.scene, w, h)? } else { entry };
@@ -636,7 +655,34 @@ fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
             b.split_once('=').ok_or_else(|| Failure::Usage(format!("--bind takes NAME=FILE, got `{b}`")))?;
         program.bind_for(&mut request, name.trim(), Path::new(file)).map_err(|e| Failure::In("--bind ".into(), e))?;
     }
+    for s in program.substitutions() {
+        say_err!("warning: {s}");
+    }
     Ok(Job { program, request })
+}
+
+/// `--missing-texture`'s colour: `#rrggbb` or `#rrggbbaa` in sRGB (alpha linear), or `R,G,B[,A]` linear.
+fn parse_color(text: &str) -> Result<[f32; 4], Failure> {
+    let bad = || Failure::Usage(format!("--missing-texture takes #rrggbb, #rrggbbaa or R,G,B[,A], got `{text}`"));
+    if let Some(hex) = text.strip_prefix('#') {
+        if !(hex.len() == 6 || hex.len() == 8) || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
+            return Err(bad());
+        }
+        let byte = |k: usize| u8::from_str_radix(&hex[2 * k..2 * k + 2], 16).map(|b| f32::from(b) / 255.0);
+        let mut rgba = [0.0, 0.0, 0.0, 1.0];
+        for (k, c) in rgba.iter_mut().enumerate().take(hex.len() / 2) {
+            let v = byte(k).map_err(|_| bad())?;
+            *c = if k < 3 { patina_runtime::color::srgb_to_linear(v) } else { v };
+        }
+        return Ok(rgba);
+    }
+    let parts: Vec<f32> =
+        text.split(',').map(|p| p.trim().parse::<f32>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+    match parts[..] {
+        [r, g, b] if parts.iter().all(|x| x.is_finite()) => Ok([r, g, b, 1.0]),
+        [r, g, b, a] if parts.iter().all(|x| x.is_finite()) => Ok([r, g, b, a]),
+        _ => Err(bad()),
+    }
 }
 
 fn bind_names(binds: &[String]) -> Vec<String> {

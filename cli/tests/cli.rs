@@ -783,3 +783,57 @@ fn render_sanitize_names_indeterminate_operations() {
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("sanitize: clean"));
 }
+
+#[test]
+fn a_missing_image_is_an_error_unless_a_missing_texture_colour_is_given() {
+    let program = scratch(
+        "missing.ptn",
+        b"use tex::*;\n// bind: img=no/such/image.png\ntexture t(img: texture2d in srgb) -> vec4 { sample_level(img, uv, 0.0, filter = NEAREST) }\n",
+    );
+    let program = program.to_str().unwrap();
+    let out_png = scratch("missing.png", b"");
+    // The default: an error with its code, nothing written.
+    let out = patina(&["render", program, "--size", "4", "-o", out_png.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("error[E1003]"));
+    // With a colour: a warning, and every pixel is that colour (linear), on each backend.
+    let mut backends = vec!["cpu"];
+    if have_gpu() {
+        backends.push("gpu");
+    }
+    for (backend, colour, expected) in
+        [("cpu", "#ff8000", [1.0, 0.2158605, 0.0, 1.0]), ("cpu", "0.25,0.5,0.75,0.5", [0.25, 0.5, 0.75, 0.5])]
+            .into_iter()
+            .flat_map(|(_, c, e)| backends.iter().map(move |b| (*b, c, e)))
+    {
+        let raw = scratch(&format!("missing-{backend}.raw"), b"");
+        let out = patina(&[
+            "render",
+            program,
+            "--size",
+            "4",
+            "--backend",
+            backend,
+            "--missing-texture",
+            colour,
+            "--format",
+            "raw",
+            "-o",
+            raw.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{backend} {colour}: {stderr}");
+        assert!(stderr.contains("warning: ") && stderr.contains("image.png does not exist"), "{stderr}");
+        let bytes = std::fs::read(&raw).unwrap();
+        let texels: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        for px in texels.chunks_exact(4) {
+            for (got, want) in px.iter().zip(expected) {
+                assert!((got - want).abs() < 1e-5, "{backend} {colour}: {px:?} is not {expected:?}");
+            }
+        }
+    }
+    // A colour that is not one is a usage error.
+    let out = patina(&["render", program, "--size", "4", "--missing-texture", "pink", "-o", out_png.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--missing-texture takes"));
+}

@@ -282,6 +282,10 @@ pub struct Program {
     /// Textures bound with [`Program::bind`]: entry point, parameter, texture.
     textures: Vec<(usize, usize, Arc<Texture>)>,
     pipelines: Mutex<HashMap<usize, Arc<Pipeline>>>,
+    /// The colour a missing image file is replaced by, if one is set.
+    missing: Option<[f32; 4]>,
+    /// What was replaced so: one message per missing file (also for request-only bindings).
+    substitutions: Mutex<Vec<String>>,
 }
 
 impl Program {
@@ -326,6 +330,74 @@ impl Program {
             values: Vec::new(),
             textures: Vec::new(),
             pipelines: Mutex::new(HashMap::new()),
+            missing: None,
+            substitutions: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// What a missing image file becomes (OSL's and OIIO's `missingcolor`):
+    /// with `Some(rgba)` (linear), binding a file that does not exist binds a
+    /// 1 x 1 texture of that colour instead and records a message in
+    /// [`Program::substitutions`]; with `None`, the default, a missing file
+    /// is an error. A file that exists but cannot be decoded is always an error.
+    ///
+    /// ```
+    /// let mut p = patina_runtime::Program::compile("t.ptn", "texture t(img: texture2d) -> vec4 { vec4(0.0) }").unwrap();
+    /// assert!(p.bind("img", "no/such/file.png").is_err());
+    /// p.set_missing_texture(Some([1.0, 0.0, 1.0, 1.0]));
+    /// p.bind("img", "no/such/file.png").unwrap();
+    /// assert_eq!(p.substitutions().len(), 1);
+    /// ```
+    pub fn set_missing_texture(&mut self, color: Option<[f32; 4]>) {
+        self.missing = color;
+    }
+
+    /// The missing files replaced by [`Program::set_missing_texture`]'s colour, as messages.
+    pub fn substitutions(&self) -> Vec<String> {
+        self.substitutions.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+
+    /// Records a missing file replaced by the colour `rgba` for parameter `name`.
+    fn substituted(&self, path: &Path, name: &str, rgba: [f32; 4]) {
+        let message = format!(
+            "{} does not exist: `{name}` reads the missing-texture colour ({}, {}, {}, {})",
+            path.display(),
+            rgba[0],
+            rgba[1],
+            rgba[2],
+            rgba[3]
+        );
+        if let Ok(mut s) = self.substitutions.lock() {
+            if !s.contains(&message) {
+                s.push(message);
+            }
+        }
+    }
+
+    /// The texture of `path` for parameter `p` of entry point `e`, or the
+    /// missing-texture colour's where the file does not exist and one is set.
+    fn load_or_missing(&mut self, loaded: &mut Loaded, path: &Path, e: usize, p: usize) -> Result<Arc<Texture>, Error> {
+        let param = &self.module.entry_points[e].params[p];
+        let (space, name) = (param.color_space, param.name.clone());
+        match (loaded.get(path, space), self.missing) {
+            (Ok(t), _) => Ok(t),
+            (Err(_), Some(rgba)) if !path.exists() => {
+                let Type::Texture(kind) = self.module.ty(param.ty) else {
+                    return Err(Error::Parameter(format!("parameter `{name}` is not a texture")));
+                };
+                let t = Arc::new(Texture::new(
+                    Shape::of(kind),
+                    1,
+                    1,
+                    1,
+                    vec![rgba],
+                    patina_compiler::tir::ColorSpace::Linear,
+                )?);
+                self.substituted(path, &name, rgba);
+                loaded.0.push((space, Arc::clone(&t)));
+                Ok(t)
+            }
+            (Err(e), _) => Err(e),
         }
     }
 
@@ -532,7 +604,7 @@ impl Program {
             if !matches!(self.module.ty(param.ty), Type::Texture(_)) {
                 return Err(Error::Parameter(format!("parameter `{name}` is not a texture; set it with `set`")));
             }
-            let t = loaded.get(path.as_ref(), param.color_space)?;
+            let t = self.load_or_missing(&mut loaded, path.as_ref(), e, p)?;
             self.bind_at(e, p, t);
         }
         Ok(())
@@ -556,7 +628,17 @@ impl Program {
         if !is_texture(p.ty) {
             return Err(Error::Parameter(format!("parameter `{name}` is not a texture; give its value with --set")));
         }
-        let t = Texture::load(path, p.color_space).map_err(|e| Error::Image(format!("{name}: {e}")))?;
+        let t = match (Texture::load(path, p.color_space), self.missing) {
+            (Ok(t), _) => t,
+            (Err(_), Some(rgba)) if !path.exists() => {
+                let Type::Texture(kind) = self.module.ty(p.ty) else {
+                    return Err(Error::Parameter(format!("parameter `{name}` is not a texture")));
+                };
+                self.substituted(path, name, rgba);
+                Texture::new(Shape::of(kind), 1, 1, 1, vec![rgba], patina_compiler::tir::ColorSpace::Linear)?
+            }
+            (Err(e), _) => return Err(Error::Image(format!("{name}: {e}"))),
+        };
         request.textures.retain(|(k, _)| *k != i);
         request.textures.push((i, Arc::new(t)));
         Ok(())
@@ -601,8 +683,8 @@ impl Program {
                         message: format!("`{}` is not a texture parameter", b.parameter),
                     });
                 }
-                let t = loaded
-                    .get(&dir.join(&b.path), param.color_space)
+                let t = self
+                    .load_or_missing(&mut loaded, &dir.join(&b.path), e, p)
                     .map_err(|e| Error::Image(format!("// bind: {}: {e}", b.parameter)))?;
                 self.bind_at(e, p, t);
             }

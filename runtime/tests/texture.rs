@@ -578,3 +578,29 @@ fn cube_maps_are_looked_up_by_direction_on_six_array_layers() {
     let v = at([0.75, 1.0, 0.75]);
     assert!(v[0] == 2.0 && v[1] > 2.5 && v[2] > 2.5, "+y: +x right, +z down: {v:?}");
 }
+
+#[test]
+fn grey_images_read_as_grey_in_every_colour_channel_with_alpha_one() {
+    // The documented rule (docs/CLI.md, Images): grey g reads (g, g, g, 1), grey with alpha (g, g, g, a).
+    let grey = scratch("grey.png");
+    image::GrayImage::from_fn(3, 2, |x, y| image::Luma([(40 * x + 90 * y) as u8])).save(&grey).unwrap();
+    let grey_alpha = scratch("grey_alpha.png");
+    image::GrayAlphaImage::from_fn(3, 2, |x, y| image::LumaA([(40 * x) as u8, (60 + 80 * y) as u8]))
+        .save(&grey_alpha)
+        .unwrap();
+    for (path, has_alpha) in [(&grey, false), (&grey_alpha, true)] {
+        let t = Texture::load(path, ColorSpace::Linear).unwrap();
+        for (i, px) in t.levels[0].texels.iter().enumerate() {
+            let (x, y) = (i as u32 % 3, i as u32 / 3);
+            let g = if has_alpha { (40 * x) as f32 / 255.0 } else { (40 * x + 90 * y) as f32 / 255.0 };
+            let a = if has_alpha { (60 + 80 * y) as f32 / 255.0 } else { 1.0 };
+            for (k, want) in [g, g, g, a].into_iter().enumerate() {
+                assert!(
+                    (px[k] - want).abs() < 1e-6,
+                    "{}: texel ({x}, {y}) is {px:?}, not ({g}, {g}, {g}, {a})",
+                    path.display()
+                );
+            }
+        }
+    }
+}
