@@ -604,3 +604,32 @@ fn grey_images_read_as_grey_in_every_colour_channel_with_alpha_one() {
         }
     }
 }
+
+#[test]
+fn width_scales_the_footprint_and_blur_widens_it_by_a_fraction_of_the_texture() {
+    let t = texture(64, 64);
+    let pts = points(64, 0.05, 0.95);
+    let (dx, dy) = ("vec2(0.004, 0.001)", "vec2(-0.0005, 0.003)");
+    // width = (2, 3) is the derivatives scaled per axis (to the rounding of the product, done
+    // at compile time on one side).
+    let widened = eval(&format!("sample_grad(t, uv, {dx}, {dy}, aniso = 4, width = vec2(2.0, 3.0))"), &t, &pts);
+    let scaled =
+        eval(&format!("sample_grad(t, uv, {dx} * vec2(2.0, 3.0), {dy} * vec2(2.0, 3.0), aniso = 4)"), &t, &pts);
+    assert!(widened.iter().zip(&scaled).all(|(a, b)| close(*a, *b, 1e-6)), "width differs from scaled derivatives");
+    // And it matters: the footprint is larger.
+    let plain = eval(&format!("sample_grad(t, uv, {dx}, {dy}, aniso = 4)"), &t, &pts);
+    assert!(widened.iter().zip(&plain).any(|(a, b)| !close(*a, *b, 1e-3)));
+    // blur adds to the longer component along each axis: ddx.x (0.004) and ddy.y (0.003) here.
+    let blurred = eval(&format!("sample_grad(t, uv, {dx}, {dy}, blur = vec2(0.1, 0.2))"), &t, &pts);
+    let by_hand = eval("sample_grad(t, uv, vec2(0.104, 0.001), vec2(-0.0005, 0.203))", &t, &pts);
+    assert!(blurred.iter().zip(&by_hand).all(|(a, b)| close(*a, *b, 1e-6)), "blur is not where the rule puts it");
+    // A blur of the whole texture reads its coarsest level: the mean.
+    let mean = t.levels.last().unwrap().texels[0];
+    for v in eval(&format!("sample_grad(t, uv, {dx}, {dy}, blur = vec2(1.0))"), &t, &pts) {
+        assert!(close(v, mean, 1e-6), "{v:?} is not the mean {mean:?}");
+    }
+    // `sample` takes them too, on the screen derivatives.
+    let m =
+        check("use tex::*;\ntexture s(t: texture2d) -> vec4 { sample(t, uv, width = vec2(2.0), blur = vec2(0.01)) }");
+    assert_eq!(m.entry_points.len(), 1);
+}
