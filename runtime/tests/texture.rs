@@ -334,15 +334,19 @@ fn minification_filters_alias_less_in_the_expected_order() {
     let nearest = minification_error("sample(t, p, filter = NEAREST, mip = MIP_NONE)", &t, 48);
     let trilinear = minification_error("sample(t, p)", &t, 48);
     let aniso = minification_error("sample(t, p, aniso = 16)", &t, 48);
+    let ewa = minification_error("sample(t, p, mip = MIP_EWA)", &t, 48);
     let sat_tex = Arc::new(t.summed_area().unwrap());
     let sat = minification_error("sample_sat(t, p)", &sat_tex, 48);
     eprintln!(
         "checker plane, RMS error against 16x16 supersampling: nearest {nearest:.4}, trilinear {trilinear:.4}, \
-         16x anisotropic {aniso:.4}, summed-area table {sat:.4}"
+         16x anisotropic {aniso:.4}, summed-area table {sat:.4}, EWA {ewa:.4}"
     );
     assert!(trilinear < 0.8 * nearest, "trilinear {trilinear} vs nearest {nearest}");
     assert!(aniso < trilinear, "anisotropic {aniso} vs trilinear {trilinear}");
     assert!(sat < trilinear, "summed-area table {sat} vs trilinear {trilinear}");
+    // The Gaussian of EWA against a box-filtered reference: better than trilinear and the
+    // summed-area table, not than equal-weight (box) probes, which match the reference's box.
+    assert!(ewa < sat && ewa < 0.7 * trilinear, "EWA {ewa} vs trilinear {trilinear} and the table {sat}");
 }
 
 #[test]
