@@ -637,3 +637,17 @@ fn width_scales_the_footprint_and_blur_widens_it_by_a_fraction_of_the_texture() 
         check("use tex::*;\ntexture s(t: texture2d) -> vec4 { sample(t, uv, width = vec2(2.0), blur = vec2(0.01)) }");
     assert_eq!(m.entry_points.len(), 1);
 }
+
+#[test]
+fn smartcubic_is_the_bspline_at_level_zero_and_small_levels_and_bilinear_between() {
+    let t = texture(64, 64);
+    let pts = points(32, 0.05, 0.95);
+    let at = |level: u32, filter: &str| eval(&format!("sample_level(t, uv, {level}.0, filter = {filter})"), &t, &pts);
+    // 64 x 64 has levels 64, 32, 16, 8, 4, 2, 1: the B-spline at 0 and at 5 (2 x 2) and 6, bilinear at 1 to 4.
+    for level in 0..7 {
+        let expected = if level == 0 || level >= 5 { "BSPLINE" } else { "BILINEAR" };
+        assert_eq!(at(level, "SMARTCUBIC"), at(level, expected), "level {level}");
+    }
+    // And it differs from plain bilinear where the B-spline applies.
+    assert_ne!(at(0, "SMARTCUBIC"), at(0, "BILINEAR"));
+}
