@@ -220,8 +220,10 @@ impl Texture {
 
     /// Decodes a KTX2 texture (2D, 3D or a 2D array; `R32G32B32A32_SFLOAT`,
     /// `R16G16B16A16_SFLOAT`, `R8G8B8A8_UNORM` or `R8G8B8A8_SRGB`, which is
-    /// decoded from sRGB whatever `space` says). Level 0 is read; the mip chain
-    /// is rebuilt, so every texture's levels come from one filter.
+    /// decoded from sRGB whatever `space` says). A file with its whole mip
+    /// chain (down to 1 x 1) is sampled with the levels it carries, as
+    /// OpenImageIO uses a file's own levels; a file with level 0 only, or a
+    /// partial chain, gets its chain built from level 0 (as does a summed-area table).
     pub(crate) fn decode_ktx2(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
         let reader = ktx2::Reader::new(bytes).map_err(|e| format!("not a valid KTX2 file: {e:?}"))?;
         let h = reader.header();
@@ -261,18 +263,47 @@ impl Texture {
                 n * texel_bytes
             ));
         }
-        let texels = level
-            .data
-            .chunks_exact(texel_bytes)
-            .map(|t| {
-                std::array::from_fn(|c| match texel_bytes {
-                    16 => f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]),
-                    8 => half_to_f32(u16::from_le_bytes([t[2 * c], t[2 * c + 1]])),
-                    _ => f32::from(t[c]) / 255.0,
+        let decode = |data: &[u8]| -> Vec<[f32; 4]> {
+            data.chunks_exact(texel_bytes)
+                .map(|t| {
+                    std::array::from_fn(|c| match texel_bytes {
+                        16 => f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]),
+                        8 => half_to_f32(u16::from_le_bytes([t[2 * c], t[2 * c + 1]])),
+                        _ => f32::from(t[c]) / 255.0,
+                    })
                 })
-            })
-            .collect();
-        Texture::build(shape, w, ht, d, texels, space)
+                .collect()
+        };
+        let sizes = chain_sizes(shape, w, ht, d);
+        let file_levels: Vec<&[u8]> = reader.levels().map(|l| l.data).collect();
+        let whole = file_levels.len() == sizes.len()
+            && sizes.len() > 1
+            && file_levels.iter().zip(&sizes).all(|(l, (lw, lh, ld))| l.len() == (lw * lh * ld) as usize * texel_bytes);
+        if whole && !space.is_summed_area() {
+            let levels = file_levels
+                .iter()
+                .zip(&sizes)
+                .map(|(data, &(width, height, depth))| Level { width, height, depth, texels: decode(data) })
+                .collect();
+            return Texture::with_levels(shape, levels, space);
+        }
+        Texture::build(shape, w, ht, d, decode(level.data), space)
+    }
+
+    /// A texture of the levels a file carries (its whole chain, level 0
+    /// first), decoded in `space` as [`Texture::build`] decodes level 0.
+    fn with_levels(shape: Shape, mut levels: Vec<Level>, space: ColorSpace) -> Result<Texture, String> {
+        if space.is_srgb() {
+            for l in &mut levels {
+                for t in &mut l.texels {
+                    for c in &mut t[..3] {
+                        *c = srgb_to_linear(*c);
+                    }
+                }
+            }
+        }
+        // The levels are used as given: `in cutout` does not rework a file's own alpha.
+        Ok(Texture { shape, levels, summed_area: false, blocks: None })
     }
 
     /// Decodes an image file's bytes; the format is told from its contents, not its name.
@@ -520,6 +551,21 @@ fn taps(n: u32, i: u32) -> [(u32, f32); 3] {
 
 /// The next mip level: every side halved (rounding down, at least 1), the
 /// depth too for a 3D texture.
+/// The sizes of a whole mip chain from `w` x `h` x `d` down to 1 x 1 (and depth
+/// 1 for a volume; an array keeps its layers), as [`downsample`] makes it.
+fn chain_sizes(shape: Shape, w: u32, h: u32, d: u32) -> Vec<(u32, u32, u32)> {
+    let mut sizes = vec![(w, h, d)];
+    let reduce_depth = shape == Shape::D3;
+    while let Some(&(lw, lh, ld)) = sizes.last() {
+        if lw == 1 && lh == 1 && (!reduce_depth || ld == 1) {
+            break;
+        }
+        let half = |n: u32| (n / 2).max(1);
+        sizes.push((half(lw), half(lh), if reduce_depth { half(ld) } else { ld }));
+    }
+    sizes
+}
+
 fn downsample(src: &Level, reduce_depth: bool) -> Level {
     let half = |n: u32| (n / 2).max(1);
     let (w, h) = (half(src.width), half(src.height));

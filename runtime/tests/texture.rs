@@ -651,3 +651,38 @@ fn smartcubic_is_the_bspline_at_level_zero_and_small_levels_and_bilinear_between
     // And it differs from plain bilinear where the B-spline applies.
     assert_ne!(at(0, "SMARTCUBIC"), at(0, "BILINEAR"));
 }
+
+#[test]
+fn a_ktx2_files_own_mip_chain_is_sampled_as_given_on_both_backends() {
+    // Level 0 a black-and-white checker, level 1 solid red, level 2 solid green: a box
+    // filter would give grey at levels 1 and 2.
+    let bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+    let checker: Vec<[f32; 4]> =
+        (0..16).map(|i| if (i % 4 + i / 4) % 2 == 0 { [0.0, 0.0, 0.0, 1.0] } else { [1.0; 4] }).collect();
+    let levels = [bytes(&checker), bytes(&[[1.0, 0.0, 0.0, 1.0]; 4]), bytes(&[[0.0, 1.0, 0.0, 1.0]])];
+    let size = patina_runtime::Ktx2Extent { width: 4, height: 4, depth: 0 };
+    let file = patina_runtime::encode_ktx2(ktx2::Format::R32G32B32A32_SFLOAT, size, &levels).unwrap();
+    let path = scratch("own_levels.ktx2");
+    std::fs::write(&path, &file).unwrap();
+    let t = Arc::new(Texture::load(&path, ColorSpace::Linear).unwrap());
+    assert_eq!(t.levels.len(), 3);
+    assert!(t.levels[1].texels.iter().all(|p| *p == [1.0, 0.0, 0.0, 1.0]), "{:?}", t.levels[1].texels);
+    assert_eq!(t.levels[2].texels, vec![[0.0, 1.0, 0.0, 1.0]]);
+    // Only level 0: the chain is built from it (grey).
+    let file = patina_runtime::encode_ktx2(ktx2::Format::R32G32B32A32_SFLOAT, size, &levels[..1]).unwrap();
+    std::fs::write(&path, &file).unwrap();
+    let built = Texture::load(&path, ColorSpace::Linear).unwrap();
+    assert!((built.levels[2].texels[0][0] - 0.5).abs() < 1e-6);
+    // Sampling reads the file's levels, on the CPU and the GPU alike.
+    let m = check("use tex::*;\ntexture s(t: texture2d) -> vec4 { sample_level(t, uv, select(1.0, 2.0, uv.x > 0.5)) }");
+    let r = Request { textures: vec![(0, t.clone())], ..Request::new(0, 8, 8) };
+    let cpu = render_cpu(&m, &r).unwrap();
+    assert_eq!(cpu.pixels[0], [1.0, 0.0, 0.0, 1.0], "level 1 is the file's red");
+    assert_eq!(cpu.pixels[7], [0.0, 1.0, 0.0, 1.0], "level 2 is the file's green");
+    if let Some(gpu) = common::gpu() {
+        let (g, _) = common::render_gpu(gpu, &m, &r).unwrap();
+        for (a, b) in cpu.pixels.iter().zip(&g.pixels) {
+            assert!(close(*a, *b, 1e-5), "CPU {a:?}, GPU {b:?}");
+        }
+    }
+}
