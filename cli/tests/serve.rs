@@ -161,26 +161,6 @@ fn a_second_client_is_served_while_a_render_runs() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
-fn browser_available() -> bool {
-    let chromium = std::env::var("PATINA_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    let missing: Vec<&str> = [
-        (!Path::new(&chromium).exists()).then_some("chromium (Debian package `chromium`)"),
-        Command::new("node").arg("--version").output().is_err().then_some("node (Debian package `nodejs`)"),
-        (!repo().join("web/node_modules/playwright-core").exists())
-            .then_some("playwright-core (`npm ci --prefix web`)"),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
-    if missing.is_empty() {
-        return true;
-    }
-    let msg = format!("the browser test of `patina serve` needs {}", missing.join(", "));
-    assert!(std::env::var("PATINA_REQUIRE_GPU").as_deref() != Ok("1"), "PATINA_REQUIRE_GPU=1 but {msg}");
-    eprintln!("skipping: {msg}");
-    false
-}
-
 fn copy_dir(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
@@ -196,7 +176,7 @@ fn copy_dir(from: &Path, to: &Path) {
 
 #[test]
 fn the_page_works_in_chromium() {
-    if !browser_available() {
+    if !patina_tests::browser_available() {
         return;
     }
     let root = temp_root("page");

@@ -141,20 +141,10 @@ impl Image {
         let bytes = crate::source::read_limited(path, n * 16 + (1 << 20))?;
         let is_raw = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("raw"));
         let pixels: Vec<[f32; 4]> = if is_raw {
-            if bytes.len() as u64 != n * 16 {
-                return Err(Error::Image(format!(
-                    "{}: {} bytes, but {width}x{height}x{depth} RGBA f32 texels are {} bytes",
-                    path.display(),
-                    bytes.len(),
-                    n * 16
-                )));
-            }
-            bytes
-                .chunks_exact(16)
-                .map(|t| {
-                    std::array::from_fn(|k| f32::from_le_bytes([t[4 * k], t[4 * k + 1], t[4 * k + 2], t[4 * k + 3]]))
-                })
-                .collect()
+            return Image::from_texel_bytes(width, height, depth, &bytes).map_err(|e| match e {
+                Error::Image(m) => Error::Image(format!("{}: {m}", path.display())),
+                e => e,
+            });
         } else {
             let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
                 .with_guessed_format()

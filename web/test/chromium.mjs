@@ -12,25 +12,14 @@
 // for `patina diff --against` (the bounded judgement).
 // Exit status 3 when Chromium or its WebGPU adapter is missing.
 
-import { chromium } from 'playwright-core';
+import { launch } from './launch.mjs';
 import { readFileSync, writeFileSync } from 'node:fs';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
 const here = dirname(fileURLToPath(import.meta.url));
 const manifest = JSON.parse(readFileSync(process.argv[2], 'utf8'));
-const executablePath = process.env.PATINA_CHROMIUM ?? '/usr/bin/chromium';
-let browser;
-try {
-  browser = await chromium.launch({
-    executablePath,
-    args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-features=Vulkan',
-      '--use-vulkan=swiftshader', '--no-sandbox', '--disable-background-networking'],
-  });
-} catch (e) {
-  console.error(`cannot start Chromium (${executablePath}): ${e.message}`);
-  process.exit(3);
-}
+const browser = await launch();
 const page = await browser.newPage();
 // A secure context for WebGPU; the module is served from the repository, nothing from the network.
 const module = readFileSync(join(here, '..', 'patina.js'), 'utf8');

@@ -8,24 +8,13 @@
 // times to time hot reloads. Exit status 3 when Chromium or its WebGPU adapter
 // is missing.
 
-import { chromium } from 'playwright-core';
+import { launch } from './launch.mjs';
 import { readFileSync, writeFileSync } from 'node:fs';
 import { join } from 'node:path';
 
 const [url, root, editsArg, screenshot] = process.argv.slice(2);
 const edits = Number(editsArg ?? 5);
-const executablePath = process.env.PATINA_CHROMIUM ?? '/usr/bin/chromium';
-let browser;
-try {
-  browser = await chromium.launch({
-    executablePath,
-    args: ['--enable-unsafe-webgpu', '--use-webgpu-adapter=swiftshader', '--enable-features=Vulkan',
-      '--use-vulkan=swiftshader', '--no-sandbox', '--disable-background-networking'],
-  });
-} catch (e) {
-  console.error(`cannot start Chromium (${executablePath}): ${e.message}`);
-  process.exit(3);
-}
+const browser = await launch();
 const out = {};
 const page = await browser.newPage({ viewport: { width: 1200, height: 760 } });
 page.on('pageerror', (e) => { (out.pageErrors ??= []).push(e.message); });
@@ -172,7 +161,7 @@ if (process.env.PATINA_SERVER_PID) {
 await browser.close();
 
 // Without WebGPU (a browser launched without it): the page shows the server's CPU renders, still live.
-const plain = await chromium.launch({ executablePath, args: ['--no-sandbox', '--disable-background-networking', '--disable-gpu'] });
+const plain = await launch(['--no-sandbox', '--disable-background-networking', '--disable-gpu']);
 const old = await plain.newPage();
 old.on('pageerror', (e) => { (out.pageErrors ??= []).push(e.message); });
 await old.goto(`${url}/#/view?path=marble.ptn`);
