@@ -321,6 +321,10 @@ struct Inputs {
     /// warning; without it a missing file is an error.
     #[arg(long = "missing-texture", value_name = "COLOR")]
     missing_texture: Option<String>,
+    /// Build every bound image's mip levels from its level 0, even where the file
+    /// carries its own chain (KTX2, DDS, mip-mapped OpenEXR, multi-directory TIFF).
+    #[arg(long = "rebuild-mips")]
+    rebuild_mips: bool,
 }
 
 /// The scene options of `render` and `diff` (see `SceneOptions`).
@@ -604,6 +608,7 @@ struct JobArgs<'a> {
     sets: &'a [String],
     binds: &'a [String],
     missing_texture: Option<&'a str>,
+    rebuild_mips: bool,
     scene: SceneOptions,
     time: f32,
     /// Show a material in its scene (or channel), as the options and the
@@ -623,6 +628,7 @@ impl<'a> JobArgs<'a> {
             sets,
             binds,
             missing_texture,
+            rebuild_mips: inputs.rebuild_mips,
             scene: SceneOptions::default(),
             time: 0.0,
             show: true,
@@ -639,6 +645,7 @@ fn job(a: JobArgs<'_>) -> Result<Job, Failure> {
     if let Some(text) = a.missing_texture {
         program.set_missing_texture(Some(parse_color(text)?));
     }
+    program.set_rebuild_mips(a.rebuild_mips);
     // Images named with `--bind` replace the declared ones and are not read twice.
     program.bind_declared_except(&bind_names(a.binds))?;
     let entry = if a.show { program.prepare(entry, &a.scene, w, h)? } else { entry };

@@ -352,7 +352,13 @@ fn view(
     let replaced: Vec<String> = binds.iter().map(|(n, _)| n.clone()).collect();
     let dir = path.parent().unwrap_or(root);
     for b in &program.directives().bindings {
-        let inside = dir.join(&b.path).canonicalize().is_ok_and(|p| p.starts_with(root));
+        // A UDIM tile set's files are listed in one directory, which must be under the root.
+        let named = dir.join(&b.path);
+        let checked = match named.file_name().and_then(|n| n.to_str()) {
+            Some(n) if n.contains("<UDIM>") => named.parent().map(Path::to_path_buf).unwrap_or_default(),
+            _ => named,
+        };
+        let inside = checked.canonicalize().is_ok_and(|p| p.starts_with(root));
         if !inside && !replaced.contains(&b.parameter) {
             return Err(ViewError::Other {
                 code: "E1002".into(),

@@ -284,6 +284,8 @@ pub struct Program {
     pipelines: Mutex<HashMap<usize, Arc<Pipeline>>>,
     /// The colour a missing image file is replaced by, if one is set.
     missing: Option<[f32; 4]>,
+    /// Files' own mip levels are replaced by chains built from level 0.
+    rebuild_mips: bool,
     /// What was replaced so: one message per missing file (also for request-only bindings).
     substitutions: Mutex<Vec<String>>,
 }
@@ -331,8 +333,17 @@ impl Program {
             textures: Vec::new(),
             pipelines: Mutex::new(HashMap::new()),
             missing: None,
+            rebuild_mips: false,
             substitutions: Mutex::new(Vec::new()),
         }
+    }
+
+    /// Whether image files bound from now on have their own mip levels (KTX2,
+    /// DDS, mip-mapped OpenEXR, multi-directory TIFF) replaced by a chain
+    /// built from level 0, as for any other image (`--rebuild-mips`). Off by
+    /// default: a file's whole chain is sampled as the file gives it.
+    pub fn set_rebuild_mips(&mut self, rebuild: bool) {
+        self.rebuild_mips = rebuild;
     }
 
     /// What a missing image file becomes (OSL's and OIIO's `missingcolor`):
@@ -374,30 +385,50 @@ impl Program {
         }
     }
 
-    /// The texture of `path` for parameter `p` of entry point `e`, or the
-    /// missing-texture colour's where the file does not exist and one is set.
-    fn load_or_missing(&mut self, loaded: &mut Loaded, path: &Path, e: usize, p: usize) -> Result<Arc<Texture>, Error> {
-        let param = &self.module.entry_points[e].params[p];
-        let (space, name) = (param.color_space, param.name.clone());
-        match (loaded.get(path, space), self.missing) {
-            (Ok(t), _) => Ok(t),
-            (Err(_), Some(rgba)) if !path.exists() => {
-                let Type::Texture(kind) = self.module.ty(param.ty) else {
-                    return Err(Error::Parameter(format!("parameter `{name}` is not a texture")));
-                };
-                let t = Arc::new(Texture::new(
-                    Shape::of(kind),
-                    1,
-                    1,
-                    1,
-                    vec![rgba],
-                    patina_compiler::tir::ColorSpace::Linear,
-                )?);
-                self.substituted(path, &name, rgba);
-                loaded.0.push((space, Arc::clone(&t)));
-                Ok(t)
+    /// The texture of `path` for parameter `p` of entry point `e` (see
+    /// [`Program::open`]), read once per colour space for every entry point
+    /// that binds it.
+    fn load_or_missing(&self, loaded: &mut Loaded, path: &Path, e: usize, p: usize) -> Result<Arc<Texture>, Error> {
+        let space = self.module.entry_points[e].params[p].color_space;
+        if let Some((_, t)) = loaded.0.iter().find(|(s, _)| *s == space) {
+            return Ok(Arc::clone(t));
+        }
+        let t = Arc::new(self.open(path, &self.module.entry_points[e].params[p])?);
+        loaded.0.push((space, Arc::clone(&t)));
+        Ok(t)
+    }
+
+    /// Reads the image file `path` for texture parameter `param`, in its
+    /// colour space: a UDIM tile set where the file name holds `<UDIM>` (for
+    /// a `texture2d_array`), and the missing-texture colour's 1 x 1 texture
+    /// where the file (or every tile) does not exist and a colour is set.
+    fn open(&self, path: &Path, param: &patina_compiler::tir::EntryParam) -> Result<Texture, Error> {
+        let name = &param.name;
+        let Type::Texture(kind) = self.module.ty(param.ty) else {
+            return Err(Error::Parameter(format!("parameter `{name}` is not a texture")));
+        };
+        let found = if crate::udim::is_pattern(path) {
+            if kind != patina_compiler::tir::TextureKind::Texture2dArray {
+                return Err(Error::Image(format!(
+                    "{}: a UDIM tile set binds to a `texture2d_array` parameter, and `{name}` is a {}",
+                    path.display(),
+                    kind.name()
+                )));
             }
-            (Err(e), _) => Err(e),
+            crate::udim::load(path, param.color_space, self.missing)
+                .map_err(|e| Error::Image(format!("{}: {e}", path.display())))?
+        } else if self.missing.is_some() && !path.exists() {
+            None
+        } else {
+            Some(Texture::load_with(path, param.color_space, self.rebuild_mips)?)
+        };
+        match (found, self.missing) {
+            (Some(t), _) => Ok(t),
+            (None, Some(rgba)) => {
+                self.substituted(path, name, rgba);
+                Texture::new(Shape::of(kind), 1, 1, 1, vec![rgba], patina_compiler::tir::ColorSpace::Linear)
+            }
+            (None, None) => Err(Error::Image(format!("{}: no tile of the set exists", path.display()))),
         }
     }
 
@@ -628,17 +659,10 @@ impl Program {
         if !is_texture(p.ty) {
             return Err(Error::Parameter(format!("parameter `{name}` is not a texture; give its value with --set")));
         }
-        let t = match (Texture::load(path, p.color_space), self.missing) {
-            (Ok(t), _) => t,
-            (Err(_), Some(rgba)) if !path.exists() => {
-                let Type::Texture(kind) = self.module.ty(p.ty) else {
-                    return Err(Error::Parameter(format!("parameter `{name}` is not a texture")));
-                };
-                self.substituted(path, name, rgba);
-                Texture::new(Shape::of(kind), 1, 1, 1, vec![rgba], patina_compiler::tir::ColorSpace::Linear)?
-            }
-            (Err(e), _) => return Err(Error::Image(format!("{name}: {e}"))),
-        };
+        let t = self.open(path, p).map_err(|e| match e {
+            Error::Image(m) => Error::Image(format!("{name}: {m}")),
+            other => other,
+        })?;
         request.textures.retain(|(k, _)| *k != i);
         request.textures.push((i, Arc::new(t)));
         Ok(())
@@ -986,17 +1010,6 @@ impl Program {
 /// colour space its parameters declare (each decodes it its own way).
 #[derive(Default)]
 struct Loaded(Vec<(patina_compiler::tir::ColorSpace, Arc<Texture>)>);
-
-impl Loaded {
-    fn get(&mut self, path: &Path, space: patina_compiler::tir::ColorSpace) -> Result<Arc<Texture>, Error> {
-        if let Some((_, t)) = self.0.iter().find(|(s, _)| *s == space) {
-            return Ok(Arc::clone(t));
-        }
-        let t = Arc::new(Texture::load(path, space)?);
-        self.0.push((space, Arc::clone(&t)));
-        Ok(t)
-    }
-}
 
 /// Refuses a value outside parameter `p`'s declared range.
 fn check_range(p: &patina_compiler::tir::EntryParam, c: &ConstValue) -> Result<(), Error> {

@@ -170,8 +170,8 @@ pub fn ktx2_block(format: ktx2::Format) -> Option<(Block, bool)> {
 pub enum DdsContent {
     /// Block-compressed levels, level 0 first, each with all its layers.
     Blocks(Block, Vec<Vec<u8>>),
-    /// Level 0 of every layer as float RGBA.
-    Float(Vec<[f32; 4]>),
+    /// Float RGBA levels, level 0 first, each with all its layers (a volume's level 0 alone).
+    Float(Vec<Vec<[f32; 4]>>),
 }
 
 /// A DDS file read by [`read_dds`].
@@ -202,8 +202,8 @@ enum Plain {
 }
 
 /// Reads a DDS file: a 2D image, an array of them or a volume, block-compressed
-/// (BC1-BC7, DXT1/3/5; every mip level the file has, a volume's level 0) or RGBA
-/// in 32-bit or 16-bit floats or 8-bit unorm (level 0).
+/// (BC1-BC7, DXT1/3/5) or RGBA in 32-bit or 16-bit floats or 8-bit unorm;
+/// every mip level the file has, a volume's level 0.
 pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
     use ddsfile::{D3DFormat, DxgiFormat};
     let dds = ddsfile::Dds::read(bytes).map_err(|e| format!("not a valid DDS file: {e}"))?;
@@ -271,25 +271,29 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
             DdsContent::Blocks(b, levels)
         }
         None => {
-            let n = w as usize * h as usize * depth as usize;
-            let mut texels = Vec::with_capacity(n * layers as usize);
+            let size = match plain {
+                Plain::F32 => 16,
+                Plain::F16 => 8,
+                Plain::Unorm8 => 4,
+            };
+            let mut levels = vec![Vec::new(); mips as usize];
             for layer in 0..layers {
                 let data = dds.get_data(layer).map_err(|e| format!("DDS layer {layer}: {e}"))?;
-                let size = match plain {
-                    Plain::F32 => 16,
-                    Plain::F16 => 8,
-                    Plain::Unorm8 => 4,
-                };
-                let bytes = data.get(..n * size).ok_or("the DDS file is truncated")?;
-                texels.extend(bytes.chunks_exact(size).map(|t| -> [f32; 4] {
-                    std::array::from_fn(|c| match plain {
-                        Plain::F32 => f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]),
-                        Plain::F16 => half::f16::from_le_bytes([t[2 * c], t[2 * c + 1]]).to_f32(),
-                        Plain::Unorm8 => f32::from(t[c]) / 255.0,
-                    })
-                }));
+                let mut at = 0;
+                for (k, texels) in levels.iter_mut().enumerate() {
+                    let n = (w >> k).max(1) as usize * (h >> k).max(1) as usize * depth as usize;
+                    let bytes = data.get(at..at + n * size).ok_or("the DDS file is truncated")?;
+                    at += n * size;
+                    texels.extend(bytes.chunks_exact(size).map(|t| -> [f32; 4] {
+                        std::array::from_fn(|c| match plain {
+                            Plain::F32 => f32::from_le_bytes([t[4 * c], t[4 * c + 1], t[4 * c + 2], t[4 * c + 3]]),
+                            Plain::F16 => half::f16::from_le_bytes([t[2 * c], t[2 * c + 1]]).to_f32(),
+                            Plain::Unorm8 => f32::from(t[c]) / 255.0,
+                        })
+                    }));
+                }
             }
-            DdsContent::Float(texels)
+            DdsContent::Float(levels)
         }
     };
     Ok(Dds { width: w, height: h, layers, depth, srgb: block.is_some_and(|(_, s)| s) || plain_srgb, content })

@@ -77,6 +77,8 @@ pub struct Texture {
     /// The block-compressed levels this texture was decoded from, kept for
     /// GPUs that decode BC formats themselves (see [`Blocks`]).
     pub(crate) blocks: Option<Blocks>,
+    /// The levels below level 0 are the file's own, not built at bind time.
+    pub(crate) file_levels: bool,
 }
 
 /// `space`, made sRGB when the file says its texels are sRGB-encoded.
@@ -140,7 +142,7 @@ impl Texture {
         }
         let mut levels = vec![Level { width, height, depth, texels }];
         if space.is_summed_area() {
-            return Texture { shape, levels, summed_area: false, blocks: None }.build_summed_area();
+            return Texture { shape, levels, summed_area: false, blocks: None, file_levels: false }.build_summed_area();
         }
         loop {
             let last = &levels[levels.len() - 1];
@@ -154,7 +156,7 @@ impl Texture {
         if let Some(threshold) = space.cutout_threshold() {
             preserve_coverage(&mut levels, threshold);
         }
-        Ok(Texture { shape, levels, summed_area: false, blocks: None })
+        Ok(Texture { shape, levels, summed_area: false, blocks: None, file_levels: false })
     }
 
     /// The summed-area table of this 2D texture's level 0, as one level of
@@ -197,7 +199,7 @@ impl Texture {
         extra[0] = mean.map(|m| m as f32);
         texels.extend(extra);
         let level = Level { width: w as u32 + 1, height: h as u32 + 2, depth: 1, texels };
-        Ok(Texture { shape: Shape::D2, levels: vec![level], summed_area: true, blocks: None })
+        Ok(Texture { shape: Shape::D2, levels: vec![level], summed_area: true, blocks: None, file_levels: false })
     }
 
     /// Reads an image file: PNG, JPEG, OpenEXR or Radiance HDR as a 2D texture,
@@ -205,7 +207,7 @@ impl Texture {
     /// image or array (BC1-BC7 or float; see [`crate::blocks`]).
     /// Sizes, allocations and the file itself are limited, so a broken or
     /// hostile file is an error, not a crash or an exhausted machine.
-    pub(crate) fn read(path: &Path, space: ColorSpace) -> Result<Texture, String> {
+    pub(crate) fn read(path: &Path, space: ColorSpace, rebuild: bool) -> Result<Texture, String> {
         let shown = path.display();
         let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
         if !meta.is_file() {
@@ -215,7 +217,7 @@ impl Texture {
             return Err(format!("{shown} is {} bytes, over the limit of {MAX_FILE_BYTES}", meta.len()));
         }
         let bytes = std::fs::read(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
-        Texture::decode_bytes(&bytes, space).map_err(|e| format!("{shown}: {e}"))
+        Texture::decode_bytes(&bytes, space, rebuild).map_err(|e| format!("{shown}: {e}"))
     }
 
     /// Decodes a KTX2 texture (2D, 3D or a 2D array; `R32G32B32A32_SFLOAT`,
@@ -223,8 +225,9 @@ impl Texture {
     /// decoded from sRGB whatever `space` says). A file with its whole mip
     /// chain (down to 1 x 1) is sampled with the levels it carries, as
     /// OpenImageIO uses a file's own levels; a file with level 0 only, or a
-    /// partial chain, gets its chain built from level 0 (as does a summed-area table).
-    pub(crate) fn decode_ktx2(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+    /// partial chain, gets its chain built from level 0 (as does a summed-area
+    /// table, and every file when `rebuild` is set).
+    pub(crate) fn decode_ktx2(bytes: &[u8], space: ColorSpace, rebuild: bool) -> Result<Texture, String> {
         let reader = ktx2::Reader::new(bytes).map_err(|e| format!("not a valid KTX2 file: {e:?}"))?;
         let h = reader.header();
         if h.supercompression_scheme.is_some() {
@@ -245,7 +248,7 @@ impl Texture {
         let n = w as usize * ht as usize * d as usize;
         if let Some((block, srgb)) = h.format.and_then(crate::blocks::ktx2_block) {
             let levels = reader.levels().map(|l| l.data.to_vec()).collect();
-            return Texture::from_blocks(shape, (w, ht, d), block, levels, with_srgb(space, srgb));
+            return Texture::from_blocks(shape, (w, ht, d), block, levels, with_srgb(space, srgb), rebuild);
         }
         let (texel_bytes, space) = match h.format {
             Some(ktx2::Format::R32G32B32A32_SFLOAT) => (16, space),
@@ -277,9 +280,8 @@ impl Texture {
         let sizes = chain_sizes(shape, w, ht, d);
         let file_levels: Vec<&[u8]> = reader.levels().map(|l| l.data).collect();
         let whole = file_levels.len() == sizes.len()
-            && sizes.len() > 1
             && file_levels.iter().zip(&sizes).all(|(l, (lw, lh, ld))| l.len() == (lw * lh * ld) as usize * texel_bytes);
-        if whole && !space.is_summed_area() {
+        if whole && keeps_file_levels(&sizes, space, rebuild) {
             let levels = file_levels
                 .iter()
                 .zip(&sizes)
@@ -288,6 +290,145 @@ impl Texture {
             return Texture::with_levels(shape, levels, space);
         }
         Texture::build(shape, w, ht, d, decode(level.data), space)
+    }
+
+    /// A texture from a file's levels (level 0 first): sampled as given when
+    /// they are the whole chain [`Texture::build`] would make, of the same
+    /// sizes, and `rebuild` is not set; otherwise the chain is built from level 0.
+    fn from_file_levels(
+        shape: Shape,
+        mut levels: Vec<Level>,
+        space: ColorSpace,
+        rebuild: bool,
+    ) -> Result<Texture, String> {
+        let first = levels.first().ok_or("the file has no levels")?;
+        let (w, h, d) = (first.width, first.height, first.depth);
+        check_size(w, h, d)?;
+        let sizes = chain_sizes(shape, w, h, d);
+        let whole = levels.len() == sizes.len()
+            && levels
+                .iter()
+                .zip(&sizes)
+                .all(|(l, &s)| (l.width, l.height, l.depth) == s && l.texels.len() == (s.0 * s.1 * s.2) as usize);
+        if whole && keeps_file_levels(&sizes, space, rebuild) {
+            return Texture::with_levels(shape, levels, space);
+        }
+        levels.truncate(1);
+        let Some(top) = levels.pop() else { return Err("the file has no levels".into()) };
+        Texture::build(shape, w, h, d, top.texels, space)
+    }
+
+    /// Reads a mip-mapped, tiled OpenEXR file's levels with the `exr` crate,
+    /// when the file has them (`None` for any other OpenEXR file, which the
+    /// `image` crate reads). Channels `R`, `G`, `B`, `A` (or `Y`, grey) are read;
+    /// a missing alpha is 1.
+    fn exr_levels(bytes: &[u8]) -> Result<Option<Vec<Level>>, String> {
+        use exr::meta::attribute::LevelMode;
+        use exr::prelude::ReadChannels as _;
+        use exr::prelude::ReadLayers as _;
+        let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+            .map_err(|e| format!("cannot read the OpenEXR header: {e}"))?;
+        let Some(header) = meta.headers.first() else { return Ok(None) };
+        let exr::meta::BlockDescription::Tiles(tiles) = header.blocks else { return Ok(None) };
+        if tiles.level_mode != LevelMode::MipMap || header.deep {
+            return Ok(None);
+        }
+        let (w, h) = (header.layer_size.0, header.layer_size.1);
+        if w > MAX_SIDE as usize || h > MAX_SIDE as usize {
+            return Err(format!("{w}x{h} is over the limit of {MAX_SIDE} texels a side"));
+        }
+        check_size(w as u32, h as u32, 1)?;
+        let image = exr::prelude::read()
+            .no_deep_data()
+            .all_resolution_levels()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .non_parallel()
+            .from_buffered(std::io::Cursor::new(bytes))
+            .map_err(|e| format!("cannot decode the OpenEXR file: {e}"))?;
+        let layer = &image.layer_data;
+        let find = |name: &str| layer.channel_data.list.iter().find(|c| c.name.eq(name));
+        let grey = find("Y");
+        let channels = [find("R").or(grey), find("G").or(grey), find("B").or(grey), find("A")];
+        let Some(first) = channels.iter().flatten().next() else { return Ok(None) };
+        let mut levels: Vec<Level> = layer
+            .levels_with_resolution(&first.sample_data)
+            .map(|(_, size)| Level {
+                width: size.0 as u32,
+                height: size.1 as u32,
+                depth: 1,
+                texels: vec![[0.0, 0.0, 0.0, 1.0]; size.0 * size.1],
+            })
+            .collect();
+        for (c, channel) in channels.iter().enumerate() {
+            let Some(channel) = channel else { continue };
+            for (level, (samples, _)) in levels.iter_mut().zip(layer.levels_with_resolution(&channel.sample_data)) {
+                for (t, v) in level.texels.iter_mut().zip(samples.values_as_f32()) {
+                    t[c] = v;
+                }
+            }
+        }
+        Ok(Some(levels))
+    }
+
+    /// Reads every directory of a multi-directory TIFF file (a `.tx` file's
+    /// levels, as OpenImageIO's `maketx` writes them) when each is the next
+    /// level of Patina's chain; `None` for a single-directory file (which the
+    /// `image` crate reads) or directories of other sizes.
+    fn tiff_levels(bytes: &[u8]) -> Result<Option<Vec<Level>>, String> {
+        use tiff::decoder::{Decoder, DecodingResult, Limits};
+        let bad = |e: tiff::TiffError| format!("cannot decode the TIFF file: {e}");
+        let mut limits = Limits::default();
+        limits.decoding_buffer_size = MAX_TEXELS as usize * 16;
+        let mut decoder = Decoder::new(std::io::Cursor::new(bytes)).map_err(bad)?.with_limits(limits);
+        if !decoder.more_images() {
+            return Ok(None);
+        }
+        let (w, h) = decoder.dimensions().map_err(bad)?;
+        check_size(w, h, 1)?;
+        let sizes = chain_sizes(Shape::D2, w, h, 1);
+        let mut levels = Vec::new();
+        for &(lw, lh, _) in &sizes {
+            if decoder.dimensions().map_err(bad)? != (lw, lh) {
+                return Ok(None);
+            }
+            let channels = match decoder.colortype().map_err(bad)? {
+                tiff::ColorType::Gray(_) => 1,
+                tiff::ColorType::GrayA(_) => 2,
+                tiff::ColorType::RGB(_) => 3,
+                tiff::ColorType::RGBA(_) => 4,
+                other => {
+                    return Err(format!("TIFF colour type {other:?} is not read (grey, RGB, with or without alpha)"))
+                }
+            };
+            let samples: Vec<f32> = match decoder.read_image().map_err(bad)? {
+                DecodingResult::U8(v) => v.iter().map(|&x| f32::from(x) / 255.0).collect(),
+                DecodingResult::U16(v) => v.iter().map(|&x| f32::from(x) / 65535.0).collect(),
+                DecodingResult::F16(v) => v.iter().map(|x| x.to_f32()).collect(),
+                DecodingResult::F32(v) => v,
+                _ => return Err("TIFF samples are read as 8 or 16 bits or 16- or 32-bit floats".into()),
+            };
+            if samples.len() != lw as usize * lh as usize * channels {
+                return Err(format!("a TIFF level of {lw}x{lh} holds {} samples", samples.len()));
+            }
+            let texels = samples
+                .chunks_exact(channels)
+                .map(|s| match *s {
+                    [g] => [g, g, g, 1.0],
+                    [g, a] => [g, g, g, a],
+                    [r, g, b] => [r, g, b, 1.0],
+                    [r, g, b, a] => [r, g, b, a],
+                    _ => [0.0; 4],
+                })
+                .collect();
+            levels.push(Level { width: lw, height: lh, depth: 1, texels });
+            if levels.len() == sizes.len() || !decoder.more_images() {
+                break;
+            }
+            decoder.next_image().map_err(bad)?;
+        }
+        Ok(Some(levels))
     }
 
     /// A texture of the levels a file carries (its whole chain, level 0
@@ -303,13 +444,14 @@ impl Texture {
             }
         }
         // The levels are used as given: `in cutout` does not rework a file's own alpha.
-        Ok(Texture { shape, levels, summed_area: false, blocks: None })
+        Ok(Texture { shape, levels, summed_area: false, blocks: None, file_levels: true })
     }
 
     /// Decodes an image file's bytes; the format is told from its contents, not its name.
-    pub(crate) fn decode_bytes(bytes: &[u8], space: ColorSpace) -> Result<Texture, String> {
+    /// With `rebuild`, a file's own mip levels are replaced by a chain built from its level 0.
+    pub(crate) fn decode_bytes(bytes: &[u8], space: ColorSpace, rebuild: bool) -> Result<Texture, String> {
         if bytes.starts_with(b"\xABKTX 20\xBB") {
-            return Texture::decode_ktx2(bytes, space);
+            return Texture::decode_ktx2(bytes, space, rebuild);
         }
         if bytes.starts_with(b"DDS ") {
             let dds = crate::blocks::read_dds(bytes)?;
@@ -322,18 +464,35 @@ impl Texture {
             let size = (dds.width, dds.height, dds.layers.max(dds.depth));
             return match dds.content {
                 crate::blocks::DdsContent::Blocks(block, levels) => {
-                    Texture::from_blocks(shape, size, block, levels, space)
+                    Texture::from_blocks(shape, size, block, levels, space, rebuild)
                 }
                 crate::blocks::DdsContent::Float(texels) => {
-                    Texture::build(shape, size.0, size.1, size.2, texels, space)
+                    let levels = chain_sizes(shape, size.0, size.1, size.2)
+                        .into_iter()
+                        .zip(texels)
+                        .map(|((width, height, depth), texels)| Level { width, height, depth, texels })
+                        .collect();
+                    Texture::from_file_levels(shape, levels, space, rebuild)
                 }
             };
+        }
+        if bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]) {
+            if let Some(levels) = Texture::exr_levels(bytes)? {
+                return Texture::from_file_levels(Shape::D2, levels, space, rebuild);
+            }
+        }
+        if bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*") {
+            if let Some(levels) = Texture::tiff_levels(bytes)? {
+                return Texture::from_file_levels(Shape::D2, levels, space, rebuild);
+            }
         }
         let mut reader = ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| format!("cannot read the image: {e}"))?;
         if reader.format().is_none() {
-            return Err("not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR, KTX2, DDS)".into());
+            return Err(
+                "not an image in a format patina reads (PNG, JPEG, OpenEXR, Radiance HDR, TIFF, KTX2, DDS)".into()
+            );
         }
         // The limits are checked from the header, before anything is allocated.
         let mut limits = image::Limits::default();
@@ -352,17 +511,20 @@ impl Texture {
     /// A texture from a block-compressed file's levels (each holding all its
     /// layers). With a full mip chain, a level 0 of whole blocks, and a 2D
     /// shape, every level is decoded and the blocks are kept for the GPU;
-    /// otherwise level 0 is decoded and the chain rebuilt, as for any image.
+    /// otherwise (or with `rebuild`) level 0 is decoded and the chain rebuilt,
+    /// as for any image.
     pub(crate) fn from_blocks(
         shape: Shape,
         (w, h, layers): (u32, u32, u32),
         block: crate::blocks::Block,
         levels: Vec<Vec<u8>>,
         space: ColorSpace,
+        rebuild: bool,
     ) -> Result<Texture, String> {
         check_size(w, h, layers)?;
         let level0 = levels.first().ok_or("the file has no levels")?;
         let native = shape != Shape::D3
+            && !rebuild
             && !space.is_summed_area()
             && levels.len() == full_chain(w, h)
             && w % 4 == 0
@@ -389,6 +551,7 @@ impl Texture {
             levels: decoded,
             summed_area: false,
             blocks: Some(Blocks { block, srgb: space.is_srgb(), levels }),
+            file_levels: true,
         })
     }
 
@@ -445,15 +608,28 @@ impl Texture {
         self.build_summed_area().map_err(Error::Image)
     }
 
-    /// Reads an image file: PNG, JPEG, OpenEXR, Radiance HDR, KTX2 or DDS,
-    /// under the size limits, decoded in colour space `space`.
+    /// Reads an image file: PNG, JPEG, OpenEXR, Radiance HDR, TIFF, KTX2 or
+    /// DDS, under the size limits, decoded in colour space `space`. A file's own
+    /// whole mip chain (KTX2, DDS, mip-mapped OpenEXR, multi-directory TIFF)
+    /// is used as given.
     pub fn load(path: &Path, space: ColorSpace) -> Result<Texture, Error> {
-        Texture::read(path, space).map_err(Error::Image)
+        Texture::read(path, space, false).map_err(Error::Image)
+    }
+
+    /// [`Texture::load`], with the file's own mip levels replaced by a chain
+    /// built from its level 0 when `rebuild_mips` is set (`--rebuild-mips`).
+    pub fn load_with(path: &Path, space: ColorSpace, rebuild_mips: bool) -> Result<Texture, Error> {
+        Texture::read(path, space, rebuild_mips).map_err(Error::Image)
     }
 
     /// Decodes an image file's bytes (any format [`Texture::load`] reads).
     pub fn decode(bytes: &[u8], space: ColorSpace) -> Result<Texture, Error> {
-        Texture::decode_bytes(bytes, space).map_err(Error::Image)
+        Texture::decode_bytes(bytes, space, false).map_err(Error::Image)
+    }
+
+    /// Whether this texture's levels below level 0 are the file's own rather than built.
+    pub fn has_file_levels(&self) -> bool {
+        self.file_levels
     }
 
     /// The deterministic test image the test suites bind where no image is
@@ -551,6 +727,23 @@ fn taps(n: u32, i: u32) -> [(u32, f32); 3] {
 
 /// The next mip level: every side halved (rounding down, at least 1), the
 /// depth too for a 3D texture.
+/// `space` for texels already decoded from sRGB: what is left of it is
+/// how the levels are built (a summed-area table, alpha-test coverage).
+pub(crate) fn decoded(space: ColorSpace) -> ColorSpace {
+    match space {
+        ColorSpace::Srgb => ColorSpace::Linear,
+        ColorSpace::SrgbSummedArea => ColorSpace::SummedArea,
+        ColorSpace::SrgbCutout => ColorSpace::Cutout,
+        other => other,
+    }
+}
+
+/// Whether a file's whole chain of `sizes` is used as given: not when it is
+/// level 0 alone, nor for a summed-area table, nor when asked to rebuild.
+fn keeps_file_levels(sizes: &[(u32, u32, u32)], space: ColorSpace, rebuild: bool) -> bool {
+    sizes.len() > 1 && !space.is_summed_area() && !rebuild
+}
+
 /// The sizes of a whole mip chain from `w` x `h` x `d` down to 1 x 1 (and depth
 /// 1 for a volume; an array keeps its layers), as [`downsample`] makes it.
 fn chain_sizes(shape: Shape, w: u32, h: u32, d: u32) -> Vec<(u32, u32, u32)> {

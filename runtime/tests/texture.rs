@@ -652,37 +652,203 @@ fn smartcubic_is_the_bspline_at_level_zero_and_small_levels_and_bilinear_between
     assert_ne!(at(0, "SMARTCUBIC"), at(0, "BILINEAR"));
 }
 
+/// A 4 x 4 file of three levels unlike a box filter's: level 0 a black-and-white
+/// checker, level 1 solid red, level 2 solid green (a box filter gives grey).
+fn own_levels() -> [Vec<[f32; 4]>; 3] {
+    let checker = (0..16).map(|i| if (i % 4 + i / 4) % 2 == 0 { [0.0, 0.0, 0.0, 1.0] } else { [1.0; 4] }).collect();
+    [checker, vec![[1.0, 0.0, 0.0, 1.0]; 4], vec![[0.0, 1.0, 0.0, 1.0]]]
+}
+
+/// The file `own_levels` makes, in `format`: `ktx2`, `dds`, `exr` or `tiff`; `levels` of them.
+fn own_levels_file(format: &str, levels: usize) -> Vec<u8> {
+    let all = own_levels();
+    let all = &all[..levels];
+    let f32_bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+    match format {
+        "ktx2" => {
+            let bytes: Vec<Vec<u8>> = all.iter().map(|l| f32_bytes(l)).collect();
+            let size = patina_runtime::Ktx2Extent { width: 4, height: 4, depth: 0 };
+            patina_runtime::encode_ktx2(ktx2::Format::R32G32B32A32_SFLOAT, size, &bytes).unwrap()
+        }
+        "dds" => {
+            let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
+                height: 4,
+                width: 4,
+                depth: None,
+                format: ddsfile::DxgiFormat::R32G32B32A32_Float,
+                mipmap_levels: Some(levels as u32),
+                array_layers: None,
+                caps2: None,
+                is_cubemap: false,
+                resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
+                alpha_mode: ddsfile::AlphaMode::Unknown,
+            })
+            .unwrap();
+            dds.data = all.iter().flat_map(|l| f32_bytes(l)).collect();
+            let mut out = Vec::new();
+            dds.write(&mut out).unwrap();
+            out
+        }
+        "exr" => {
+            use exr::prelude::*;
+            let channel = |c: usize, name: &str| {
+                let level_data = all.iter().map(|l| FlatSamples::F32(l.iter().map(|t| t[c]).collect())).collect();
+                AnyChannel::new(name, Levels::Mip { level_data, rounding_mode: exr::math::RoundingMode::Down })
+            };
+            let channels =
+                AnyChannels::sort(vec![channel(0, "R"), channel(1, "G"), channel(2, "B"), channel(3, "A")].into());
+            let encoding = Encoding {
+                compression: Compression::Uncompressed,
+                blocks: Blocks::Tiles(Vec2(4, 4)),
+                line_order: LineOrder::Increasing,
+            };
+            let layer = Layer::new(Vec2(4, 4), LayerAttributes::default(), encoding, channels);
+            let image = Image::from_layer(layer);
+            let mut out = std::io::Cursor::new(Vec::new());
+            image.write().to_buffered(&mut out).unwrap();
+            out.into_inner()
+        }
+        "tiff" => {
+            let mut out = std::io::Cursor::new(Vec::new());
+            let mut encoder = tiff::encoder::TiffEncoder::new(&mut out).unwrap();
+            for (k, l) in all.iter().enumerate() {
+                let side = 4 >> k;
+                let samples: Vec<f32> = l.iter().flatten().copied().collect();
+                encoder.write_image::<tiff::encoder::colortype::RGBA32Float>(side, side, &samples).unwrap();
+            }
+            out.into_inner()
+        }
+        other => unreachable!("{other}"),
+    }
+}
+
 #[test]
-fn a_ktx2_files_own_mip_chain_is_sampled_as_given_on_both_backends() {
-    // Level 0 a black-and-white checker, level 1 solid red, level 2 solid green: a box
-    // filter would give grey at levels 1 and 2.
-    let bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
-    let checker: Vec<[f32; 4]> =
-        (0..16).map(|i| if (i % 4 + i / 4) % 2 == 0 { [0.0, 0.0, 0.0, 1.0] } else { [1.0; 4] }).collect();
-    let levels = [bytes(&checker), bytes(&[[1.0, 0.0, 0.0, 1.0]; 4]), bytes(&[[0.0, 1.0, 0.0, 1.0]])];
-    let size = patina_runtime::Ktx2Extent { width: 4, height: 4, depth: 0 };
-    let file = patina_runtime::encode_ktx2(ktx2::Format::R32G32B32A32_SFLOAT, size, &levels).unwrap();
-    let path = scratch("own_levels.ktx2");
-    std::fs::write(&path, &file).unwrap();
-    let t = Arc::new(Texture::load(&path, ColorSpace::Linear).unwrap());
-    assert_eq!(t.levels.len(), 3);
-    assert!(t.levels[1].texels.iter().all(|p| *p == [1.0, 0.0, 0.0, 1.0]), "{:?}", t.levels[1].texels);
-    assert_eq!(t.levels[2].texels, vec![[0.0, 1.0, 0.0, 1.0]]);
-    // Only level 0: the chain is built from it (grey).
-    let file = patina_runtime::encode_ktx2(ktx2::Format::R32G32B32A32_SFLOAT, size, &levels[..1]).unwrap();
-    std::fs::write(&path, &file).unwrap();
-    let built = Texture::load(&path, ColorSpace::Linear).unwrap();
-    assert!((built.levels[2].texels[0][0] - 0.5).abs() < 1e-6);
-    // Sampling reads the file's levels, on the CPU and the GPU alike.
+fn a_files_own_mip_chain_is_sampled_as_given_on_both_backends() {
     let m = check("use tex::*;\ntexture s(t: texture2d) -> vec4 { sample_level(t, uv, select(1.0, 2.0, uv.x > 0.5)) }");
-    let r = Request { textures: vec![(0, t.clone())], ..Request::new(0, 8, 8) };
-    let cpu = render_cpu(&m, &r).unwrap();
-    assert_eq!(cpu.pixels[0], [1.0, 0.0, 0.0, 1.0], "level 1 is the file's red");
-    assert_eq!(cpu.pixels[7], [0.0, 1.0, 0.0, 1.0], "level 2 is the file's green");
-    if let Some(gpu) = common::gpu() {
-        let (g, _) = common::render_gpu(gpu, &m, &r).unwrap();
-        for (a, b) in cpu.pixels.iter().zip(&g.pixels) {
-            assert!(close(*a, *b, 1e-5), "CPU {a:?}, GPU {b:?}");
+    for format in ["ktx2", "dds", "exr", "tiff"] {
+        let path = scratch(&format!("own_levels.{format}"));
+        std::fs::write(&path, own_levels_file(format, 3)).unwrap();
+        let t = Arc::new(Texture::load(&path, ColorSpace::Linear).unwrap());
+        assert_eq!(t.levels.len(), 3, "{format}");
+        assert!(t.has_file_levels(), "{format}");
+        assert_eq!(t.levels[0].texels, own_levels()[0], "{format}: level 0");
+        assert!(t.levels[1].texels.iter().all(|p| *p == [1.0, 0.0, 0.0, 1.0]), "{format}: {:?}", t.levels[1].texels);
+        assert_eq!(t.levels[2].texels, vec![[0.0, 1.0, 0.0, 1.0]], "{format}");
+        // Asked to rebuild, the chain is built from level 0 (grey).
+        let rebuilt = Texture::load_with(&path, ColorSpace::Linear, true).unwrap();
+        assert!(!rebuilt.has_file_levels() && (rebuilt.levels[2].texels[0][0] - 0.5).abs() < 1e-6, "{format}");
+        assert_eq!(rebuilt.levels[0].texels, own_levels()[0], "{format}: level 0 rebuilt");
+        // Sampling reads the file's levels, on the CPU and the GPU alike.
+        let r = Request { textures: vec![(0, t.clone())], ..Request::new(0, 8, 8) };
+        let cpu = render_cpu(&m, &r).unwrap();
+        assert_eq!(cpu.pixels[0], [1.0, 0.0, 0.0, 1.0], "{format}: level 1 is the file's red");
+        assert_eq!(cpu.pixels[7], [0.0, 1.0, 0.0, 1.0], "{format}: level 2 is the file's green");
+        if let Some(gpu) = common::gpu() {
+            let (g, _) = common::render_gpu(gpu, &m, &r).unwrap();
+            for (a, b) in cpu.pixels.iter().zip(&g.pixels) {
+                assert!(close(*a, *b, 1e-5), "{format}: CPU {a:?}, GPU {b:?}");
+            }
         }
     }
+    // Level 0 alone, or a partial chain: the chain is built from level 0.
+    for (format, levels) in [("ktx2", 1), ("ktx2", 2), ("dds", 1), ("dds", 2), ("tiff", 1), ("tiff", 2)] {
+        let path = scratch(&format!("own_levels_{levels}.{format}"));
+        std::fs::write(&path, own_levels_file(format, levels)).unwrap();
+        let built = Texture::load(&path, ColorSpace::Linear).unwrap();
+        assert!(!built.has_file_levels() && (built.levels[2].texels[0][0] - 0.5).abs() < 1e-6, "{format} {levels}");
+    }
+}
+
+/// Writes a UDIM tile set into a fresh directory: each listed tile a 4 x 4
+/// PNG whose top half is `top` and bottom half `bottom`; returns the pattern.
+fn udim_set(name: &str, tiles: &[(u32, [u8; 3], [u8; 3])], side: u32) -> std::path::PathBuf {
+    let dir = scratch(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for &(tile, top, bottom) in tiles {
+        let img = image::RgbImage::from_fn(side, side, |_, y| image::Rgb(if y < side / 2 { top } else { bottom }));
+        img.save(dir.join(format!("paint.{tile}.png"))).unwrap();
+    }
+    dir.join("paint.<UDIM>.png")
+}
+
+#[test]
+fn a_udim_tile_set_reads_each_tile_upright_and_missing_tiles_as_the_missing_colour_on_both_backends() {
+    use patina_runtime::{Backend, Program, Runtime};
+    let pattern = udim_set(
+        "udim",
+        &[(1001, [255, 0, 0], [0, 0, 255]), (1002, [0, 255, 0], [255, 255, 0]), (1012, [255, 0, 255], [0, 255, 255])],
+        4,
+    );
+    let src = "use tex::*;\ntexture s(t: texture2d_array) -> vec4 { sample_udim_level(t, uv, 0.0, filter = NEAREST) }";
+    let v = |c: [u8; 3]| [f32::from(c[0]) / 255.0, f32::from(c[1]) / 255.0, f32::from(c[2]) / 255.0, 1.0];
+    for missing in [None, Some([0.25, 0.5, 0.75, 1.0])] {
+        let mut p = Program::compile("s.ptn", src).unwrap();
+        p.set_missing_texture(missing);
+        p.bind("t", &pattern).unwrap();
+        let fill = missing.unwrap_or([0.0; 4]);
+        let at = |st: [f32; 2]| {
+            let r = p.request("s", 1, 1).unwrap();
+            let out = p.eval_points(&r, &[[st[0], st[1], 0.0]]).unwrap();
+            [out[0][0], out[0][1], out[0][2], out[0][3]]
+        };
+        // v runs up: the lower part of tile 1001 is its image's bottom half.
+        assert_eq!(at([0.5, 0.25]), v([0, 0, 255]), "1001, bottom");
+        assert_eq!(at([0.5, 0.75]), v([255, 0, 0]), "1001, top");
+        assert_eq!(at([1.5, 0.75]), v([0, 255, 0]), "1002, top");
+        assert_eq!(at([1.2, 1.1]), v([0, 255, 255]), "1012, bottom");
+        assert_eq!(at([1.2, 1.9]), v([255, 0, 255]), "1012, top");
+        for st in [[0.5, 1.5], [2.5, 0.5], [-0.5, 0.5], [10.5, 0.5], [0.5, -0.5], [0.5, 2.5], [3.5, 1.5]] {
+            assert_eq!(at(st), fill, "missing tile at {st:?}");
+        }
+        // Clamped at the tile's edge: just inside 1001's right edge reads 1001, not 1002.
+        let r = p.request("s", 1, 1).unwrap();
+        let edge = p.eval_points(&r, &[[0.999, 0.25, 0.0]]).unwrap();
+        assert_eq!(edge[0][2], 1.0, "1001's edge: {:?}", edge[0]);
+        // The CPU and the GPU agree over the layout, filtered.
+        let mut p = Program::compile(
+            "s.ptn",
+            "use tex::*;\ntexture s(t: texture2d_array) -> vec4 { sample_udim(t, uv * vec2(4.0, 3.0) - vec2(0.3)) }",
+        )
+        .unwrap();
+        p.set_missing_texture(missing);
+        p.bind("t", &pattern).unwrap();
+        let r = p.request("s", 32, 24).unwrap();
+        let cpu = p.render(&Runtime::cpu(), Backend::Cpu, &r).unwrap();
+        if let Some(gpu) = common::gpu() {
+            let g = p.render(gpu, Backend::Gpu, &r).unwrap();
+            for (a, b) in cpu.pixels.iter().zip(&g.pixels) {
+                assert!(close(*a, *b, 1e-4), "CPU {a:?}, GPU {b:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn udim_tile_sets_refuse_what_they_cannot_hold() {
+    use patina_runtime::Program;
+    let array = "texture s(t: texture2d_array) -> vec4 { texel_fetch(t, ivec2(0), 0, 0) }";
+    let bind = |src: &str, pattern: &std::path::Path| {
+        let mut p = Program::compile("s.ptn", src).unwrap();
+        p.bind("t", pattern).map(|_| p).map_err(|e| e.to_string())
+    };
+    let mixed = udim_set("udim_sizes", &[(1001, [0; 3], [0; 3])], 4);
+    let big = image::RgbImage::new(8, 8);
+    big.save(mixed.with_file_name("paint.1002.png")).unwrap();
+    let e = bind(array, &mixed).unwrap_err();
+    assert!(e.contains("4x4") && e.contains("8x8"), "{e}");
+    let far = udim_set("udim_far", &[(1001, [0; 3], [0; 3]), (1300, [0; 3], [0; 3])], 2);
+    let e = bind(array, &far).unwrap_err();
+    assert!(e.contains("1300") && e.contains("255 tiles"), "{e}");
+    let none = scratch("udim_none").join("paint.<UDIM>.png");
+    let e = bind(array, &none).unwrap_err();
+    assert!(e.contains("no tile"), "{e}");
+    let one = udim_set("udim_one", &[(1001, [0; 3], [0; 3])], 2);
+    let e = bind("texture s(t: texture2d) -> vec4 { texel_fetch(t, ivec2(0), 0) }", &one).unwrap_err();
+    assert!(e.contains("texture2d_array"), "{e}");
+    // With a missing-texture colour, a set with no tile is that colour.
+    let mut p = Program::compile("s.ptn", array).unwrap();
+    p.set_missing_texture(Some([1.0, 0.0, 0.0, 1.0]));
+    p.bind("t", &none).unwrap();
+    assert_eq!(p.substitutions().len(), 1);
 }
