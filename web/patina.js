@@ -146,7 +146,8 @@ export class Entry {
     if (block.binding !== null && block.binding !== undefined) {
       entries.push({ binding: block.binding, visibility: fragment, buffer: { type: 'uniform' } });
     }
-    const dimension = { texture2d: '2d', texture3d: '3d', texture2d_array: '2d-array' };
+    // A cube map's six faces are the layers of a 2D array (filtering across them is done in the shader).
+    const dimension = { texture2d: '2d', texture3d: '3d', texture2d_array: '2d-array', texturecube: '2d-array' };
     for (const t of this.reflection.textures) {
       entries.push({
         binding: t.binding,
@@ -283,7 +284,8 @@ export class Program {
  * Uploads a texture prepared as the runtime prepares it: `levels` of linear
  * RGBA f32 texels (x fastest, then y from the top, then z or the layer), level
  * 0 first; `type` is the parameter's (`texture2d`, `texture3d`,
- * `texture2d_array`). Returns the view and a sampler for `bindTexture`.
+ * `texture2d_array`, or `texturecube`, whose six faces are the layers, +x, -x,
+ * +y, -y, +z, -z). Returns the view and a sampler for `bindTexture`.
  */
 export function uploadTexture(device, type, levels) {
   const top = levels[0];
@@ -303,6 +305,7 @@ export function uploadTexture(device, type, levels) {
       [level.width, level.height, level.depth],
     );
   });
-  const view = texture.createView({ dimension: { texture2d: '2d', texture3d: '3d', texture2d_array: '2d-array' }[type] });
+  const dimensions = { texture2d: '2d', texture3d: '3d', texture2d_array: '2d-array', texturecube: '2d-array' };
+  const view = texture.createView({ dimension: dimensions[type] });
   return { view, sampler: device.createSampler() };
 }

@@ -352,10 +352,12 @@ fn view(
     let replaced: Vec<String> = binds.iter().map(|(n, _)| n.clone()).collect();
     let dir = path.parent().unwrap_or(root);
     for b in &program.directives().bindings {
-        // A UDIM tile set's files are listed in one directory, which must be under the root.
+        // A UDIM tile set's files, or a cube map's six faces, are in one directory, which must be under the root.
         let named = dir.join(&b.path);
         let checked = match named.file_name().and_then(|n| n.to_str()) {
-            Some(n) if n.contains("<UDIM>") => named.parent().map(Path::to_path_buf).unwrap_or_default(),
+            Some(n) if n.contains("<UDIM>") || n.contains("<FACE>") => {
+                named.parent().map(Path::to_path_buf).unwrap_or_default()
+            }
             _ => named,
         };
         let inside = checked.canonicalize().is_ok_and(|p| p.starts_with(root));

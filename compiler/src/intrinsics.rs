@@ -104,6 +104,8 @@ pub enum Class {
     Tex3d,
     /// `texture2d_array`.
     Tex2dArray,
+    /// `texturecube`.
+    TexCube,
     /// Every texture type.
     AnyTex,
 }
@@ -131,6 +133,7 @@ impl Class {
             Class::Tex2d => t == Type::Texture(TextureKind::Texture2d),
             Class::Tex3d => t == Type::Texture(TextureKind::Texture3d),
             Class::Tex2dArray => t == Type::Texture(TextureKind::Texture2dArray),
+            Class::TexCube => t == Type::Texture(TextureKind::TextureCube),
             Class::AnyTex => matches!(t, Type::Texture(_)),
         }
     }
@@ -152,6 +155,7 @@ impl Class {
             Class::Tex2d => "texture2d",
             Class::Tex3d => "texture3d",
             Class::Tex2dArray => "texture2d_array",
+            Class::TexCube => "texturecube",
             Class::AnyTex => "a texture",
         }
     }
@@ -275,8 +279,8 @@ table! {
     Dx "dx" UNARY_FLOAT, "derivative along the render's x axis (fine); uniform control flow only";
     Dy "dy" UNARY_FLOAT, "derivative along the render's y axis (fine); uniform control flow only";
     Fwidth "fwidth" UNARY_FLOAT, "abs(dx(x)) + abs(dy(x)); uniform control flow only";
-    TexelFetch "texel_fetch" &[o(Tex2d, &[T, IVEC2, INT], VEC4), o(Tex3d, &[T, IVEC3, INT], VEC4), o(Tex2dArray, &[T, IVEC2, INT, INT], VEC4)], "`texel_fetch(t, texel, level)` (`texel_fetch(t, texel, layer, level)` for an array): one texel, linear RGBA, no filtering; the level, layer and texel are clamped into range";
-    TextureSize "texture_size" &[o(Tex2d, &[T, INT], IVEC2), o(Tex3d, &[T, INT], IVEC3), o(Tex2dArray, &[T, INT], IVEC2)], "`texture_size(t, level)`: the size in texels of a mip level (clamped into range)";
+    TexelFetch "texel_fetch" &[o(Tex2d, &[T, IVEC2, INT], VEC4), o(Tex3d, &[T, IVEC3, INT], VEC4), o(Tex2dArray, &[T, IVEC2, INT, INT], VEC4), o(TexCube, &[T, IVEC2, INT, INT], VEC4)], "`texel_fetch(t, texel, level)` (`texel_fetch(t, texel, layer, level)` for an array, `texel_fetch(t, texel, face, level)` for a cube map): one texel, linear RGBA, no filtering; the level, layer and texel are clamped into range";
+    TextureSize "texture_size" &[o(Tex2d, &[T, INT], IVEC2), o(Tex3d, &[T, INT], IVEC3), o(Tex2dArray, &[T, INT], IVEC2), o(TexCube, &[T, INT], IVEC2)], "`texture_size(t, level)`: the size in texels of a mip level (clamped into range)";
     TextureLevels "texture_levels" &[o(AnyTex, &[T], INT)], "number of mip levels";
     TextureLayers "texture_layers" &[o(Tex2dArray, &[T], INT)], "number of layers of an array texture";
 }
@@ -343,7 +347,7 @@ mod tests {
     #[test]
     fn texture_intrinsics_are_those_taking_textures() {
         for d in TABLE {
-            let takes = d.overloads.iter().any(|o| matches!(o.class, Tex2d | Tex3d | Tex2dArray | AnyTex));
+            let takes = d.overloads.iter().any(|o| matches!(o.class, Tex2d | Tex3d | Tex2dArray | TexCube | AnyTex));
             assert_eq!(d.fun.is_texture(), takes, "{}", d.name);
         }
     }

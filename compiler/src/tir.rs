@@ -67,6 +67,11 @@ pub enum TextureKind {
     Texture2d,
     Texture3d,
     Texture2dArray,
+    /// A cube map: six square faces (+x, -x, +y, -y, +z, -z) with mip levels,
+    /// read by direction with seamless filtering in the standard library; the
+    /// GPU sees a `texture_2d_array` of six layers (WGSL has no `textureLoad`
+    /// for cube textures, and filtering is done in code).
+    TextureCube,
 }
 
 impl TextureKind {
@@ -75,6 +80,7 @@ impl TextureKind {
             TextureKind::Texture2d => "texture2d",
             TextureKind::Texture3d => "texture3d",
             TextureKind::Texture2dArray => "texture2d_array",
+            TextureKind::TextureCube => "texturecube",
         }
     }
 }

@@ -400,15 +400,18 @@ impl Program {
 
     /// Reads the image file `path` for texture parameter `param`, in its
     /// colour space: a UDIM tile set where the file name holds `<UDIM>` (for
-    /// a `texture2d_array`), and the missing-texture colour's 1 x 1 texture
-    /// where the file (or every tile) does not exist and a colour is set.
+    /// a `texture2d_array`), six face images where it holds `<FACE>` (for a
+    /// `texturecube`), a cube map from a latitude-longitude image or a file's
+    /// cube map for a `texturecube`, and the missing-texture colour's 1 x 1
+    /// texture where the file (or every tile) does not exist and a colour is set.
     fn open(&self, path: &Path, param: &patina_compiler::tir::EntryParam) -> Result<Texture, Error> {
+        use patina_compiler::tir::{ColorSpace, TextureKind};
         let name = &param.name;
         let Type::Texture(kind) = self.module.ty(param.ty) else {
             return Err(Error::Parameter(format!("parameter `{name}` is not a texture")));
         };
         let found = if crate::udim::is_pattern(path) {
-            if kind != patina_compiler::tir::TextureKind::Texture2dArray {
+            if kind != TextureKind::Texture2dArray {
                 return Err(Error::Image(format!(
                     "{}: a UDIM tile set binds to a `texture2d_array` parameter, and `{name}` is a {}",
                     path.display(),
@@ -417,16 +420,34 @@ impl Program {
             }
             crate::udim::load(path, param.color_space, self.missing)
                 .map_err(|e| Error::Image(format!("{}: {e}", path.display())))?
+        } else if crate::cube::is_pattern(path) {
+            if !matches!(kind, TextureKind::TextureCube | TextureKind::Texture2dArray) {
+                return Err(Error::Image(format!(
+                    "{}: six face images bind to a `texturecube` parameter, and `{name}` is a {}",
+                    path.display(),
+                    kind.name()
+                )));
+            }
+            let faces = crate::cube::face_paths(path);
+            if self.missing.is_some() && faces.iter().any(|f| !f.exists()) {
+                None
+            } else {
+                let t = crate::cube::load_faces(path, param.color_space)
+                    .map_err(|e| Error::Image(format!("{}: {e}", path.display())))?;
+                Some(t.into_shape(Shape::of(kind), param.color_space).map_err(Error::Image)?)
+            }
         } else if self.missing.is_some() && !path.exists() {
             None
         } else {
-            Some(Texture::load_with(path, param.color_space, self.rebuild_mips)?)
+            let t = Texture::load_with(path, param.color_space, self.rebuild_mips)?;
+            Some(t.into_shape(Shape::of(kind), param.color_space).map_err(|e| Error::Image(format!("{}: {e}", path.display())))?)
         };
         match (found, self.missing) {
             (Some(t), _) => Ok(t),
             (None, Some(rgba)) => {
                 self.substituted(path, name, rgba);
-                Texture::new(Shape::of(kind), 1, 1, 1, vec![rgba], patina_compiler::tir::ColorSpace::Linear)
+                let faces = if kind == TextureKind::TextureCube { 6 } else { 1 };
+                Texture::new(Shape::of(kind), 1, 1, faces, vec![rgba; faces as usize], ColorSpace::Linear)
             }
             (None, None) => Err(Error::Image(format!("{}: no tile of the set exists", path.display()))),
         }

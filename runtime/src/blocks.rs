@@ -184,6 +184,8 @@ pub struct Dds {
     pub depth: u32,
     /// The format is sRGB-encoded.
     pub srgb: bool,
+    /// The file says it is a cube map (its six faces are the layers).
+    pub cube: bool,
     pub content: DdsContent,
 }
 
@@ -296,5 +298,7 @@ pub fn read_dds(bytes: &[u8]) -> Result<Dds, String> {
             DdsContent::Float(levels)
         }
     };
-    Ok(Dds { width: w, height: h, layers, depth, srgb: block.is_some_and(|(_, s)| s) || plain_srgb, content })
+    let cube = dds.header.caps2.contains(ddsfile::Caps2::CUBEMAP)
+        || dds.header10.as_ref().is_some_and(|h| h.misc_flag.contains(ddsfile::MiscFlag::TEXTURECUBE));
+    Ok(Dds { width: w, height: h, layers, depth, srgb: block.is_some_and(|(_, s)| s) || plain_srgb, cube, content })
 }

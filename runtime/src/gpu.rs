@@ -253,7 +253,9 @@ fn create_pipeline(gpu: &Gpu, module: &Module, entry: usize, built: &Built) -> R
     for &(param, binding, sampler) in &res.textures {
         let view_dimension = match module.ty(module.entry_points[entry].params[param].ty) {
             Type::Texture(TextureKind::Texture3d) => wgpu::TextureViewDimension::D3,
-            Type::Texture(TextureKind::Texture2dArray) => wgpu::TextureViewDimension::D2Array,
+            Type::Texture(TextureKind::Texture2dArray | TextureKind::TextureCube) => {
+                wgpu::TextureViewDimension::D2Array
+            }
             _ => wgpu::TextureViewDimension::D2,
         };
         entries.push(wgpu::BindGroupLayoutEntry {
@@ -549,7 +551,7 @@ fn upload_texture(gpu: &Gpu, t: &Texture) -> Result<(wgpu::TextureView, wgpu::Sa
     let limits = gpu.device.limits();
     let (dimension, view_dimension, max) = match t.shape {
         Shape::D2 => (wgpu::TextureDimension::D2, wgpu::TextureViewDimension::D2, limits.max_texture_dimension_2d),
-        Shape::D2Array => {
+        Shape::D2Array | Shape::Cube => {
             if t.depth() > limits.max_texture_array_layers {
                 return Err(format!(
                     "{} layers are more than the GPU's limit of {}",

@@ -25,6 +25,7 @@ mod render;
 mod scene;
 mod source;
 mod texture;
+mod cube;
 mod udim;
 
 pub use api::{adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value};

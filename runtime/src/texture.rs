@@ -29,6 +29,9 @@ pub enum Shape {
     D3,
     /// A 2D array; `depth` counts layers, which mip levels do not reduce.
     D2Array,
+    /// A cube map (`texturecube`): six square faces as the layers of an
+    /// array, in the order +x, -x, +y, -y, +z, -z (see [`crate::cube`]).
+    Cube,
 }
 
 impl Shape {
@@ -38,6 +41,7 @@ impl Shape {
             TextureKind::Texture2d => Shape::D2,
             TextureKind::Texture3d => Shape::D3,
             TextureKind::Texture2dArray => Shape::D2Array,
+            TextureKind::TextureCube => Shape::Cube,
         }
     }
 
@@ -47,6 +51,7 @@ impl Shape {
             Shape::D2 => TextureKind::Texture2d,
             Shape::D3 => TextureKind::Texture3d,
             Shape::D2Array => TextureKind::Texture2dArray,
+            Shape::Cube => TextureKind::TextureCube,
         }
     }
 }
@@ -128,6 +133,9 @@ impl Texture {
         check_size(width, height, depth)?;
         if shape == Shape::D2 && depth != 1 {
             return Err("a 2D texture has depth 1".into());
+        }
+        if shape == Shape::Cube && (depth != 6 || width != height) {
+            return Err(format!("a cube map has six square faces, not {depth} of {width}x{height}"));
         }
         let n = width as usize * height as usize * depth as usize;
         if texels.len() != n {
@@ -233,15 +241,15 @@ impl Texture {
         if h.supercompression_scheme.is_some() {
             return Err("supercompressed KTX2 files are not read".into());
         }
-        if h.face_count != 1 {
-            return Err("KTX2 cube maps are not read".into());
-        }
         let (w, ht) = (h.pixel_width, h.pixel_height.max(1));
-        let (shape, d) = match (h.pixel_depth, h.layer_count) {
-            (0, 0) => (Shape::D2, 1),
-            (d, 0) => (Shape::D3, d),
-            (0, n) => (Shape::D2Array, n),
-            _ => return Err("a KTX2 array of 3D textures is not read".into()),
+        let (shape, d) = match (h.pixel_depth, h.layer_count, h.face_count) {
+            (0, 0, 1) => (Shape::D2, 1),
+            (d, 0, 1) => (Shape::D3, d),
+            (0, n, 1) => (Shape::D2Array, n),
+            (0, 0, 6) => (Shape::Cube, 6),
+            (_, _, 6) => return Err("KTX2 cube map arrays are not read".into()),
+            (_, _, 1) => return Err("a KTX2 array of 3D textures is not read".into()),
+            (_, _, n) => return Err(format!("a KTX2 file of {n} faces is not a texture (1, or 6 for a cube map)")),
         };
         check_size(w, ht, d)?;
         let level = reader.levels().next().ok_or("the KTX2 file has no levels")?;
@@ -457,6 +465,7 @@ impl Texture {
             let dds = crate::blocks::read_dds(bytes)?;
             let shape = match (dds.depth > 1, dds.layers > 1) {
                 (true, _) => Shape::D3,
+                (false, true) if dds.cube && dds.layers == 6 && dds.width == dds.height => Shape::Cube,
                 (false, true) => Shape::D2Array,
                 (false, false) => Shape::D2,
             };
@@ -553,6 +562,32 @@ impl Texture {
             blocks: Some(Blocks { block, srgb: space.is_srgb(), levels }),
             file_levels: true,
         })
+    }
+
+    /// This texture as one of `shape`, for a parameter of that type: a cube
+    /// map's six faces as the layers of an array and back (a file's cube map
+    /// binds to either), and a 2D image as a cube map by reading it as a
+    /// latitude-longitude environment ([`crate::cube::from_lat_long`]);
+    /// anything else is returned as it is, for the render's check to refuse.
+    pub(crate) fn into_shape(mut self, shape: Shape, space: ColorSpace) -> Result<Texture, String> {
+        match (self.shape, shape) {
+            (Shape::Cube, Shape::D2Array) => {
+                self.shape = shape;
+                Ok(self)
+            }
+            (Shape::D2Array, Shape::Cube) if self.depth() == 6 && self.width() == self.height() => {
+                self.shape = shape;
+                Ok(self)
+            }
+            (Shape::D2Array, Shape::Cube) => Err(format!(
+                "a cube map has six square faces; this array has {} layers of {}x{}",
+                self.depth(),
+                self.width(),
+                self.height()
+            )),
+            (Shape::D2, Shape::Cube) if !self.summed_area => crate::cube::from_lat_long(&self.levels[0], space),
+            _ => Ok(self),
+        }
     }
 
     /// Width of level 0.
@@ -665,6 +700,7 @@ pub(crate) fn test_pattern(shape: Shape) -> Result<Texture, String> {
         Shape::D2 => (13, 11, 1),
         Shape::D3 => (9, 7, 5),
         Shape::D2Array => (8, 6, 3),
+        Shape::Cube => (8, 8, 6),
     };
     let texels = (0..w * h * d)
         .map(|i: u32| {

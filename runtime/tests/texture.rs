@@ -852,3 +852,248 @@ fn udim_tile_sets_refuse_what_they_cannot_hold() {
     p.bind("t", &none).unwrap();
     assert_eq!(p.substitutions().len(), 1);
 }
+
+/// The direction through point (u, v) of a cube face, as `tex::cube_face` places faces.
+fn face_direction(face: usize, u: f32, v: f32) -> [f32; 3] {
+    let (s, t) = (2.0 * u - 1.0, 2.0 * v - 1.0);
+    match face {
+        0 => [1.0, -t, -s],
+        1 => [-1.0, -t, s],
+        2 => [s, 1.0, t],
+        3 => [s, -1.0, -t],
+        4 => [s, -t, 1.0],
+        _ => [-s, -t, -1.0],
+    }
+}
+
+fn normalized(d: [f32; 3]) -> [f32; 3] {
+    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    d.map(|c| c / l)
+}
+
+/// A smooth colour of direction: the unit direction, mapped into [0, 1].
+fn sky(d: [f32; 3]) -> [f32; 4] {
+    let n = normalized(d);
+    [0.5 + 0.5 * n[0], 0.5 + 0.5 * n[1], 0.5 + 0.5 * n[2], 1.0]
+}
+
+/// A cube map of `n` texels a side whose texels are `sky` at their centres.
+fn sky_cube(n: u32) -> Arc<Texture> {
+    let mut texels = Vec::new();
+    for face in 0..6 {
+        for y in 0..n {
+            for x in 0..n {
+                texels.push(sky(face_direction(face, (x as f32 + 0.5) / n as f32, (y as f32 + 0.5) / n as f32)));
+            }
+        }
+    }
+    Arc::new(Texture::new(Shape::Cube, n, n, 6, texels, ColorSpace::Linear).unwrap())
+}
+
+#[test]
+fn seamless_cube_addressing_joins_every_edge_texel_to_its_neighbour_across_the_edge() {
+    // For every face and every texel one beyond an edge, `cube_texel` names a
+    // texel of the neighbouring face whose centre is within a texel of the
+    // out-of-range texel's centre, and addressing is symmetric across the edge.
+    let n = 4i32;
+    let m = check(&format!(
+        "use tex::*;\nvolume s() -> vec4 {{ let p = ivec2(floor(position.xy)); vec4(vec3(cube_texel(int(position.z), p, {n})), 0.0) }}"
+    ));
+    let mut pts = Vec::new();
+    for face in 0..6 {
+        for k in 0..n {
+            for (x, y) in [(-1, k), (n, k), (k, -1), (k, n)] {
+                pts.push([x as f32 + 0.5, y as f32 + 0.5, face as f32]);
+            }
+        }
+    }
+    let out = common::eval_points(&m, 0, &pts, &[]).unwrap();
+    let centre = |face: usize, x: f32, y: f32| normalized(face_direction(face, (x + 0.5) / n as f32, (y + 0.5) / n as f32));
+    let texel_angle = 2.0 / n as f32;
+    for (p, o) in pts.iter().zip(&out) {
+        let (face, x, y) = (p[2] as usize, p[0].floor(), p[1].floor());
+        let (gx, gy, g) = (o[0], o[1], o[2] as usize);
+        assert!(g != face && (0.0..n as f32).contains(&gx) && (0.0..n as f32).contains(&gy), "{p:?} -> {o:?}");
+        let a = centre(face, x, y);
+        let b = centre(g, gx, gy);
+        let angle = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0).acos();
+        assert!(angle < texel_angle, "face {face} ({x}, {y}) -> face {g} ({gx}, {gy}): {angle} rad apart");
+    }
+    // Symmetry: stepping out of the face from the texel found, across an edge it lies on,
+    // comes back to the texel the step started beside.
+    let mut steps = Vec::new();
+    let mut want = Vec::new();
+    for (p, o) in pts.iter().zip(&out) {
+        let inside = [p[0].floor().clamp(0.0, (n - 1) as f32), p[1].floor().clamp(0.0, (n - 1) as f32), p[2]];
+        let (gx, gy) = (o[0] as i32, o[1] as i32);
+        let mut outward = Vec::new();
+        if gx == 0 {
+            outward.push((-1, gy));
+        }
+        if gx == n - 1 {
+            outward.push((n, gy));
+        }
+        if gy == 0 {
+            outward.push((gx, -1));
+        }
+        if gy == n - 1 {
+            outward.push((gx, n));
+        }
+        assert!(!outward.is_empty(), "{o:?} is on an edge");
+        for (x, y) in outward {
+            steps.push([x as f32 + 0.5, y as f32 + 0.5, o[2]]);
+            want.push(inside);
+        }
+    }
+    let across = common::eval_points(&m, 0, &steps, &[]).unwrap();
+    for (k, inside) in want.iter().enumerate() {
+        // An edge texel next to a corner has two edges; one of the two steps leads back.
+        let back = across.iter().zip(&want).enumerate().any(|(j, (a, w))| {
+            w == inside && steps[j][2] == steps[k][2] && [a[0], a[1], a[2]] == *inside
+        });
+        assert!(back, "no way back to {inside:?} from face {}", steps[k][2]);
+    }
+}
+
+#[test]
+fn cube_maps_filter_seamlessly_across_edges_and_corners_on_both_backends() {
+    let t = sky_cube(8);
+    // Directions either side of the +x/+z edge, and near the +x/+y/+z corner.
+    let eps = 1e-3;
+    let pairs = [
+        ([1.0, 0.3, 1.0 - eps], [1.0 - eps, 0.3, 1.0]),
+        ([1.0, -0.6, 1.0 - eps], [1.0 - eps, -0.6, 1.0]),
+        ([1.0, 1.0 - eps, 0.2], [1.0 - eps, 1.0, 0.2]),
+        ([1.0, 1.0 - eps, 1.0 - eps], [1.0 - eps, 1.0 - eps, 1.0]),
+        ([1.0 - eps, 1.0, 1.0 - eps], [1.0 - eps, 1.0 - eps, 1.0]),
+    ];
+    let pts: Vec<[f32; 3]> = pairs.iter().flat_map(|(a, b)| [*a, *b]).collect();
+    let eval = |body: &str, t: &Arc<Texture>, ty: &str| {
+        let m = check(&format!("use tex::*;\nvolume s(c: {ty}) -> vec4 {{ {body} }}"));
+        eval_points_with(&m, 0, &pts, &[], &[(0, t.clone())]).unwrap()
+    };
+    let seamless = eval("sample_cube_level(c, position, 0.0)", &t, "texturecube");
+    let mut clamped_t = (*t).clone();
+    clamped_t.shape = Shape::D2Array;
+    let clamped = eval("sample_cube(c, position, 0.0)", &Arc::new(clamped_t), "texture2d_array");
+    for (k, (a, b)) in pairs.iter().enumerate() {
+        let jump = |v: &[Vec<f32>]| (0..3).map(|c| (v[2 * k][c] - v[2 * k + 1][c]).abs()).fold(0.0, f32::max);
+        // The function changes by about 1e-3 between the two directions; a seam jumps by a texel's worth.
+        assert!(jump(&seamless) < 0.01, "{a:?} | {b:?}: seamless {:?} vs {:?}", seamless[2 * k], seamless[2 * k + 1]);
+        assert!(jump(&clamped) > 0.02, "{a:?} | {b:?}: the array lookup clamps at the edge, a visible seam");
+        // And the filtered value is the function, to within the bilinear error of an 8-texel face.
+        let want = sky(*a);
+        assert!((0..3).all(|c| (seamless[2 * k][c] - want[c]).abs() < 0.03), "{:?} vs {want:?}", seamless[2 * k]);
+    }
+    // Texel centres read their texels exactly.
+    let centres: Vec<[f32; 3]> = (0..8).map(|x| face_direction(4, (x as f32 + 0.5) / 8.0, 0.5 / 8.0)).collect();
+    let m = check("use tex::*;\nvolume s(c: texturecube) -> vec4 { sample_cube_level(c, position, 0.0) }");
+    let got = eval_points_with(&m, 0, &centres, &[], &[(0, t.clone())]).unwrap();
+    for (x, g) in got.iter().enumerate() {
+        assert_eq!(&g[..4], &t.fetch(0, x as i32, 0, 4)[..], "texel {x} of +z");
+    }
+    // The CPU and the GPU agree over every direction of a sphere, every level, derivatives included.
+    let m = check(
+        "use tex::*;\nuse math::PI;\ntexture s(c: texturecube) -> vec4 {\n\
+         let a = vec2(uv.x * 2.0 * PI, uv.y * PI);\n\
+         let d = vec3(sin(a.y) * cos(a.x), cos(a.y), sin(a.y) * sin(a.x));\n\
+         mix(sample_cube(c, d), sample_cube_level(c, d, uv.x * 4.0), 0.5) }",
+    );
+    let r = Request { textures: vec![(0, t.clone())], ..Request::new(0, 64, 32) };
+    let cpu = render_cpu(&m, &r).unwrap();
+    if let Some(gpu) = common::gpu() {
+        let (g, _) = common::render_gpu(gpu, &m, &r).unwrap();
+        for (a, b) in cpu.pixels.iter().zip(&g.pixels) {
+            assert!(close(*a, *b, 1e-4), "CPU {a:?}, GPU {b:?}");
+        }
+    }
+}
+
+#[test]
+fn cube_maps_bind_from_dds_ktx2_six_faces_and_lat_long_images() {
+    use patina_runtime::Program;
+    let t = sky_cube(4);
+    let f32_bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+    let src = "use tex::*;\nvolume s(c: texturecube) -> vec4 { sample_cube_level(c, position, 0.0) }";
+    let dirs: Vec<[f32; 3]> = vec![[1.0, 0.2, 0.3], [-0.4, -1.0, 0.1], [0.3, 0.5, -1.0], [0.7, 0.7, 0.7], [-1.0, 0.99, -0.98]];
+    let want = {
+        let m = check(src);
+        eval_points_with(&m, 0, &dirs, &[], &[(0, t.clone())]).unwrap()
+    };
+    let read = |path: &std::path::Path| {
+        let mut p = Program::compile("s.ptn", src).unwrap();
+        p.bind("c", path).unwrap();
+        let r = p.request("s", 1, 1).unwrap();
+        p.eval_points(&r, &dirs).unwrap()
+    };
+    let agree = |what: &str, got: Vec<Vec<f32>>, tol: f32| {
+        for (g, w) in got.iter().zip(&want) {
+            assert!(g.iter().zip(w).all(|(a, b)| (a - b).abs() <= tol), "{what}: {g:?} vs {w:?}");
+        }
+    };
+    // DDS: a cube map's six faces.
+    let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
+        height: 4,
+        width: 4,
+        depth: None,
+        format: ddsfile::DxgiFormat::R32G32B32A32_Float,
+        mipmap_levels: None,
+        // ddsfile counts a cube map's faces as layers.
+        array_layers: Some(6),
+        caps2: None,
+        is_cubemap: true,
+        resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
+        alpha_mode: ddsfile::AlphaMode::Unknown,
+    })
+    .unwrap();
+    for face in 0..6 {
+        dds.get_mut_data(face).unwrap().copy_from_slice(&f32_bytes(&t.levels[0].texels[face as usize * 16..][..16]));
+    }
+    let mut bytes = Vec::new();
+    dds.write(&mut bytes).unwrap();
+    let path = scratch("sky.dds");
+    std::fs::write(&path, &bytes).unwrap();
+    assert_eq!(Texture::load(&path, ColorSpace::Linear).unwrap().shape, Shape::Cube);
+    agree("DDS", read(&path), 0.0);
+    // KTX2: faceCount 6 (the header's field at byte 36), level 0 holding the six faces.
+    let mut ktx = patina_runtime::encode_ktx2(
+        ktx2::Format::R32G32B32A32_SFLOAT,
+        patina_runtime::Ktx2Extent { width: 4, height: 4, depth: 0 },
+        &[f32_bytes(&t.levels[0].texels)],
+    )
+    .unwrap();
+    ktx[36..40].copy_from_slice(&6u32.to_le_bytes());
+    let path = scratch("sky.ktx2");
+    std::fs::write(&path, &ktx).unwrap();
+    agree("KTX2", read(&path), 0.0);
+    // Six images, named by <FACE>.
+    let dir = scratch("sky_faces");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (face, name) in ["px", "nx", "py", "ny", "pz", "nz"].iter().enumerate() {
+        let texels = &t.levels[0].texels[face * 16..(face + 1) * 16];
+        let img = image::Rgba32FImage::from_fn(4, 4, |x, y| image::Rgba(texels[(y * 4 + x) as usize]));
+        image::DynamicImage::ImageRgba32F(img).save(dir.join(format!("sky_{name}.exr"))).unwrap();
+    }
+    agree("six faces", read(&dir.join("sky_<FACE>.exr")), 0.0);
+    // A latitude-longitude image of the same function, resampled into faces: close, not exact.
+    let (w, h) = (64u32, 32u32);
+    let img = image::Rgba32FImage::from_fn(w, h, |x, y| {
+        let (u, v) = ((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+        // scene::direction_uv's inverse: u = atan2(-x, z) / 2pi + 0.5, v = acos(y) / pi.
+        let (lon, lat) = ((u - 0.5) * std::f32::consts::TAU, v * std::f32::consts::PI);
+        image::Rgba(sky([-lat.sin() * lon.sin(), lat.cos(), lat.sin() * lon.cos()]))
+    });
+    let path = scratch("sky_latlong.exr");
+    image::DynamicImage::ImageRgba32F(img).save(&path).unwrap();
+    agree("lat-long", read(&path), 0.08);
+    // Refusals: faces of two sizes, a missing face, six faces for a 2D texture.
+    std::fs::copy(dir.join("sky_px.exr"), dir.join("bad_px.exr")).unwrap();
+    let e = Program::compile("s.ptn", src).unwrap().bind("c", dir.join("bad_<FACE>.exr")).unwrap_err().to_string();
+    assert!(e.contains("bad_nx.exr"), "{e}");
+    let e = Program::compile("s.ptn", "texture s(c: texture2d) -> vec4 { texel_fetch(c, ivec2(0), 0) }")
+        .unwrap()
+        .bind("c", dir.join("sky_<FACE>.exr"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("texturecube"), "{e}");
+}

@@ -264,7 +264,10 @@ impl<'a> Lowerer<'a> {
                 let (dim, arrayed) = match k {
                     tir::TextureKind::Texture2d => (naga::ImageDimension::D2, false),
                     tir::TextureKind::Texture3d => (naga::ImageDimension::D3, false),
-                    tir::TextureKind::Texture2dArray => (naga::ImageDimension::D2, true),
+                    // A cube map's faces are the layers of a 2D array: see `TextureKind::TextureCube`.
+                    tir::TextureKind::Texture2dArray | tir::TextureKind::TextureCube => {
+                        (naga::ImageDimension::D2, true)
+                    }
                 };
                 naga::TypeInner::Image {
                     dim,
@@ -1272,7 +1275,10 @@ impl<'a> Lowerer<'a> {
             Intrinsic::Fwidth => deriv(b, naga::DerivativeAxis::Width, &a),
             Intrinsic::TexelFetch | Intrinsic::TextureSize | Intrinsic::TextureLevels | Intrinsic::TextureLayers => {
                 let kind = self.tir.ty(f.expr_type(args[0]));
-                let arrayed = matches!(kind, Type::Texture(tir::TextureKind::Texture2dArray));
+                let arrayed = matches!(
+                    kind,
+                    Type::Texture(tir::TextureKind::Texture2dArray | tir::TextureKind::TextureCube)
+                );
                 let dims = if matches!(kind, Type::Texture(tir::TextureKind::Texture3d)) {
                     naga::VectorSize::Tri
                 } else {

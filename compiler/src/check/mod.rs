@@ -301,6 +301,7 @@ pub(crate) const BUILTIN_TYPES: &[&str] = &[
     "texture2d",
     "texture3d",
     "texture2d_array",
+    "texturecube",
 ];
 
 pub(crate) fn builtin_type(name: &str) -> Option<Type> {
@@ -328,6 +329,7 @@ pub(crate) fn builtin_type(name: &str) -> Option<Type> {
         "texture2d" => Some(Type::Texture(TextureKind::Texture2d)),
         "texture3d" => Some(Type::Texture(TextureKind::Texture3d)),
         "texture2d_array" => Some(Type::Texture(TextureKind::Texture2dArray)),
+        "texturecube" => Some(Type::Texture(TextureKind::TextureCube)),
         _ => None,
     }
 }

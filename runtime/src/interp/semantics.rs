@@ -536,7 +536,7 @@ pub(super) fn texture_op(textures: &[Option<&Texture>], fun: Intrinsic, kind: Ty
     use patina_compiler::tir::TextureKind;
     let (is3d, arrayed) = match kind {
         Type::Texture(TextureKind::Texture3d) => (true, false),
-        Type::Texture(TextureKind::Texture2dArray) => (false, true),
+        Type::Texture(TextureKind::Texture2dArray | TextureKind::TextureCube) => (false, true),
         _ => (false, false),
     };
     for lane in 0..LANES {
