@@ -440,7 +440,10 @@ impl Program {
             None
         } else {
             let t = Texture::load_with(path, param.color_space, self.rebuild_mips)?;
-            Some(t.into_shape(Shape::of(kind), param.color_space).map_err(|e| Error::Image(format!("{}: {e}", path.display())))?)
+            Some(
+                t.into_shape(Shape::of(kind), param.color_space)
+                    .map_err(|e| Error::Image(format!("{}: {e}", path.display())))?,
+            )
         };
         match (found, self.missing) {
             (Some(t), _) => Ok(t),

@@ -62,15 +62,16 @@ pub(crate) fn load_faces(pattern: &Path, space: ColorSpace) -> Result<Texture, S
         }
         let (w, h) = (t.width(), t.height());
         if w != h {
-            return Err(format!("{}: a cube map's faces are square, and face {} is {w}x{h}", path.display(), FACE_NAMES[face]));
+            return Err(format!(
+                "{}: a cube map's faces are square, and face {} is {w}x{h}",
+                path.display(),
+                FACE_NAMES[face]
+            ));
         }
         match side {
             None => side = Some(w),
             Some(n) if n != w => {
-                return Err(format!(
-                    "{}: the faces of a cube map have one size: {n}x{n}, then {w}x{h}",
-                    path.display()
-                ))
+                return Err(format!("{}: the faces of a cube map have one size: {n}x{n}, then {w}x{h}", path.display()))
             }
             Some(_) => {}
         }

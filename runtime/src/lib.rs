@@ -16,6 +16,7 @@ mod bake;
 mod blocks;
 mod bounded;
 mod compare;
+mod cube;
 mod error;
 mod gpu;
 mod inline;
@@ -25,7 +26,6 @@ mod render;
 mod scene;
 mod source;
 mod texture;
-mod cube;
 mod udim;
 
 pub use api::{adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value};

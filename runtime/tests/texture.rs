@@ -908,7 +908,8 @@ fn seamless_cube_addressing_joins_every_edge_texel_to_its_neighbour_across_the_e
         }
     }
     let out = common::eval_points(&m, 0, &pts, &[]).unwrap();
-    let centre = |face: usize, x: f32, y: f32| normalized(face_direction(face, (x + 0.5) / n as f32, (y + 0.5) / n as f32));
+    let centre =
+        |face: usize, x: f32, y: f32| normalized(face_direction(face, (x + 0.5) / n as f32, (y + 0.5) / n as f32));
     let texel_angle = 2.0 / n as f32;
     for (p, o) in pts.iter().zip(&out) {
         let (face, x, y) = (p[2] as usize, p[0].floor(), p[1].floor());
@@ -948,9 +949,11 @@ fn seamless_cube_addressing_joins_every_edge_texel_to_its_neighbour_across_the_e
     let across = common::eval_points(&m, 0, &steps, &[]).unwrap();
     for (k, inside) in want.iter().enumerate() {
         // An edge texel next to a corner has two edges; one of the two steps leads back.
-        let back = across.iter().zip(&want).enumerate().any(|(j, (a, w))| {
-            w == inside && steps[j][2] == steps[k][2] && [a[0], a[1], a[2]] == *inside
-        });
+        let back = across
+            .iter()
+            .zip(&want)
+            .enumerate()
+            .any(|(j, (a, w))| w == inside && steps[j][2] == steps[k][2] && [a[0], a[1], a[2]] == *inside);
         assert!(back, "no way back to {inside:?} from face {}", steps[k][2]);
     }
 }
@@ -1015,7 +1018,8 @@ fn cube_maps_bind_from_dds_ktx2_six_faces_and_lat_long_images() {
     let t = sky_cube(4);
     let f32_bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
     let src = "use tex::*;\nvolume s(c: texturecube) -> vec4 { sample_cube_level(c, position, 0.0) }";
-    let dirs: Vec<[f32; 3]> = vec![[1.0, 0.2, 0.3], [-0.4, -1.0, 0.1], [0.3, 0.5, -1.0], [0.7, 0.7, 0.7], [-1.0, 0.99, -0.98]];
+    let dirs: Vec<[f32; 3]> =
+        vec![[1.0, 0.2, 0.3], [-0.4, -1.0, 0.1], [0.3, 0.5, -1.0], [0.7, 0.7, 0.7], [-1.0, 0.99, -0.98]];
     let want = {
         let m = check(src);
         eval_points_with(&m, 0, &dirs, &[], &[(0, t.clone())]).unwrap()

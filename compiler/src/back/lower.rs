@@ -1275,10 +1275,8 @@ impl<'a> Lowerer<'a> {
             Intrinsic::Fwidth => deriv(b, naga::DerivativeAxis::Width, &a),
             Intrinsic::TexelFetch | Intrinsic::TextureSize | Intrinsic::TextureLevels | Intrinsic::TextureLayers => {
                 let kind = self.tir.ty(f.expr_type(args[0]));
-                let arrayed = matches!(
-                    kind,
-                    Type::Texture(tir::TextureKind::Texture2dArray | tir::TextureKind::TextureCube)
-                );
+                let arrayed =
+                    matches!(kind, Type::Texture(tir::TextureKind::Texture2dArray | tir::TextureKind::TextureCube));
                 let dims = if matches!(kind, Type::Texture(tir::TextureKind::Texture3d)) {
                     naga::VectorSize::Tri
                 } else {
