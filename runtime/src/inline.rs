@@ -386,10 +386,11 @@ pub struct Inlined {
     pub origins: Vec<Vec<FunctionId>>,
 }
 
-/// Every function of `module`, rebuilt with calls to straight-line functions inlined.
-pub fn inline_module(module: &Module) -> Inlined {
+/// Every function of `module`, rebuilt with calls to straight-line functions
+/// inlined, except calls to the functions `keep` names (which run as native kernels).
+pub fn inline_module(module: &Module, keep: &dyn Fn(&Function) -> bool) -> Inlined {
     let n = module.functions.len();
-    let inline: Vec<bool> = module.functions.iter().map(|(_, f)| straight_line(f)).collect();
+    let inline: Vec<bool> = module.functions.iter().map(|(_, f)| straight_line(f) && !keep(f)).collect();
     // Callees before callers: the call graph has no cycles.
     let mut order = Vec::new();
     let mut state = vec![0u8; n];

@@ -75,6 +75,14 @@ pub fn set_simd(enabled: bool) {
     interp::set_simd(enabled);
 }
 
+/// Turns the interpreter's native kernels on or off for programs prepared
+/// from now on (on by default): with them, calls to the standard library's
+/// hot functions (3D Perlin noise) run as Rust loops that give the
+/// interpreted function's bits. Tests and benchmarks compare the two.
+pub fn set_native(enabled: bool) {
+    interp::set_native(enabled);
+}
+
 /// Turns the bounded mode's lane loops on or off (on by default): off, every
 /// bound goes through the general rules. Both give the same bounds and the same
 /// causes; tests and benchmarks compare them.

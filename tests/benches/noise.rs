@@ -1,9 +1,10 @@
 //! The CPU interpreter against peers, side by side in one run, on a 1024 x 1024
-//! grid: fbm of 6 octaves of Perlin noise (ours, the `noise` crate's
-//! `Fbm<Perlin>`, fastnoise-lite's FBm, and a hand-written Rust loop of our
-//! algorithm; all four are 2D Perlin noise), single 3D Perlin, 3D simplex and
-//! 3D Worley F1 against both crates, and the marble example end to end; ours on 1
-//! and 2 threads. Prints Msamples/s and the ratios the goals are stated in.
+//! grid: fbm of 6 octaves of 3D Perlin noise (ours, the `noise` crate's
+//! `Fbm<Perlin>` and fastnoise-lite's FBm), the same in 2D (with a hand-written
+//! Rust loop of our algorithm), single 3D Perlin, 3D simplex and exact 3D
+//! Worley F1 against both crates, and the marble example end to end; ours on 1
+//! and 2 threads, and with the native kernels (`patina_runtime::set_native`)
+//! on and off. Prints Msamples/s and the ratios the goals are stated in.
 //!
 //! Run with `cargo bench -p patina-tests --bench noise` (with `PATINA_BENCH_QUICK=1`,
 //! only the interleaved medians).
@@ -35,14 +36,22 @@ fn coord(i: u32) -> f32 {
 
 /// Renders a checked program on a pool of 1 or 2 threads (compiling it for the interpreter included).
 fn ours(program: &Program, threads: usize) -> f32 {
+    ours_with(program, threads, true)
+}
+
+/// [`ours`], with the native kernels on or off (the switch is read when the render prepares its program).
+fn ours_with(program: &Program, threads: usize, native: bool) -> f32 {
+    patina_runtime::set_native(native);
     static POOLS: std::sync::OnceLock<[rayon::ThreadPool; 2]> = std::sync::OnceLock::new();
     let pools = POOLS.get_or_init(|| [1, 2].map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()));
     let cpu = Runtime::cpu();
     let img = pools[threads - 1].install(|| program.render(&cpu, Backend::Cpu, &Request::new(0, N, N)).unwrap());
+    patina_runtime::set_native(true);
     img.pixels.iter().map(|p| p[0]).sum()
 }
 
 const OUR_FBM: &str = "use noise::{fbm};\ntexture b() -> float { fbm(uv * 16.0, octaves = 6) }";
+const OUR_FBM3: &str = "use noise::{fbm};\ntexture b() -> float { fbm(vec3(uv * 16.0, 0.5), octaves = 6) }";
 const OUR_PERLIN3: &str = "use noise::{perlin};\ntexture b() -> float { perlin(vec3(uv * 16.0, 0.5)) }";
 const OUR_SIMPLEX3: &str = "use noise::{simplex};\ntexture b() -> float { simplex(vec3(uv * 16.0, 0.5)) }";
 const OUR_WORLEY3: &str = "use cellular::{worley};\ntexture b() -> float { worley(vec3(uv * 16.0, 0.5)).f1 }";
@@ -103,6 +112,11 @@ fn noise_rs_fbm() -> f32 {
     grid(|x, y| fbm.get([f64::from(x), f64::from(y)]) as f32)
 }
 
+fn noise_rs_fbm3() -> f32 {
+    let fbm = noise::Fbm::<noise::Perlin>::new(0).set_octaves(6);
+    grid(|x, y| fbm.get([f64::from(x), f64::from(y), 0.5]) as f32)
+}
+
 fn fastnoise(fractal: bool, three_d: bool) -> f32 {
     let mut n = fastnoise_lite::FastNoiseLite::new();
     n.set_noise_type(Some(fastnoise_lite::NoiseType::Perlin));
@@ -144,6 +158,7 @@ fn main() {
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
     let (fbm, perlin3, marble) = (program(OUR_FBM), program(OUR_PERLIN3), program(&marble));
     let (simplex3, worley3, worley3_fast) = (program(OUR_SIMPLEX3), program(OUR_WORLEY3), program(OUR_WORLEY3_FAST));
+    let fbm3 = program(OUR_FBM3);
     let mut c = Criterion::default().sample_size(10).configure_from_args();
     // `PATINA_BENCH_QUICK=1` skips the criterion statistics and prints only the interleaved medians.
     if std::env::var_os("PATINA_BENCH_QUICK").is_none() {
@@ -181,9 +196,16 @@ fn main() {
             &mut noise_rs_worley3,
             &mut || fastnoise_3d(fastnoise_lite::NoiseType::Cellular),
             &mut || ours(&worley3_fast, 1),
+            &mut || ours(&fbm3, 1),
+            &mut || ours(&fbm3, 2),
+            &mut || ours_with(&fbm3, 1, false),
+            &mut noise_rs_fbm3,
+            &mut || fastnoise(true, true),
+            &mut || ours_with(&perlin3, 1, false),
         ],
     );
-    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3, w3f] = m[..]
+    let [fbm1, fbm2, nrs, fnl, hand, p3, nrs3, fnl3, marble1, s3, nrs_s3, fnl_s3, w3, nrs_w3, fnl_w3, w3f, f3, f3_2, f3_off, nrs_f3, fnl_f3, p3_off] =
+        m[..]
     else {
         unreachable!()
     };
@@ -207,7 +229,24 @@ fn main() {
         ms(fnl_w3)
     );
     println!("  patina worley_fast:   {:7.2}   (2x2x2 cells, as noise-rs searches)", ms(w3f));
-    println!("ratios (goal):");
+    println!(
+        "  patina fbm6 3D:       {:7.2} (1 thread)  {:7.2} (2 threads)  {:7.2} (native kernels off)   noise-rs {:7.2}   fastnoise-lite {:7.2}",
+        ms(f3),
+        ms(f3_2),
+        ms(f3_off),
+        ms(nrs_f3),
+        ms(fnl_f3)
+    );
+    println!("  patina perlin3, native kernels off: {:7.2}", ms(p3_off));
+    // Times: a larger ratio of the faster peer's time to ours is better.
+    let faster = |a: f64, b: f64| a.min(b);
+    println!("ratios to the faster peer, one thread (goal >= 1.5; native kernels on / off):");
+    println!("  fbm6 3D:    {:.2}x / {:.2}x", faster(nrs_f3, fnl_f3) / f3, faster(nrs_f3, fnl_f3) / f3_off);
+    println!("  perlin 3D:  {:.2}x / {:.2}x", faster(nrs3, fnl3) / p3, faster(nrs3, fnl3) / p3_off);
+    println!("  simplex 3D: {:.2}x", faster(nrs_s3, fnl_s3) / s3);
+    println!("  worley 3D:  {:.2}x (exact, 27 cells)", faster(nrs_w3, fnl_w3) / w3);
+    println!("  2-thread speed-up, fbm6 3D: {:.2}x (goal >= 1.8)", f3 / f3_2);
+    println!("ratios (earlier goals):");
     println!("  fbm vs noise-rs:        {:.2}x (>= 2)", nrs / fbm1);
     println!("  fbm vs fastnoise-lite:  {:.2}x (>= 1.5)", fnl / fbm1);
     println!("  fbm vs hand-written:    {:.0}% (>= 60%)", hand / fbm1 * 100.0);

@@ -738,15 +738,27 @@ fn compile_function(module: &Module, f: &tir::Function, hoist: bool) -> Compiled
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
-        let inlined = crate::inline::inline_module(module);
-        Program::build(module, inlined.functions, inlined.origins, true)
+        let native = super::native::native_enabled();
+        let inlined = crate::inline::inline_module(module, &|f| native && super::native::keeps_call(module, f));
+        let mut p = Program::build(module, inlined.functions, inlined.origins, true);
+        if native {
+            p.kernels = module
+                .functions
+                .iter()
+                .map(|(id, f)| {
+                    let steps = instruction_count(&p.functions[id.index()]);
+                    super::native::kernel_for(module, f).map(|k| (k, steps))
+                })
+                .collect();
+        }
+        p
     }
 
     /// Compiles every function for the bounded mode: inlined, but without
     /// hoisting, so that each expression is evaluated (and its lanes marked)
     /// only where its statement runs.
     pub fn bounded(module: &'m Module) -> Program<'m> {
-        let inlined = crate::inline::inline_module(module);
+        let inlined = crate::inline::inline_module(module, &|_| false);
         Program::build(module, inlined.functions, inlined.origins, false)
     }
 
@@ -777,6 +789,28 @@ impl<'m> Program<'m> {
                 ws
             })
             .collect();
-        Program { module, ir, functions, consts, origins }
+        let kernels = vec![None; ir.len()];
+        Program { module, ir, functions, consts, origins, kernels }
     }
+
+    /// The native kernel calls to function `i` run, and the steps they count.
+    pub(super) fn kernel(&self, i: usize) -> Option<&(super::native::Kernel, u64)> {
+        self.kernels.get(i).and_then(Option::as_ref)
+    }
+}
+
+/// The instructions a compiled function runs once through (a straight-line
+/// function's steps; loops are counted once).
+fn instruction_count(c: &Compiled) -> u64 {
+    fn codes(cs: &[Code]) -> u64 {
+        cs.iter()
+            .map(|c| match c {
+                Code::Init { code, .. } | Code::Store { code, .. } | Code::Return { code, .. } => code.len() as u64,
+                Code::If { code, accept, reject, .. } => code.len() as u64 + codes(accept) + codes(reject),
+                Code::For { code, body, .. } => code.len() as u64 + codes(body),
+                Code::Break | Code::Continue => 0,
+            })
+            .sum()
+    }
+    c.prologue.len() as u64 + codes(&c.body)
 }

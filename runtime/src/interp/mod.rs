@@ -48,10 +48,12 @@ pub mod bounds;
 mod compile;
 mod lanes;
 mod machine;
+mod native;
 mod semantics;
 
 pub use bound_lanes::set_bound_lanes;
 pub use lanes::set_simd;
+pub use native::set_native;
 
 use crate::texture::Texture;
 use compile::Compiled;
@@ -106,6 +108,9 @@ pub struct Program<'m> {
     consts: Vec<Vec<u32>>,
     /// Per function, per expression: the module function it was written in.
     origins: Vec<Vec<tir::FunctionId>>,
+    /// Per function: the native kernel its calls run, with the steps the
+    /// interpreted function would count (see [`native`]); none in the bounded mode.
+    kernels: Vec<Option<(native::Kernel, u64)>>,
 }
 
 /// Number of 32-bit words a value of `ty` flattens to.

@@ -1,0 +1,403 @@
+//! Native kernels: standard-library functions the interpreter runs as Rust
+//! loops over a batch instead of instruction by instruction, as OSL builds
+//! its noise into its runtime.
+//!
+//! The Patina source stays the definition (the GPU compiles it, and the
+//! bounded mode and the switch [`set_native`] run it): each kernel repeats
+//! its function's operations in the same order, with the interpreter's
+//! semantics for every one (`floor` from libm, saturating float-to-int, wrapping
+//! integer arithmetic, clamped indices, no fused multiply-add), so its results
+//! are the same bits. The tables a kernel reads (Perlin's permutation, the
+//! gradients) are taken from the module's own constants, so the two cannot
+//! drift apart; `tests/native.rs` checks every kernel against the interpreted
+//! function over millions of random inputs.
+//!
+//! A call is given to a kernel when the callee is the standard library's
+//! function of that name and signature, in the plain (not bounded) mode; the
+//! inliner leaves such calls in place (see [`keeps_call`]).
+
+use super::semantics::clamp_index;
+use super::LANES;
+use patina_compiler::consteval::float_to_int;
+use patina_compiler::tir::{ConstValue, Function, Module, Scalar, Type};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static NATIVE: AtomicBool = AtomicBool::new(true);
+
+/// Whether programs compiled from now on run the standard library's hot
+/// functions as native kernels (on by default). Both ways give the same bits:
+/// this switch is for tests and measurements.
+pub fn set_native(enabled: bool) {
+    NATIVE.store(enabled, Ordering::Relaxed);
+}
+
+/// Whether [`set_native`] leaves native kernels on.
+pub(super) fn native_enabled() -> bool {
+    NATIVE.load(Ordering::Relaxed)
+}
+
+/// A function with a native kernel, and the tables it reads.
+#[derive(Debug, Clone)]
+pub(crate) enum Kernel {
+    /// `noise::perlin(q: vec3) -> float`.
+    Perlin3(Box<PerlinTables>),
+    /// `noise::fbm(p: vec3, octaves: int, lacunarity: float, gain: float) -> float`.
+    Fbm3(Box<PerlinTables>),
+    /// `noise::simplex(p: vec3) -> float`.
+    Simplex3(Box<PerlinTables>),
+}
+
+/// Perlin's permutation (512 entries) and gradient components (16 each), as the module defines them.
+#[derive(Debug, Clone)]
+pub(crate) struct PerlinTables {
+    perm: [i32; 512],
+    grad: [[f32; 16]; 3],
+}
+
+/// The kernel for `f`, if it is a standard-library function that has one.
+pub(crate) fn kernel_for(module: &Module, f: &Function) -> Option<Kernel> {
+    if f.module != "std::noise" || module.ty(f.ret) != Type::Scalar(Scalar::Float) {
+        return None;
+    }
+    let vec3 = Type::Vector { size: 3, scalar: Scalar::Float };
+    let params: Vec<Type> = f.params.iter().map(|p| module.ty(f.locals[*p].ty)).collect();
+    let (float, int) = (Type::Scalar(Scalar::Float), Type::Scalar(Scalar::Int));
+    let make: fn(Box<PerlinTables>) -> Kernel = match (f.name.as_str(), &params[..]) {
+        ("perlin", [p]) if *p == vec3 => Kernel::Perlin3,
+        ("simplex", [p]) if *p == vec3 => Kernel::Simplex3,
+        ("fbm", [p, o, l, g]) if *p == vec3 && *o == int && *l == float && *g == float => Kernel::Fbm3,
+        _ => return None,
+    };
+    let table = |name: &str| {
+        module.consts.iter().find(|(_, c)| c.module == "std::noise" && c.name == name).map(|(_, c)| &c.value)
+    };
+    let ints = |v: &ConstValue| -> Option<Vec<i32>> {
+        let ConstValue::Composite(_, parts) = v else { return None };
+        parts.iter().map(|p| if let ConstValue::Int(i) = p { Some(*i) } else { None }).collect()
+    };
+    let floats = |v: &ConstValue| -> Option<Vec<f32>> {
+        let ConstValue::Composite(_, parts) = v else { return None };
+        parts.iter().map(|p| if let ConstValue::Float(x) = p { Some(*x) } else { None }).collect()
+    };
+    let perm: [i32; 512] = ints(table("PERM")?)?.try_into().ok()?;
+    let gx: [f32; 16] = floats(table("GRAD_X")?)?.try_into().ok()?;
+    let gy: [f32; 16] = floats(table("GRAD_Y")?)?.try_into().ok()?;
+    let gz: [f32; 16] = floats(table("GRAD_Z")?)?.try_into().ok()?;
+    Some(make(Box::new(PerlinTables { perm, grad: [gx, gy, gz] })))
+}
+
+/// Whether the inliner should leave calls to `f` in place for a kernel.
+pub(crate) fn keeps_call(module: &Module, f: &Function) -> bool {
+    native_enabled() && kernel_for(module, f).is_some()
+}
+
+impl Kernel {
+    /// Runs the kernel over a batch: `args` are the arguments' words (each
+    /// `words x LANES`, structure of arrays), `out` the result's.
+    pub(super) fn run(&self, args: &[&[u32]], out: &mut [u32]) {
+        let lanes = LANES.min(out.len());
+        let at = |a: &[u32], w: usize, l: usize| f32::from_bits(a[w * LANES + l]);
+        match (self, args) {
+            (Kernel::Perlin3(t), [q]) if lanes == LANES => {
+                let comp = |w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(q, w, l)) };
+                let (x, y, z) = (comp(0), comp(1), comp(2));
+                let mut r = [0f32; LANES];
+                perlin3_batch(t, &x, &y, &z, &mut r);
+                for (o, v) in out.iter_mut().zip(r) {
+                    *o = v.to_bits();
+                }
+            }
+            (Kernel::Perlin3(t), [q]) => {
+                for (l, o) in out.iter_mut().enumerate().take(lanes) {
+                    *o = perlin3(t, at(q, 0, l), at(q, 1, l), at(q, 2, l)).to_bits();
+                }
+            }
+            (Kernel::Simplex3(t), [p]) => {
+                for (l, o) in out.iter_mut().enumerate().take(lanes) {
+                    *o = simplex3(t, [at(p, 0, l), at(p, 1, l), at(p, 2, l)]).to_bits();
+                }
+            }
+            (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) if lanes == LANES => {
+                let comp = |a: &[u32], w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(a, w, l)) };
+                let mut q = [comp(p, 0), comp(p, 1), comp(p, 2)];
+                let (lac, g) = (comp(lacunarity, 0), comp(gain, 0));
+                // `for i in 0..octaves max 16`: no trips for octaves <= 0, at most 16; lanes stop at their own count.
+                let n: [i32; LANES] = std::array::from_fn(|l| (octaves[l] as i32).clamp(0, 16));
+                let most = n.iter().copied().max().unwrap_or(0);
+                let (mut sum, mut amplitude) = ([0f32; LANES], [1f32; LANES]);
+                let mut noise = [0f32; LANES];
+                for i in 0..most {
+                    perlin3_batch(t, &q[0], &q[1], &q[2], &mut noise);
+                    for l in 0..LANES {
+                        if i < n[l] {
+                            sum[l] += amplitude[l] * noise[l];
+                            for c in &mut q {
+                                c[l] *= lac[l];
+                            }
+                            amplitude[l] *= g[l];
+                        }
+                    }
+                }
+                for (o, v) in out.iter_mut().zip(sum) {
+                    *o = v.to_bits();
+                }
+            }
+            (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) => {
+                for l in 0..lanes {
+                    let mut q = [at(p, 0, l), at(p, 1, l), at(p, 2, l)];
+                    let (lac, g) = (at(lacunarity, 0, l), at(gain, 0, l));
+                    // `for i in 0..octaves max 16`: no trips for octaves <= 0, at most 16.
+                    let n = (octaves[l] as i32).clamp(0, 16);
+                    let (mut sum, mut amplitude) = (0.0f32, 1.0f32);
+                    for _ in 0..n {
+                        sum += amplitude * perlin3(t, q[0], q[1], q[2]);
+                        q = q.map(|c| c * lac);
+                        amplitude *= g;
+                    }
+                    out[l] = sum.to_bits();
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// `noise::perlin(q: vec3)` at one point, in the Patina source's order of operations.
+fn perlin3(t: &PerlinTables, qx: f32, qy: f32, qz: f32) -> f32 {
+    let perm = |i: i32| t.perm[clamp_index(i as u32, true, 512) as usize];
+    let grad = |h: i32, x: f32, y: f32, z: f32| {
+        let h = clamp_index((h & 15) as u32, true, 16) as usize;
+        t.grad[0][h] * x + t.grad[1][h] * y + t.grad[2][h] * z
+    };
+    let quintic = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+    let mix = |a: f32, b: f32, t: f32| a * (1.0 - t) + b * t;
+    let (fx, fy, fz) = (libm::floorf(qx), libm::floorf(qy), libm::floorf(qz));
+    let big_x = float_to_int(fx) & 255;
+    let big_y = float_to_int(fy) & 255;
+    let big_z = float_to_int(fz) & 255;
+    let (x, y, z) = (qx - fx, qy - fy, qz - fz);
+    let (ux, uy, uz) = (quintic(x), quintic(y), quintic(z));
+    let a = perm(big_x).wrapping_add(big_y);
+    let aa = perm(a).wrapping_add(big_z);
+    let ab = perm(a.wrapping_add(1)).wrapping_add(big_z);
+    let b = perm(big_x.wrapping_add(1)).wrapping_add(big_y);
+    let ba = perm(b).wrapping_add(big_z);
+    let bb = perm(b.wrapping_add(1)).wrapping_add(big_z);
+    let (x1, y1, z1) = (x - 1.0, y - 1.0, z - 1.0);
+    let near = mix(
+        mix(grad(perm(aa), x, y, z), grad(perm(ba), x1, y, z), ux),
+        mix(grad(perm(ab), x, y1, z), grad(perm(bb), x1, y1, z), ux),
+        uy,
+    );
+    let far = mix(
+        mix(grad(perm(aa.wrapping_add(1)), x, y, z1), grad(perm(ba.wrapping_add(1)), x1, y, z1), ux),
+        mix(grad(perm(ab.wrapping_add(1)), x, y1, z1), grad(perm(bb.wrapping_add(1)), x1, y1, z1), ux),
+        uy,
+    );
+    mix(near, far, uz)
+}
+
+/// `hash::pcg(v: uint)`.
+fn pcg(v: u32) -> u32 {
+    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((state >> ((state >> 28).wrapping_add(4) & 31)) ^ state).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
+}
+
+/// `noise::simplex(p: vec3)` at one point, in the Patina source's order of operations.
+fn simplex3(t: &PerlinTables, p: [f32; 3]) -> f32 {
+    let f3 = 1.0f32 / 3.0;
+    let g3 = 1.0f32 / 6.0;
+    let s = (p[0] + p[1] + p[2]) * f3;
+    let i = p.map(|c| libm::floorf(c + s));
+    let u = (i[0] + i[1] + i[2]) * g3;
+    let x0: [f32; 3] = std::array::from_fn(|k| p[k] - i[k] + u);
+    // step(x0.yzx, x0.xyz): 1 where the edge (yzx) <= x (xyz).
+    let step = |edge: f32, x: f32| if edge <= x { 1.0f32 } else { 0.0 };
+    let g = [step(x0[1], x0[0]), step(x0[2], x0[1]), step(x0[0], x0[2])];
+    let l = g.map(|c| 1.0 - c);
+    let lzxy = [l[2], l[0], l[1]];
+    let i1: [f32; 3] = std::array::from_fn(|k| g[k].min(lzxy[k]));
+    let i2: [f32; 3] = std::array::from_fn(|k| g[k].max(lzxy[k]));
+    let x1: [f32; 3] = std::array::from_fn(|k| x0[k] - i1[k] + g3);
+    let x2: [f32; 3] = std::array::from_fn(|k| x0[k] - i2[k] + 2.0 * g3);
+    let x3: [f32; 3] = std::array::from_fn(|k| x0[k] - 1.0 + 3.0 * g3);
+    let c = i.map(float_to_int);
+    let corner = |d: [f32; 3], c: [i32; 3]| {
+        let t2 = (0.6 - (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])).max(0.0);
+        let h = (pcg(c[0] as u32 ^ pcg(c[1] as u32 ^ pcg(c[2] as u32))) & 15) as usize;
+        let tt = t2 * t2;
+        tt * tt * (t.grad[0][h] * d[0] + t.grad[1][h] * d[1] + t.grad[2][h] * d[2])
+    };
+    let add = |a: [i32; 3], b: [f32; 3]| -> [i32; 3] { std::array::from_fn(|k| a[k].wrapping_add(float_to_int(b[k]))) };
+    32.0 * (corner(x0, c) + corner(x1, add(c, i1)) + corner(x2, add(c, i2)) + corner(x3, add(c, [1.0; 3])))
+}
+
+/// `noise::perlin(q: vec3)` over a batch: the operations of [`perlin3`], each
+/// as a loop over the lanes so that it compiles to vector code (gathers for
+/// the tables where the CPU has AVX2). Every table index is in range by
+/// construction (at most 511), as in the Patina source.
+fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f32; LANES], out: &mut [f32; LANES]) {
+    #[cfg(target_arch = "x86_64")]
+    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            perlin3_batch_avx2(t, qx, qy, qz, out)
+        };
+        return;
+    }
+    perlin3_batch_portable(t, qx, qy, qz, out);
+}
+
+/// [`perlin3_batch_portable`] in AVX2, eight lanes at a time: the same
+/// operations in the same order (IEEE single precision, no fused
+/// multiply-add), with the tables read by gathers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+fn perlin3_batch_avx2(
+    t: &PerlinTables,
+    qx: &[f32; LANES],
+    qy: &[f32; LANES],
+    qz: &[f32; LANES],
+    out: &mut [f32; LANES],
+) {
+    use std::arch::x86_64::*;
+    let perm = t.perm.as_ptr();
+    let [gx, gy, gz] = &t.grad;
+    let (gx, gy, gz) = (gx.as_ptr(), gy.as_ptr(), gz.as_ptr());
+    // SAFETY (every load, store and gather below): the lane offsets stay inside
+    // the 64-lane arrays, and every gathered index is masked into its table.
+    unsafe {
+        let (one, six, fifteen, ten) =
+            (_mm256_set1_ps(1.0), _mm256_set1_ps(6.0), _mm256_set1_ps(15.0), _mm256_set1_ps(10.0));
+        let (m255, m511, m15) = (_mm256_set1_epi32(255), _mm256_set1_epi32(511), _mm256_set1_epi32(15));
+        let (lo, hi) = (_mm256_set1_ps(-2_147_483_648.0), _mm256_set1_ps(2_147_483_520.0));
+        // float_to_int: clamped into i32's range, NaN to 0, then truncated (exact: the value is a whole number or clamped).
+        let to_int = |f: __m256| {
+            let clamped = _mm256_min_ps(_mm256_max_ps(f, lo), hi);
+            let not_nan = _mm256_cmp_ps::<_CMP_ORD_Q>(f, f);
+            _mm256_cvttps_epi32(_mm256_and_ps(clamped, not_nan))
+        };
+        let fade = |t: __m256| {
+            let t3 = _mm256_mul_ps(_mm256_mul_ps(t, t), t);
+            let inner = _mm256_add_ps(_mm256_mul_ps(t, _mm256_sub_ps(_mm256_mul_ps(t, six), fifteen)), ten);
+            _mm256_mul_ps(t3, inner)
+        };
+        let mix = |a: __m256, b: __m256, u: __m256| {
+            _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(one, u)), _mm256_mul_ps(b, u))
+        };
+        let gather = |idx: __m256i| _mm256_i32gather_epi32::<4>(perm, _mm256_and_si256(idx, m511));
+        // The 16-entry gradient tables live in registers, two halves of eight;
+        // a lookup is a permute of each half and a blend on bit 3 of the index.
+        let halves = |g: *const f32| (_mm256_loadu_ps(g), _mm256_loadu_ps(g.add(8)));
+        let (gx, gy, gz) = (halves(gx), halves(gy), halves(gz));
+        let eight = _mm256_set1_epi32(8);
+        let table = |(low, high): (__m256, __m256), k: __m256i, upper: __m256| {
+            _mm256_blendv_ps(_mm256_permutevar8x32_ps(low, k), _mm256_permutevar8x32_ps(high, k), upper)
+        };
+        let grad = |h: __m256i, x: __m256, y: __m256, z: __m256| {
+            let k = _mm256_and_si256(gather(h), m15);
+            let upper = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(k, eight), eight));
+            let a = _mm256_mul_ps(table(gx, k, upper), x);
+            let b = _mm256_mul_ps(table(gy, k, upper), y);
+            let c = _mm256_mul_ps(table(gz, k, upper), z);
+            _mm256_add_ps(_mm256_add_ps(a, b), c)
+        };
+        let one_i = _mm256_set1_epi32(1);
+        for base in (0..LANES).step_by(8) {
+            let (px, py, pz) = (
+                _mm256_loadu_ps(qx.as_ptr().add(base)),
+                _mm256_loadu_ps(qy.as_ptr().add(base)),
+                _mm256_loadu_ps(qz.as_ptr().add(base)),
+            );
+            let (fx, fy, fz) = (_mm256_floor_ps(px), _mm256_floor_ps(py), _mm256_floor_ps(pz));
+            let bx = _mm256_and_si256(to_int(fx), m255);
+            let by = _mm256_and_si256(to_int(fy), m255);
+            let bz = _mm256_and_si256(to_int(fz), m255);
+            let (x, y, z) = (_mm256_sub_ps(px, fx), _mm256_sub_ps(py, fy), _mm256_sub_ps(pz, fz));
+            let (ux, uy, uz) = (fade(x), fade(y), fade(z));
+            let a = _mm256_add_epi32(gather(bx), by);
+            let aa = _mm256_add_epi32(gather(a), bz);
+            let ab = _mm256_add_epi32(gather(_mm256_add_epi32(a, one_i)), bz);
+            let b = _mm256_add_epi32(gather(_mm256_add_epi32(bx, one_i)), by);
+            let ba = _mm256_add_epi32(gather(b), bz);
+            let bb = _mm256_add_epi32(gather(_mm256_add_epi32(b, one_i)), bz);
+            let (x1, y1, z1) = (_mm256_sub_ps(x, one), _mm256_sub_ps(y, one), _mm256_sub_ps(z, one));
+            let near = mix(
+                mix(grad(aa, x, y, z), grad(ba, x1, y, z), ux),
+                mix(grad(ab, x, y1, z), grad(bb, x1, y1, z), ux),
+                uy,
+            );
+            let (aa1, ba1, ab1, bb1) = (
+                _mm256_add_epi32(aa, one_i),
+                _mm256_add_epi32(ba, one_i),
+                _mm256_add_epi32(ab, one_i),
+                _mm256_add_epi32(bb, one_i),
+            );
+            let far = mix(
+                mix(grad(aa1, x, y, z1), grad(ba1, x1, y, z1), ux),
+                mix(grad(ab1, x, y1, z1), grad(bb1, x1, y1, z1), ux),
+                uy,
+            );
+            _mm256_storeu_ps(out.as_mut_ptr().add(base), mix(near, far, uz));
+        }
+    }
+}
+
+#[inline(always)]
+fn perlin3_batch_portable(
+    t: &PerlinTables,
+    qx: &[f32; LANES],
+    qy: &[f32; LANES],
+    qz: &[f32; LANES],
+    out: &mut [f32; LANES],
+) {
+    let perm = &t.perm;
+    let [gx, gy, gz] = &t.grad;
+    // floor is exact: the vector rounding instruction gives libm's floorf's value.
+    let floor = |q: &[f32; LANES]| -> [f32; LANES] { std::array::from_fn(|l| q[l].floor()) };
+    let (fx, fy, fz) = (floor(qx), floor(qy), floor(qz));
+    let cell = |f: &[f32; LANES]| -> [i32; LANES] { std::array::from_fn(|l| float_to_int(f[l]) & 255) };
+    let (bx, by, bz) = (cell(&fx), cell(&fy), cell(&fz));
+    let frac = |q: &[f32; LANES], f: &[f32; LANES]| -> [f32; LANES] { std::array::from_fn(|l| q[l] - f[l]) };
+    let (x, y, z) = (frac(qx, &fx), frac(qy, &fy), frac(qz, &fz));
+    let fade = |v: &[f32; LANES]| -> [f32; LANES] {
+        std::array::from_fn(|l| {
+            let t = v[l];
+            t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+        })
+    };
+    let (ux, uy, uz) = (fade(&x), fade(&y), fade(&z));
+    let look = |i: &[i32; LANES], add: i32, plus: &[i32; LANES]| -> [i32; LANES] {
+        std::array::from_fn(|l| perm[(i[l].wrapping_add(add) & 511) as usize].wrapping_add(plus[l]))
+    };
+    let a = look(&bx, 0, &by);
+    let b = look(&bx, 1, &by);
+    let aa = look(&a, 0, &bz);
+    let ab = look(&a, 1, &bz);
+    let ba = look(&b, 0, &bz);
+    let bb = look(&b, 1, &bz);
+    let grad = |h: &[i32; LANES], add: i32, dx: f32, dy: f32, dz: f32| -> [f32; LANES] {
+        std::array::from_fn(|l| {
+            let k = (perm[(h[l].wrapping_add(add) & 511) as usize] & 15) as usize;
+            gx[k] * (x[l] - dx) + gy[k] * (y[l] - dy) + gz[k] * (z[l] - dz)
+        })
+    };
+    let mix = |a: &[f32; LANES], b: &[f32; LANES], u: &[f32; LANES]| -> [f32; LANES] {
+        std::array::from_fn(|l| a[l] * (1.0 - u[l]) + b[l] * u[l])
+    };
+    // `x - 0.0` is `x` (also for -0.0 and NaN), so each corner's offsets are written alike.
+    let near = mix(
+        &mix(&grad(&aa, 0, 0.0, 0.0, 0.0), &grad(&ba, 0, 1.0, 0.0, 0.0), &ux),
+        &mix(&grad(&ab, 0, 0.0, 1.0, 0.0), &grad(&bb, 0, 1.0, 1.0, 0.0), &ux),
+        &uy,
+    );
+    let far = mix(
+        &mix(&grad(&aa, 1, 0.0, 0.0, 1.0), &grad(&ba, 1, 1.0, 0.0, 1.0), &ux),
+        &mix(&grad(&ab, 1, 0.0, 1.0, 1.0), &grad(&bb, 1, 1.0, 1.0, 1.0), &ux),
+        &uy,
+    );
+    *out = mix(&near, &far, &uz);
+}

@@ -1,0 +1,138 @@
+//! The interpreter's native kernels (`patina_runtime::set_native`) against the
+//! interpreted standard library they replace: the same bits for every case
+//! and example, and for each kernel's function over random inputs (a NaN
+//! equals any NaN: payloads are unspecified).
+//!
+//! The switch is global, so the tests here take a lock; they live in a test
+//! binary of their own so that no other test sees it flipped.
+
+#![allow(clippy::expect_used, clippy::unwrap_used)]
+
+use patina_runtime::{set_native, Backend, Program, Request, Runtime, SceneOptions};
+use patina_tests::{cases_dir, check_file, ptn_files};
+use std::sync::Mutex;
+
+static SWITCH: Mutex<()> = Mutex::new(());
+
+/// Renders `request` on the CPU with native kernels on and off (the switch is read when a render prepares its program).
+fn both(program: &Program, request: &Request) -> (Vec<[f32; 4]>, Vec<[f32; 4]>) {
+    let cpu = Runtime::cpu();
+    set_native(true);
+    let on = program.render(&cpu, Backend::Cpu, request).map(|i| i.pixels);
+    set_native(false);
+    let off = program.render(&cpu, Backend::Cpu, request).map(|i| i.pixels);
+    set_native(true);
+    (on.unwrap(), off.unwrap())
+}
+
+/// The same bits, except that any NaN equals any NaN: Rust (RFC 3514), LLVM and
+/// WGSL leave NaN payloads unspecified, and a debug and a release build of the
+/// interpreter itself may give different ones.
+fn same(p: f32, q: f32) -> bool {
+    p.to_bits() == q.to_bits() || (p.is_nan() && q.is_nan())
+}
+
+fn same_bits(a: &[[f32; 4]], b: &[[f32; 4]]) -> Option<usize> {
+    a.iter().zip(b).position(|(x, y)| x.iter().zip(y).any(|(p, q)| !same(*p, *q)))
+}
+
+#[test]
+fn every_case_and_example_gives_the_same_bits_with_native_kernels_on_and_off() {
+    let _guard = SWITCH.lock().unwrap_or_else(|e| e.into_inner());
+    let repo = cases_dir().parent().unwrap().parent().unwrap().to_path_buf();
+    let mut files = ptn_files(&cases_dir().join("ok"));
+    files.extend(ptn_files(&repo.join("examples")));
+    let mut checked = 0;
+    let mut failures = Vec::new();
+    for path in &files {
+        let (_, c) = check_file(path);
+        let mut program = Program::from_compilation(c, path.parent().map(|p| p.to_path_buf())).unwrap();
+        program.bind_declared().unwrap();
+        program.bind_test_patterns();
+        for i in 0..program.entry_points().len() {
+            let shown = program.prepare(i, &SceneOptions::default(), 48, 48).unwrap();
+            let mut r = program.request_at(shown, 48, 48);
+            if program.is_volume(shown) {
+                r.depth = 4;
+            }
+            let (on, off) = both(&program, &r);
+            if let Some(k) = same_bits(&on, &off) {
+                failures.push(format!(
+                    "{}::{}: pixel {k}: {:?} vs {:?}",
+                    path.display(),
+                    program.entry_points()[shown],
+                    on[k],
+                    off[k]
+                ));
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 50, "{checked} entry points");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Random points in a volume: small and large coordinates, negative ones,
+/// values next to integers, and a few infinities and NaNs.
+fn random_points(n: usize, seed: u64) -> Vec<[f32; 3]> {
+    let mut s = seed;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    (0..n)
+        .map(|i| {
+            std::array::from_fn(|_| {
+                let r = next();
+                let unit = (r >> 40) as f32 / (1u64 << 24) as f32;
+                match i % 16 {
+                    0 => f32::from_bits(r as u32),
+                    1 => (unit - 0.5) * 2.0e6,
+                    2 => ((r >> 20) % 512) as f32 - 256.0 + [0.0, 1e-7, -1e-7, 0.5][(r % 4) as usize],
+                    3 => [f32::INFINITY, f32::NEG_INFINITY, f32::NAN, 0.0, -0.0, 1.0e30][(r % 6) as usize],
+                    _ => (unit - 0.5) * 64.0,
+                }
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn each_kernel_gives_its_functions_bits_over_random_inputs() {
+    let _guard = SWITCH.lock().unwrap_or_else(|e| e.into_inner());
+    let count: usize = std::env::var("PATINA_NATIVE_POINTS").ok().and_then(|v| v.parse().ok()).unwrap_or(1 << 17);
+    let functions = [
+        ("perlin", "noise::perlin(position)"),
+        ("simplex", "noise::simplex(position)"),
+        ("fbm", "noise::fbm(position, 7)"),
+        // Octaves, lacunarity and gain differ per lane: none, over the cap of 16, negative.
+        (
+            "fbm lanes",
+            "noise::fbm(position, int(position.y * 0.7), 1.0 + fract(position.z), 0.3 + 0.4 * fract(position.x))",
+        ),
+    ];
+    for (name, body) in functions {
+        let program = Program::compile("k.ptn", &format!("use noise;\nvolume k() -> float {{ {body} }}")).unwrap();
+        let points = random_points(count, 0x9e37_79b9_7f4a_7c15 ^ name.len() as u64);
+        let r = program.request("k", 1, 1).unwrap();
+        set_native(true);
+        let on = program.eval_points(&r, &points).unwrap();
+        set_native(false);
+        let off = program.eval_points(&r, &points).unwrap();
+        set_native(true);
+        for (k, (a, b)) in on.iter().zip(&off).enumerate() {
+            assert!(
+                same(a[0], b[0]),
+                "{name} at {:?} ({:08x?}): native {} ({:08x}) vs interpreted {} ({:08x})",
+                points[k],
+                points[k].map(f32::to_bits),
+                a[0],
+                a[0].to_bits(),
+                b[0],
+                b[0].to_bits()
+            );
+        }
+    }
+}
