@@ -378,32 +378,33 @@ pub(crate) fn render_cpu_with_progress(
     }
     let total = strips.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let result: Result<(), EvalError> =
-        strips.into_par_iter().try_for_each_init(interp::Workspace::default, |ws, (z, y0, row)| {
+    let result: Result<(), EvalError> = strips.into_par_iter().try_for_each_init(
+        || (interp::Workspace::default(), Vec::new()),
+        |(ws, out), (z, y0, row)| {
             let mut inputs = Inputs { time: r.time, ..Inputs::default() };
             for x0 in (0..w).step_by(LANES / 2) {
                 fill_batch(&mut inputs, (x0, y0, z), (w, h, d), ep.kind == EntryKind::Volume);
-                let out = interp::eval_batch(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws)?;
+                interp::eval_batch_into(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws, out)?;
+                let c = |k: usize, lane: usize| f32::from_bits(out[k * LANES + lane]);
+                // Widen to RGBA as the fragment entry point does.
+                let rgba = |lane: usize| match out_words {
+                    1 => [c(0, lane), c(0, lane), c(0, lane), 1.0],
+                    2 => [c(0, lane), c(1, lane), 0.0, 1.0],
+                    3 => [c(0, lane), c(1, lane), c(2, lane), 1.0],
+                    _ => [c(0, lane), c(1, lane), c(2, lane), c(3, lane)],
+                };
                 for lane in 0..LANES {
                     let (px, py) = lane_pixel(x0, y0, lane);
-                    if px >= w || py >= h {
-                        continue;
+                    if px < w && py < h {
+                        row[((py - y0) * w + px) as usize] = rgba(lane);
                     }
-                    let c = |k: usize| f32::from_bits(out[k * LANES + lane]);
-                    // Widen to RGBA as the fragment entry point does.
-                    let rgba = match out_words {
-                        1 => [c(0), c(0), c(0), 1.0],
-                        2 => [c(0), c(1), 0.0, 1.0],
-                        3 => [c(0), c(1), c(2), 1.0],
-                        _ => [c(0), c(1), c(2), c(3)],
-                    };
-                    row[((py - y0) * w + px) as usize] = rgba;
                 }
             }
             let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(finished, total);
             Ok(())
-        });
+        },
+    );
     result?;
     let components = out_words as u32;
     Ok(Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color, components })

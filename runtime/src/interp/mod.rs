@@ -243,16 +243,34 @@ pub fn eval_batch(
     budget: u64,
     ws: &mut Workspace,
 ) -> Result<Vec<u32>, EvalError> {
+    let mut out = Vec::new();
+    eval_batch_into(program, entry, uniforms, textures, inputs, budget, ws, &mut out)?;
+    Ok(out)
+}
+
+/// [`eval_batch`] into `out` (resized to the result's words), so that a
+/// render reuses one buffer for all its batches.
+#[allow(clippy::too_many_arguments)]
+pub fn eval_batch_into(
+    program: &Program<'_>,
+    entry: usize,
+    uniforms: &[Vec<u32>],
+    textures: &[Option<&Texture>],
+    inputs: &Inputs,
+    budget: u64,
+    ws: &mut Workspace,
+    out: &mut Vec<u32>,
+) -> Result<(), EvalError> {
     let module = program.module;
     let ep = module.entry_points.get(entry).ok_or_else(|| EvalError::NoEntry(entry.to_string()))?;
     let (pool, scratch) = (std::mem::take(&mut ws.pool), std::mem::take(&mut ws.scratch));
     let inputs = std::borrow::Cow::Borrowed(inputs);
     let mut m = Machine { program, inputs, uniforms, textures, steps: 0, budget, pool, scratch, bounds: None };
-    let mut out = vec![0u32; words(module, program.ir[ep.function.index()].ret) as usize * LANES];
-    let r = m.call(ep.function, None, &mut out, &mut [], u64::MAX);
+    out.resize(words(module, program.ir[ep.function.index()].ret) as usize * LANES, 0);
+    let r = m.call(ep.function, None, out, &mut [], u64::MAX);
     ws.pool = m.pool;
     ws.scratch = m.scratch;
-    r.map(|()| out)
+    r
 }
 
 /// One batch evaluated in the bounded mode (see [`bounds`]).

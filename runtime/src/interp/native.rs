@@ -112,6 +112,14 @@ impl Kernel {
                     *o = perlin3(t, at(q, 0, l), at(q, 1, l), at(q, 2, l)).to_bits();
                 }
             }
+            (Kernel::Simplex3(t), [p]) if lanes == LANES => {
+                let comp = |w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(p, w, l)) };
+                let mut r = [0f32; LANES];
+                simplex3_batch(t, &[comp(0), comp(1), comp(2)], &mut r);
+                for (o, v) in out.iter_mut().zip(r) {
+                    *o = v.to_bits();
+                }
+            }
             (Kernel::Simplex3(t), [p]) => {
                 for (l, o) in out.iter_mut().enumerate().take(lanes) {
                     *o = simplex3(t, [at(p, 0, l), at(p, 1, l), at(p, 2, l)]).to_bits();
@@ -400,4 +408,106 @@ fn perlin3_batch_portable(
         &uy,
     );
     *out = mix(&near, &far, &uz);
+}
+
+/// `noise::simplex(p: vec3)` over a batch: AVX2 where the CPU has it, else [`simplex3`] per lane.
+fn simplex3_batch(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; LANES]) {
+    #[cfg(target_arch = "x86_64")]
+    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            simplex3_batch_avx2(t, p, out)
+        };
+        return;
+    }
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = simplex3(t, [p[0][l], p[1][l], p[2][l]]);
+    }
+}
+
+/// [`simplex3`] in AVX2, eight lanes at a time, operation for operation: the
+/// hashes in vector integer arithmetic (shifts per lane), the gradient tables
+/// in registers, `max` and `min` with their operands placed so that a NaN
+/// gives what `f32::max` and `f32::min` give.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; LANES]) {
+    use std::arch::x86_64::*;
+    // SAFETY (every load and store below): the lane offsets stay inside the 64-lane arrays.
+    unsafe {
+        let f3 = _mm256_set1_ps(1.0f32 / 3.0);
+        let g3s = 1.0f32 / 6.0;
+        let (g3, g3x2, g3x3) = (_mm256_set1_ps(g3s), _mm256_set1_ps(2.0 * g3s), _mm256_set1_ps(3.0 * g3s));
+        let (zero, one, six_tenths, thirty_two) =
+            (_mm256_setzero_ps(), _mm256_set1_ps(1.0), _mm256_set1_ps(0.6), _mm256_set1_ps(32.0));
+        let (lo, hi) = (_mm256_set1_ps(-2_147_483_648.0), _mm256_set1_ps(2_147_483_520.0));
+        let to_int = |f: __m256| {
+            let clamped = _mm256_min_ps(_mm256_max_ps(f, lo), hi);
+            let not_nan = _mm256_cmp_ps::<_CMP_ORD_Q>(f, f);
+            _mm256_cvttps_epi32(_mm256_and_ps(clamped, not_nan))
+        };
+        let pcg = |v: __m256i| {
+            let state = _mm256_add_epi32(
+                _mm256_mullo_epi32(v, _mm256_set1_epi32(747_796_405)),
+                _mm256_set1_epi32(2_891_336_453u32 as i32),
+            );
+            let shift = _mm256_add_epi32(_mm256_srli_epi32::<28>(state), _mm256_set1_epi32(4));
+            let word = _mm256_mullo_epi32(
+                _mm256_xor_si256(_mm256_srlv_epi32(state, shift), state),
+                _mm256_set1_epi32(277_803_737),
+            );
+            _mm256_xor_si256(_mm256_srli_epi32::<22>(word), word)
+        };
+        let halves = |g: &[f32; 16]| (_mm256_loadu_ps(g.as_ptr()), _mm256_loadu_ps(g.as_ptr().add(8)));
+        let (gx, gy, gz) = (halves(&t.grad[0]), halves(&t.grad[1]), halves(&t.grad[2]));
+        let (m15, eight) = (_mm256_set1_epi32(15), _mm256_set1_epi32(8));
+        let table = |(low, high): (__m256, __m256), k: __m256i, upper: __m256| {
+            _mm256_blendv_ps(_mm256_permutevar8x32_ps(low, k), _mm256_permutevar8x32_ps(high, k), upper)
+        };
+        // f32::max(x, 0.0): `maxps` gives its second operand when the first is NaN.
+        let corner = |d: [__m256; 3], c: [__m256i; 3]| {
+            let len = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(d[0], d[0]), _mm256_mul_ps(d[1], d[1])),
+                _mm256_mul_ps(d[2], d[2]),
+            );
+            let tt = _mm256_max_ps(_mm256_sub_ps(six_tenths, len), zero);
+            let h = _mm256_and_si256(pcg(_mm256_xor_si256(c[0], pcg(_mm256_xor_si256(c[1], pcg(c[2]))))), m15);
+            let upper = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(h, eight), eight));
+            let dot = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(table(gx, h, upper), d[0]), _mm256_mul_ps(table(gy, h, upper), d[1])),
+                _mm256_mul_ps(table(gz, h, upper), d[2]),
+            );
+            let t2 = _mm256_mul_ps(tt, tt);
+            _mm256_mul_ps(_mm256_mul_ps(t2, t2), dot)
+        };
+        for base in (0..LANES).step_by(8) {
+            let q = [0, 1, 2].map(|k| _mm256_loadu_ps(p[k].as_ptr().add(base)));
+            let s = _mm256_mul_ps(_mm256_add_ps(_mm256_add_ps(q[0], q[1]), q[2]), f3);
+            let i = q.map(|c| _mm256_floor_ps(_mm256_add_ps(c, s)));
+            let u = _mm256_mul_ps(_mm256_add_ps(_mm256_add_ps(i[0], i[1]), i[2]), g3);
+            let x0 = [0, 1, 2].map(|k| _mm256_add_ps(_mm256_sub_ps(q[k], i[k]), u));
+            // step(edge, x): 1 where edge <= x (false for NaN).
+            let step = |edge: __m256, x: __m256| _mm256_and_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(edge, x), one);
+            let g = [step(x0[1], x0[0]), step(x0[2], x0[1]), step(x0[0], x0[2])];
+            let l = g.map(|c| _mm256_sub_ps(one, c));
+            let lzxy = [l[2], l[0], l[1]];
+            // Neither operand is NaN here (both are 0 or 1), so minps and maxps are f32::min and f32::max.
+            let i1 = [0, 1, 2].map(|k| _mm256_min_ps(g[k], lzxy[k]));
+            let i2 = [0, 1, 2].map(|k| _mm256_max_ps(g[k], lzxy[k]));
+            let x1 = [0, 1, 2].map(|k| _mm256_add_ps(_mm256_sub_ps(x0[k], i1[k]), g3));
+            let x2 = [0, 1, 2].map(|k| _mm256_add_ps(_mm256_sub_ps(x0[k], i2[k]), g3x2));
+            let x3 = [0, 1, 2].map(|k| _mm256_add_ps(_mm256_sub_ps(x0[k], one), g3x3));
+            let c = i.map(to_int);
+            let c1 = [0, 1, 2].map(|k| _mm256_add_epi32(c[k], to_int(i1[k])));
+            let c2 = [0, 1, 2].map(|k| _mm256_add_epi32(c[k], to_int(i2[k])));
+            let c3 = c.map(|v| _mm256_add_epi32(v, _mm256_set1_epi32(1)));
+            let sum = _mm256_add_ps(
+                _mm256_add_ps(_mm256_add_ps(corner(x0, c), corner(x1, c1)), corner(x2, c2)),
+                corner(x3, c3),
+            );
+            _mm256_storeu_ps(out.as_mut_ptr().add(base), _mm256_mul_ps(thirty_two, sum));
+        }
+    }
 }
