@@ -6,6 +6,12 @@
 //! and 2 threads, and with the native kernels (`patina_runtime::set_native`)
 //! on and off. Prints Msamples/s and the ratios the goals are stated in.
 //!
+//! Whole processes too, when a release build of the `patina` binary is there
+//! (`cargo build --release -p patina-cli`): `patina render FILE --size 1024 -o
+//! out.png` on one thread against this benchmark's own executable run as the
+//! peer's program (`PATINA_PEER=...`: the peer's noise over the grid, written
+//! as an 8-bit grey PNG, as `patina` writes a float result).
+//!
 //! Run with `cargo bench -p patina-tests --bench noise` (with `PATINA_BENCH_QUICK=1`,
 //! only the interleaved medians).
 
@@ -154,7 +160,90 @@ fn noise_rs_perlin3() -> f32 {
     grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
 }
 
+/// Runs as a peer's whole program when `PATINA_PEER` names one: its noise over
+/// the grid, written to the PNG file named by `PATINA_PEER_OUT`.
+fn peer_program() -> bool {
+    let Ok(which) = std::env::var("PATINA_PEER") else { return false };
+    let out = std::env::var("PATINA_PEER_OUT").unwrap();
+    let mut fbm_rs = noise::Fbm::<noise::Perlin>::new(0).set_octaves(6);
+    fbm_rs = fbm_rs.set_frequency(1.0);
+    let perlin_rs = noise::Perlin::new(0);
+    let mut fnl = fastnoise_lite::FastNoiseLite::new();
+    fnl.set_frequency(Some(1.0));
+    fnl.set_noise_type(Some(fastnoise_lite::NoiseType::Perlin));
+    if which.starts_with("fbm") {
+        fnl.set_fractal_type(Some(fastnoise_lite::FractalType::FBm));
+        fnl.set_fractal_octaves(Some(6));
+    }
+    let f = |x: f32, y: f32| -> f32 {
+        match which.as_str() {
+            "fbm-noise-rs" => fbm_rs.get([f64::from(x), f64::from(y), 0.5]) as f32,
+            "perlin-noise-rs" => perlin_rs.get([f64::from(x), f64::from(y), 0.5]) as f32,
+            _ => fnl.get_noise_3d(x, y, 0.5),
+        }
+    };
+    let img = image::GrayImage::from_fn(N, N, |i, j| image::Luma([((f(coord(i), coord(j)) * 0.5 + 0.5).clamp(0.0, 1.0) * 255.0).round() as u8]));
+    img.save(out).unwrap();
+    true
+}
+
+/// Whole processes, one thread each: `patina render` of the same noise against the peers' programs.
+fn whole_processes() {
+    let patina = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../target/release/patina"));
+    if !patina.exists() {
+        println!("\nwhole processes: skipped (build the binary with `cargo build --release -p patina-cli`)");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("patina-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, src: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, src).unwrap();
+        p
+    };
+    let (fbm_file, perlin_file) = (write("fbm3.ptn", OUR_FBM3), write("perlin3.ptn", OUR_PERLIN3));
+    let out = dir.join("out.png");
+    let run_patina = |file: &std::path::Path| {
+        let status = std::process::Command::new(patina)
+            .args(["render", file.to_str().unwrap(), "--size", "1024", "-o", out.to_str().unwrap()])
+            .env("RAYON_NUM_THREADS", "1")
+            .status()
+            .unwrap();
+        assert!(status.success());
+        0.0
+    };
+    let me = std::env::current_exe().unwrap();
+    let run_peer = |which: &str| {
+        let status = std::process::Command::new(&me)
+            .env("PATINA_PEER", which)
+            .env("PATINA_PEER_OUT", &out)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        0.0
+    };
+    let m = medians(
+        5,
+        &mut [
+            &mut || run_patina(&fbm_file),
+            &mut || run_peer("fbm-fastnoise"),
+            &mut || run_peer("fbm-noise-rs"),
+            &mut || run_patina(&perlin_file),
+            &mut || run_peer("perlin-fastnoise"),
+            &mut || run_peer("perlin-noise-rs"),
+        ],
+    );
+    let [fbm, fbm_fnl, fbm_nrs, p3, p3_fnl, p3_nrs] = m[..] else { unreachable!() };
+    println!("\nwhole processes, 1024x1024 PNG, one thread (medians of 5, seconds):");
+    println!("  fbm6 3D:   patina {fbm:.3}   fastnoise-lite {fbm_fnl:.3}   noise-rs {fbm_nrs:.3}   ratio to the faster peer {:.2}x (goal >= 1.5)", fbm_fnl.min(fbm_nrs) / fbm);
+    println!("  perlin 3D: patina {p3:.3}   fastnoise-lite {p3_fnl:.3}   noise-rs {p3_nrs:.3}   ratio to the faster peer {:.2}x (goal >= 1.5)", p3_fnl.min(p3_nrs) / p3);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn main() {
+    if peer_program() {
+        return;
+    }
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();
     let (fbm, perlin3, marble) = (program(OUR_FBM), program(OUR_PERLIN3), program(&marble));
     let (simplex3, worley3, worley3_fast) = (program(OUR_SIMPLEX3), program(OUR_WORLEY3), program(OUR_WORLEY3_FAST));
@@ -254,4 +343,5 @@ fn main() {
     println!("  worley3 vs noise-rs:    {:.2}x exact 27 cells, {:.2}x worley_fast (>= 1.0)", nrs_w3 / w3, nrs_w3 / w3f);
     println!("  worley3 vs fastnoise:   {:.2}x (>= 0.9)", fnl_w3 / w3);
     println!("  simplex3 vs noise-rs:   {:.2}x", nrs_s3 / s3);
+    whole_processes();
 }
