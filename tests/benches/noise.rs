@@ -182,7 +182,9 @@ fn peer_program() -> bool {
             _ => fnl.get_noise_3d(x, y, 0.5),
         }
     };
-    let img = image::GrayImage::from_fn(N, N, |i, j| image::Luma([((f(coord(i), coord(j)) * 0.5 + 0.5).clamp(0.0, 1.0) * 255.0).round() as u8]));
+    let img = image::GrayImage::from_fn(N, N, |i, j| {
+        image::Luma([((f(coord(i), coord(j)) * 0.5 + 0.5).clamp(0.0, 1.0) * 255.0).round() as u8])
+    });
     img.save(out).unwrap();
     true
 }
@@ -214,11 +216,8 @@ fn whole_processes() {
     };
     let me = std::env::current_exe().unwrap();
     let run_peer = |which: &str| {
-        let status = std::process::Command::new(&me)
-            .env("PATINA_PEER", which)
-            .env("PATINA_PEER_OUT", &out)
-            .status()
-            .unwrap();
+        let status =
+            std::process::Command::new(&me).env("PATINA_PEER", which).env("PATINA_PEER_OUT", &out).status().unwrap();
         assert!(status.success());
         0.0
     };
