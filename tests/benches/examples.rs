@@ -35,7 +35,7 @@ fn main() {
         if program.is_volume(shown) {
             request.depth = 16;
         }
-        let mut render = |native: bool| {
+        let render = |native: bool| {
             set_native(native);
             let img = pool.install(|| program.render(&cpu, Backend::Cpu, &request).unwrap());
             set_native(true);
