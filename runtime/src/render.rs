@@ -116,15 +116,17 @@ impl Image {
         let mut out = vec![0.0f32; gw as usize * gh as usize * 4];
         out.par_chunks_mut(gw as usize * 4).enumerate().for_each(|(y, row)| {
             let (cy, py) = (y as u32 / h, y as u32 % h);
-            for (x, px) in row.chunks_exact_mut(4).enumerate() {
-                let (cx, qx) = (x as u32 / w, x as u32 % w);
-                let slice = cy * cols + cx;
+            // One slice's row at a time, so no pixel needs a division.
+            for (cx, part) in row.chunks_exact_mut(w as usize * 4).enumerate() {
+                let slice = cy * cols + cx as u32;
                 if slice >= d {
                     continue;
                 }
-                let p = self.pixels[((slice * h + py) * w + qx) as usize];
-                for k in 0..4 {
-                    px[k] = encode(p[k], k == 3);
+                let start = ((slice * h + py) * w) as usize;
+                for (px, p) in part.chunks_exact_mut(4).zip(&self.pixels[start..start + w as usize]) {
+                    for k in 0..4 {
+                        px[k] = encode(p[k], k == 3);
+                    }
                 }
             }
         });
@@ -197,7 +199,7 @@ impl Image {
                 v.clamp(0.0, 1.0)
             }
         };
-        let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
+        let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 255.0));
         let bytes = v.iter().map(|x| *x as u8).collect();
         let img = image::RgbaImage::from_raw(w, h, bytes).ok_or_else(|| Error::Image("image size overflow".into()))?;
         let mut out = std::io::Cursor::new(Vec::new());
@@ -227,28 +229,28 @@ impl Image {
         };
         let result = match format {
             FileFormat::Png if self.components == 1 => {
-                let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
+                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 255.0));
                 let bytes = v.chunks_exact(4).map(|p| p[0] as u8).collect();
                 image::GrayImage::from_raw(w, h, bytes)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Png16 if self.components == 1 => {
-                let (w, h, v) = self.grid(|x, a| (display(x, a) * 65535.0).round());
+                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 65535.0));
                 let words = v.chunks_exact(4).map(|p| p[0] as u16).collect();
                 image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, words)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Png => {
-                let (w, h, v) = self.grid(|x, a| (display(x, a) * 255.0).round());
+                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 255.0));
                 let bytes = v.iter().map(|x| *x as u8).collect();
                 image::RgbaImage::from_raw(w, h, bytes)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Png16 => {
-                let (w, h, v) = self.grid(|x, a| (display(x, a) * 65535.0).round());
+                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 65535.0));
                 let words = v.iter().map(|x| *x as u16).collect();
                 image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_raw(w, h, words)
                     .ok_or("image size overflow")?
@@ -629,4 +631,42 @@ fn in_expression(c: patina_compiler::Compilation, offset: usize, expr: &str) -> 
     let mut sources = c.sources;
     sources.replace(root, SourceFile::new("<expr>", expr));
     crate::error::Diagnostics { sources, list }
+}
+
+/// `x.round()` for the quantized values written to 8- and 16-bit files (`x`
+/// in [0, 65535], or NaN), without the libm call `f32::round` compiles to on
+/// x86-64: the whole part, plus one where the fraction is at least a half
+/// (the subtraction is exact). Out of that range it still gives the same
+/// byte after the saturating cast: a negative value and NaN give 0.
+fn round_quantized(x: f32) -> f32 {
+    let whole = x as i32 as f32;
+    if x - whole >= 0.5 {
+        whole + 1.0
+    } else {
+        whole
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_quantized;
+
+    #[test]
+    fn round_quantized_is_round_on_every_quantized_value() {
+        // Every half-integer of the 16-bit range and the floats either side of it,
+        // then a spread of bit patterns from 0 to 70000, NaN and negatives.
+        let mut xs = vec![f32::NAN, -0.0, -0.3, -0.7, -1.5, 0.0];
+        for k in 0..65536u32 {
+            let half = k as f32 + 0.5;
+            xs.extend([half, half.next_up(), half.next_down(), k as f32, (k as f32).next_up(), (k as f32).next_down()]);
+        }
+        xs.extend((0..70000.0f32.to_bits()).step_by(4099).map(f32::from_bits));
+        for x in xs {
+            let (a, b) = (round_quantized(x), x.round());
+            assert!(a as u16 == b as u16 && a as u8 == b as u8, "{x}: {a} vs {b}");
+            if x > 0.0 {
+                assert_eq!(a.to_bits(), b.to_bits(), "{x}");
+            }
+        }
+    }
 }
