@@ -109,23 +109,28 @@ impl Image {
     /// right and top to bottom, about as many columns as rows. Returns the
     /// grid's width and height and the values, 4 per pixel.
     fn grid(&self, encode: impl Fn(f32, bool) -> f32 + Sync) -> (u32, u32, Vec<f32>) {
+        self.grid_channels(4, encode)
+    }
+
+    /// [`Image::grid`] with the first `n` channels of each pixel (1 for a grey file).
+    fn grid_channels(&self, n: usize, encode: impl Fn(f32, bool) -> f32 + Sync) -> (u32, u32, Vec<f32>) {
         let (w, h, d) = (self.width, self.height, self.depth);
         let cols = (f64::from(d)).sqrt().ceil() as u32;
         let rows = d.div_ceil(cols);
         let (gw, gh) = (w * cols, h * rows);
-        let mut out = vec![0.0f32; gw as usize * gh as usize * 4];
-        out.par_chunks_mut(gw as usize * 4).enumerate().for_each(|(y, row)| {
+        let mut out = vec![0.0f32; gw as usize * gh as usize * n];
+        out.par_chunks_mut(gw as usize * n).enumerate().for_each(|(y, row)| {
             let (cy, py) = (y as u32 / h, y as u32 % h);
             // One slice's row at a time, so no pixel needs a division.
-            for (cx, part) in row.chunks_exact_mut(w as usize * 4).enumerate() {
+            for (cx, part) in row.chunks_exact_mut(w as usize * n).enumerate() {
                 let slice = cy * cols + cx as u32;
                 if slice >= d {
                     continue;
                 }
                 let start = ((slice * h + py) * w) as usize;
-                for (px, p) in part.chunks_exact_mut(4).zip(&self.pixels[start..start + w as usize]) {
-                    for k in 0..4 {
-                        px[k] = encode(p[k], k == 3);
+                for (px, p) in part.chunks_exact_mut(n).zip(&self.pixels[start..start + w as usize]) {
+                    for (k, v) in px.iter_mut().enumerate() {
+                        *v = encode(p[k], k == 3);
                     }
                 }
             }
@@ -229,15 +234,15 @@ impl Image {
         };
         let result = match format {
             FileFormat::Png if self.components == 1 => {
-                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 255.0));
-                let bytes = v.chunks_exact(4).map(|p| p[0] as u8).collect();
+                let (w, h, v) = self.grid_channels(1, |x, a| round_quantized(display(x, a) * 255.0));
+                let bytes = v.iter().map(|x| *x as u8).collect();
                 image::GrayImage::from_raw(w, h, bytes)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Png16 if self.components == 1 => {
-                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 65535.0));
-                let words = v.chunks_exact(4).map(|p| p[0] as u16).collect();
+                let (w, h, v) = self.grid_channels(1, |x, a| round_quantized(display(x, a) * 65535.0));
+                let words = v.iter().map(|x| *x as u16).collect();
                 image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, words)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
