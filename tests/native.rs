@@ -112,9 +112,16 @@ fn each_kernel_gives_its_functions_bits_over_random_inputs() {
             "fbm lanes",
             "noise::fbm(position, int(position.y * 0.7), 1.0 + fract(position.z), 0.3 + 0.4 * fract(position.x))",
         ),
+        ("worley f1", "cellular::worley(position).f1"),
+        ("worley f2", "cellular::worley(position, jitter = 0.6).f2"),
+        ("worley id", "bitcast_float(cellular::worley(position).id)"),
+        ("worley point", "dot(cellular::worley(position, jitter = fract(position.y)).point, vec3(1.0, 7.0, 49.0))"),
+        // Lanes with another metric: the batch runs the Patina function.
+        ("worley metrics", "cellular::worley(position, metric = int(position.x) & 1).f2"),
     ];
     for (name, body) in functions {
-        let program = Program::compile("k.ptn", &format!("use noise;\nvolume k() -> float {{ {body} }}")).unwrap();
+        let program =
+            Program::compile("k.ptn", &format!("use noise;\nuse cellular;\nvolume k() -> float {{ {body} }}")).unwrap();
         let points = random_points(count, 0x9e37_79b9_7f4a_7c15 ^ name.len() as u64);
         let r = program.request("k", 1, 1).unwrap();
         set_native(true);

@@ -531,14 +531,15 @@ impl Machine<'_, '_> {
         let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         // A call with a native kernel (in the plain mode) runs it on the argument registers.
         if let Expr::Call { function, args, .. } = &func.exprs[e] {
-            if let Some((kernel, steps)) = self.program.kernel(function.index()).filter(|_| !frame.bounded()) {
+            let kernel = self.program.kernel(function.index()).filter(|_| !frame.bounded());
+            let mut argv: [&[u32]; 4] = [&[]; 4];
+            for (a, slot) in argv.iter_mut().zip(&ops[..args.len()]) {
+                *a = frame.slice(*slot);
+            }
+            if let Some((kernel, steps)) = kernel.filter(|(k, _)| k.takes(&argv[..args.len().min(4)])) {
                 self.steps += steps;
                 let mut out = std::mem::take(&mut self.scratch);
                 out.resize(inst.words as usize * LANES, 0);
-                let mut argv: [&[u32]; 4] = [&[]; 4];
-                for (a, slot) in argv.iter_mut().zip(&ops[..args.len()]) {
-                    *a = frame.slice(*slot);
-                }
                 kernel.run(&argv[..args.len().min(4)], &mut out);
                 frame.slice_mut((inst.dst, inst.words)).copy_from_slice(&out);
                 self.scratch = out;

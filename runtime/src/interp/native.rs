@@ -45,6 +45,10 @@ pub(crate) enum Kernel {
     Fbm3(Box<PerlinTables>),
     /// `noise::simplex(p: vec3) -> float`.
     Simplex3(Box<PerlinTables>),
+    /// `cellular::worley(p: vec3, metric: int, jitter: float) -> Cells3`, for
+    /// batches whose every lane asks for the Euclidean metric (the others run
+    /// the Patina function).
+    Worley3,
 }
 
 /// Perlin's permutation (512 entries) and gradient components (16 each), as the module defines them.
@@ -56,12 +60,21 @@ pub(crate) struct PerlinTables {
 
 /// The kernel for `f`, if it is a standard-library function that has one.
 pub(crate) fn kernel_for(module: &Module, f: &Function) -> Option<Kernel> {
-    if f.module != "std::noise" || module.ty(f.ret) != Type::Scalar(Scalar::Float) {
-        return None;
-    }
     let vec3 = Type::Vector { size: 3, scalar: Scalar::Float };
     let params: Vec<Type> = f.params.iter().map(|p| module.ty(f.locals[*p].ty)).collect();
     let (float, int) = (Type::Scalar(Scalar::Float), Type::Scalar(Scalar::Int));
+    if f.module == "std::cellular" && f.name == "worley" && params == [vec3, int, float] {
+        // The result is `Cells3`: f1, f2, id, point.
+        let Type::Struct(st) = module.ty(f.ret) else { return None };
+        let fields: Vec<(String, Type)> =
+            module.structs[st].fields.iter().map(|fd| (fd.name.clone(), module.ty(fd.ty))).collect();
+        let want = [("f1", float), ("f2", float), ("id", Type::Scalar(Scalar::Uint)), ("point", vec3)];
+        let same = fields.len() == 4 && fields.iter().zip(want).all(|((n, t), (wn, wt))| n == wn && *t == wt);
+        return same.then_some(Kernel::Worley3);
+    }
+    if f.module != "std::noise" || module.ty(f.ret) != Type::Scalar(Scalar::Float) {
+        return None;
+    }
     let make: fn(Box<PerlinTables>) -> Kernel = match (f.name.as_str(), &params[..]) {
         ("perlin", [p]) if *p == vec3 => Kernel::Perlin3,
         ("simplex", [p]) if *p == vec3 => Kernel::Simplex3,
@@ -92,6 +105,15 @@ pub(crate) fn keeps_call(module: &Module, f: &Function) -> bool {
 }
 
 impl Kernel {
+    /// Whether this kernel computes a call with these arguments (`false`: run
+    /// the Patina function instead).
+    pub(super) fn takes(&self, args: &[&[u32]]) -> bool {
+        match (self, args) {
+            (Kernel::Worley3, [_, metric, _]) => metric.iter().take(LANES).all(|&m| m == 0),
+            _ => true,
+        }
+    }
+
     /// Runs the kernel over a batch: `args` are the arguments' words (each
     /// `words x LANES`, structure of arrays), `out` the result's.
     pub(super) fn run(&self, args: &[&[u32]], out: &mut [u32]) {
@@ -149,6 +171,10 @@ impl Kernel {
                 for (o, v) in out.iter_mut().zip(sum) {
                     *o = v.to_bits();
                 }
+            }
+            (Kernel::Worley3, [p, _, jitter]) if lanes == LANES => {
+                let comp = |a: &[u32], w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(a, w, l)) };
+                worley3_batch(&[comp(p, 0), comp(p, 1), comp(p, 2)], &comp(jitter, 0), out);
             }
             (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) => {
                 for l in 0..lanes {
@@ -508,6 +534,113 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
                 corner(x3, c3),
             );
             _mm256_storeu_ps(out.as_mut_ptr().add(base), _mm256_mul_ps(thirty_two, sum));
+        }
+    }
+}
+
+/// `cellular::worley(p: vec3, EUCLIDEAN, jitter)` over a batch: `search3` and
+/// `merge3` of `stdlib/cellular.ptn` with the default period (2^30), operation
+/// for operation, the lane loop innermost so that it compiles to vector code.
+/// `out` is the `Cells3` result: f1, f2, id, point (6 words of [`LANES`]).
+fn worley3_batch(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            worley3_batch_avx2(p, jitter, out)
+        };
+        return;
+    }
+    worley3_batch_portable(p, jitter, out);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn worley3_batch_avx2(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) {
+    worley3_batch_portable(p, jitter, out);
+}
+
+#[inline(always)]
+fn worley3_batch_portable(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) {
+    const PRIME: [i32; 3] = [501_125_321, 1_136_930_381, 1_720_413_743];
+    const HASH_MIX: i32 = 668_265_261;
+    const MIX_Y: i32 = -1_640_531_535;
+    const MIX_Z: i32 = -2_048_144_777;
+    const UNIT: f32 = 0.000_000_000_232_830_643_653_869_628_906_25;
+    const PERIOD: i32 = 1 << 30;
+    // wrap(a, n): the remainder, made non-negative.
+    let wrap = |a: i32| {
+        let r = a.wrapping_rem(PERIOD);
+        if r < 0 {
+            r.wrapping_add(PERIOD)
+        } else {
+            r
+        }
+    };
+    let c: [[i32; LANES]; 3] = std::array::from_fn(|k| std::array::from_fn(|l| float_to_int(libm::floorf(p[k][l]))));
+    // Per axis, the three cells -1, 0, 1 around c, wrapped and times the axis' prime.
+    let cells: [[[i32; LANES]; 3]; 3] = std::array::from_fn(|k| {
+        std::array::from_fn(|o| {
+            std::array::from_fn(|l| wrap(c[k][l].wrapping_add(o as i32 - 1)).wrapping_mul(PRIME[k]))
+        })
+    });
+    let corner: [[f32; LANES]; 3] = std::array::from_fn(|k| std::array::from_fn(|l| 0.5 - (p[k][l] - c[k][l] as f32)));
+    let cx: [[f32; LANES]; 3] = std::array::from_fn(|o| std::array::from_fn(|l| corner[0][l] + (o as f32 - 1.0)));
+    let scale: [f32; LANES] = std::array::from_fn(|l| jitter[l] * UNIT);
+    let mut f1 = [[1e30f32; LANES]; 3];
+    let mut f2 = [[1e30f32; LANES]; 3];
+    let mut row = [[0i32; LANES]; 3];
+    for k in -1i32..2 {
+        for j in -1i32..2 {
+            let yz: [i32; LANES] =
+                std::array::from_fn(|l| cells[1][(j + 1) as usize][l] ^ cells[2][(k + 1) as usize][l]);
+            let dy0: [f32; LANES] = std::array::from_fn(|l| corner[1][l] + j as f32);
+            let dz0: [f32; LANES] = std::array::from_fn(|l| corner[2][l] + k as f32);
+            let slot = (k + 1) * 4 + j + 1;
+            for col in 0..3 {
+                for l in 0..LANES {
+                    let h = (cells[0][col][l] ^ yz[l]).wrapping_mul(HASH_MIX);
+                    let dx = cx[col][l] + h as f32 * scale[l];
+                    let dy = dy0[l] + h.wrapping_mul(MIX_Y) as f32 * scale[l];
+                    let dz = dz0[l] + h.wrapping_mul(MIX_Z) as f32 * scale[l];
+                    let d = dx * dx + dy * dy + dz * dz;
+                    f2[col][l] = f2[col][l].min(f1[col][l].max(d));
+                    if d < f1[col][l] {
+                        row[col][l] = slot;
+                    }
+                    f1[col][l] = f1[col][l].min(d);
+                }
+            }
+        }
+    }
+    for l in 0..LANES {
+        let (a, b, cc) = (f1[0][l], f1[1][l], f1[2][l]);
+        let first = a.min(b.min(cc));
+        let second = (a.min(b)).max(a.max(b).min(cc)).min(f2[0][l].min(f2[1][l].min(f2[2][l])));
+        let col = if a == first {
+            0
+        } else if b == first {
+            1
+        } else {
+            2
+        };
+        let r = row[col][l];
+        let cell = [
+            c[0][l].wrapping_add(col as i32).wrapping_sub(1),
+            c[1][l].wrapping_add(r & 3).wrapping_sub(1),
+            c[2][l].wrapping_add(r >> 2).wrapping_sub(1),
+        ];
+        let key = cell.map(wrap);
+        let h = ((key[0].wrapping_mul(PRIME[0]) ^ key[1].wrapping_mul(PRIME[1])) ^ key[2].wrapping_mul(PRIME[2]))
+            .wrapping_mul(HASH_MIX);
+        let s = jitter[l] * UNIT;
+        let offset = [h as f32 * s, h.wrapping_mul(MIX_Y) as f32 * s, h.wrapping_mul(MIX_Z) as f32 * s];
+        out[l] = first.sqrt().to_bits();
+        out[LANES + l] = second.sqrt().to_bits();
+        out[2 * LANES + l] = h as u32;
+        for k in 0..3 {
+            out[(3 + k) * LANES + l] = (cell[k] as f32 + 0.5 + offset[k]).to_bits();
         }
     }
 }
