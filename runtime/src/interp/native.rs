@@ -567,7 +567,8 @@ fn worley3_batch_portable(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mu
     const HASH_MIX: i32 = 668_265_261;
     const MIX_Y: i32 = -1_640_531_535;
     const MIX_Z: i32 = -2_048_144_777;
-    const UNIT: f32 = 0.000_000_000_232_830_643_653_869_628_906_25;
+    // 2^-32, exactly.
+    const UNIT: f32 = 1.0 / 4_294_967_296.0;
     const PERIOD: i32 = 1 << 30;
     // wrap(a, n): the remainder, made non-negative.
     let wrap = |a: i32| {
