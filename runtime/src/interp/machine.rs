@@ -531,12 +531,14 @@ impl Machine<'_, '_> {
         let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         // A call with a native kernel (in the plain mode) runs it on the argument registers.
         if let Expr::Call { function, args, .. } = &func.exprs[e] {
-            let kernel = self.program.kernel(function.index()).filter(|_| !frame.bounded());
             let mut argv: [&[u32]; 4] = [&[]; 4];
-            for (a, slot) in argv.iter_mut().zip(&ops[..args.len()]) {
-                *a = frame.slice(*slot);
-            }
-            if let Some((kernel, steps)) = kernel.filter(|(k, _)| k.takes(&argv[..args.len().min(4)])) {
+            let kernel = self.program.kernel(function.index()).filter(|_| !frame.bounded()).filter(|(k, _)| {
+                for (a, slot) in argv.iter_mut().zip(&ops[..args.len()]) {
+                    *a = frame.slice(*slot);
+                }
+                k.takes(&argv[..args.len().min(4)])
+            });
+            if let Some((kernel, steps)) = kernel {
                 self.steps += steps;
                 let mut out = std::mem::take(&mut self.scratch);
                 out.resize(inst.words as usize * LANES, 0);

@@ -16,7 +16,6 @@
 //! function of that name and signature, in the plain (not bounded) mode; the
 //! inliner leaves such calls in place (see [`keeps_call`]).
 
-use super::semantics::clamp_index;
 use super::LANES;
 use patina_compiler::consteval::float_to_int;
 use patina_compiler::tir::{ConstValue, Function, Module, Scalar, Type};
@@ -115,40 +114,28 @@ impl Kernel {
     }
 
     /// Runs the kernel over a batch: `args` are the arguments' words (each
-    /// `words x LANES`, structure of arrays), `out` the result's.
+    /// `words x LANES`, structure of arrays), `out` the result's. Calls always
+    /// fill whole batches (registers hold [`LANES`] entries per word).
     pub(super) fn run(&self, args: &[&[u32]], out: &mut [u32]) {
-        let lanes = LANES.min(out.len());
-        let at = |a: &[u32], w: usize, l: usize| f32::from_bits(a[w * LANES + l]);
+        // Word `w` of an argument as the floats of every lane.
+        let comp = |a: &[u32], w: usize| -> [f32; LANES] { std::array::from_fn(|l| f32::from_bits(a[w * LANES + l])) };
+        let write = |out: &mut [u32], r: [f32; LANES]| {
+            for (o, v) in out.iter_mut().zip(r) {
+                *o = v.to_bits();
+            }
+        };
         match (self, args) {
-            (Kernel::Perlin3(t), [q]) if lanes == LANES => {
-                let comp = |w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(q, w, l)) };
-                let (x, y, z) = (comp(0), comp(1), comp(2));
-                let mut r = [0f32; LANES];
-                perlin3_batch(t, &x, &y, &z, &mut r);
-                for (o, v) in out.iter_mut().zip(r) {
-                    *o = v.to_bits();
-                }
-            }
             (Kernel::Perlin3(t), [q]) => {
-                for (l, o) in out.iter_mut().enumerate().take(lanes) {
-                    *o = perlin3(t, at(q, 0, l), at(q, 1, l), at(q, 2, l)).to_bits();
-                }
-            }
-            (Kernel::Simplex3(t), [p]) if lanes == LANES => {
-                let comp = |w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(p, w, l)) };
                 let mut r = [0f32; LANES];
-                simplex3_batch(t, &[comp(0), comp(1), comp(2)], &mut r);
-                for (o, v) in out.iter_mut().zip(r) {
-                    *o = v.to_bits();
-                }
+                perlin3_batch(t, &comp(q, 0), &comp(q, 1), &comp(q, 2), &mut r);
+                write(out, r);
             }
             (Kernel::Simplex3(t), [p]) => {
-                for (l, o) in out.iter_mut().enumerate().take(lanes) {
-                    *o = simplex3(t, [at(p, 0, l), at(p, 1, l), at(p, 2, l)]).to_bits();
-                }
+                let mut r = [0f32; LANES];
+                simplex3_batch(t, &[comp(p, 0), comp(p, 1), comp(p, 2)], &mut r);
+                write(out, r);
             }
-            (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) if lanes == LANES => {
-                let comp = |a: &[u32], w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(a, w, l)) };
+            (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) => {
                 let mut q = [comp(p, 0), comp(p, 1), comp(p, 2)];
                 let (lac, g) = (comp(lacunarity, 0), comp(gain, 0));
                 // `for i in 0..octaves max 16`: no trips for octaves <= 0, at most 16; lanes stop at their own count.
@@ -168,67 +155,14 @@ impl Kernel {
                         }
                     }
                 }
-                for (o, v) in out.iter_mut().zip(sum) {
-                    *o = v.to_bits();
-                }
+                write(out, sum);
             }
-            (Kernel::Worley3, [p, _, jitter]) if lanes == LANES => {
-                let comp = |a: &[u32], w: usize| -> [f32; LANES] { std::array::from_fn(|l| at(a, w, l)) };
+            (Kernel::Worley3, [p, _, jitter]) => {
                 worley3_batch(&[comp(p, 0), comp(p, 1), comp(p, 2)], &comp(jitter, 0), out);
-            }
-            (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) => {
-                for l in 0..lanes {
-                    let mut q = [at(p, 0, l), at(p, 1, l), at(p, 2, l)];
-                    let (lac, g) = (at(lacunarity, 0, l), at(gain, 0, l));
-                    // `for i in 0..octaves max 16`: no trips for octaves <= 0, at most 16.
-                    let n = (octaves[l] as i32).clamp(0, 16);
-                    let (mut sum, mut amplitude) = (0.0f32, 1.0f32);
-                    for _ in 0..n {
-                        sum += amplitude * perlin3(t, q[0], q[1], q[2]);
-                        q = q.map(|c| c * lac);
-                        amplitude *= g;
-                    }
-                    out[l] = sum.to_bits();
-                }
             }
             _ => {}
         }
     }
-}
-
-/// `noise::perlin(q: vec3)` at one point, in the Patina source's order of operations.
-fn perlin3(t: &PerlinTables, qx: f32, qy: f32, qz: f32) -> f32 {
-    let perm = |i: i32| t.perm[clamp_index(i as u32, true, 512) as usize];
-    let grad = |h: i32, x: f32, y: f32, z: f32| {
-        let h = clamp_index((h & 15) as u32, true, 16) as usize;
-        t.grad[0][h] * x + t.grad[1][h] * y + t.grad[2][h] * z
-    };
-    let quintic = |t: f32| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
-    let mix = |a: f32, b: f32, t: f32| a * (1.0 - t) + b * t;
-    let (fx, fy, fz) = (libm::floorf(qx), libm::floorf(qy), libm::floorf(qz));
-    let big_x = float_to_int(fx) & 255;
-    let big_y = float_to_int(fy) & 255;
-    let big_z = float_to_int(fz) & 255;
-    let (x, y, z) = (qx - fx, qy - fy, qz - fz);
-    let (ux, uy, uz) = (quintic(x), quintic(y), quintic(z));
-    let a = perm(big_x).wrapping_add(big_y);
-    let aa = perm(a).wrapping_add(big_z);
-    let ab = perm(a.wrapping_add(1)).wrapping_add(big_z);
-    let b = perm(big_x.wrapping_add(1)).wrapping_add(big_y);
-    let ba = perm(b).wrapping_add(big_z);
-    let bb = perm(b.wrapping_add(1)).wrapping_add(big_z);
-    let (x1, y1, z1) = (x - 1.0, y - 1.0, z - 1.0);
-    let near = mix(
-        mix(grad(perm(aa), x, y, z), grad(perm(ba), x1, y, z), ux),
-        mix(grad(perm(ab), x, y1, z), grad(perm(bb), x1, y1, z), ux),
-        uy,
-    );
-    let far = mix(
-        mix(grad(perm(aa.wrapping_add(1)), x, y, z1), grad(perm(ba.wrapping_add(1)), x1, y, z1), ux),
-        mix(grad(perm(ab.wrapping_add(1)), x, y1, z1), grad(perm(bb.wrapping_add(1)), x1, y1, z1), ux),
-        uy,
-    );
-    mix(near, far, uz)
 }
 
 /// `hash::pcg(v: uint)`.
@@ -267,8 +201,8 @@ fn simplex3(t: &PerlinTables, p: [f32; 3]) -> f32 {
     32.0 * (corner(x0, c) + corner(x1, add(c, i1)) + corner(x2, add(c, i2)) + corner(x3, add(c, [1.0; 3])))
 }
 
-/// `noise::perlin(q: vec3)` over a batch: the operations of [`perlin3`], each
-/// as a loop over the lanes so that it compiles to vector code (gathers for
+/// `noise::perlin(q: vec3)` over a batch, in the Patina source's order of
+/// operations, each as a loop over the lanes so that it compiles to vector code (gathers for
 /// the tables where the CPU has AVX2). Every table index is in range by
 /// construction (at most 511), as in the Patina source.
 fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f32; LANES], out: &mut [f32; LANES]) {
@@ -299,21 +233,14 @@ fn perlin3_batch_avx2(
 ) {
     use std::arch::x86_64::*;
     let perm = t.perm.as_ptr();
-    let [gx, gy, gz] = &t.grad;
-    let (gx, gy, gz) = (gx.as_ptr(), gy.as_ptr(), gz.as_ptr());
+    let gradients = avx2::Gradients::load(&t.grad);
     // SAFETY (every load, store and gather below): the lane offsets stay inside
     // the 64-lane arrays, and every gathered index is masked into its table.
     unsafe {
         let (one, six, fifteen, ten) =
             (_mm256_set1_ps(1.0), _mm256_set1_ps(6.0), _mm256_set1_ps(15.0), _mm256_set1_ps(10.0));
         let (m255, m511, m15) = (_mm256_set1_epi32(255), _mm256_set1_epi32(511), _mm256_set1_epi32(15));
-        let (lo, hi) = (_mm256_set1_ps(-2_147_483_648.0), _mm256_set1_ps(2_147_483_520.0));
-        // float_to_int: clamped into i32's range, NaN to 0, then truncated (exact: the value is a whole number or clamped).
-        let to_int = |f: __m256| {
-            let clamped = _mm256_min_ps(_mm256_max_ps(f, lo), hi);
-            let not_nan = _mm256_cmp_ps::<_CMP_ORD_Q>(f, f);
-            _mm256_cvttps_epi32(_mm256_and_ps(clamped, not_nan))
-        };
+        let to_int = |f: __m256| avx2::to_int(f);
         let fade = |t: __m256| {
             let t3 = _mm256_mul_ps(_mm256_mul_ps(t, t), t);
             let inner = _mm256_add_ps(_mm256_mul_ps(t, _mm256_sub_ps(_mm256_mul_ps(t, six), fifteen)), ten);
@@ -323,22 +250,8 @@ fn perlin3_batch_avx2(
             _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(one, u)), _mm256_mul_ps(b, u))
         };
         let gather = |idx: __m256i| _mm256_i32gather_epi32::<4>(perm, _mm256_and_si256(idx, m511));
-        // The 16-entry gradient tables live in registers, two halves of eight;
-        // a lookup is a permute of each half and a blend on bit 3 of the index.
-        let halves = |g: *const f32| (_mm256_loadu_ps(g), _mm256_loadu_ps(g.add(8)));
-        let (gx, gy, gz) = (halves(gx), halves(gy), halves(gz));
-        let eight = _mm256_set1_epi32(8);
-        let table = |(low, high): (__m256, __m256), k: __m256i, upper: __m256| {
-            _mm256_blendv_ps(_mm256_permutevar8x32_ps(low, k), _mm256_permutevar8x32_ps(high, k), upper)
-        };
-        let grad = |h: __m256i, x: __m256, y: __m256, z: __m256| {
-            let k = _mm256_and_si256(gather(h), m15);
-            let upper = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(k, eight), eight));
-            let a = _mm256_mul_ps(table(gx, k, upper), x);
-            let b = _mm256_mul_ps(table(gy, k, upper), y);
-            let c = _mm256_mul_ps(table(gz, k, upper), z);
-            _mm256_add_ps(_mm256_add_ps(a, b), c)
-        };
+        let grad =
+            |h: __m256i, x: __m256, y: __m256, z: __m256| gradients.dot(_mm256_and_si256(gather(h), m15), x, y, z);
         let one_i = _mm256_set1_epi32(1);
         for base in (0..LANES).step_by(8) {
             let (px, py, pz) = (
@@ -468,12 +381,7 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
         let (g3, g3x2, g3x3) = (_mm256_set1_ps(g3s), _mm256_set1_ps(2.0 * g3s), _mm256_set1_ps(3.0 * g3s));
         let (zero, one, six_tenths, thirty_two) =
             (_mm256_setzero_ps(), _mm256_set1_ps(1.0), _mm256_set1_ps(0.6), _mm256_set1_ps(32.0));
-        let (lo, hi) = (_mm256_set1_ps(-2_147_483_648.0), _mm256_set1_ps(2_147_483_520.0));
-        let to_int = |f: __m256| {
-            let clamped = _mm256_min_ps(_mm256_max_ps(f, lo), hi);
-            let not_nan = _mm256_cmp_ps::<_CMP_ORD_Q>(f, f);
-            _mm256_cvttps_epi32(_mm256_and_ps(clamped, not_nan))
-        };
+        let to_int = |f: __m256| avx2::to_int(f);
         let pcg = |v: __m256i| {
             let state = _mm256_add_epi32(
                 _mm256_mullo_epi32(v, _mm256_set1_epi32(747_796_405)),
@@ -486,12 +394,8 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
             );
             _mm256_xor_si256(_mm256_srli_epi32::<22>(word), word)
         };
-        let halves = |g: &[f32; 16]| (_mm256_loadu_ps(g.as_ptr()), _mm256_loadu_ps(g.as_ptr().add(8)));
-        let (gx, gy, gz) = (halves(&t.grad[0]), halves(&t.grad[1]), halves(&t.grad[2]));
-        let (m15, eight) = (_mm256_set1_epi32(15), _mm256_set1_epi32(8));
-        let table = |(low, high): (__m256, __m256), k: __m256i, upper: __m256| {
-            _mm256_blendv_ps(_mm256_permutevar8x32_ps(low, k), _mm256_permutevar8x32_ps(high, k), upper)
-        };
+        let gradients = avx2::Gradients::load(&t.grad);
+        let m15 = _mm256_set1_epi32(15);
         // f32::max(x, 0.0): `maxps` gives its second operand when the first is NaN.
         let corner = |d: [__m256; 3], c: [__m256i; 3]| {
             let len = _mm256_add_ps(
@@ -500,11 +404,7 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
             );
             let tt = _mm256_max_ps(_mm256_sub_ps(six_tenths, len), zero);
             let h = _mm256_and_si256(pcg(_mm256_xor_si256(c[0], pcg(_mm256_xor_si256(c[1], pcg(c[2]))))), m15);
-            let upper = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(h, eight), eight));
-            let dot = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(table(gx, h, upper), d[0]), _mm256_mul_ps(table(gy, h, upper), d[1])),
-                _mm256_mul_ps(table(gz, h, upper), d[2]),
-            );
+            let dot = gradients.dot(h, d[0], d[1], d[2]);
             let t2 = _mm256_mul_ps(tt, tt);
             _mm256_mul_ps(_mm256_mul_ps(t2, t2), dot)
         };
@@ -642,6 +542,56 @@ fn worley3_batch_portable(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mu
         out[2 * LANES + l] = h as u32;
         for k in 0..3 {
             out[(3 + k) * LANES + l] = (cell[k] as f32 + 0.5 + offset[k]).to_bits();
+        }
+    }
+}
+
+/// What the AVX2 kernels share.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    /// `float_to_int` on eight lanes: clamped into i32's range (to the largest
+    /// f32 below 2^31), NaN to 0, then truncated.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(super) fn to_int(f: __m256) -> __m256i {
+        let clamped =
+            _mm256_min_ps(_mm256_max_ps(f, _mm256_set1_ps(-2_147_483_648.0)), _mm256_set1_ps(2_147_483_520.0));
+        let not_nan = _mm256_cmp_ps::<_CMP_ORD_Q>(f, f);
+        _mm256_cvttps_epi32(_mm256_and_ps(clamped, not_nan))
+    }
+
+    /// Perlin's 16 gradient directions (x, y and z components) in registers,
+    /// two halves of eight each: a lookup is a permute of each half and a
+    /// blend on bit 3 of the index, instead of a gather.
+    #[derive(Clone, Copy)]
+    pub(super) struct Gradients([(__m256, __m256); 3]);
+
+    impl Gradients {
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        pub(super) fn load(grad: &[[f32; 16]; 3]) -> Gradients {
+            let half = |g: &[f32; 16], at: usize| {
+                _mm256_setr_ps(g[at], g[at + 1], g[at + 2], g[at + 3], g[at + 4], g[at + 5], g[at + 6], g[at + 7])
+            };
+            Gradients(std::array::from_fn(|c| (half(&grad[c], 0), half(&grad[c], 8))))
+        }
+
+        /// `GRAD_X[h] * x + GRAD_Y[h] * y + GRAD_Z[h] * z` for `h` in 0..16, in that order.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        pub(super) fn dot(self, h: __m256i, x: __m256, y: __m256, z: __m256) -> __m256 {
+            let eight = _mm256_set1_epi32(8);
+            let upper = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(h, eight), eight));
+            let pick = |(low, high): (__m256, __m256)| {
+                _mm256_blendv_ps(_mm256_permutevar8x32_ps(low, h), _mm256_permutevar8x32_ps(high, h), upper)
+            };
+            let [gx, gy, gz] = self.0;
+            _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(pick(gx), x), _mm256_mul_ps(pick(gy), y)),
+                _mm256_mul_ps(pick(gz), z),
+            )
         }
     }
 }
