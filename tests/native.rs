@@ -143,3 +143,58 @@ fn each_kernel_gives_its_functions_bits_over_random_inputs() {
         }
     }
 }
+
+/// A texture of `w x h` texels with its mip chain, every texel and channel different.
+fn test_texture(w: u32, h: u32) -> std::sync::Arc<patina_runtime::Texture> {
+    let texels = (0..w * h)
+        .map(|i| {
+            let v = (i.wrapping_mul(2_654_435_761) >> 8) as f32 / 16_777_216.0;
+            [v, 1.0 - v * v, (i % w) as f32 / w as f32, 0.25 + v * 0.5]
+        })
+        .collect();
+    let space = patina_compiler::tir::ColorSpace::Linear;
+    std::sync::Arc::new(patina_runtime::Texture::from_texels(w, h, texels, space).unwrap())
+}
+
+#[test]
+fn texture_taps_give_their_functions_bits_over_random_inputs() {
+    let _guard = SWITCH.lock().unwrap_or_else(|e| e.into_inner());
+    let count: usize = std::env::var("PATINA_NATIVE_POINTS").ok().and_then(|v| v.parse().ok()).unwrap_or(1 << 17);
+    // Per lane: coordinates anywhere (NaN and infinities too), levels of detail
+    // below, inside and past the chain, every mip and wrap mode (5 is not one:
+    // it clamps), wrap_v of -1 ("as wrap"), and a border colour.
+    let args = "let m = abs(position * vec3(7.0, 11.0, 13.0)); \
+        let wrap = int(m.x) % 6; let wrap_v = int(m.y) % 7 - 1; let mip = int(m.z) % 3; \
+        let border = vec4(0.5, -1.0, position.z, 2.0);";
+    let functions = [
+        // Nearest or bilinear in every lane: the kernel runs.
+        ("taps", "int(m.y * 3.0) & 1"),
+        // A few lanes with other filters (bicubic, B-spline, quintic, smart): those batches run the Patina function.
+        ("taps other filters", "select(int(m.y * 3.0) & 1, int(m.x) % 6, fract(m.z) < 0.05)"),
+    ];
+    for (w, h) in [(37, 23), (64, 32), (1, 1)] {
+        for (name, filter) in functions {
+            let src = format!(
+                "use tex::*;\nvolume k(t: texture2d) -> vec4 {{ {args} \
+                 sample_level(t, position.xy, position.z * 0.4, filter = {filter}, mip = mip, wrap = wrap, wrap_v = wrap_v, border = border) }}"
+            );
+            let program = Program::compile("k.ptn", &src).unwrap();
+            let points = random_points(count / 4, 0x51ed_270b_27d9_5a3c ^ u64::from(w));
+            let r = program.request("k", 1, 1).unwrap();
+            let r = Request { textures: vec![(0, test_texture(w, h))], ..r };
+            set_native(true);
+            let on = program.eval_points(&r, &points).unwrap();
+            set_native(false);
+            let off = program.eval_points(&r, &points).unwrap();
+            set_native(true);
+            for (k, (a, b)) in on.iter().zip(&off).enumerate() {
+                assert!(
+                    a.iter().zip(b).all(|(p, q)| same(*p, *q)),
+                    "{name} on {w}x{h} at {:?} ({:08x?}): native {a:?} vs interpreted {b:?}",
+                    points[k],
+                    points[k].map(f32::to_bits),
+                );
+            }
+        }
+    }
+}

@@ -386,15 +386,40 @@ pub struct Inlined {
     pub origins: Vec<Vec<FunctionId>>,
 }
 
-/// Every function of `module`, rebuilt with calls to straight-line functions
-/// inlined, except calls to the functions `keep` names (which run as native kernels).
+/// Which functions of `module` a program can run: the entry points, every
+/// function outside the standard library (a host or `patina eval` may call
+/// one directly), and everything they call. A module holds every function of
+/// the standard library modules it imports; most are never called.
+pub fn live_functions(module: &Module) -> Vec<bool> {
+    let mut live = vec![false; module.functions.len()];
+    let mut stack: Vec<FunctionId> = module
+        .functions
+        .iter()
+        .filter(|(_, f)| f.entry_point.is_some() || !f.module.starts_with("std::"))
+        .map(|(id, _)| id)
+        .collect();
+    while let Some(f) = stack.pop() {
+        if std::mem::replace(&mut live[f.index()], true) {
+            continue;
+        }
+        stack.extend(module.functions[f].calls().map(|(callee, _)| callee).filter(|c| !live[c.index()]));
+    }
+    live
+}
+
+/// Every function of `module` that is live (see [`live_functions`]), rebuilt
+/// with calls to straight-line functions inlined, except calls to the
+/// functions `keep` names (which run as native kernels). The others are left
+/// as empty functions of the same name and type.
 pub fn inline_module(module: &Module, keep: &dyn Fn(&Function) -> bool) -> Inlined {
     let n = module.functions.len();
-    let inline: Vec<bool> = module.functions.iter().map(|(_, f)| straight_line(f) && !keep(f)).collect();
+    let live = live_functions(module);
+    let inline: Vec<bool> =
+        module.functions.iter().map(|(id, f)| live[id.index()] && straight_line(f) && !keep(f)).collect();
     // Callees before callers: the call graph has no cycles.
     let mut order = Vec::new();
     let mut state = vec![0u8; n];
-    for root in 0..n {
+    for root in (0..n).filter(|&f| live[f]) {
         let mut stack = vec![(root, false)];
         while let Some((f, expanded)) = stack.pop() {
             if state[f] == 2 {
@@ -447,9 +472,8 @@ pub fn inline_module(module: &Module, keep: &dyn Fn(&Function) -> bool) -> Inlin
             match (f, o) {
                 (Some(f), Some(o)) => (f, o),
                 _ => {
-                    let f = module.functions[id].clone();
-                    let o = vec![id; f.exprs.len()];
-                    (f, o)
+                    let src = &module.functions[id];
+                    (Function::new(&src.name, &src.module, src.ret, src.file, src.span), Vec::new())
                 }
             }
         })

@@ -114,11 +114,24 @@ impl Image {
 
     /// [`Image::grid`] with the first `n` channels of each pixel (1 for a grey file).
     fn grid_channels(&self, n: usize, encode: impl Fn(f32, bool) -> f32 + Sync) -> (u32, u32, Vec<f32>) {
+        self.grid_of(n, |p, out: &mut [f32]| {
+            for (k, v) in out.iter_mut().enumerate() {
+                *v = encode(p[k], k == 3);
+            }
+        })
+    }
+
+    /// The grid of [`Image::grid`], `n` values of type `T` per pixel written by `encode`.
+    fn grid_of<T: Copy + Default + Send>(
+        &self,
+        n: usize,
+        encode: impl Fn(&[f32; 4], &mut [T]) + Sync,
+    ) -> (u32, u32, Vec<T>) {
         let (w, h, d) = (self.width, self.height, self.depth);
         let cols = (f64::from(d)).sqrt().ceil() as u32;
         let rows = d.div_ceil(cols);
         let (gw, gh) = (w * cols, h * rows);
-        let mut out = vec![0.0f32; gw as usize * gh as usize * n];
+        let mut out = vec![T::default(); gw as usize * gh as usize * n];
         out.par_chunks_mut(gw as usize * n).enumerate().for_each(|(y, row)| {
             let (cy, py) = (y as u32 / h, y as u32 % h);
             // One slice's row at a time, so no pixel needs a division.
@@ -129,9 +142,7 @@ impl Image {
                 }
                 let start = ((slice * h + py) * w) as usize;
                 for (px, p) in part.chunks_exact_mut(n).zip(&self.pixels[start..start + w as usize]) {
-                    for (k, v) in px.iter_mut().enumerate() {
-                        *v = encode(p[k], k == 3);
-                    }
+                    encode(p, px);
                 }
             }
         });
@@ -233,6 +244,15 @@ impl Image {
             }
         };
         let result = match format {
+            FileFormat::Png if self.components == 1 && !srgb => {
+                // Data: one clamp, scale and rounding per pixel, in a loop the compiler vectorises.
+                let (w, h, bytes) = self.grid_of(1, |p, out: &mut [u8]| {
+                    out[0] = round_quantized(p[0].clamp(0.0, 1.0) * 255.0) as u8;
+                });
+                image::GrayImage::from_raw(w, h, bytes)
+                    .ok_or("image size overflow")?
+                    .save_with_format(path, image::ImageFormat::Png)
+            }
             FileFormat::Png if self.components == 1 => {
                 let (w, h, v) = self.grid_channels(1, |x, a| round_quantized(display(x, a) * 255.0));
                 let bytes = v.iter().map(|x| *x as u8).collect();
@@ -360,6 +380,65 @@ pub(crate) fn fill_batch(inputs: &mut Inputs, (x0, y0, z): (u32, u32, u32), (w, 
     }
 }
 
+/// The pixel centres of a `w x h` render's columns and rows, `(i + 0.5) / n`
+/// as [`fill_batch`] computes them, one batch's width and a row past the image
+/// (quads at the right and bottom edges reach beyond it).
+struct Centres {
+    columns: Vec<f32>,
+    rows: Vec<f32>,
+}
+
+impl Centres {
+    fn new(w: u32, h: u32) -> Centres {
+        let centre = |n: u32, i: u32| (i as f32 + 0.5) / n as f32;
+        Centres {
+            columns: (0..w + LANES as u32 / 2).map(|x| centre(w, x)).collect(),
+            rows: (0..h + 1).map(|y| centre(h, y)).collect(),
+        }
+    }
+
+    /// [`fill_batch`]'s `uv` and `position.xy` for the batch at `(x0, y0)`.
+    fn fill(&self, inputs: &mut Inputs, x0: u32, y0: u32) {
+        let columns = &self.columns[x0 as usize..x0 as usize + LANES / 2];
+        let rows = [self.rows[y0 as usize], self.rows[y0 as usize + 1]];
+        for lane in 0..LANES {
+            let (q, i) = (lane / 4, lane % 4);
+            let (u, v) = (columns[2 * q + (i & 1)], rows[i >> 1]);
+            inputs.uv[0][lane] = u;
+            inputs.uv[1][lane] = v;
+            inputs.position[0][lane] = u;
+            inputs.position[1][lane] = v;
+        }
+    }
+}
+
+/// Writes a batch's result (`N` words per lane) into its strip of two rows
+/// (one at the image's bottom edge) from column `x0`, widened to RGBA as the fragment entry point does.
+fn scatter<const N: usize>(out: &[u32], strip: &mut [[f32; 4]], x0: u32, w: u32) {
+    let c = |k: usize, lane: usize| f32::from_bits(out[k * LANES + lane]);
+    let rgba = |lane: usize| match N {
+        1 => [c(0, lane), c(0, lane), c(0, lane), 1.0],
+        2 => [c(0, lane), c(1, lane), 0.0, 1.0],
+        3 => [c(0, lane), c(1, lane), c(2, lane), 1.0],
+        _ => [c(0, lane), c(1, lane), c(2, lane), c(3, lane)],
+    };
+    let rows = strip.len() / w as usize;
+    let (top, bottom) = strip.split_at_mut(w as usize);
+    let x0 = x0 as usize;
+    // Quad `q` covers columns x0 + 2q and x0 + 2q + 1 of both rows.
+    let quads = (w as usize - x0).div_ceil(2).min(LANES / 4);
+    for q in 0..quads {
+        for (i, px) in [x0 + 2 * q, x0 + 2 * q + 1].into_iter().enumerate() {
+            if px < w as usize {
+                top[px] = rgba(4 * q + i);
+                if rows > 1 {
+                    bottom[px] = rgba(4 * q + 2 + i);
+                }
+            }
+        }
+    }
+}
+
 /// Renders on the CPU, calling `progress(done, total)` as strips of pixels finish
 /// (from worker threads, in no particular order).
 pub(crate) fn render_cpu_with_progress(
@@ -385,26 +464,22 @@ pub(crate) fn render_cpu_with_progress(
     }
     let total = strips.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
+    let centres = Centres::new(w, h);
+    let volume = ep.kind == EntryKind::Volume;
     let result: Result<(), EvalError> = strips.into_par_iter().try_for_each_init(
         || (interp::Workspace::default(), Vec::new()),
         |(ws, out), (z, y0, row)| {
             let mut inputs = Inputs { time: r.time, ..Inputs::default() };
+            let wz = if volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
+            inputs.position[2] = [wz; LANES];
             for x0 in (0..w).step_by(LANES / 2) {
-                fill_batch(&mut inputs, (x0, y0, z), (w, h, d), ep.kind == EntryKind::Volume);
+                centres.fill(&mut inputs, x0, y0);
                 interp::eval_batch_into(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws, out)?;
-                let c = |k: usize, lane: usize| f32::from_bits(out[k * LANES + lane]);
-                // Widen to RGBA as the fragment entry point does.
-                let rgba = |lane: usize| match out_words {
-                    1 => [c(0, lane), c(0, lane), c(0, lane), 1.0],
-                    2 => [c(0, lane), c(1, lane), 0.0, 1.0],
-                    3 => [c(0, lane), c(1, lane), c(2, lane), 1.0],
-                    _ => [c(0, lane), c(1, lane), c(2, lane), c(3, lane)],
-                };
-                for lane in 0..LANES {
-                    let (px, py) = lane_pixel(x0, y0, lane);
-                    if px < w && py < h {
-                        row[((py - y0) * w + px) as usize] = rgba(lane);
-                    }
+                match out_words {
+                    1 => scatter::<1>(out, row, x0, w),
+                    2 => scatter::<2>(out, row, x0, w),
+                    3 => scatter::<3>(out, row, x0, w),
+                    _ => scatter::<4>(out, row, x0, w),
                 }
             }
             let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;

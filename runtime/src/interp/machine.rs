@@ -531,18 +531,19 @@ impl Machine<'_, '_> {
         let ops = &comp.operands[inst.ops.0 as usize..(inst.ops.0 + inst.ops.1) as usize];
         // A call with a native kernel (in the plain mode) runs it on the argument registers.
         if let Expr::Call { function, args, .. } = &func.exprs[e] {
-            let mut argv: [&[u32]; 4] = [&[]; 4];
+            let mut argv: [&[u32]; 8] = [&[]; 8];
+            let n = args.len().min(8);
             let kernel = self.program.kernel(function.index()).filter(|_| !frame.bounded()).filter(|(k, _)| {
-                for (a, slot) in argv.iter_mut().zip(&ops[..args.len()]) {
+                for (a, slot) in argv.iter_mut().zip(&ops[..n]) {
                     *a = frame.slice(*slot);
                 }
-                k.takes(&argv[..args.len().min(4)])
+                k.takes(&argv[..n])
             });
             if let Some((kernel, steps)) = kernel {
                 self.steps += steps;
                 let mut out = std::mem::take(&mut self.scratch);
                 out.resize(inst.words as usize * LANES, 0);
-                kernel.run(&argv[..args.len().min(4)], &mut out);
+                kernel.run(&argv[..n], self.textures, &mut out);
                 frame.slice_mut((inst.dst, inst.words)).copy_from_slice(&out);
                 self.scratch = out;
                 return Ok(());

@@ -50,6 +50,7 @@ mod lanes;
 mod machine;
 mod native;
 mod semantics;
+mod taps;
 
 pub use bound_lanes::set_bound_lanes;
 pub use lanes::set_simd;

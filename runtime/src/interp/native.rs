@@ -17,6 +17,7 @@
 //! inliner leaves such calls in place (see [`keeps_call`]).
 
 use super::LANES;
+use crate::texture::Texture;
 use patina_compiler::consteval::float_to_int;
 use patina_compiler::tir::{ConstValue, Function, Module, Scalar, Type};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -48,12 +49,18 @@ pub(crate) enum Kernel {
     /// batches whose every lane asks for the Euclidean metric (the others run
     /// the Patina function).
     Worley3,
+    /// `tex::sample_level(t: texture2d, uv: vec2, lod: float, filter: int,
+    /// mip: int, wrap: int, wrap_v: int, border: vec4) -> vec4`, for batches
+    /// whose every lane filters with `NEAREST` or `BILINEAR` (see [`super::taps`]).
+    SampleLevel2d,
 }
 
-/// Perlin's permutation (512 entries) and gradient components (16 each), as the module defines them.
+/// Perlin's permutation and gradient components (16 each), as the module
+/// defines them: the module's 512-entry table is the 256-entry permutation
+/// written twice (checked; no kernel otherwise).
 #[derive(Debug, Clone)]
 pub(crate) struct PerlinTables {
-    perm: [i32; 512],
+    perm: [u8; 256],
     grad: [[f32; 16]; 3],
 }
 
@@ -70,6 +77,28 @@ pub(crate) fn kernel_for(module: &Module, f: &Function) -> Option<Kernel> {
         let want = [("f1", float), ("f2", float), ("id", Type::Scalar(Scalar::Uint)), ("point", vec3)];
         let same = fields.len() == 4 && fields.iter().zip(want).all(|((n, t), (wn, wt))| n == wn && *t == wt);
         return same.then_some(Kernel::Worley3);
+    }
+    if f.module == "std::tex" && f.name == "sample_level" {
+        let vec = |size| Type::Vector { size, scalar: Scalar::Float };
+        let texture = Type::Texture(patina_compiler::tir::TextureKind::Texture2d);
+        let want = [texture, vec(2), float, int, int, int, int, vec(4)];
+        // The kernel's numbering of filters, mip and wrap modes must be the module's.
+        let constant = |name: &str| {
+            module.consts.iter().find(|(_, c)| c.module == "std::tex" && c.name == name).map(|(_, c)| &c.value)
+        };
+        let modes = [
+            ("NEAREST", 0),
+            ("BILINEAR", 1),
+            ("MIP_NONE", 0),
+            ("MIP_NEAREST", 1),
+            ("REPEAT", 0),
+            ("MIRROR", 1),
+            ("CLAMP", 2),
+            ("BORDER", 3),
+            ("MIRROR_ONCE", 4),
+        ];
+        let numbered = modes.iter().all(|(name, v)| constant(name) == Some(&ConstValue::Int(*v)));
+        return (params == want && module.ty(f.ret) == vec(4) && numbered).then_some(Kernel::SampleLevel2d);
     }
     if f.module != "std::noise" || module.ty(f.ret) != Type::Scalar(Scalar::Float) {
         return None;
@@ -91,7 +120,11 @@ pub(crate) fn kernel_for(module: &Module, f: &Function) -> Option<Kernel> {
         let ConstValue::Composite(_, parts) = v else { return None };
         parts.iter().map(|p| if let ConstValue::Float(x) = p { Some(*x) } else { None }).collect()
     };
-    let perm: [i32; 512] = ints(table("PERM")?)?.try_into().ok()?;
+    let doubled: [i32; 512] = ints(table("PERM")?)?.try_into().ok()?;
+    let perm: [u8; 256] = std::array::from_fn(|i| doubled[i] as u8);
+    if (0..256).any(|i| !(0..256).contains(&doubled[i]) || doubled[i + 256] != doubled[i]) {
+        return None;
+    }
     let gx: [f32; 16] = floats(table("GRAD_X")?)?.try_into().ok()?;
     let gy: [f32; 16] = floats(table("GRAD_Y")?)?.try_into().ok()?;
     let gz: [f32; 16] = floats(table("GRAD_Z")?)?.try_into().ok()?;
@@ -109,14 +142,16 @@ impl Kernel {
     pub(super) fn takes(&self, args: &[&[u32]]) -> bool {
         match (self, args) {
             (Kernel::Worley3, [_, metric, _]) => metric.iter().take(LANES).all(|&m| m == 0),
+            (Kernel::SampleLevel2d, _) => super::taps::takes_sample_level(args),
             _ => true,
         }
     }
 
     /// Runs the kernel over a batch: `args` are the arguments' words (each
-    /// `words x LANES`, structure of arrays), `out` the result's. Calls always
-    /// fill whole batches (registers hold [`LANES`] entries per word).
-    pub(super) fn run(&self, args: &[&[u32]], out: &mut [u32]) {
+    /// `words x LANES`, structure of arrays), `out` the result's, `textures`
+    /// the bound textures a texture argument indexes. Calls always fill whole
+    /// batches (registers hold [`LANES`] entries per word).
+    pub(super) fn run(&self, args: &[&[u32]], textures: &[Option<&Texture>], out: &mut [u32]) {
         // Word `w` of an argument as the floats of every lane.
         let comp = |a: &[u32], w: usize| -> [f32; LANES] { std::array::from_fn(|l| f32::from_bits(a[w * LANES + l])) };
         let write = |out: &mut [u32], r: [f32; LANES]| {
@@ -160,6 +195,7 @@ impl Kernel {
             (Kernel::Worley3, [p, _, jitter]) => {
                 worley3_batch(&[comp(p, 0), comp(p, 1), comp(p, 2)], &comp(jitter, 0), out);
             }
+            (Kernel::SampleLevel2d, _) => super::taps::sample_level_batch(textures, args, out),
             _ => {}
         }
     }
@@ -202,9 +238,9 @@ fn simplex3(t: &PerlinTables, p: [f32; 3]) -> f32 {
 }
 
 /// `noise::perlin(q: vec3)` over a batch, in the Patina source's order of
-/// operations, each as a loop over the lanes so that it compiles to vector code (gathers for
-/// the tables where the CPU has AVX2). Every table index is in range by
-/// construction (at most 511), as in the Patina source.
+/// operations: the lattice cells and fractions, the eight corners' hashes
+/// ([`perlin3_hashes`]), then the gradients and the blends, each a loop over
+/// the lanes (AVX2 where the CPU has it).
 fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f32; LANES], out: &mut [f32; LANES]) {
     #[cfg(target_arch = "x86_64")]
     if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
@@ -218,9 +254,83 @@ fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f
     perlin3_batch_portable(t, qx, qy, qz, out);
 }
 
+/// Perlin's hashes of the eight corners of each lane's cell, from the cell's
+/// coordinates masked to 0..256, in the order AA, BA, AB, BB, then each plus
+/// one (the far face): `PERM[AA]`, `PERM[BA]`, ..., `PERM[BB + 1]`.
+///
+/// The Patina source indexes the 512-entry table, which is the permutation
+/// written twice, so `PERM[k]` is `perm[k % 256]` for every index it forms
+/// (at most 511), and its sums `PERM[X] + Y` matter only modulo 256: the
+/// whole hash is byte arithmetic, 64 lanes to a vector register. With AVX-512
+/// VBMI a lookup is two 128-byte permutes and a blend.
+fn perlin3_hashes(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
+    #[cfg(target_arch = "x86_64")]
+    if super::lanes::simd_enabled()
+        && std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512vbmi")
+    {
+        // SAFETY: the CPU has these features, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            perlin3_hashes_vbmi(perm, cells, out)
+        };
+        return;
+    }
+    perlin3_hashes_portable(perm, cells, out);
+}
+
+/// [`perlin3_hashes`] one lane at a time.
+fn perlin3_hashes_portable(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
+    let p = |i: u8| perm[i as usize];
+    for l in 0..LANES {
+        let (x, y, z) = (cells[0][l], cells[1][l], cells[2][l]);
+        let a = p(x).wrapping_add(y);
+        let b = p(x.wrapping_add(1)).wrapping_add(y);
+        let (aa, ab) = (p(a).wrapping_add(z), p(a.wrapping_add(1)).wrapping_add(z));
+        let (ba, bb) = (p(b).wrapping_add(z), p(b.wrapping_add(1)).wrapping_add(z));
+        for (k, c) in [aa, ba, ab, bb].into_iter().enumerate() {
+            out[k][l] = p(c);
+            out[k + 4][l] = p(c.wrapping_add(1));
+        }
+    }
+}
+
+/// [`perlin3_hashes`] with AVX-512 VBMI: the 256-byte permutation in four
+/// registers, 64 lookups per `vpermi2b` pair.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
+#[allow(unsafe_code)]
+fn perlin3_hashes_vbmi(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
+    use std::arch::x86_64::*;
+    // SAFETY (every load and store below): each is 64 bytes inside a 64- or 256-byte array.
+    unsafe {
+        let load = |p: *const u8| _mm512_loadu_si512(p.cast());
+        let t = [0, 64, 128, 192].map(|o| load(perm.as_ptr().add(o)));
+        // Bits 0-6 pick one of 128 bytes of a table pair, bit 7 the pair.
+        let look = |i: __m512i| {
+            let low = _mm512_permutex2var_epi8(t[0], i, t[1]);
+            let high = _mm512_permutex2var_epi8(t[2], i, t[3]);
+            _mm512_mask_blend_epi8(_mm512_movepi8_mask(i), low, high)
+        };
+        let one = _mm512_set1_epi8(1);
+        let (x, y, z) = (load(cells[0].as_ptr()), load(cells[1].as_ptr()), load(cells[2].as_ptr()));
+        let a = _mm512_add_epi8(look(x), y);
+        let b = _mm512_add_epi8(look(_mm512_add_epi8(x, one)), y);
+        let aa = _mm512_add_epi8(look(a), z);
+        let ab = _mm512_add_epi8(look(_mm512_add_epi8(a, one)), z);
+        let ba = _mm512_add_epi8(look(b), z);
+        let bb = _mm512_add_epi8(look(_mm512_add_epi8(b, one)), z);
+        for (k, c) in [aa, ba, ab, bb].into_iter().enumerate() {
+            _mm512_storeu_si512(out[k].as_mut_ptr().cast(), look(c));
+            _mm512_storeu_si512(out[k + 4].as_mut_ptr().cast(), look(_mm512_add_epi8(c, one)));
+        }
+    }
+}
+
 /// [`perlin3_batch_portable`] in AVX2, eight lanes at a time: the same
 /// operations in the same order (IEEE single precision, no fused
-/// multiply-add), with the tables read by gathers.
+/// multiply-add), the gradient tables in registers.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(unsafe_code)]
@@ -232,15 +342,35 @@ fn perlin3_batch_avx2(
     out: &mut [f32; LANES],
 ) {
     use std::arch::x86_64::*;
-    let perm = t.perm.as_ptr();
     let gradients = avx2::Gradients::load(&t.grad);
-    // SAFETY (every load, store and gather below): the lane offsets stay inside
-    // the 64-lane arrays, and every gathered index is masked into its table.
+    let mut cells = [[0u8; LANES]; 3];
+    let mut frac = [[0f32; LANES]; 3];
+    // SAFETY (every load and store below): the lane offsets stay inside the 64-lane arrays.
+    unsafe {
+        let m255 = _mm256_set1_epi32(255);
+        let mut ints = [[0i32; LANES]; 3];
+        for base in (0..LANES).step_by(8) {
+            for (c, q) in [qx, qy, qz].into_iter().enumerate() {
+                let p = _mm256_loadu_ps(q.as_ptr().add(base));
+                let fl = _mm256_floor_ps(p);
+                let cell = _mm256_and_si256(avx2::to_int(fl), m255);
+                _mm256_storeu_si256(ints[c].as_mut_ptr().add(base).cast(), cell);
+                _mm256_storeu_ps(frac[c].as_mut_ptr().add(base), _mm256_sub_ps(p, fl));
+            }
+        }
+        for (bytes, ints) in cells.iter_mut().zip(&ints) {
+            for (b, i) in bytes.iter_mut().zip(ints) {
+                *b = *i as u8;
+            }
+        }
+    }
+    let mut hashes = [[0u8; LANES]; 8];
+    perlin3_hashes(&t.perm, &cells, &mut hashes);
+    // SAFETY: as above; each hash load reads 8 bytes inside a 64-byte array.
     unsafe {
         let (one, six, fifteen, ten) =
             (_mm256_set1_ps(1.0), _mm256_set1_ps(6.0), _mm256_set1_ps(15.0), _mm256_set1_ps(10.0));
-        let (m255, m511, m15) = (_mm256_set1_epi32(255), _mm256_set1_epi32(511), _mm256_set1_epi32(15));
-        let to_int = |f: __m256| avx2::to_int(f);
+        let m15 = _mm256_set1_epi32(15);
         let fade = |t: __m256| {
             let t3 = _mm256_mul_ps(_mm256_mul_ps(t, t), t);
             let inner = _mm256_add_ps(_mm256_mul_ps(t, _mm256_sub_ps(_mm256_mul_ps(t, six), fifteen)), ten);
@@ -249,43 +379,24 @@ fn perlin3_batch_avx2(
         let mix = |a: __m256, b: __m256, u: __m256| {
             _mm256_add_ps(_mm256_mul_ps(a, _mm256_sub_ps(one, u)), _mm256_mul_ps(b, u))
         };
-        let gather = |idx: __m256i| _mm256_i32gather_epi32::<4>(perm, _mm256_and_si256(idx, m511));
-        let grad =
-            |h: __m256i, x: __m256, y: __m256, z: __m256| gradients.dot(_mm256_and_si256(gather(h), m15), x, y, z);
-        let one_i = _mm256_set1_epi32(1);
         for base in (0..LANES).step_by(8) {
-            let (px, py, pz) = (
-                _mm256_loadu_ps(qx.as_ptr().add(base)),
-                _mm256_loadu_ps(qy.as_ptr().add(base)),
-                _mm256_loadu_ps(qz.as_ptr().add(base)),
+            let hash = |k: usize| {
+                let bytes = _mm_loadl_epi64(hashes[k].as_ptr().add(base).cast());
+                _mm256_and_si256(_mm256_cvtepu8_epi32(bytes), m15)
+            };
+            let grad = |k: usize, x: __m256, y: __m256, z: __m256| gradients.dot(hash(k), x, y, z);
+            let (x, y, z) = (
+                _mm256_loadu_ps(frac[0].as_ptr().add(base)),
+                _mm256_loadu_ps(frac[1].as_ptr().add(base)),
+                _mm256_loadu_ps(frac[2].as_ptr().add(base)),
             );
-            let (fx, fy, fz) = (_mm256_floor_ps(px), _mm256_floor_ps(py), _mm256_floor_ps(pz));
-            let bx = _mm256_and_si256(to_int(fx), m255);
-            let by = _mm256_and_si256(to_int(fy), m255);
-            let bz = _mm256_and_si256(to_int(fz), m255);
-            let (x, y, z) = (_mm256_sub_ps(px, fx), _mm256_sub_ps(py, fy), _mm256_sub_ps(pz, fz));
             let (ux, uy, uz) = (fade(x), fade(y), fade(z));
-            let a = _mm256_add_epi32(gather(bx), by);
-            let aa = _mm256_add_epi32(gather(a), bz);
-            let ab = _mm256_add_epi32(gather(_mm256_add_epi32(a, one_i)), bz);
-            let b = _mm256_add_epi32(gather(_mm256_add_epi32(bx, one_i)), by);
-            let ba = _mm256_add_epi32(gather(b), bz);
-            let bb = _mm256_add_epi32(gather(_mm256_add_epi32(b, one_i)), bz);
             let (x1, y1, z1) = (_mm256_sub_ps(x, one), _mm256_sub_ps(y, one), _mm256_sub_ps(z, one));
-            let near = mix(
-                mix(grad(aa, x, y, z), grad(ba, x1, y, z), ux),
-                mix(grad(ab, x, y1, z), grad(bb, x1, y1, z), ux),
-                uy,
-            );
-            let (aa1, ba1, ab1, bb1) = (
-                _mm256_add_epi32(aa, one_i),
-                _mm256_add_epi32(ba, one_i),
-                _mm256_add_epi32(ab, one_i),
-                _mm256_add_epi32(bb, one_i),
-            );
+            let near =
+                mix(mix(grad(0, x, y, z), grad(1, x1, y, z), ux), mix(grad(2, x, y1, z), grad(3, x1, y1, z), ux), uy);
             let far = mix(
-                mix(grad(aa1, x, y, z1), grad(ba1, x1, y, z1), ux),
-                mix(grad(ab1, x, y1, z1), grad(bb1, x1, y1, z1), ux),
+                mix(grad(4, x, y, z1), grad(5, x1, y, z1), ux),
+                mix(grad(6, x, y1, z1), grad(7, x1, y1, z1), ux),
                 uy,
             );
             _mm256_storeu_ps(out.as_mut_ptr().add(base), mix(near, far, uz));
@@ -301,13 +412,13 @@ fn perlin3_batch_portable(
     qz: &[f32; LANES],
     out: &mut [f32; LANES],
 ) {
-    let perm = &t.perm;
     let [gx, gy, gz] = &t.grad;
     // floor is exact: the vector rounding instruction gives libm's floorf's value.
     let floor = |q: &[f32; LANES]| -> [f32; LANES] { std::array::from_fn(|l| q[l].floor()) };
     let (fx, fy, fz) = (floor(qx), floor(qy), floor(qz));
-    let cell = |f: &[f32; LANES]| -> [i32; LANES] { std::array::from_fn(|l| float_to_int(f[l]) & 255) };
-    let (bx, by, bz) = (cell(&fx), cell(&fy), cell(&fz));
+    let cell = |f: &[f32; LANES]| -> [u8; LANES] { std::array::from_fn(|l| (float_to_int(f[l]) & 255) as u8) };
+    let mut hashes = [[0u8; LANES]; 8];
+    perlin3_hashes(&t.perm, &[cell(&fx), cell(&fy), cell(&fz)], &mut hashes);
     let frac = |q: &[f32; LANES], f: &[f32; LANES]| -> [f32; LANES] { std::array::from_fn(|l| q[l] - f[l]) };
     let (x, y, z) = (frac(qx, &fx), frac(qy, &fy), frac(qz, &fz));
     let fade = |v: &[f32; LANES]| -> [f32; LANES] {
@@ -317,19 +428,10 @@ fn perlin3_batch_portable(
         })
     };
     let (ux, uy, uz) = (fade(&x), fade(&y), fade(&z));
-    let look = |i: &[i32; LANES], add: i32, plus: &[i32; LANES]| -> [i32; LANES] {
-        std::array::from_fn(|l| perm[(i[l].wrapping_add(add) & 511) as usize].wrapping_add(plus[l]))
-    };
-    let a = look(&bx, 0, &by);
-    let b = look(&bx, 1, &by);
-    let aa = look(&a, 0, &bz);
-    let ab = look(&a, 1, &bz);
-    let ba = look(&b, 0, &bz);
-    let bb = look(&b, 1, &bz);
-    let grad = |h: &[i32; LANES], add: i32, dx: f32, dy: f32, dz: f32| -> [f32; LANES] {
+    let grad = |k: usize, dx: f32, dy: f32, dz: f32| -> [f32; LANES] {
         std::array::from_fn(|l| {
-            let k = (perm[(h[l].wrapping_add(add) & 511) as usize] & 15) as usize;
-            gx[k] * (x[l] - dx) + gy[k] * (y[l] - dy) + gz[k] * (z[l] - dz)
+            let h = (hashes[k][l] & 15) as usize;
+            gx[h] * (x[l] - dx) + gy[h] * (y[l] - dy) + gz[h] * (z[l] - dz)
         })
     };
     let mix = |a: &[f32; LANES], b: &[f32; LANES], u: &[f32; LANES]| -> [f32; LANES] {
@@ -337,13 +439,13 @@ fn perlin3_batch_portable(
     };
     // `x - 0.0` is `x` (also for -0.0 and NaN), so each corner's offsets are written alike.
     let near = mix(
-        &mix(&grad(&aa, 0, 0.0, 0.0, 0.0), &grad(&ba, 0, 1.0, 0.0, 0.0), &ux),
-        &mix(&grad(&ab, 0, 0.0, 1.0, 0.0), &grad(&bb, 0, 1.0, 1.0, 0.0), &ux),
+        &mix(&grad(0, 0.0, 0.0, 0.0), &grad(1, 1.0, 0.0, 0.0), &ux),
+        &mix(&grad(2, 0.0, 1.0, 0.0), &grad(3, 1.0, 1.0, 0.0), &ux),
         &uy,
     );
     let far = mix(
-        &mix(&grad(&aa, 1, 0.0, 0.0, 1.0), &grad(&ba, 1, 1.0, 0.0, 1.0), &ux),
-        &mix(&grad(&ab, 1, 0.0, 1.0, 1.0), &grad(&bb, 1, 1.0, 1.0, 1.0), &ux),
+        &mix(&grad(4, 0.0, 0.0, 1.0), &grad(5, 1.0, 0.0, 1.0), &ux),
+        &mix(&grad(6, 0.0, 1.0, 1.0), &grad(7, 1.0, 1.0, 1.0), &ux),
         &uy,
     );
     *out = mix(&near, &far, &uz);
@@ -592,6 +694,49 @@ mod avx2 {
                 _mm256_add_ps(_mm256_mul_ps(pick(gx), x), _mm256_mul_ps(pick(gy), y)),
                 _mm256_mul_ps(pick(gz), z),
             )
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The vector hash (where the CPU has AVX-512 VBMI) equals the per-lane one on every cell, and both
+    /// equal the Patina source's arithmetic on the 512-entry table.
+    #[test]
+    fn perlin_hashes_agree_with_the_doubled_table() {
+        let perm: [u8; 256] = std::array::from_fn(|i| (i as u8).wrapping_mul(167).wrapping_add(13));
+        let doubled: Vec<i32> = (0..512).map(|i| i32::from(perm[i % 256])).collect();
+        let mut state = 0x2545_f491u32;
+        for round in 0..4096 {
+            let cells: [[u8; LANES]; 3] = std::array::from_fn(|c| {
+                std::array::from_fn(|l| {
+                    state ^= state << 13;
+                    state ^= state >> 17;
+                    state ^= state << 5;
+                    // Every cell of the first rounds' lanes, then random ones.
+                    if round < 4 && c == 0 {
+                        (round * LANES + l) as u8
+                    } else {
+                        (state >> 7) as u8
+                    }
+                })
+            });
+            let (mut vector, mut portable) = ([[0u8; LANES]; 8], [[0u8; LANES]; 8]);
+            perlin3_hashes(&perm, &cells, &mut vector);
+            perlin3_hashes_portable(&perm, &cells, &mut portable);
+            assert_eq!(vector, portable);
+            for l in 0..LANES {
+                let [x, y, z] = cells.map(|c| i32::from(c[l]));
+                let p = |k: i32| doubled[k as usize];
+                let (a, b) = (p(x) + y, p(x + 1) + y);
+                let corners = [p(a) + z, p(b) + z, p(a + 1) + z, p(b + 1) + z];
+                for (k, c) in corners.into_iter().enumerate() {
+                    assert_eq!(i32::from(portable[k][l]), p(c));
+                    assert_eq!(i32::from(portable[k + 4][l]), p(c + 1));
+                }
+            }
         }
     }
 }
