@@ -198,3 +198,42 @@ fn texture_taps_give_their_functions_bits_over_random_inputs() {
         }
     }
 }
+
+/// The kernel's path for batches that share their modes (literal filter, mip
+/// and wrap modes, as most programs write them), over random coordinates and
+/// levels of detail: every mode but `BORDER` (which takes the per-lane path), each filter, each mip mode.
+#[test]
+fn texture_taps_with_literal_modes_give_their_functions_bits() {
+    let _guard = SWITCH.lock().unwrap_or_else(|e| e.into_inner());
+    let count: usize = std::env::var("PATINA_NATIVE_POINTS").ok().and_then(|v| v.parse().ok()).unwrap_or(1 << 17);
+    let textures = [(37, 23), (64, 32)].map(|(w, h)| test_texture(w, h));
+    for filter in 0..2 {
+        for mip in 0..3 {
+            for (wrap, wrap_v) in [(0, -1), (1, 2), (2, 4), (4, 0), (5, 1), (0, 3)] {
+                // Levels of detail: most batches read one level, some two; coordinates near the image and far out.
+                let src = format!(
+                    "use tex::*;\nvolume k(t: texture2d) -> vec4 {{ \
+                     sample_level(t, position.xy * select(1.0, 0.01, position.z > 0.0), select(0.0, fract(position.z) * 4.0, position.y > 0.0), \
+                     filter = {filter}, mip = {mip}, wrap = {wrap}, wrap_v = {wrap_v}) }}"
+                );
+                let program = Program::compile("k.ptn", &src).unwrap();
+                for tex in &textures {
+                    let points = random_points(count / 64, 0x2f1c_9a77 ^ (filter * 31 + mip * 7 + wrap) as u64);
+                    let r = Request { textures: vec![(0, tex.clone())], ..program.request("k", 1, 1).unwrap() };
+                    set_native(true);
+                    let on = program.eval_points(&r, &points).unwrap();
+                    set_native(false);
+                    let off = program.eval_points(&r, &points).unwrap();
+                    set_native(true);
+                    for (k, (a, b)) in on.iter().zip(&off).enumerate() {
+                        assert!(
+                            a.iter().zip(b).all(|(p, q)| same(*p, *q)),
+                            "filter {filter}, mip {mip}, wrap ({wrap}, {wrap_v}) at {:?}: native {a:?} vs interpreted {b:?}",
+                            points[k]
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

@@ -148,6 +148,133 @@ impl Tap<'_> {
     }
 }
 
+/// `tex::BORDER`, the one wrap mode that reads the border colour.
+const BORDER: i32 = 3;
+
+/// [`sample_level_lanes`] for a batch whose lanes share a texture (bound),
+/// filter, mip mode and wrap modes, neither of which is `BORDER`: every
+/// wrapped index is then inside the level, so no tap reads the border.
+#[inline(always)]
+fn uniform_batch(tex: &Texture, filter: i32, mip: i32, modes: (i32, i32), uv: &[u32], lod: &[u32], out: &mut [u32]) {
+    let n = tex.levels.len().min(32);
+    let mut views = [LevelView { texels: &[], width: 0, height: 0 }; 32];
+    for (v, l) in views.iter_mut().zip(&tex.levels) {
+        *v = LevelView { texels: &l.texels, width: l.width as i32, height: l.height as i32 };
+    }
+    let views = &views[..n];
+    let top = (tex.levels.len() as i32).wrapping_sub(1) as f32;
+    if filter == 1 && one_level(views, mip, uv, lod, top, modes, out) {
+        return;
+    }
+    for l in 0..LANES {
+        let p = (f32::from_bits(uv[l]), f32::from_bits(uv[LANES + l]));
+        let level = clamp_f(f32::from_bits(lod[l]), 0.0, top);
+        let c = match mip {
+            0 => bilinear_in(views, filter, modes, p, 0),
+            1 => bilinear_in(views, filter, modes, p, float_to_int((level + 0.5).floor())),
+            _ => {
+                let l0 = level.floor();
+                let frac = level - l0;
+                let c = bilinear_in(views, filter, modes, p, float_to_int(l0));
+                if frac > 0.0 {
+                    let d = bilinear_in(views, filter, modes, p, float_to_int(l0).wrapping_add(1));
+                    std::array::from_fn(|k| mix(c[k], d[k], frac))
+                } else {
+                    c
+                }
+            }
+        };
+        for (k, v) in c.iter().enumerate() {
+            out[k * LANES + l] = v.to_bits();
+        }
+    }
+}
+
+/// [`uniform_batch`] for bilinear batches whose lanes all read one level and
+/// no second (the usual magnification and level-0 case): the coordinates of
+/// every lane are computed in loops over the lanes, which compile to vector
+/// code, then each lane reads its four texels. Returns `false` (having
+/// written nothing) when the lanes need more than one level.
+#[inline(always)]
+fn one_level(
+    views: &[LevelView<'_>],
+    mip: i32,
+    uv: &[u32],
+    lod: &[u32],
+    top: f32,
+    modes: (i32, i32),
+    out: &mut [u32],
+) -> bool {
+    let level = |l: usize| -> Option<i32> {
+        let level = clamp_f(f32::from_bits(lod[l]), 0.0, top);
+        match mip {
+            0 => Some(0),
+            1 => Some(float_to_int((level + 0.5).floor())),
+            _ => {
+                let l0 = level.floor();
+                (level - l0 <= 0.0 || (level - l0).is_nan()).then(|| float_to_int(l0))
+            }
+        }
+    };
+    let Some(first) = level(0) else { return false };
+    let mut one = true;
+    for l in 1..LANES {
+        one &= level(l) == Some(first);
+    }
+    if !one {
+        return false;
+    }
+    let view = views[first.clamp(0, views.len() as i32 - 1) as usize];
+    let (w, h) = (view.width, view.height);
+    let (sx, sy) = (w as f32, h as f32);
+    let (mut ix, mut iy, mut fx, mut fy) = ([0i32; LANES], [0i32; LANES], [0f32; LANES], [0f32; LANES]);
+    for l in 0..LANES {
+        let stx = f32::from_bits(uv[l]) * sx - 0.5;
+        let bx = stx.floor();
+        ix[l] = float_to_int(bx);
+        fx[l] = stx - bx;
+    }
+    for l in 0..LANES {
+        let sty = f32::from_bits(uv[LANES + l]) * sy - 0.5;
+        let by = sty.floor();
+        iy[l] = float_to_int(by);
+        fy[l] = sty - by;
+    }
+    for l in 0..LANES {
+        let (x0, x1) = (wrap_index(ix[l], w, modes.0), wrap_index(ix[l].wrapping_add(1), w, modes.0));
+        let (y0, y1) = (wrap_index(iy[l], h, modes.1), wrap_index(iy[l].wrapping_add(1), h, modes.1));
+        let (a, b, d, e) = (view.fetch(x0, y0), view.fetch(x1, y0), view.fetch(x0, y1), view.fetch(x1, y1));
+        for k in 0..4 {
+            out[k * LANES + l] = mix(mix(a[k], b[k], fx[l]), mix(d[k], e[k], fx[l]), fy[l]).to_bits();
+        }
+    }
+    true
+}
+
+/// `tex::filtered` on one level (clamped into `views`) for [`uniform_batch`]: nearest (`filter` 0) or bilinear.
+#[inline(always)]
+fn bilinear_in(views: &[LevelView<'_>], filter: i32, modes: (i32, i32), (u, v): (f32, f32), level: i32) -> [f32; 4] {
+    let l = views[level.clamp(0, views.len() as i32 - 1) as usize];
+    let (w, h) = (l.width, l.height);
+    let (sx, sy) = (w as f32, h as f32);
+    if filter == 0 {
+        let (px, py) = (float_to_int((u * sx).floor()), float_to_int((v * sy).floor()));
+        return l.fetch(wrap_index(px, w, modes.0), wrap_index(py, h, modes.1));
+    }
+    let (stx, sty) = (u * sx - 0.5, v * sy - 0.5);
+    let (bx, by) = (stx.floor(), sty.floor());
+    let (ix, iy) = (float_to_int(bx), float_to_int(by));
+    let (fx, fy) = (stx - bx, sty - by);
+    let (x0, x1) = (wrap_index(ix, w, modes.0), wrap_index(ix.wrapping_add(1), w, modes.0));
+    let (y0, y1) = (wrap_index(iy, h, modes.1), wrap_index(iy.wrapping_add(1), h, modes.1));
+    let (a, b, d, e) = (l.fetch(x0, y0), l.fetch(x1, y0), l.fetch(x0, y1), l.fetch(x1, y1));
+    let mut c = [0.0; 4];
+    for k in 0..4 {
+        c[k] = mix(mix(a[k], b[k], fx), mix(d[k], e[k], fx), fy);
+    }
+    c
+}
+
 /// The interpreter's `mix`.
 fn mix(x: f32, y: f32, t: f32) -> f32 {
     x * (1.0 - t) + y * t
@@ -185,6 +312,22 @@ fn sample_level_avx2(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [
 #[inline(always)]
 fn sample_level_lanes(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
     let [t, uv, lod, filter, mip, wrap, wrap_v, border] = args else { return };
+    // Texture, filter, mip and wrap modes are usually the same in every lane (literals, parameters).
+    let mut same = true;
+    for a in [t, filter, mip, wrap, wrap_v] {
+        for &x in &a[..LANES] {
+            same &= x == a[0];
+        }
+    }
+    if same {
+        let tex = textures.get(t[0] as usize).copied().flatten();
+        let (wrap, wrap_v) = (wrap[0] as i32, wrap_v[0] as i32);
+        let modes = (wrap, if wrap_v < 0 { wrap } else { wrap_v });
+        if let (Some(tex), false) = (tex, modes.0 == BORDER || modes.1 == BORDER) {
+            uniform_batch(tex, filter[0] as i32, mip[0] as i32, modes, uv, lod, out);
+            return;
+        }
+    }
     let float = |a: &[u32], w: usize, l: usize| f32::from_bits(a[w * LANES + l]);
     for l in 0..LANES {
         let tex = textures.get(t[l] as usize).copied().flatten();
