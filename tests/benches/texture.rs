@@ -1,7 +1,7 @@
 //! Image texturing on the CPU interpreter, beside simple references in the
 //! same run: bilinear, trilinear and 16x anisotropic sampling of a 1024 x 1024
-//! texture over a 1024 x 1024 image (against a hand-written Rust bilinear loop
-//! over the same texels), and building the mip chain and the summed-area
+//! texture over a 1024 x 1024 image (against hand-written Rust bilinear and
+//! trilinear loops over the same texels, which sum the samples and write no image), and building the mip chain and the summed-area
 //! table of a 4096 x 4096 image (against the `image` crate's resize to half
 //! size, one level, with its triangle filter). Prints medians of interleaved
 //! rounds and the ratios.
@@ -63,6 +63,50 @@ fn hand_bilinear(t: &Texture) -> f32 {
     sum
 }
 
+/// Repeat-wrapped bilinear sampling of one level, written directly in Rust.
+fn bilinear_level(l: &patina_runtime::Level, u: f32, v: f32) -> f32 {
+    let (w, h) = (l.width as i32, l.height as i32);
+    let (sx, sy) = (u * w as f32 - 0.5, v * h as f32 - 0.5);
+    let (fx, fy) = (sx - sx.floor(), sy - sy.floor());
+    let (x0, y0) = (sx.floor() as i32, sy.floor() as i32);
+    let at = |x: i32, y: i32| l.texels[(y.rem_euclid(h) * w + x.rem_euclid(w)) as usize][0];
+    let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+    let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// Trilinear sampling of the receding plane of `trilinear` written directly in
+/// Rust: the level of detail from the differences to the next pixel across
+/// and down, then two bilinear levels blended.
+fn hand_trilinear(t: &Texture) -> f32 {
+    let size = t.levels[0].width as f32;
+    let top = (t.levels.len() - 1) as f32;
+    let plane = |x: f32, y: f32| {
+        let (u, v) = (x / N as f32, y / N as f32);
+        let z = 1.0 / (v + 0.02).max(0.02);
+        ((u - 0.5) * z, z)
+    };
+    let mut sum = 0.0;
+    for y in 0..N {
+        for x in 0..N {
+            let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+            let p = plane(px, py);
+            let (a, b) = (plane(px + 1.0, py), plane(px, py + 1.0));
+            let len = |q: (f32, f32)| ((q.0 - p.0) * size).hypot((q.1 - p.1) * size);
+            let lod = len(a).max(len(b)).max(1e-5).log2().clamp(0.0, top);
+            let l0 = lod.floor();
+            let c0 = bilinear_level(&t.levels[l0 as usize], p.0, p.1);
+            let c = if lod > l0 {
+                c0 + (bilinear_level(&t.levels[l0 as usize + 1], p.0, p.1) - c0) * (lod - l0)
+            } else {
+                c0
+            };
+            sum += c;
+        }
+    }
+    sum
+}
+
 fn main() {
     let tex = Arc::new(Texture::from_texels(N, N, texels(N), ColorSpace::Linear).unwrap());
     let bilinear = checked("use tex::*;\ntexture b(t: texture2d) -> float { sample_level(t, uv * 1.7, 0.0).r }");
@@ -73,15 +117,20 @@ fn main() {
         checked(&format!("use tex::*;\ntexture b(t: texture2d) -> float {{ {plane} sample(t, p, aniso = 16).r }}"));
     let m = medians(
         5,
-        &mut [&mut || ours(&bilinear, &tex), &mut || hand_bilinear(&tex), &mut || ours(&trilinear, &tex), &mut || {
-            ours(&aniso, &tex)
-        }],
+        &mut [
+            &mut || ours(&bilinear, &tex),
+            &mut || hand_bilinear(&tex),
+            &mut || ours(&trilinear, &tex),
+            &mut || ours(&aniso, &tex),
+            &mut || hand_trilinear(&tex),
+        ],
     );
     let ms = |s: f64| f64::from(N * N) / s / 1e6;
     println!("\nsampling a 1024x1024 texture over a 1024x1024 image, 1 thread (Msamples/s, medians of 5):");
     println!("  patina bilinear:            {:7.2}", ms(m[0]));
     println!("  hand-written Rust bilinear: {:7.2}   patina at {:.0}%", ms(m[1]), m[1] / m[0] * 100.0);
     println!("  patina trilinear:           {:7.2}", ms(m[2]));
+    println!("  hand-written Rust trilinear:{:7.2}   patina at {:.0}%", ms(m[4]), m[4] / m[2] * 100.0);
     println!("  patina 16x anisotropic:     {:7.2}   ({:.1}x the trilinear time)", ms(m[3]), m[3] / m[2]);
 
     const BIG: u32 = 4096;
