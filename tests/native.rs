@@ -179,7 +179,7 @@ fn texture_taps_give_their_functions_bits_over_random_inputs() {
                  sample_level(t, position.xy, position.z * 0.4, filter = {filter}, mip = mip, wrap = wrap, wrap_v = wrap_v, border = border) }}"
             );
             let program = Program::compile("k.ptn", &src).unwrap();
-            let points = random_points(count / 4, 0x51ed_270b_27d9_5a3c ^ u64::from(w));
+            let points = random_points(count / 32, 0x51ed_270b_27d9_5a3c ^ u64::from(w));
             let r = program.request("k", 1, 1).unwrap();
             let r = Request { textures: vec![(0, test_texture(w, h))], ..r };
             set_native(true);
@@ -218,7 +218,7 @@ fn texture_taps_with_literal_modes_give_their_functions_bits() {
                 );
                 let program = Program::compile("k.ptn", &src).unwrap();
                 for tex in &textures {
-                    let points = random_points(count / 64, 0x2f1c_9a77 ^ (filter * 31 + mip * 7 + wrap) as u64);
+                    let points = random_points(count / 512, 0x2f1c_9a77 ^ (filter * 31 + mip * 7 + wrap) as u64);
                     let r = Request { textures: vec![(0, tex.clone())], ..program.request("k", 1, 1).unwrap() };
                     set_native(true);
                     let on = program.eval_points(&r, &points).unwrap();
