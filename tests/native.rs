@@ -3,12 +3,14 @@
 //! and example, and for each kernel's function over random inputs (a NaN
 //! equals any NaN: payloads are unspecified).
 //!
-//! The switch is global, so the tests here take a lock; they live in a test
+//! Random inputs run the kernels twice: on the vector code the CPU has and on
+//! the portable code (`set_simd(false)`, as a CPU without AVX2 runs them).
+//! The switches are global, so the tests here take a lock; they live in a test
 //! binary of their own so that no other test sees it flipped.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_runtime::{set_native, Backend, Program, Request, Runtime, SceneOptions};
+use patina_runtime::{set_native, set_simd, Backend, Program, Request, Runtime, SceneOptions};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::sync::Mutex;
 
@@ -99,6 +101,31 @@ fn random_points(n: usize, seed: u64) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// Evaluates `program` at `points` with the native kernels off, on, and on
+/// with the portable code (`set_simd(false)`, as on a CPU without AVX2; the
+/// first quarter of the points), and asserts that every component has the same bits.
+fn assert_native_bits(what: &str, program: &Program, request: &Request, points: &[[f32; 3]]) {
+    set_native(false);
+    let off = program.eval_points(request, points).unwrap();
+    set_native(true);
+    let on = program.eval_points(request, points).unwrap();
+    set_simd(false);
+    let portable = program.eval_points(request, &points[..points.len() / 4]);
+    set_simd(true);
+    for (path, native) in [("native", on), ("native portable", portable.unwrap())] {
+        for (k, (a, b)) in native.iter().zip(&off).enumerate() {
+            assert!(
+                a.iter().zip(b).all(|(p, q)| same(*p, *q)),
+                "{what} at {:?} ({:08x?}): {path} {a:?} ({:08x?}) vs interpreted {b:?} ({:08x?})",
+                points[k],
+                points[k].map(f32::to_bits),
+                a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                b.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            );
+        }
+    }
+}
+
 #[test]
 fn each_kernel_gives_its_functions_bits_over_random_inputs() {
     let _guard = SWITCH.lock().unwrap_or_else(|e| e.into_inner());
@@ -123,24 +150,7 @@ fn each_kernel_gives_its_functions_bits_over_random_inputs() {
         let program =
             Program::compile("k.ptn", &format!("use noise;\nuse cellular;\nvolume k() -> float {{ {body} }}")).unwrap();
         let points = random_points(count, 0x9e37_79b9_7f4a_7c15 ^ name.len() as u64);
-        let r = program.request("k", 1, 1).unwrap();
-        set_native(true);
-        let on = program.eval_points(&r, &points).unwrap();
-        set_native(false);
-        let off = program.eval_points(&r, &points).unwrap();
-        set_native(true);
-        for (k, (a, b)) in on.iter().zip(&off).enumerate() {
-            assert!(
-                same(a[0], b[0]),
-                "{name} at {:?} ({:08x?}): native {} ({:08x}) vs interpreted {} ({:08x})",
-                points[k],
-                points[k].map(f32::to_bits),
-                a[0],
-                a[0].to_bits(),
-                b[0],
-                b[0].to_bits()
-            );
-        }
+        assert_native_bits(name, &program, &program.request("k", 1, 1).unwrap(), &points);
     }
 }
 
@@ -182,19 +192,7 @@ fn texture_taps_give_their_functions_bits_over_random_inputs() {
             let points = random_points(count / 32, 0x51ed_270b_27d9_5a3c ^ u64::from(w));
             let r = program.request("k", 1, 1).unwrap();
             let r = Request { textures: vec![(0, test_texture(w, h))], ..r };
-            set_native(true);
-            let on = program.eval_points(&r, &points).unwrap();
-            set_native(false);
-            let off = program.eval_points(&r, &points).unwrap();
-            set_native(true);
-            for (k, (a, b)) in on.iter().zip(&off).enumerate() {
-                assert!(
-                    a.iter().zip(b).all(|(p, q)| same(*p, *q)),
-                    "{name} on {w}x{h} at {:?} ({:08x?}): native {a:?} vs interpreted {b:?}",
-                    points[k],
-                    points[k].map(f32::to_bits),
-                );
-            }
+            assert_native_bits(&format!("{name} on {w}x{h}"), &program, &r, &points);
         }
     }
 }
@@ -220,18 +218,8 @@ fn texture_taps_with_literal_modes_give_their_functions_bits() {
                 for tex in &textures {
                     let points = random_points(count / 512, 0x2f1c_9a77 ^ (filter * 31 + mip * 7 + wrap) as u64);
                     let r = Request { textures: vec![(0, tex.clone())], ..program.request("k", 1, 1).unwrap() };
-                    set_native(true);
-                    let on = program.eval_points(&r, &points).unwrap();
-                    set_native(false);
-                    let off = program.eval_points(&r, &points).unwrap();
-                    set_native(true);
-                    for (k, (a, b)) in on.iter().zip(&off).enumerate() {
-                        assert!(
-                            a.iter().zip(b).all(|(p, q)| same(*p, *q)),
-                            "filter {filter}, mip {mip}, wrap ({wrap}, {wrap_v}) at {:?}: native {a:?} vs interpreted {b:?}",
-                            points[k]
-                        );
-                    }
+                    let what = format!("filter {filter}, mip {mip}, wrap ({wrap}, {wrap_v})");
+                    assert_native_bits(&what, &program, &r, &points);
                 }
             }
         }

@@ -10,7 +10,7 @@
 use crate::error::Error;
 use crate::interp::bounds::{self, Why};
 use crate::interp::{self, Inputs, Program, LANES};
-use crate::render::{bound_textures, check_size, fill_batch, lane_pixel, Image, Request};
+use crate::render::{bound_textures, check_size, lane_pixel, Centres, Image, Request};
 use patina_compiler::ast::EntryKind;
 use patina_compiler::span::{FileId, Span};
 use patina_compiler::tir::{BuiltinInput, Module};
@@ -212,11 +212,12 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
             strips.push((z, 2 * s as u32, rows, brows, frows));
         }
     }
+    let centres = Centres::new((w, h, d), ep.kind == EntryKind::Volume);
     let result: Result<(), interp::EvalError> = strips.into_par_iter().try_for_each(|(z, y0, row, brow, frow)| {
-        let mut inputs = Inputs { time: r.time, ..Inputs::default() };
+        let mut inputs = centres.strip(r.time, z);
         let mut ws = interp::Workspace::default();
         for x0 in (0..w).step_by(LANES / 2) {
-            fill_batch(&mut inputs, (x0, y0, z), (w, h, d), ep.kind == EntryKind::Volume);
+            centres.fill(&mut inputs, x0, y0);
             let ib = input_bounds(&inputs, [w, h, d], profile);
             let out = interp::eval_batch_bounded(
                 &program,

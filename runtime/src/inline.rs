@@ -411,11 +411,11 @@ pub fn live_functions(module: &Module) -> Vec<bool> {
 /// with calls to straight-line functions inlined, except calls to the
 /// functions `keep` names (which run as native kernels). The others are left
 /// as empty functions of the same name and type.
-pub fn inline_module(module: &Module, keep: &dyn Fn(&Function) -> bool) -> Inlined {
+pub fn inline_module(module: &Module, keep: &dyn Fn(FunctionId) -> bool) -> Inlined {
     let n = module.functions.len();
     let live = live_functions(module);
     let inline: Vec<bool> =
-        module.functions.iter().map(|(id, f)| live[id.index()] && straight_line(f) && !keep(f)).collect();
+        module.functions.iter().map(|(id, f)| live[id.index()] && straight_line(f) && !keep(id)).collect();
     // Callees before callers: the call graph has no cycles.
     let mut order = Vec::new();
     let mut state = vec![0u8; n];

@@ -77,7 +77,8 @@ pub fn set_simd(enabled: bool) {
 
 /// Turns the interpreter's native kernels on or off for programs prepared
 /// from now on (on by default): with them, calls to the standard library's
-/// hot functions (3D perlin, simplex, fbm and Euclidean worley) run as Rust loops that give the
+/// hot functions (3D perlin, simplex, fbm and Euclidean worley, and `tex::sample_level`'s
+/// nearest and bilinear taps on a `texture2d`) run as Rust loops that give the
 /// interpreted function's bits. Tests and benchmarks compare the two.
 pub fn set_native(enabled: bool) {
     interp::set_native(enabled);

@@ -105,23 +105,30 @@ pub enum FileFormat {
 }
 
 impl Image {
-    /// The pixels laid out for a file: a volume's slices in a grid, left to
-    /// right and top to bottom, about as many columns as rows. Returns the
-    /// grid's width and height and the values, 4 per pixel.
-    fn grid(&self, encode: impl Fn(f32, bool) -> f32 + Sync) -> (u32, u32, Vec<f32>) {
-        self.grid_channels(4, encode)
+    /// A channel as an 8- or 16-bit file stores it before scaling: sRGB-encoded
+    /// for a colour output's colour channels, clamped to 0..1 otherwise.
+    fn display(&self, v: f32, alpha: bool) -> f32 {
+        if self.is_color && !alpha {
+            patina_compiler::color::linear_to_srgb(v)
+        } else {
+            v.clamp(0.0, 1.0)
+        }
     }
 
-    /// [`Image::grid`] with the first `n` channels of each pixel (1 for a grey file).
-    fn grid_channels(&self, n: usize, encode: impl Fn(f32, bool) -> f32 + Sync) -> (u32, u32, Vec<f32>) {
-        self.grid_of(n, |p, out: &mut [f32]| {
+    /// The first `n` channels of each pixel (1 for a grey file) quantized for
+    /// a file: [`Image::display`], scaled to `top` (255 or 65535), rounded, then
+    /// `cast`, laid out as [`Image::grid_of`] lays them out.
+    fn quantized<T: Copy + Default + Send>(&self, n: usize, top: f32, cast: fn(f32) -> T) -> (u32, u32, Vec<T>) {
+        self.grid_of(n, |p, out: &mut [T]| {
             for (k, v) in out.iter_mut().enumerate() {
-                *v = encode(p[k], k == 3);
+                *v = cast(round_quantized(self.display(p[k], k == 3) * top));
             }
         })
     }
 
-    /// The grid of [`Image::grid`], `n` values of type `T` per pixel written by `encode`.
+    /// The pixels laid out for a file, `n` values of type `T` per pixel written
+    /// by `encode`: a volume's slices in a grid, left to right and top to
+    /// bottom, about as many columns as rows. Returns the grid's width and height and the values.
     fn grid_of<T: Copy + Default + Send>(
         &self,
         n: usize,
@@ -207,16 +214,7 @@ impl Image {
     /// The image as an 8-bit RGBA PNG file, encoded as [`FileFormat::Png`]
     /// writes it (sRGB for colour outputs, clamped values otherwise).
     pub fn png_bytes(&self) -> Result<Vec<u8>, Error> {
-        let srgb = self.is_color;
-        let display = |v: f32, alpha: bool| {
-            if srgb && !alpha {
-                patina_compiler::color::linear_to_srgb(v)
-            } else {
-                v.clamp(0.0, 1.0)
-            }
-        };
-        let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 255.0));
-        let bytes = v.iter().map(|x| *x as u8).collect();
+        let (w, h, bytes) = self.quantized(4, 255.0, |x| x as u8);
         let img = image::RgbaImage::from_raw(w, h, bytes).ok_or_else(|| Error::Image("image size overflow".into()))?;
         let mut out = std::io::Cursor::new(Vec::new());
         img.write_to(&mut out, image::ImageFormat::Png)
@@ -235,54 +233,34 @@ impl Image {
     }
 
     fn write_file(&self, path: &std::path::Path, format: FileFormat) -> Result<(), String> {
-        let srgb = self.is_color;
-        let display = |v: f32, alpha: bool| {
-            if srgb && !alpha {
-                patina_compiler::color::linear_to_srgb(v)
-            } else {
-                v.clamp(0.0, 1.0)
-            }
-        };
+        let grey = self.components == 1;
         let result = match format {
-            FileFormat::Png if self.components == 1 && !srgb => {
-                // Data: one clamp, scale and rounding per pixel, in a loop the compiler vectorises.
-                let (w, h, bytes) = self.grid_of(1, |p, out: &mut [u8]| {
-                    out[0] = round_quantized(p[0].clamp(0.0, 1.0) * 255.0) as u8;
-                });
+            FileFormat::Png if grey => {
+                let (w, h, bytes) = self.quantized(1, 255.0, |x| x as u8);
                 image::GrayImage::from_raw(w, h, bytes)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
-            FileFormat::Png if self.components == 1 => {
-                let (w, h, v) = self.grid_channels(1, |x, a| round_quantized(display(x, a) * 255.0));
-                let bytes = v.iter().map(|x| *x as u8).collect();
-                image::GrayImage::from_raw(w, h, bytes)
-                    .ok_or("image size overflow")?
-                    .save_with_format(path, image::ImageFormat::Png)
-            }
-            FileFormat::Png16 if self.components == 1 => {
-                let (w, h, v) = self.grid_channels(1, |x, a| round_quantized(display(x, a) * 65535.0));
-                let words = v.iter().map(|x| *x as u16).collect();
+            FileFormat::Png16 if grey => {
+                let (w, h, words) = self.quantized(1, 65535.0, |x| x as u16);
                 image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, words)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Png => {
-                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 255.0));
-                let bytes = v.iter().map(|x| *x as u8).collect();
+                let (w, h, bytes) = self.quantized(4, 255.0, |x| x as u8);
                 image::RgbaImage::from_raw(w, h, bytes)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Png16 => {
-                let (w, h, v) = self.grid(|x, a| round_quantized(display(x, a) * 65535.0));
-                let words = v.iter().map(|x| *x as u16).collect();
+                let (w, h, words) = self.quantized(4, 65535.0, |x| x as u16);
                 image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_raw(w, h, words)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::Png)
             }
             FileFormat::Exr => {
-                let (w, h, v) = self.grid(|x, _| x);
+                let (w, h, v) = self.grid_of(4, |p, out: &mut [f32]| out.copy_from_slice(p));
                 image::Rgba32FImage::from_raw(w, h, v)
                     .ok_or("image size overflow")?
                     .save_with_format(path, image::ImageFormat::OpenExr)
@@ -363,42 +341,38 @@ pub(crate) fn lane_pixel(x0: u32, y0: u32, lane: usize) -> (u32, u32) {
     (x0 + 2 * q as u32 + (i as u32 & 1), y0 + (i as u32 >> 1))
 }
 
-/// Sets the built-in inputs of the batch at `(x0, y0)` of slice `z` of a `w x h x d`
-/// render: `uv` and `position` at pixel centres (`position.z` the slice's centre for a volume).
-pub(crate) fn fill_batch(inputs: &mut Inputs, (x0, y0, z): (u32, u32, u32), (w, h, d): (u32, u32, u32), volume: bool) {
-    for lane in 0..LANES {
-        let (px, py) = lane_pixel(x0, y0, lane);
-        let u = (px as f32 + 0.5) / w as f32;
-        let v = (py as f32 + 0.5) / h as f32;
-        let wz = if volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
-        inputs.uv[0][lane] = u;
-        inputs.uv[1][lane] = v;
-        inputs.position[0][lane] = u;
-        inputs.position[1][lane] = v;
-        inputs.position[2][lane] = wz;
-        inputs.normal[2][lane] = 1.0;
-    }
-}
-
-/// The pixel centres of a `w x h` render's columns and rows, `(i + 0.5) / n`
-/// as [`fill_batch`] computes them, one batch's width and a row past the image
-/// (quads at the right and bottom edges reach beyond it).
-struct Centres {
+/// The built-in inputs of a `w x h x d` render's batches: `uv` and `position`
+/// at pixel centres `(i + 0.5) / n`, `position.z` the slice's centre for a
+/// volume (0 otherwise), computed once per column and row, one batch's width
+/// and a row past the image (quads at the right and bottom edges reach beyond it).
+pub(crate) struct Centres {
     columns: Vec<f32>,
     rows: Vec<f32>,
+    depth: u32,
+    volume: bool,
 }
 
 impl Centres {
-    fn new(w: u32, h: u32) -> Centres {
+    pub(crate) fn new((w, h, d): (u32, u32, u32), volume: bool) -> Centres {
         let centre = |n: u32, i: u32| (i as f32 + 0.5) / n as f32;
         Centres {
             columns: (0..w + LANES as u32 / 2).map(|x| centre(w, x)).collect(),
             rows: (0..h + 1).map(|y| centre(h, y)).collect(),
+            depth: d,
+            volume,
         }
     }
 
-    /// [`fill_batch`]'s `uv` and `position.xy` for the batch at `(x0, y0)`.
-    fn fill(&self, inputs: &mut Inputs, x0: u32, y0: u32) {
+    /// The inputs of a strip of slice `z` at `time`, before [`Centres::fill`] places a batch.
+    pub(crate) fn strip(&self, time: f32, z: u32) -> Inputs {
+        let mut inputs = Inputs { time, ..Inputs::default() };
+        let wz = if self.volume { (z as f32 + 0.5) / self.depth as f32 } else { 0.0 };
+        inputs.position[2] = [wz; LANES];
+        inputs
+    }
+
+    /// `uv` and `position.xy` of the batch at column `x0`, row `y0` (lanes as [`lane_pixel`] places them).
+    pub(crate) fn fill(&self, inputs: &mut Inputs, x0: u32, y0: u32) {
         let columns = &self.columns[x0 as usize..x0 as usize + LANES / 2];
         let rows = [self.rows[y0 as usize], self.rows[y0 as usize + 1]];
         for lane in 0..LANES {
@@ -464,14 +438,11 @@ pub(crate) fn render_cpu_with_progress(
     }
     let total = strips.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let centres = Centres::new(w, h);
-    let volume = ep.kind == EntryKind::Volume;
+    let centres = Centres::new((w, h, d), ep.kind == EntryKind::Volume);
     let result: Result<(), EvalError> = strips.into_par_iter().try_for_each_init(
         || (interp::Workspace::default(), Vec::new()),
         |(ws, out), (z, y0, row)| {
-            let mut inputs = Inputs { time: r.time, ..Inputs::default() };
-            let wz = if volume { (z as f32 + 0.5) / d as f32 } else { 0.0 };
-            inputs.position[2] = [wz; LANES];
+            let mut inputs = centres.strip(r.time, z);
             for x0 in (0..w).step_by(LANES / 2) {
                 centres.fill(&mut inputs, x0, y0);
                 interp::eval_batch_into(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws, out)?;

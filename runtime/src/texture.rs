@@ -285,19 +285,18 @@ impl Texture {
                 })
                 .collect()
         };
+        // Only levels that may be kept are decoded: level 0 alone when the file's
+        // chain is not whole (by count here, by sizes in `from_file_levels`).
         let sizes = chain_sizes(shape, w, ht, d);
-        let file_levels: Vec<&[u8]> = reader.levels().map(|l| l.data).collect();
-        let whole = file_levels.len() == sizes.len()
-            && file_levels.iter().zip(&sizes).all(|(l, (lw, lh, ld))| l.len() == (lw * lh * ld) as usize * texel_bytes);
-        if whole && keeps_file_levels(&sizes, space, rebuild) {
-            let levels = file_levels
-                .iter()
-                .zip(&sizes)
-                .map(|(data, &(width, height, depth))| Level { width, height, depth, texels: decode(data) })
-                .collect();
-            return Texture::with_levels(shape, levels, space);
-        }
-        Texture::build(shape, w, ht, d, decode(level.data), space)
+        let keep = reader.levels().count() == sizes.len() && keeps_file_levels(&sizes, space, rebuild);
+        let levels = reader
+            .levels()
+            .zip(&sizes)
+            .take(if keep { sizes.len() } else { 1 })
+            .take_while(|(l, (lw, lh, ld))| l.data.len() == (lw * lh * ld) as usize * texel_bytes)
+            .map(|(l, &(width, height, depth))| Level { width, height, depth, texels: decode(l.data) })
+            .collect();
+        Texture::from_file_levels(shape, levels, space, rebuild)
     }
 
     /// A texture from a file's levels (level 0 first): sampled as given when

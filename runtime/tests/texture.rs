@@ -19,6 +19,43 @@ fn scratch(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
+/// Texels as little-endian f32 RGBA bytes.
+fn f32_bytes(texels: &[[f32; 4]]) -> Vec<u8> {
+    texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// A DDS file (DX10 header) of a `width x height` 2D texture in `format`
+/// with `data` as its payload: `mips` levels (or level 0 only), each of the
+/// six faces in turn for a cube map.
+fn dds_file(
+    width: u32,
+    height: u32,
+    format: ddsfile::DxgiFormat,
+    mips: Option<u32>,
+    cube: bool,
+    data: Vec<u8>,
+) -> Vec<u8> {
+    let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
+        height,
+        width,
+        depth: None,
+        format,
+        mipmap_levels: mips,
+        // ddsfile counts a cube map's faces as layers.
+        array_layers: cube.then_some(6),
+        caps2: None,
+        is_cubemap: cube,
+        resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
+        alpha_mode: ddsfile::AlphaMode::Unknown,
+    })
+    .unwrap();
+    assert_eq!(dds.data.len(), data.len(), "the DDS payload's size");
+    dds.data = data;
+    let mut bytes = Vec::new();
+    dds.write(&mut bytes).unwrap();
+    bytes
+}
+
 /// A small test image: texel (x, y) has red x / w, green y / h, blue a hash, alpha 1.
 fn test_texels(w: u32, h: u32) -> Vec<[f32; 4]> {
     (0..w * h)
@@ -447,22 +484,7 @@ fn block_compressed_dds_and_ktx2_files_are_decoded() {
         std::slice::from_ref(&blocks),
     )
     .unwrap();
-    let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
-        height: 4,
-        width: 8,
-        depth: None,
-        format: ddsfile::DxgiFormat::BC1_UNorm,
-        mipmap_levels: None,
-        array_layers: None,
-        caps2: None,
-        is_cubemap: false,
-        resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
-        alpha_mode: ddsfile::AlphaMode::Unknown,
-    })
-    .unwrap();
-    dds.get_mut_data(0).unwrap().copy_from_slice(&blocks);
-    let mut dds_bytes = Vec::new();
-    dds.write(&mut dds_bytes).unwrap();
+    let dds_bytes = dds_file(8, 4, ddsfile::DxgiFormat::BC1_UNorm, None, false, blocks.clone());
     for (what, bytes) in [("KTX2", ktx), ("DDS", dds_bytes)] {
         let t = Texture::decode(&bytes, ColorSpace::Linear).unwrap();
         assert_eq!((t.width(), t.height()), (8, 4), "{what}");
@@ -663,7 +685,6 @@ fn own_levels() -> [Vec<[f32; 4]>; 3] {
 fn own_levels_file(format: &str, levels: usize) -> Vec<u8> {
     let all = own_levels();
     let all = &all[..levels];
-    let f32_bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
     match format {
         "ktx2" => {
             let bytes: Vec<Vec<u8>> = all.iter().map(|l| f32_bytes(l)).collect();
@@ -671,23 +692,8 @@ fn own_levels_file(format: &str, levels: usize) -> Vec<u8> {
             patina_runtime::encode_ktx2(ktx2::Format::R32G32B32A32_SFLOAT, size, &bytes).unwrap()
         }
         "dds" => {
-            let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
-                height: 4,
-                width: 4,
-                depth: None,
-                format: ddsfile::DxgiFormat::R32G32B32A32_Float,
-                mipmap_levels: Some(levels as u32),
-                array_layers: None,
-                caps2: None,
-                is_cubemap: false,
-                resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
-                alpha_mode: ddsfile::AlphaMode::Unknown,
-            })
-            .unwrap();
-            dds.data = all.iter().flat_map(|l| f32_bytes(l)).collect();
-            let mut out = Vec::new();
-            dds.write(&mut out).unwrap();
-            out
+            let data = all.iter().flat_map(|l| f32_bytes(l)).collect();
+            dds_file(4, 4, ddsfile::DxgiFormat::R32G32B32A32_Float, Some(levels as u32), false, data)
         }
         "exr" => {
             use exr::prelude::*;
@@ -1016,7 +1022,6 @@ fn cube_maps_filter_seamlessly_across_edges_and_corners_on_both_backends() {
 fn cube_maps_bind_from_dds_ktx2_six_faces_and_lat_long_images() {
     use patina_runtime::Program;
     let t = sky_cube(4);
-    let f32_bytes = |texels: &[[f32; 4]]| texels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
     let src = "use tex::*;\nvolume s(c: texturecube) -> vec4 { sample_cube_level(c, position, 0.0) }";
     let dirs: Vec<[f32; 3]> =
         vec![[1.0, 0.2, 0.3], [-0.4, -1.0, 0.1], [0.3, 0.5, -1.0], [0.7, 0.7, 0.7], [-1.0, 0.99, -0.98]];
@@ -1036,25 +1041,8 @@ fn cube_maps_bind_from_dds_ktx2_six_faces_and_lat_long_images() {
         }
     };
     // DDS: a cube map's six faces.
-    let mut dds = ddsfile::Dds::new_dxgi(ddsfile::NewDxgiParams {
-        height: 4,
-        width: 4,
-        depth: None,
-        format: ddsfile::DxgiFormat::R32G32B32A32_Float,
-        mipmap_levels: None,
-        // ddsfile counts a cube map's faces as layers.
-        array_layers: Some(6),
-        caps2: None,
-        is_cubemap: true,
-        resource_dimension: ddsfile::D3D10ResourceDimension::Texture2D,
-        alpha_mode: ddsfile::AlphaMode::Unknown,
-    })
-    .unwrap();
-    for face in 0..6 {
-        dds.get_mut_data(face).unwrap().copy_from_slice(&f32_bytes(&t.levels[0].texels[face as usize * 16..][..16]));
-    }
-    let mut bytes = Vec::new();
-    dds.write(&mut bytes).unwrap();
+    // The faces are the layers of level 0, in order.
+    let bytes = dds_file(4, 4, ddsfile::DxgiFormat::R32G32B32A32_Float, None, true, f32_bytes(&t.levels[0].texels));
     let path = scratch("sky.dds");
     std::fs::write(&path, &bytes).unwrap();
     assert_eq!(Texture::load(&path, ColorSpace::Linear).unwrap().shape, Shape::Cube);

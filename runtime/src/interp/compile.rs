@@ -738,18 +738,17 @@ fn compile_function(module: &Module, f: &tir::Function, hoist: bool) -> Compiled
 impl<'m> Program<'m> {
     /// Compiles every function of a checked module.
     pub fn new(module: &'m Module) -> Program<'m> {
-        let native = super::native::native_enabled();
-        let inlined = crate::inline::inline_module(module, &|f| native && super::native::keeps_call(module, f));
+        let kernels: Vec<Option<super::native::Kernel>> = if super::native::native_enabled() {
+            module.functions.iter().map(|(_, f)| super::native::kernel_for(module, f)).collect()
+        } else {
+            Vec::new()
+        };
+        // The inliner leaves calls to functions with kernels in place.
+        let has_kernel = |f: tir::FunctionId| kernels.get(f.index()).is_some_and(Option::is_some);
+        let inlined = crate::inline::inline_module(module, &has_kernel);
         let mut p = Program::build(module, inlined.functions, inlined.origins, true);
-        if native {
-            p.kernels = module
-                .functions
-                .iter()
-                .map(|(id, f)| {
-                    let steps = instruction_count(&p.functions[id.index()]);
-                    super::native::kernel_for(module, f).map(|k| (k, steps))
-                })
-                .collect();
+        for (i, k) in kernels.into_iter().enumerate() {
+            p.kernels[i] = k.map(|k| (k, instruction_count(&p.functions[i])));
         }
         p
     }

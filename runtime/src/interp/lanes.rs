@@ -23,10 +23,16 @@ pub(super) fn simd_enabled() -> bool {
     SIMD.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// Whether the interpreter's AVX2 loops run: the CPU has AVX2 and [`set_simd`] leaves it on.
+#[cfg(target_arch = "x86_64")]
+pub(super) fn avx2() -> bool {
+    simd_enabled() && std::arch::is_x86_feature_detected!("avx2")
+}
+
 /// Runs instructions that all have fast forms, on the widest vectors the CPU has.
 pub(super) fn run_fast(consts: &[Vec<u32>], words: &mut [u32], code: &[Inst]) {
     #[cfg(target_arch = "x86_64")]
-    if SIMD.load(std::sync::atomic::Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2") {
+    if avx2() {
         // SAFETY: the CPU supports AVX2, as just checked.
         #[allow(unsafe_code)]
         unsafe {

@@ -10,11 +10,12 @@
 //! are the same bits. The tables a kernel reads (Perlin's permutation, the
 //! gradients) are taken from the module's own constants, so the two cannot
 //! drift apart; `tests/native.rs` checks every kernel against the interpreted
-//! function over millions of random inputs.
+//! function over random inputs (131072 per function by default, more with
+//! `PATINA_NATIVE_POINTS`).
 //!
 //! A call is given to a kernel when the callee is the standard library's
 //! function of that name and signature, in the plain (not bounded) mode; the
-//! inliner leaves such calls in place (see [`keeps_call`]).
+//! inliner leaves such calls in place (`Program::new`).
 
 use super::LANES;
 use crate::texture::Texture;
@@ -131,11 +132,6 @@ pub(crate) fn kernel_for(module: &Module, f: &Function) -> Option<Kernel> {
     Some(make(Box::new(PerlinTables { perm, grad: [gx, gy, gz] })))
 }
 
-/// Whether the inliner should leave calls to `f` in place for a kernel.
-pub(crate) fn keeps_call(module: &Module, f: &Function) -> bool {
-    native_enabled() && kernel_for(module, f).is_some()
-}
-
 impl Kernel {
     /// Whether this kernel computes a call with these arguments (`false`: run
     /// the Patina function instead).
@@ -243,7 +239,7 @@ fn simplex3(t: &PerlinTables, p: [f32; 3]) -> f32 {
 /// the lanes (AVX2 where the CPU has it).
 fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f32; LANES], out: &mut [f32; LANES]) {
     #[cfg(target_arch = "x86_64")]
-    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
+    if super::lanes::avx2() {
         // SAFETY: the CPU has AVX2, checked just above.
         #[allow(unsafe_code)]
         unsafe {
@@ -454,7 +450,7 @@ fn perlin3_batch_portable(
 /// `noise::simplex(p: vec3)` over a batch: AVX2 where the CPU has it, else [`simplex3`] per lane.
 fn simplex3_batch(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; LANES]) {
     #[cfg(target_arch = "x86_64")]
-    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
+    if super::lanes::avx2() {
         // SAFETY: the CPU has AVX2, checked just above.
         #[allow(unsafe_code)]
         unsafe {
@@ -546,7 +542,7 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
 /// `out` is the `Cells3` result: f1, f2, id, point (6 words of [`LANES`]).
 fn worley3_batch(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
-    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
+    if super::lanes::avx2() {
         // SAFETY: the CPU has AVX2, checked just above.
         #[allow(unsafe_code)]
         unsafe {

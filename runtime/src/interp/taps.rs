@@ -93,16 +93,7 @@ struct LevelView<'t> {
 }
 
 impl<'t> LevelView<'t> {
-    #[inline(always)]
-    fn new(tex: Option<&'t Texture>, level: i32) -> LevelView<'t> {
-        match tex {
-            Some(t) => {
-                let l = &t.levels[level.clamp(0, t.levels.len() as i32 - 1) as usize];
-                LevelView { texels: &l.texels, width: l.width as i32, height: l.height as i32 }
-            }
-            None => LevelView { texels: &[], width: 0, height: 0 },
-        }
-    }
+    const MISSING: LevelView<'static> = LevelView { texels: &[], width: 0, height: 0 };
 
     /// `texel_fetch(t, ivec2(x, y), level)` ([`Texture::fetch`]).
     #[inline(always)]
@@ -116,115 +107,222 @@ impl<'t> LevelView<'t> {
     }
 }
 
-/// One lane's arguments of `sample_level`, beside its texture.
-struct Tap<'t> {
-    tex: Option<&'t Texture>,
-    filter: i32,
-    wrap: (i32, i32),
-    border: [f32; 4],
+/// The levels of a texture as [`LevelView`]s (at most 32: no texture has more), and
+/// the highest level as `float(texture_levels(t) - 1)`.
+struct Levels<'t> {
+    views: [LevelView<'t>; 32],
+    count: usize,
+    top: f32,
 }
 
-impl Tap<'_> {
-    /// `tex::filtered(t, uv, level, filter, wrap, border)` for `NEAREST` and `BILINEAR`.
-    #[inline(always)]
-    fn filtered(&self, (u, v): (f32, f32), level: i32) -> [f32; 4] {
-        // `texture_size(t, level)` is the size of the level `texel_fetch` reads.
-        let view = LevelView::new(self.tex, level);
-        let (w, h) = (view.width, view.height);
-        let tap = |x: i32, y: i32| if x < 0 || y < 0 { self.border } else { view.fetch(x, y) };
-        let (sx, sy) = (w as f32, h as f32);
-        if self.filter == 0 {
-            let (px, py) = (float_to_int((u * sx).floor()), float_to_int((v * sy).floor()));
-            return tap(wrap_index(px, w, self.wrap.0), wrap_index(py, h, self.wrap.1));
+impl<'t> Levels<'t> {
+    fn of(tex: Option<&'t Texture>) -> Levels<'t> {
+        let mut views = [LevelView::MISSING; 32];
+        let levels = tex.map_or(&[][..], |t| &t.levels[..]);
+        for (v, l) in views.iter_mut().zip(levels) {
+            *v = LevelView { texels: &l.texels, width: l.width as i32, height: l.height as i32 };
         }
-        let (stx, sty) = (u * sx - 0.5, v * sy - 0.5);
-        let (bx, by) = (stx.floor(), sty.floor());
-        let (ix, iy) = (float_to_int(bx), float_to_int(by));
-        let (fx, fy) = (stx - bx, sty - by);
-        let (x0, x1) = (wrap_index(ix, w, self.wrap.0), wrap_index(ix.wrapping_add(1), w, self.wrap.0));
-        let (y0, y1) = (wrap_index(iy, h, self.wrap.1), wrap_index(iy.wrapping_add(1), h, self.wrap.1));
-        let (a, b, d, e) = (tap(x0, y0), tap(x1, y0), tap(x0, y1), tap(x1, y1));
-        std::array::from_fn(|k| mix(mix(a[k], b[k], fx), mix(d[k], e[k], fx), fy))
+        let count = levels.len().min(32);
+        Levels { views, count, top: (levels.len() as i32).wrapping_sub(1) as f32 }
     }
+
+    /// Level `level`, clamped into the chain as `texture_size` and `texel_fetch` clamp it.
+    #[inline(always)]
+    fn view(&self, level: i32) -> LevelView<'t> {
+        if self.count == 0 {
+            return LevelView::MISSING;
+        }
+        self.views[level.clamp(0, self.count as i32 - 1) as usize]
+    }
+}
+
+/// `sample_level`'s choice of levels for `lod`: the level to read, and the
+/// weight of the next level (blended only where it is above 0).
+#[inline(always)]
+fn mip_levels(lod: f32, top: f32, mip: i32) -> (i32, f32) {
+    let level = clamp_f(lod, 0.0, top);
+    match mip {
+        0 => (0, 0.0),
+        1 => (float_to_int((level + 0.5).floor()), 0.0),
+        _ => {
+            let l0 = level.floor();
+            (float_to_int(l0), level - l0)
+        }
+    }
+}
+
+/// `tex::filtered(t, uv, level, filter, wrap, border)` on level `l` for
+/// `NEAREST` (`filter` 0) and `BILINEAR`: taps at negative indices read
+/// `border`, which is `None` where no wrapped index can be negative.
+#[inline(always)]
+fn filtered(
+    l: LevelView<'_>,
+    filter: i32,
+    modes: (i32, i32),
+    border: Option<[f32; 4]>,
+    (u, v): (f32, f32),
+) -> [f32; 4] {
+    // `texture_size(t, level)` is the size of the level `texel_fetch` reads.
+    let (w, h) = (l.width, l.height);
+    let tap = |x: i32, y: i32| match border {
+        Some(b) if x < 0 || y < 0 => b,
+        _ => l.fetch(x, y),
+    };
+    let (sx, sy) = (w as f32, h as f32);
+    if filter == 0 {
+        let (px, py) = (float_to_int((u * sx).floor()), float_to_int((v * sy).floor()));
+        return tap(wrap_index(px, w, modes.0), wrap_index(py, h, modes.1));
+    }
+    let (stx, sty) = (u * sx - 0.5, v * sy - 0.5);
+    let (bx, by) = (stx.floor(), sty.floor());
+    let (ix, iy) = (float_to_int(bx), float_to_int(by));
+    let (fx, fy) = (stx - bx, sty - by);
+    let (x0, x1) = (wrap_index(ix, w, modes.0), wrap_index(ix.wrapping_add(1), w, modes.0));
+    let (y0, y1) = (wrap_index(iy, h, modes.1), wrap_index(iy.wrapping_add(1), h, modes.1));
+    let (a, b, d, e) = (tap(x0, y0), tap(x1, y0), tap(x0, y1), tap(x1, y1));
+    let mut c = [0.0; 4];
+    for k in 0..4 {
+        c[k] = mix(mix(a[k], b[k], fx), mix(d[k], e[k], fx), fy);
+    }
+    c
+}
+
+/// One lane of `sample_level`: the level `mip` picks for `lod`, blended with
+/// the next where its weight is above 0.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sample_lane(
+    levels: &Levels<'_>,
+    filter: i32,
+    mip: i32,
+    modes: (i32, i32),
+    border: Option<[f32; 4]>,
+    p: (f32, f32),
+    lod: f32,
+) -> [f32; 4] {
+    let (l0, frac) = mip_levels(lod, levels.top, mip);
+    let c = filtered(levels.view(l0), filter, modes, border, p);
+    if frac > 0.0 {
+        let d = filtered(levels.view(l0.wrapping_add(1)), filter, modes, border, p);
+        let mut blend = [0.0; 4];
+        for k in 0..4 {
+            blend[k] = mix(c[k], d[k], frac);
+        }
+        blend
+    } else {
+        c
+    }
+}
+
+/// The interpreter's `mix`.
+fn mix(x: f32, y: f32, t: f32) -> f32 {
+    x * (1.0 - t) + y * t
+}
+
+/// Whether the kernel computes a batch: every lane's filter (argument 3) is `NEAREST` or `BILINEAR`.
+pub(super) fn takes_sample_level(args: &[&[u32]]) -> bool {
+    args.get(3).is_some_and(|filter| filter.iter().take(LANES).all(|&f| f <= 1))
+}
+
+/// `tex::sample_level(t: texture2d, uv: vec2, lod: float, filter: int, mip: int,
+/// wrap: int, wrap_v: int, border: vec4) -> vec4` over a batch; `args` and
+/// `out` are structure-of-arrays words, as [`super::native::Kernel::run`] has them.
+pub(super) fn sample_level_batch(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if super::lanes::avx2() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            sample_level_avx2(textures, args, out)
+        };
+        return;
+    }
+    sample_level_lanes(textures, args, out);
+}
+
+/// [`sample_level_lanes`] compiled for AVX2, where `floor` is one instruction
+/// (exact, as libm's `floorf` is) rather than a call.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sample_level_avx2(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
+    sample_level_lanes(textures, args, out);
 }
 
 /// `tex::BORDER`, the one wrap mode that reads the border colour.
 const BORDER: i32 = 3;
 
-/// [`sample_level_lanes`] for a batch whose lanes share a texture (bound),
-/// filter, mip mode and wrap modes, neither of which is `BORDER`: every
-/// wrapped index is then inside the level, so no tap reads the border.
 #[inline(always)]
-fn uniform_batch(tex: &Texture, filter: i32, mip: i32, modes: (i32, i32), uv: &[u32], lod: &[u32], out: &mut [u32]) {
-    let n = tex.levels.len().min(32);
-    let mut views = [LevelView { texels: &[], width: 0, height: 0 }; 32];
-    for (v, l) in views.iter_mut().zip(&tex.levels) {
-        *v = LevelView { texels: &l.texels, width: l.width as i32, height: l.height as i32 };
+fn sample_level_lanes(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
+    let [t, uv, lod, filter, mip, wrap, wrap_v, border] = args else { return };
+    let float = |a: &[u32], w: usize, l: usize| f32::from_bits(a[w * LANES + l]);
+    let modes_of = |l: usize| {
+        let (wrap, wrap_v) = (wrap[l] as i32, wrap_v[l] as i32);
+        (wrap, if wrap_v < 0 { wrap } else { wrap_v })
+    };
+    // Texture, filter, mip and wrap modes are usually the same in every lane (literals, parameters).
+    let mut same = true;
+    for a in [t, filter, mip, wrap, wrap_v] {
+        for &x in &a[..LANES] {
+            same &= x == a[0];
+        }
     }
-    let views = &views[..n];
-    let top = (tex.levels.len() as i32).wrapping_sub(1) as f32;
-    if filter == 1 && one_level(views, mip, uv, lod, top, modes, out) {
+    let tex = textures.get(t[0] as usize).copied().flatten();
+    let modes = modes_of(0);
+    if let (true, Some(tex), false) = (same, tex, modes.0 == BORDER || modes.1 == BORDER) {
+        // Every wrapped index is inside the level, so no tap reads the border.
+        let levels = Levels::of(Some(tex));
+        let (filter, mip) = (filter[0] as i32, mip[0] as i32);
+        if filter == 1 && one_level(&levels, mip, uv, lod, modes, out) {
+            return;
+        }
+        for l in 0..LANES {
+            let p = (float(uv, 0, l), float(uv, 1, l));
+            write_lane(out, l, sample_lane(&levels, filter, mip, modes, None, p, float(lod, 0, l)));
+        }
         return;
     }
+    // Per lane; a lane whose texture is the first lane's reuses its levels.
+    let first = Levels::of(tex);
     for l in 0..LANES {
-        let p = (f32::from_bits(uv[l]), f32::from_bits(uv[LANES + l]));
-        let level = clamp_f(f32::from_bits(lod[l]), 0.0, top);
-        let c = match mip {
-            0 => bilinear_in(views, filter, modes, p, 0),
-            1 => bilinear_in(views, filter, modes, p, float_to_int((level + 0.5).floor())),
-            _ => {
-                let l0 = level.floor();
-                let frac = level - l0;
-                let c = bilinear_in(views, filter, modes, p, float_to_int(l0));
-                if frac > 0.0 {
-                    let d = bilinear_in(views, filter, modes, p, float_to_int(l0).wrapping_add(1));
-                    std::array::from_fn(|k| mix(c[k], d[k], frac))
-                } else {
-                    c
-                }
-            }
+        let other;
+        let levels = if t[l] == t[0] {
+            &first
+        } else {
+            other = Levels::of(textures.get(t[l] as usize).copied().flatten());
+            &other
         };
-        for (k, v) in c.iter().enumerate() {
-            out[k * LANES + l] = v.to_bits();
-        }
+        let border = std::array::from_fn(|k| float(border, k, l));
+        let p = (float(uv, 0, l), float(uv, 1, l));
+        let c = sample_lane(levels, filter[l] as i32, mip[l] as i32, modes_of(l), Some(border), p, float(lod, 0, l));
+        write_lane(out, l, c);
     }
 }
 
-/// [`uniform_batch`] for bilinear batches whose lanes all read one level and
-/// no second (the usual magnification and level-0 case): the coordinates of
-/// every lane are computed in loops over the lanes, which compile to vector
-/// code, then each lane reads its four texels. Returns `false` (having
-/// written nothing) when the lanes need more than one level.
+/// Lane `l` of a `vec4` result.
 #[inline(always)]
-fn one_level(
-    views: &[LevelView<'_>],
-    mip: i32,
-    uv: &[u32],
-    lod: &[u32],
-    top: f32,
-    modes: (i32, i32),
-    out: &mut [u32],
-) -> bool {
-    let level = |l: usize| -> Option<i32> {
-        let level = clamp_f(f32::from_bits(lod[l]), 0.0, top);
-        match mip {
-            0 => Some(0),
-            1 => Some(float_to_int((level + 0.5).floor())),
-            _ => {
-                let l0 = level.floor();
-                (level - l0 <= 0.0 || (level - l0).is_nan()).then(|| float_to_int(l0))
-            }
-        }
-    };
-    let Some(first) = level(0) else { return false };
+fn write_lane(out: &mut [u32], l: usize, c: [f32; 4]) {
+    for (k, v) in c.iter().enumerate() {
+        out[k * LANES + l] = v.to_bits();
+    }
+}
+
+/// The shared-mode batch when it is bilinear and its lanes all read one
+/// level and no second (the usual magnification and level-0 case): the
+/// coordinates of every lane are computed in loops over the lanes, which
+/// compile to vector code, then each lane reads its four texels. Returns
+/// `false` (having written nothing) when the lanes need more than one level.
+#[inline(always)]
+fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32, i32), out: &mut [u32]) -> bool {
+    let (first, _) = mip_levels(f32::from_bits(lod[0]), levels.top, mip);
     let mut one = true;
-    for l in 1..LANES {
-        one &= level(l) == Some(first);
+    for &l in &lod[..LANES] {
+        let (level, frac) = mip_levels(f32::from_bits(l), levels.top, mip);
+        one &= level == first && frac <= 0.0;
     }
     if !one {
         return false;
     }
-    let view = views[first.clamp(0, views.len() as i32 - 1) as usize];
+    let view = levels.view(first);
     let (w, h) = (view.width, view.height);
     let (sx, sy) = (w as f32, h as f32);
     let (mut ix, mut iy, mut fx, mut fy) = ([0i32; LANES], [0i32; LANES], [0f32; LANES], [0f32; LANES]);
@@ -249,115 +347,4 @@ fn one_level(
         }
     }
     true
-}
-
-/// `tex::filtered` on one level (clamped into `views`) for [`uniform_batch`]: nearest (`filter` 0) or bilinear.
-#[inline(always)]
-fn bilinear_in(views: &[LevelView<'_>], filter: i32, modes: (i32, i32), (u, v): (f32, f32), level: i32) -> [f32; 4] {
-    let l = views[level.clamp(0, views.len() as i32 - 1) as usize];
-    let (w, h) = (l.width, l.height);
-    let (sx, sy) = (w as f32, h as f32);
-    if filter == 0 {
-        let (px, py) = (float_to_int((u * sx).floor()), float_to_int((v * sy).floor()));
-        return l.fetch(wrap_index(px, w, modes.0), wrap_index(py, h, modes.1));
-    }
-    let (stx, sty) = (u * sx - 0.5, v * sy - 0.5);
-    let (bx, by) = (stx.floor(), sty.floor());
-    let (ix, iy) = (float_to_int(bx), float_to_int(by));
-    let (fx, fy) = (stx - bx, sty - by);
-    let (x0, x1) = (wrap_index(ix, w, modes.0), wrap_index(ix.wrapping_add(1), w, modes.0));
-    let (y0, y1) = (wrap_index(iy, h, modes.1), wrap_index(iy.wrapping_add(1), h, modes.1));
-    let (a, b, d, e) = (l.fetch(x0, y0), l.fetch(x1, y0), l.fetch(x0, y1), l.fetch(x1, y1));
-    let mut c = [0.0; 4];
-    for k in 0..4 {
-        c[k] = mix(mix(a[k], b[k], fx), mix(d[k], e[k], fx), fy);
-    }
-    c
-}
-
-/// The interpreter's `mix`.
-fn mix(x: f32, y: f32, t: f32) -> f32 {
-    x * (1.0 - t) + y * t
-}
-
-/// Whether the kernel computes a batch: every lane's filter (argument 3) is `NEAREST` or `BILINEAR`.
-pub(super) fn takes_sample_level(args: &[&[u32]]) -> bool {
-    args.get(3).is_some_and(|filter| filter.iter().take(LANES).all(|&f| f <= 1))
-}
-
-/// `tex::sample_level(t: texture2d, uv: vec2, lod: float, filter: int, mip: int,
-/// wrap: int, wrap_v: int, border: vec4) -> vec4` over a batch; `args` and
-/// `out` are structure-of-arrays words, as [`super::native::Kernel::run`] has them.
-pub(super) fn sample_level_batch(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
-    #[cfg(target_arch = "x86_64")]
-    if super::lanes::simd_enabled() && std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        #[allow(unsafe_code)]
-        unsafe {
-            sample_level_avx2(textures, args, out)
-        };
-        return;
-    }
-    sample_level_lanes(textures, args, out);
-}
-
-/// [`sample_level_lanes`] compiled for AVX2, where `floor` is one instruction
-/// (exact, as libm's `floorf` is) rather than a call.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn sample_level_avx2(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
-    sample_level_lanes(textures, args, out);
-}
-
-#[inline(always)]
-fn sample_level_lanes(textures: &[Option<&Texture>], args: &[&[u32]], out: &mut [u32]) {
-    let [t, uv, lod, filter, mip, wrap, wrap_v, border] = args else { return };
-    // Texture, filter, mip and wrap modes are usually the same in every lane (literals, parameters).
-    let mut same = true;
-    for a in [t, filter, mip, wrap, wrap_v] {
-        for &x in &a[..LANES] {
-            same &= x == a[0];
-        }
-    }
-    if same {
-        let tex = textures.get(t[0] as usize).copied().flatten();
-        let (wrap, wrap_v) = (wrap[0] as i32, wrap_v[0] as i32);
-        let modes = (wrap, if wrap_v < 0 { wrap } else { wrap_v });
-        if let (Some(tex), false) = (tex, modes.0 == BORDER || modes.1 == BORDER) {
-            uniform_batch(tex, filter[0] as i32, mip[0] as i32, modes, uv, lod, out);
-            return;
-        }
-    }
-    let float = |a: &[u32], w: usize, l: usize| f32::from_bits(a[w * LANES + l]);
-    for l in 0..LANES {
-        let tex = textures.get(t[l] as usize).copied().flatten();
-        let (wrap, wrap_v) = (wrap[l] as i32, wrap_v[l] as i32);
-        let tap = Tap {
-            tex,
-            filter: filter[l] as i32,
-            wrap: (wrap, if wrap_v < 0 { wrap } else { wrap_v }),
-            border: std::array::from_fn(|k| float(border, k, l)),
-        };
-        let p = (float(uv, 0, l), float(uv, 1, l));
-        let levels = tex.map_or(0, |t| t.levels.len() as i32);
-        let level = clamp_f(float(lod, 0, l), 0.0, levels.wrapping_sub(1) as f32);
-        let c = match mip[l] as i32 {
-            0 => tap.filtered(p, 0),
-            1 => tap.filtered(p, float_to_int((level + 0.5).floor())),
-            _ => {
-                let l0 = level.floor();
-                let frac = level - l0;
-                let c = tap.filtered(p, float_to_int(l0));
-                if frac > 0.0 {
-                    let d = tap.filtered(p, float_to_int(l0).wrapping_add(1));
-                    std::array::from_fn(|k| mix(c[k], d[k], frac))
-                } else {
-                    c
-                }
-            }
-        };
-        for (k, v) in c.iter().enumerate() {
-            out[k * LANES + l] = v.to_bits();
-        }
-    }
 }
