@@ -12,8 +12,8 @@ mod serve;
 use clap::{Parser, Subcommand, ValueEnum};
 use patina_runtime::compiler::diagnostic::{self, termcolor, Severity};
 use patina_runtime::{
-    Backend, BakeFormat, BakeOptions, Baked, Diagnostics, Emit, Emitted, Error, FileFormat, Image, Profile, Program,
-    Request, Runtime, SceneOptions, Tolerance,
+    Backend, BakeFormat, BakeOptions, Baked, Diagnostics, Emit, Emitted, Encoded, Error, FileFormat, Image, Profile,
+    Program, Rendered, Request, Runtime, SceneOptions, Timing, Tolerance,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -721,6 +721,34 @@ fn runtime_for(backend: RenderBackend, verbose: bool) -> Result<(Runtime, Backen
 /// Renders with a progress line on a terminal, once a CPU render has taken
 /// more than half a second; with `verbose`, the GPU's timings.
 fn render_job(runtime: &Runtime, backend: Backend, job: &Job, verbose: bool) -> Result<Image, Failure> {
+    let rendered =
+        render_timed(job, verbose, |progress| job.program.render_with(runtime, backend, &job.request, progress))?;
+    Ok(rendered.image)
+}
+
+/// Where a render ran and what the GPU measured, for `--verbose`.
+trait RanOn {
+    fn ran_on(&self) -> (Backend, Option<&Timing>);
+}
+
+impl RanOn for Rendered {
+    fn ran_on(&self) -> (Backend, Option<&Timing>) {
+        (self.backend, self.timing.as_ref())
+    }
+}
+
+impl RanOn for Encoded {
+    fn ran_on(&self) -> (Backend, Option<&Timing>) {
+        (self.backend, self.timing.as_ref())
+    }
+}
+
+/// A render by `render(progress)` with the progress line and verbose report of [`render_job`].
+fn render_timed<T: RanOn>(
+    job: &Job,
+    verbose: bool,
+    render: impl FnOnce(&(dyn Fn(usize, usize) + Sync)) -> Result<T, Error>,
+) -> Result<T, Failure> {
     let started = std::time::Instant::now();
     let show = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let last = std::sync::Mutex::new(std::time::Instant::now());
@@ -735,18 +763,19 @@ fn render_job(runtime: &Runtime, backend: Backend, job: &Job, verbose: bool) -> 
             }
         }
     };
-    let result = job.program.render_with(runtime, backend, &job.request, &progress);
+    let result = render(&progress);
     if show && started.elapsed().as_millis() >= 500 {
         say_err!("");
     }
     let rendered = result?;
     if verbose {
-        if let Some(t) = &rendered.timing {
+        let (backend, timing) = rendered.ran_on();
+        if let Some(t) = timing {
             say_err!("pipeline created in {:.1} ms", t.pipeline_seconds * 1e3);
             say_err!("{} submissions, longest {:.1} ms", t.submissions, t.longest_submission * 1e3);
         }
         let r = &job.request;
-        let on = if rendered.backend == Backend::Gpu { "the GPU" } else { "the CPU" };
+        let on = if backend == Backend::Gpu { "the GPU" } else { "the CPU" };
         say_err!(
             "rendered {}x{}x{} on {on} in {:.1} ms",
             r.width,
@@ -755,7 +784,7 @@ fn render_job(runtime: &Runtime, backend: Backend, job: &Job, verbose: bool) -> 
             started.elapsed().as_secs_f64() * 1e3
         );
     }
-    Ok(rendered.image)
+    Ok(rendered)
 }
 
 /// The file format `--format` names, or the output's extension implies.
@@ -802,8 +831,11 @@ fn render(job_args: JobArgs<'_>, args: &RenderArgs) -> Outcome {
     let job = job(job_args)?;
     let format = image_format(args.format, &args.output)?;
     let (runtime, backend) = runtime_for(args.backend, args.verbose)?;
-    let image = render_job(&runtime, backend, &job, args.verbose)?;
-    save(&image, &args.output, format)?;
+    // Encoded as it renders: an 8-bit PNG on the CPU never holds the float image.
+    let file = render_timed(&job, args.verbose, |progress| {
+        job.program.render_encoded(&runtime, backend, &job.request, progress, format)
+    })?;
+    file.save(&args.output).map_err(Failure::Runtime)?;
     if args.sanitize {
         sanitize(&job)?;
     }

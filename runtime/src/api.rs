@@ -17,7 +17,7 @@
 use crate::bounded::{BoundedImage, Profile};
 use crate::error::{Diagnostics, Error};
 use crate::gpu::{self, Gpu, Pipeline, Timing};
-use crate::render::{self, Image, Request};
+use crate::render::{self, FileFormat, Image, Request};
 use crate::scene::SceneOptions;
 use crate::texture::{Shape, Texture};
 use patina_compiler::ast::EntryKind;
@@ -247,6 +247,24 @@ pub struct Rendered {
     pub backend: Backend,
     /// The GPU's timings; `None` on the CPU.
     pub timing: Option<Timing>,
+}
+
+/// A finished render as a file's bytes ([`Program::render_encoded`]).
+#[derive(Clone, Debug)]
+pub struct Encoded {
+    /// The file, as [`Image::save`] writes it in the format asked for.
+    pub bytes: Vec<u8>,
+    /// [`Backend::Cpu`] or [`Backend::Gpu`].
+    pub backend: Backend,
+    /// The GPU's timings; `None` on the CPU.
+    pub timing: Option<Timing>,
+}
+
+impl Encoded {
+    /// Writes the file.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), Error> {
+        render::write_file(path, &self.bytes)
+    }
 }
 
 /// What [`Program::emit`] wrote.
@@ -923,6 +941,41 @@ impl Program {
             _ => {
                 let image = render::render_cpu_with_progress(&self.module, request, progress)?;
                 Ok(Rendered { image, backend: Backend::Cpu, timing: None })
+            }
+        }
+    }
+
+    /// [`Program::render_with`], encoded as a `format` file: the bytes
+    /// [`Image::encode`] gives for the rendered image. On the CPU an 8- or
+    /// 16-bit PNG is quantized as the pixels are computed, without the float
+    /// image (16 bytes a pixel) between them, which is what `patina render`
+    /// writes files with.
+    ///
+    /// ```
+    /// use patina_runtime::{Backend, FileFormat, Program, Runtime};
+    /// let program = Program::compile("t.ptn", "texture t() -> float { uv.x }").unwrap();
+    /// let request = program.request("t", 16, 8).unwrap();
+    /// let file = program.render_encoded(&Runtime::cpu(), Backend::Cpu, &request, &|_, _| {}, FileFormat::Png).unwrap();
+    /// let image = program.render(&Runtime::cpu(), Backend::Cpu, &request).unwrap();
+    /// assert_eq!(file.bytes, image.encode(FileFormat::Png).unwrap());
+    /// ```
+    pub fn render_encoded(
+        &self,
+        runtime: &Runtime,
+        backend: Backend,
+        request: &Request,
+        progress: &(dyn Fn(usize, usize) + Sync),
+        format: FileFormat,
+    ) -> Result<Encoded, Error> {
+        self.check_request(request)?;
+        match runtime.resolve(backend)? {
+            Backend::Gpu => {
+                let r = self.render_with(runtime, Backend::Gpu, request, progress)?;
+                Ok(Encoded { bytes: r.image.encode(format)?, backend: r.backend, timing: r.timing })
+            }
+            _ => {
+                let bytes = render::render_cpu_encoded(&self.module, request, progress, format)?;
+                Ok(Encoded { bytes, backend: Backend::Cpu, timing: None })
             }
         }
     }

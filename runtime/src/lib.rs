@@ -28,7 +28,9 @@ mod source;
 mod texture;
 mod udim;
 
-pub use api::{adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Program, Rendered, Runtime, Value};
+pub use api::{
+    adapters, eval_expression, stdlib_reference, Backend, Emit, Emitted, Encoded, Program, Rendered, Runtime, Value,
+};
 pub use bake::{Baked, Format as BakeFormat, LevelReport, Options as BakeOptions};
 pub use bounded::{BoundedImage, Cause, Judged, PixelState, Profile, Verdict, SAFETY_FACTOR};
 pub use compare::{compare, heatmap, Comparison, Tolerance, Worst, DEFAULT_TOLERANCE};

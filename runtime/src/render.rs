@@ -14,6 +14,7 @@ use crate::texture::{Shape, Texture};
 use patina_compiler::ast::EntryKind;
 use patina_compiler::tir::{ConstValue, Module, Scalar, Type};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// Largest image side accepted, in pixels (and slices for volumes).
 pub const MAX_SIDE: u32 = 16384;
@@ -105,57 +106,6 @@ pub enum FileFormat {
 }
 
 impl Image {
-    /// A channel as an 8- or 16-bit file stores it before scaling: sRGB-encoded
-    /// for a colour output's colour channels, clamped to 0..1 otherwise.
-    fn display(&self, v: f32, alpha: bool) -> f32 {
-        if self.is_color && !alpha {
-            patina_compiler::color::linear_to_srgb(v)
-        } else {
-            v.clamp(0.0, 1.0)
-        }
-    }
-
-    /// The first `n` channels of each pixel (1 for a grey file) quantized for
-    /// a file: [`Image::display`], scaled to `top` (255 or 65535), rounded, then
-    /// `cast`, laid out as [`Image::grid_of`] lays them out.
-    fn quantized<T: Copy + Default + Send>(&self, n: usize, top: f32, cast: fn(f32) -> T) -> (u32, u32, Vec<T>) {
-        self.grid_of(n, |p, out: &mut [T]| {
-            for (k, v) in out.iter_mut().enumerate() {
-                *v = cast(round_quantized(self.display(p[k], k == 3) * top));
-            }
-        })
-    }
-
-    /// The pixels laid out for a file, `n` values of type `T` per pixel written
-    /// by `encode`: a volume's slices in a grid, left to right and top to
-    /// bottom, about as many columns as rows. Returns the grid's width and height and the values.
-    fn grid_of<T: Copy + Default + Send>(
-        &self,
-        n: usize,
-        encode: impl Fn(&[f32; 4], &mut [T]) + Sync,
-    ) -> (u32, u32, Vec<T>) {
-        let (w, h, d) = (self.width, self.height, self.depth);
-        let cols = (f64::from(d)).sqrt().ceil() as u32;
-        let rows = d.div_ceil(cols);
-        let (gw, gh) = (w * cols, h * rows);
-        let mut out = vec![T::default(); gw as usize * gh as usize * n];
-        out.par_chunks_mut(gw as usize * n).enumerate().for_each(|(y, row)| {
-            let (cy, py) = (y as u32 / h, y as u32 % h);
-            // One slice's row at a time, so no pixel needs a division.
-            for (cx, part) in row.chunks_exact_mut(w as usize * n).enumerate() {
-                let slice = cy * cols + cx as u32;
-                if slice >= d {
-                    continue;
-                }
-                let start = ((slice * h + py) * w) as usize;
-                for (px, p) in part.chunks_exact_mut(n).zip(&self.pixels[start..start + w as usize]) {
-                    encode(p, px);
-                }
-            }
-        });
-        (gw, gh, out)
-    }
-
     /// Reads an image rendered elsewhere, to judge it against a render of
     /// `width` x `height` x `depth`: OpenEXR (or any format `image` reads,
     /// decoded to linear floats as written; a volume as one tall image of its slices
@@ -214,12 +164,13 @@ impl Image {
     /// The image as an 8-bit RGBA PNG file, encoded as [`FileFormat::Png`]
     /// writes it (sRGB for colour outputs, clamped values otherwise).
     pub fn png_bytes(&self) -> Result<Vec<u8>, Error> {
-        let (w, h, bytes) = self.quantized(4, 255.0, |x| x as u8);
-        let img = image::RgbaImage::from_raw(w, h, bytes).ok_or_else(|| Error::Image("image size overflow".into()))?;
-        let mut out = std::io::Cursor::new(Vec::new());
-        img.write_to(&mut out, image::ImageFormat::Png)
-            .map_err(|e| Error::Image(format!("cannot encode a PNG: {e}")))?;
-        Ok(out.into_inner())
+        self.png::<u8, 4>().map_err(Error::Image)
+    }
+
+    /// A PNG of the first `K` channels (1: grey, 4: RGBA) quantized to `T`.
+    fn png<T: Quantum, const K: usize>(&self) -> Result<Vec<u8>, String> {
+        let q = Quantizer { is_color: self.is_color };
+        png_file(self.grid(self.pixels.par_iter().map(|p| q.pixel::<T, K>(*p)).collect(), [T::default(); K]))
     }
 
     /// The texels as little-endian f32 RGBA, slice after slice.
@@ -227,58 +178,187 @@ impl Image {
         self.pixels.iter().flatten().flat_map(|v| v.to_le_bytes()).collect()
     }
 
-    /// Writes the image; see [`FileFormat`] for what each format stores.
-    pub fn save(&self, path: &std::path::Path, format: FileFormat) -> Result<(), Error> {
-        self.write_file(path, format).map_err(|message| Error::Io { path: path.to_path_buf(), message })
+    /// The bytes of the file [`Image::save`] writes in `format`.
+    pub fn encode(&self, format: FileFormat) -> Result<Vec<u8>, Error> {
+        self.file_bytes(format).map_err(Error::Image)
     }
 
-    fn write_file(&self, path: &std::path::Path, format: FileFormat) -> Result<(), String> {
-        let grey = self.components == 1;
-        let result = match format {
-            FileFormat::Png if grey => {
-                let (w, h, bytes) = self.quantized(1, 255.0, |x| x as u8);
-                image::GrayImage::from_raw(w, h, bytes)
-                    .ok_or("image size overflow")?
-                    .save_with_format(path, image::ImageFormat::Png)
-            }
-            FileFormat::Png16 if grey => {
-                let (w, h, words) = self.quantized(1, 65535.0, |x| x as u16);
-                image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(w, h, words)
-                    .ok_or("image size overflow")?
-                    .save_with_format(path, image::ImageFormat::Png)
-            }
-            FileFormat::Png => {
-                let (w, h, bytes) = self.quantized(4, 255.0, |x| x as u8);
-                image::RgbaImage::from_raw(w, h, bytes)
-                    .ok_or("image size overflow")?
-                    .save_with_format(path, image::ImageFormat::Png)
-            }
-            FileFormat::Png16 => {
-                let (w, h, words) = self.quantized(4, 65535.0, |x| x as u16);
-                image::ImageBuffer::<image::Rgba<u16>, Vec<u16>>::from_raw(w, h, words)
-                    .ok_or("image size overflow")?
-                    .save_with_format(path, image::ImageFormat::Png)
-            }
-            FileFormat::Exr => {
-                let (w, h, v) = self.grid_of(4, |p, out: &mut [f32]| out.copy_from_slice(p));
-                image::Rgba32FImage::from_raw(w, h, v)
-                    .ok_or("image size overflow")?
-                    .save_with_format(path, image::ImageFormat::OpenExr)
-            }
-            FileFormat::Ktx2 | FileFormat::Raw => {
-                let bytes = self.texel_bytes();
-                let bytes = if format == FileFormat::Raw {
-                    bytes
-                } else {
-                    let depth = if self.depth > 1 { self.depth } else { 0 };
-                    let size = crate::ktx2_file::Extent { width: self.width, height: self.height, depth };
-                    crate::ktx2_file::encode(ktx2::Format::R32G32B32A32_SFLOAT, size, &[bytes])?
-                };
-                return std::fs::write(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()));
-            }
-        };
-        result.map_err(|e| format!("cannot write {}: {e}", path.display()))
+    /// Writes the image; see [`FileFormat`] for what each format stores.
+    pub fn save(&self, path: &std::path::Path, format: FileFormat) -> Result<(), Error> {
+        let bytes = self.file_bytes(format).map_err(|e| Error::Io {
+            path: path.to_path_buf(),
+            message: format!("cannot write {}: {e}", path.display()),
+        })?;
+        write_file(path, &bytes)
     }
+
+    fn file_bytes(&self, format: FileFormat) -> Result<Vec<u8>, String> {
+        let grey = self.components == 1;
+        match format {
+            FileFormat::Png if grey => self.png::<u8, 1>(),
+            FileFormat::Png => self.png::<u8, 4>(),
+            FileFormat::Png16 if grey => self.png::<u16, 1>(),
+            FileFormat::Png16 => self.png::<u16, 4>(),
+            FileFormat::Exr => {
+                let (w, h, v) = self.grid(self.pixels.clone(), [0.0; 4]);
+                let img = image::Rgba32FImage::from_raw(w, h, v.into_flattened()).ok_or("image size overflow")?;
+                let mut out = std::io::Cursor::new(Vec::new());
+                img.write_to(&mut out, image::ImageFormat::OpenExr).map_err(|e| e.to_string())?;
+                Ok(out.into_inner())
+            }
+            FileFormat::Raw => Ok(self.texel_bytes()),
+            FileFormat::Ktx2 => {
+                let depth = if self.depth > 1 { self.depth } else { 0 };
+                let size = crate::ktx2_file::Extent { width: self.width, height: self.height, depth };
+                crate::ktx2_file::encode(ktx2::Format::R32G32B32A32_SFLOAT, size, &[self.texel_bytes()])
+            }
+        }
+    }
+
+    /// `pixels`, one per pixel of this image in its order, laid out as [`grid`] lays them out.
+    fn grid<P: Copy + Send + Sync>(&self, pixels: Vec<P>, blank: P) -> (u32, u32, Vec<P>) {
+        grid((self.width, self.height, self.depth), pixels, blank)
+    }
+}
+
+/// Writes a file's bytes, saying which file could not be written.
+pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), Error> {
+    std::fs::write(path, bytes)
+        .map_err(|e| Error::Io { path: path.to_path_buf(), message: format!("cannot write {}: {e}", path.display()) })
+}
+
+/// A `w x h x d` image's pixels (slice after slice) laid out for a file: a
+/// volume's slices in a grid, left to right and top to bottom, about as many
+/// columns as rows (cells past the last slice are `blank`). Returns
+/// the grid's width and height and its pixels; a single slice is its own grid.
+fn grid<P: Copy + Send + Sync>((w, h, d): (u32, u32, u32), pixels: Vec<P>, blank: P) -> (u32, u32, Vec<P>) {
+    if d <= 1 {
+        return (w, h, pixels);
+    }
+    let cols = (f64::from(d)).sqrt().ceil() as u32;
+    let rows = d.div_ceil(cols);
+    let (gw, gh) = (w * cols, h * rows);
+    let mut out = vec![blank; gw as usize * gh as usize];
+    out.par_chunks_mut(gw as usize).enumerate().for_each(|(y, row)| {
+        let (cy, py) = (y as u32 / h, y as u32 % h);
+        // One slice's row at a time, so no pixel needs a division.
+        for (cx, part) in row.chunks_exact_mut(w as usize).enumerate() {
+            let slice = cy * cols + cx as u32;
+            if slice < d {
+                let start = ((slice * h + py) * w) as usize;
+                part.copy_from_slice(&pixels[start..start + w as usize]);
+            }
+        }
+    });
+    (gw, gh, out)
+}
+
+/// A channel of an 8- or 16-bit file.
+trait Quantum: Copy + Default + Send + Sync + 'static {
+    /// The value 1.0 is stored as.
+    const TOP: f32;
+    /// `x`, a whole number in `0..=TOP` (or outside it, saturated), as stored.
+    fn cast(x: f32) -> Self;
+    /// The PNG colour type of `k` channels of this depth.
+    fn color(k: usize) -> image::ExtendedColorType;
+    /// The channels as the PNG encoder takes them (native byte order).
+    fn bytes<const K: usize>(v: Vec<[Self; K]>) -> Vec<u8>;
+}
+
+impl Quantum for u8 {
+    const TOP: f32 = 255.0;
+    fn cast(x: f32) -> u8 {
+        x as u8
+    }
+    fn color(k: usize) -> image::ExtendedColorType {
+        if k == 1 {
+            image::ExtendedColorType::L8
+        } else {
+            image::ExtendedColorType::Rgba8
+        }
+    }
+    fn bytes<const K: usize>(v: Vec<[u8; K]>) -> Vec<u8> {
+        v.into_flattened()
+    }
+}
+
+impl Quantum for u16 {
+    const TOP: f32 = 65535.0;
+    fn cast(x: f32) -> u16 {
+        x as u16
+    }
+    fn color(k: usize) -> image::ExtendedColorType {
+        if k == 1 {
+            image::ExtendedColorType::L16
+        } else {
+            image::ExtendedColorType::Rgba16
+        }
+    }
+    fn bytes<const K: usize>(v: Vec<[u16; K]>) -> Vec<u8> {
+        v.into_iter().flatten().flat_map(u16::to_ne_bytes).collect()
+    }
+}
+
+/// How an 8- or 16-bit file stores a pixel: sRGB-encoded colour channels for
+/// a colour output, every other channel clamped to 0..1; scaled, rounded.
+#[derive(Clone, Copy)]
+struct Quantizer {
+    is_color: bool,
+}
+
+impl Quantizer {
+    /// The first `K` channels of `p` (1 for a grey file), as stored.
+    #[inline]
+    fn pixel<T: Quantum, const K: usize>(self, p: [f32; 4]) -> [T; K] {
+        std::array::from_fn(|k| {
+            let v = if self.is_color && k < 3 {
+                patina_compiler::color::linear_to_srgb(p[k])
+            } else {
+                p[k].clamp(0.0, 1.0)
+            };
+            T::cast(round_quantized(v * T::TOP))
+        })
+    }
+}
+
+/// A PNG file of a grid of quantized pixels (grey for one channel, RGBA for four).
+fn png_file<T: Quantum, const K: usize>((w, h, pixels): (u32, u32, Vec<[T; K]>)) -> Result<Vec<u8>, String> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(&T::bytes(pixels), w, h, T::color(K))
+        .map_err(|e| format!("cannot encode a PNG: {e}"))?;
+    Ok(out)
+}
+
+/// Renders on the CPU, encoded as a `format` file. An 8- or 16-bit PNG is
+/// quantized as its pixels are computed, with no float image in between; the
+/// bytes are those [`Image::encode`] gives for the same render.
+pub(crate) fn render_cpu_encoded(
+    module: &Module,
+    r: &Request,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    format: FileFormat,
+) -> Result<Vec<u8>, Error> {
+    let (is_color, components) = output_of(module, r)?;
+    let q = Quantizer { is_color };
+    let size = (r.width, r.height, r.slice_range().len() as u32);
+    let png = match (format, components == 1) {
+        (FileFormat::Png, true) => {
+            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u8, 1>(p))?, [0; 1]))
+        }
+        (FileFormat::Png, false) => {
+            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u8, 4>(p))?, [0; 4]))
+        }
+        (FileFormat::Png16, true) => {
+            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u16, 1>(p))?, [0; 1]))
+        }
+        (FileFormat::Png16, false) => {
+            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u16, 4>(p))?, [0; 4]))
+        }
+        _ => return render_cpu_with_progress(module, r, progress)?.encode(format),
+    };
+    png.map_err(Error::Image)
 }
 
 /// The texture bound to each parameter of entry point `entry`, by index: an
@@ -387,8 +467,15 @@ impl Centres {
 }
 
 /// Writes a batch's result (`N` words per lane) into its strip of two rows
-/// (one at the image's bottom edge) from column `x0`, widened to RGBA as the fragment entry point does.
-fn scatter<const N: usize>(out: &[u32], strip: &mut [[f32; 4]], x0: u32, w: u32) {
+/// (one at the image's bottom edge) from column `x0`: each pixel widened to
+/// RGBA as the fragment entry point does, then `encode`d.
+fn scatter<const N: usize, P>(
+    out: &[u32],
+    strip: &mut [MaybeUninit<P>],
+    x0: u32,
+    w: u32,
+    encode: &impl Fn([f32; 4]) -> P,
+) {
     let c = |k: usize, lane: usize| f32::from_bits(out[k * LANES + lane]);
     let rgba = |lane: usize| match N {
         1 => [c(0, lane), c(0, lane), c(0, lane), 1.0],
@@ -396,21 +483,24 @@ fn scatter<const N: usize>(out: &[u32], strip: &mut [[f32; 4]], x0: u32, w: u32)
         3 => [c(0, lane), c(1, lane), c(2, lane), 1.0],
         _ => [c(0, lane), c(1, lane), c(2, lane), c(3, lane)],
     };
-    let rows = strip.len() / w as usize;
-    let (top, bottom) = strip.split_at_mut(w as usize);
-    let x0 = x0 as usize;
-    // Quad `q` covers columns x0 + 2q and x0 + 2q + 1 of both rows.
-    let quads = (w as usize - x0).div_ceil(2).min(LANES / 4);
-    for q in 0..quads {
-        for (i, px) in [x0 + 2 * q, x0 + 2 * q + 1].into_iter().enumerate() {
-            if px < w as usize {
-                top[px] = rgba(4 * q + i);
-                if rows > 1 {
-                    bottom[px] = rgba(4 * q + 2 + i);
-                }
-            }
+    let (w, x0) = (w as usize, x0 as usize);
+    let (top, bottom) = strip.split_at_mut(w);
+    // Column x0 + 2q + i is lane 4q + i of the top row and 4q + 2 + i of the bottom one.
+    let end = (x0 + LANES / 2).min(w);
+    for (k, px) in top[x0..end].iter_mut().enumerate() {
+        px.write(encode(rgba(4 * (k / 2) + (k & 1))));
+    }
+    if !bottom.is_empty() {
+        for (k, px) in bottom[x0..end].iter_mut().enumerate() {
+            px.write(encode(rgba(4 * (k / 2) + 2 + (k & 1))));
         }
     }
+}
+
+/// What an entry point's output is: colour or data, and its components (1 to 4).
+pub(crate) fn output_of(module: &Module, r: &Request) -> Result<(bool, u32), Error> {
+    let ep = module.entry_points.get(r.entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
+    Ok((ep.output_is_color, interp::words(module, ep.output)))
 }
 
 /// Renders on the CPU, calling `progress(done, total)` as strips of pixels finish
@@ -420,6 +510,22 @@ pub(crate) fn render_cpu_with_progress(
     r: &Request,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Image, Error> {
+    let (is_color, components) = output_of(module, r)?;
+    let pixels = render_cpu_pixels(module, r, progress, |p| p)?;
+    let depth = r.slice_range().len() as u32;
+    Ok(Image { width: r.width, height: r.height, depth, pixels, is_color, components })
+}
+
+/// Renders on the CPU into one `P` per pixel, `encode`d from its RGBA as
+/// [`scatter`] widens it: slice after slice, row-major from the top-left.
+/// Every pixel is written once, by the strip that covers it; nothing is
+/// written before (no zeroed image: the first touch of its pages is the result).
+pub(crate) fn render_cpu_pixels<P: Send>(
+    module: &Module,
+    r: &Request,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    encode: impl Fn([f32; 4]) -> P + Sync,
+) -> Result<Vec<P>, Error> {
     check_size(r).map_err(Error::Request)?;
     let ep = module.entry_points.get(r.entry).ok_or_else(|| Error::Request("no such entry point".into()))?;
     let textures = bound_textures(module, r.entry, &r.textures).map_err(Error::Parameter)?;
@@ -429,9 +535,10 @@ pub(crate) fn render_cpu_with_progress(
     let (w, h, d) = (r.width, r.height, r.depth);
     // The image, cut into strips of two rows (one quad high) that threads fill in place.
     let range = r.slice_range();
-    let mut pixels = vec![[0.0f32; 4]; w as usize * h as usize * range.len()];
-    let mut strips: Vec<(u32, u32, &mut [[f32; 4]])> = Vec::new();
-    for (z, slice) in range.clone().zip(pixels.chunks_mut(w as usize * h as usize)) {
+    let count = w as usize * h as usize * range.len();
+    let mut pixels: Vec<P> = Vec::with_capacity(count);
+    let mut strips: Vec<(u32, u32, &mut [MaybeUninit<P>])> = Vec::new();
+    for (z, slice) in range.clone().zip(pixels.spare_capacity_mut()[..count].chunks_mut(w as usize * h as usize)) {
         for (s, rows) in slice.chunks_mut(2 * w as usize).enumerate() {
             strips.push((z, 2 * s as u32, rows));
         }
@@ -447,10 +554,10 @@ pub(crate) fn render_cpu_with_progress(
                 centres.fill(&mut inputs, x0, y0);
                 interp::eval_batch_into(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws, out)?;
                 match out_words {
-                    1 => scatter::<1>(out, row, x0, w),
-                    2 => scatter::<2>(out, row, x0, w),
-                    3 => scatter::<3>(out, row, x0, w),
-                    _ => scatter::<4>(out, row, x0, w),
+                    1 => scatter::<1, P>(out, row, x0, w, &encode),
+                    2 => scatter::<2, P>(out, row, x0, w, &encode),
+                    3 => scatter::<3, P>(out, row, x0, w, &encode),
+                    _ => scatter::<4, P>(out, row, x0, w, &encode),
                 }
             }
             let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -459,8 +566,16 @@ pub(crate) fn render_cpu_with_progress(
         },
     );
     result?;
-    let components = out_words as u32;
-    Ok(Image { width: w, height: h, depth: range.len() as u32, pixels, is_color: ep.output_is_color, components })
+    // SAFETY: the strips cover `pixels`' first `count` slots (the slices'
+    // chunks, cut into rows), and every strip writes each of its slots: its
+    // batches step across all `w` columns, and `scatter` writes columns
+    // `x0..min(x0 + LANES / 2, w)` of each of the strip's rows. An error
+    // returned above, before this point.
+    #[allow(unsafe_code)]
+    unsafe {
+        pixels.set_len(count);
+    }
+    Ok(pixels)
 }
 
 /// Evaluates an entry point at given points: `uv` for a texture, `(u, v, w)`

@@ -328,3 +328,45 @@ fn progress_reaches_the_total() {
     assert_eq!(last_total.load(Ordering::Relaxed), 5);
     assert_eq!(max_done.load(Ordering::Relaxed), 5);
 }
+
+/// `render_encoded` quantizes as it renders (no float image): its files must be
+/// the bytes of the rendered image's, for every format and output shape, at
+/// sizes whose quads and batches do not divide the image, volumes and a slice range included.
+#[test]
+fn files_encoded_while_rendering_are_the_image_files() {
+    use patina_runtime::{Backend, FileFormat, Program, Runtime};
+    let programs = [
+        "texture t() -> float { sin(uv.x * 40.0) * 0.6 + uv.y - 0.2 }",
+        "texture t() -> vec2 { uv * 1.5 - 0.25 }",
+        "texture t() -> color { color(uv.x, uv.y * uv.y, 1.0 - uv.x) }",
+        "texture t() -> vec4 { vec4(uv, 0.5, uv.x * uv.y * 2.0) }",
+        "volume v() -> float { position.z + position.x * 0.5 - 0.25 }",
+    ];
+    let formats = [FileFormat::Png, FileFormat::Png16, FileFormat::Exr, FileFormat::Raw, FileFormat::Ktx2];
+    let cpu = Runtime::cpu();
+    for src in programs {
+        let p = Program::compile("t.ptn", src).unwrap();
+        let volume = src.starts_with("volume");
+        let mut requests = vec![Request::new(0, 37, 23), Request::new(0, 70, 1), Request::new(0, 1, 3)];
+        if volume {
+            for r in &mut requests {
+                r.depth = 5;
+            }
+            requests.push(Request { slices: Some(1..4), ..requests[0].clone() });
+        }
+        for r in &requests {
+            let image = p.render(&cpu, Backend::Cpu, r).unwrap();
+            for format in formats {
+                let file = p.render_encoded(&cpu, Backend::Cpu, r, &|_, _| {}, format).unwrap();
+                assert_eq!(
+                    file.bytes,
+                    image.encode(format).unwrap(),
+                    "{src} {}x{}x{} {format:?}",
+                    r.width,
+                    r.height,
+                    r.depth
+                );
+            }
+        }
+    }
+}

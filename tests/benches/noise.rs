@@ -7,10 +7,11 @@
 //! on and off. Prints Msamples/s and the ratios the goals are stated in.
 //!
 //! Whole processes too, when a release build of the `patina` binary is there
-//! (`cargo build --release -p patina-cli`): `patina render FILE --size 1024 -o
-//! out.png` on one thread against this benchmark's own executable run as the
-//! peer's program (`PATINA_PEER=...`: the peer's noise over the grid, written
-//! as an 8-bit grey PNG, as `patina` writes a float result).
+//! (`cargo build --release -p patina-cli`): `patina render FILE --size N -o
+//! out.png` on one thread, for fbm, Perlin, simplex and Worley at 1024 and
+//! 2048, against this benchmark's own executable run as the peer's program
+//! (`PATINA_PEER=...`: the peer's noise over the grid, written as an 8-bit
+//! grey PNG, as `patina` writes a float result).
 //!
 //! Run with `cargo bench -p patina-tests --bench noise` (with `PATINA_BENCH_QUICK=1`,
 //! only the interleaved medians).
@@ -160,36 +161,53 @@ fn noise_rs_perlin3() -> f32 {
     grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
 }
 
-/// Runs as a peer's whole program when `PATINA_PEER` names one: its noise over
-/// the grid, written to the PNG file named by `PATINA_PEER_OUT`.
+/// The noises timed as whole processes: our source, then the peers' names in `PATINA_PEER`.
+const WHOLE: [(&str, &str); 4] =
+    [("fbm6 3D", OUR_FBM3), ("perlin 3D", OUR_PERLIN3), ("simplex 3D", OUR_SIMPLEX3), ("worley 3D F1", OUR_WORLEY3)];
+
+/// Runs as a peer's whole program when `PATINA_PEER` names one (`<noise>-<peer>`,
+/// the noise `fbm`, `perlin`, `simplex` or `worley`, the peer `fastnoise` or
+/// `noise-rs`): its noise over a `PATINA_PEER_SIZE` grid (1024 unless set), written to the
+/// PNG file named by `PATINA_PEER_OUT`, as in-process above.
 fn peer_program() -> bool {
     let Ok(which) = std::env::var("PATINA_PEER") else { return false };
     let out = std::env::var("PATINA_PEER_OUT").unwrap();
-    let mut fbm_rs = noise::Fbm::<noise::Perlin>::new(0).set_octaves(6);
-    fbm_rs = fbm_rs.set_frequency(1.0);
-    let perlin_rs = noise::Perlin::new(0);
+    let n: u32 = std::env::var("PATINA_PEER_SIZE").map_or(N, |s| s.parse().unwrap());
+    let (noise, peer) = which.split_once('-').unwrap();
+    let rs: Box<dyn NoiseFn<f64, 3>> = match noise {
+        "fbm" => Box::new(noise::Fbm::<noise::Perlin>::new(0).set_octaves(6).set_frequency(1.0)),
+        "perlin" => Box::new(noise::Perlin::new(0)),
+        "simplex" => Box::new(noise::OpenSimplex::new(0)),
+        _ => Box::new(noise::Worley::new(0).set_return_type(noise::core::worley::ReturnType::Distance)),
+    };
     let mut fnl = fastnoise_lite::FastNoiseLite::new();
     fnl.set_frequency(Some(1.0));
-    fnl.set_noise_type(Some(fastnoise_lite::NoiseType::Perlin));
-    if which.starts_with("fbm") {
+    fnl.set_noise_type(Some(match noise {
+        "simplex" => fastnoise_lite::NoiseType::OpenSimplex2,
+        "worley" => fastnoise_lite::NoiseType::Cellular,
+        _ => fastnoise_lite::NoiseType::Perlin,
+    }));
+    if noise == "fbm" {
         fnl.set_fractal_type(Some(fastnoise_lite::FractalType::FBm));
         fnl.set_fractal_octaves(Some(6));
     }
+    let coord = |i: u32| (i as f32 + 0.5) / n as f32 * SCALE;
     let f = |x: f32, y: f32| -> f32 {
-        match which.as_str() {
-            "fbm-noise-rs" => fbm_rs.get([f64::from(x), f64::from(y), 0.5]) as f32,
-            "perlin-noise-rs" => perlin_rs.get([f64::from(x), f64::from(y), 0.5]) as f32,
-            _ => fnl.get_noise_3d(x, y, 0.5),
+        if peer == "noise-rs" {
+            rs.get([f64::from(x), f64::from(y), 0.5]) as f32
+        } else {
+            fnl.get_noise_3d(x, y, 0.5)
         }
     };
-    let img = image::GrayImage::from_fn(N, N, |i, j| {
+    let img = image::GrayImage::from_fn(n, n, |i, j| {
         image::Luma([((f(coord(i), coord(j)) * 0.5 + 0.5).clamp(0.0, 1.0) * 255.0).round() as u8])
     });
     img.save(out).unwrap();
     true
 }
 
-/// Whole processes, one thread each: `patina render` of the same noise against the peers' programs.
+/// Whole processes, one thread each, at 1024x1024 and 2048x2048: `patina
+/// render` of each noise against the peers' programs, in interleaved rounds.
 fn whole_processes() {
     let patina = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../target/release/patina"));
     if !patina.exists() {
@@ -198,44 +216,52 @@ fn whole_processes() {
     }
     let dir = std::env::temp_dir().join(format!("patina-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let write = |name: &str, src: &str| {
-        let p = dir.join(name);
-        std::fs::write(&p, src).unwrap();
-        p
-    };
-    let (fbm_file, perlin_file) = (write("fbm3.ptn", OUR_FBM3), write("perlin3.ptn", OUR_PERLIN3));
     let out = dir.join("out.png");
-    let run_patina = |file: &std::path::Path| {
-        let status = std::process::Command::new(patina)
-            .args(["render", file.to_str().unwrap(), "--size", "1024", "-o", out.to_str().unwrap()])
-            .env("RAYON_NUM_THREADS", "1")
-            .status()
-            .unwrap();
-        assert!(status.success());
-        0.0
-    };
     let me = std::env::current_exe().unwrap();
-    let run_peer = |which: &str| {
-        let status =
-            std::process::Command::new(&me).env("PATINA_PEER", which).env("PATINA_PEER_OUT", &out).status().unwrap();
-        assert!(status.success());
-        0.0
-    };
-    let m = medians(
-        5,
-        &mut [
-            &mut || run_patina(&fbm_file),
-            &mut || run_peer("fbm-fastnoise"),
-            &mut || run_peer("fbm-noise-rs"),
-            &mut || run_patina(&perlin_file),
-            &mut || run_peer("perlin-fastnoise"),
-            &mut || run_peer("perlin-noise-rs"),
-        ],
-    );
-    let [fbm, fbm_fnl, fbm_nrs, p3, p3_fnl, p3_nrs] = m[..] else { unreachable!() };
-    println!("\nwhole processes, 1024x1024 PNG, one thread (medians of 5, seconds):");
-    println!("  fbm6 3D:   patina {fbm:.3}   fastnoise-lite {fbm_fnl:.3}   noise-rs {fbm_nrs:.3}   ratio to the faster peer {:.2}x (goal >= 1.5)", fbm_fnl.min(fbm_nrs) / fbm);
-    println!("  perlin 3D: patina {p3:.3}   fastnoise-lite {p3_fnl:.3}   noise-rs {p3_nrs:.3}   ratio to the faster peer {:.2}x (goal >= 1.5)", p3_fnl.min(p3_nrs) / p3);
+    for size in [1024u32, 2048] {
+        let mut runs: Vec<Box<dyn FnMut() -> f32>> = Vec::new();
+        for (name, src) in WHOLE {
+            let file = dir.join(format!("{}.ptn", name.replace(' ', "_")));
+            std::fs::write(&file, src).unwrap();
+            let out = out.clone();
+            runs.push(Box::new(move || {
+                let status = std::process::Command::new(patina)
+                    .args(["render", file.to_str().unwrap(), "--size", &size.to_string(), "-o", out.to_str().unwrap()])
+                    .env("RAYON_NUM_THREADS", "1")
+                    .status()
+                    .unwrap();
+                assert!(status.success());
+                0.0
+            }));
+            let noise = name.split(' ').next().unwrap();
+            for peer in ["fastnoise", "noise-rs"] {
+                let (me, out) = (me.clone(), out.clone());
+                runs.push(Box::new(move || {
+                    let status = std::process::Command::new(&me)
+                        .env("PATINA_PEER", format!("{noise}-{peer}"))
+                        .env("PATINA_PEER_SIZE", size.to_string())
+                        .env("PATINA_PEER_OUT", &out)
+                        .status()
+                        .unwrap();
+                    assert!(status.success());
+                    0.0
+                }));
+            }
+        }
+        let mut tasks: Vec<&mut dyn FnMut() -> f32> =
+            runs.iter_mut().map(|r| r.as_mut() as &mut dyn FnMut() -> f32).collect();
+        let m = medians(5, &mut tasks);
+        println!(
+            "\nwhole processes, {size}x{size} 8-bit grey PNG, one thread (medians of 5 interleaved rounds, seconds):"
+        );
+        for (k, (name, _)) in WHOLE.iter().enumerate() {
+            let [ours, fnl, nrs] = [m[3 * k], m[3 * k + 1], m[3 * k + 2]];
+            println!(
+                "  {name:13} patina {ours:.3}   fastnoise-lite {fnl:.3}   noise-rs {nrs:.3}   ratio to the faster peer {:.2}x (goal >= 1.5)",
+                fnl.min(nrs) / ours
+            );
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
