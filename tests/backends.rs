@@ -433,3 +433,38 @@ fn reserved_words_are_nagas() {
         "compiler/src/back/reserved_words.txt is not naga's list; rerun with PATINA_BLESS=1 and rebuild"
     );
 }
+
+/// A program's check reaches only the standard-library functions it calls
+/// (`check_called`); checking every imported body instead must give the same
+/// diagnostics and the same WGSL, for every case and example.
+#[test]
+fn checking_called_library_bodies_only_changes_nothing() {
+    let mut compared = 0;
+    let mut files = programs();
+    for kind in ["err"] {
+        files.extend(ptn_files(&cases_dir().join(kind)));
+    }
+    for path in files {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let dir = path.parent().unwrap().to_path_buf();
+        let called = patina_compiler::check(&name, &text, &mut patina_tests::DirLoader(dir.clone()));
+        let all = patina_compiler::check_all_bodies(&name, &text, &mut patina_tests::DirLoader(dir));
+        assert_eq!(called.render(), all.render(), "{}", path.display());
+        if called.has_errors() {
+            continue;
+        }
+        let wgsl = |c: &patina_compiler::Compilation| {
+            let entries = back::select_entries(&c.module, None).ok()?;
+            let file = patina_compiler::span::FileId(0);
+            let built = back::build(&c.module, &entries, file).ok()?;
+            match back::write(&built, Target::Wgsl, None, file).ok()? {
+                Output::Text(t) => Some(t),
+                Output::Binary(_) => None,
+            }
+        };
+        assert_eq!(wgsl(&called), wgsl(&all), "{}", path.display());
+        compared += 1;
+    }
+    assert!(compared > 50, "only {compared} programs compared");
+}

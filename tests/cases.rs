@@ -217,12 +217,13 @@ fn no_orphaned_snapshots() {
     assert!(orphans.is_empty(), "snapshots without a case: {orphans:?}");
 }
 
-/// Each standard library module checks without any diagnostic, warnings included.
+/// Each standard library module checks without any diagnostic, warnings
+/// included, every function body (a program's check reaches only those it calls).
 #[test]
 fn standard_library_is_clean() {
     for (name, _) in patina_stdlib::MODULES {
         let src = format!("use std::{name}::*;\n");
-        let c = patina_compiler::check("probe.ptn", &src, &mut patina_compiler::NoModules);
+        let c = patina_compiler::check_all_bodies("probe.ptn", &src, &mut patina_compiler::NoModules);
         assert!(c.diagnostics.is_empty(), "std::{name}:\n{}", c.render());
     }
 }

@@ -26,6 +26,6 @@ pub mod tir;
 pub mod uniformity;
 pub mod valid;
 
-pub use check::{check, check_bytes, Compilation, MemoryModules, ModuleLoader, NoModules};
+pub use check::{check, check_all_bodies, check_bytes, Compilation, MemoryModules, ModuleLoader, NoModules};
 pub use diagnostic::{Code, Diagnostic, Severity};
 pub use naga;

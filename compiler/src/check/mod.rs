@@ -102,7 +102,20 @@ impl Compilation {
 
 /// Checks a program whose root file is `root_name` with text `root_text`.
 pub fn check(root_name: &str, root_text: &str, loader: &mut dyn ModuleLoader) -> Compilation {
+    checked(root_name, root_text, loader, false)
+}
+
+/// [`check`], checking the body of every standard-library function the
+/// program imports, called or not ([`check`] checks those it calls: the
+/// library is known to check cleanly, and a program calls few of its
+/// functions). For tests of the library itself.
+pub fn check_all_bodies(root_name: &str, root_text: &str, loader: &mut dyn ModuleLoader) -> Compilation {
+    checked(root_name, root_text, loader, true)
+}
+
+fn checked(root_name: &str, root_text: &str, loader: &mut dyn ModuleLoader, all_bodies: bool) -> Compilation {
     let mut c = Checker::new();
+    c.all_std_bodies = all_bodies;
     c.run(root_name, root_text, loader);
     c.diags.sort_by_key(|d| (d.primary.file, d.primary.span.start, d.code));
     c.diags.dedup();
@@ -170,6 +183,8 @@ pub(crate) struct ModuleInfo {
     pub scope: IndexMap<String, Binding>,
     /// Where the lexer or parser reported errors; items containing one are not body-checked.
     pub syntax_errors: Vec<Span>,
+    /// A standard-library module: its function bodies are checked when called ([`Checker::check_called`]).
+    pub is_std: bool,
 }
 
 /// A parameter after its type, default and range are resolved.
@@ -266,6 +281,11 @@ pub(crate) struct Checker {
     pub const_depth: u32,
     /// The type name as the user wrote it in the constructor being checked (`color`, not `vec3`).
     pub written_name: Option<String>,
+    /// Check every standard-library function body, not only those called.
+    pub all_std_bodies: bool,
+    /// Standard-library functions whose bodies are not checked yet, by
+    /// function index: their module and item index.
+    pub deferred: Vec<Option<(ModIdx, usize)>>,
 }
 
 /// Handles of the types the checker uses all the time.
@@ -424,6 +444,8 @@ impl Checker {
             fn_by_span: HashMap::default(),
             const_depth: 0,
             written_name: None,
+            all_std_bodies: false,
+            deferred: Vec::new(),
         }
     }
 
@@ -455,6 +477,8 @@ impl Checker {
         if has_material {
             let seg = |name: &str| ast::Ident { name: name.to_string(), span: Span::default() };
             self.ensure_module(&[seg("std"), seg("scene")], loader);
+            // The scene renderer finds the functions it calls by their checked parameters.
+            self.all_std_bodies = true;
         }
         self.load_imports(loader);
         for m in 0..self.modules.len() {
@@ -473,6 +497,7 @@ impl Checker {
         for m in 0..self.modules.len() {
             self.check_bodies(m, m == root);
         }
+        self.check_called();
         self.check_recursion();
         crate::uniformity::check(&self.tir, &mut self.diags);
         // The validator guards the backends against checker bugs; it only runs on
@@ -508,6 +533,7 @@ impl Checker {
             items: IndexMap::new(),
             scope: IndexMap::new(),
             syntax_errors,
+            is_std,
         });
         self.modules.len() - 1
     }
@@ -1583,19 +1609,51 @@ impl Checker {
         let errors = self.modules[m].syntax_errors.clone();
         // A body with a syntax error in it would only produce follow-on errors.
         let broken = |span: Span| errors.iter().any(|e| span.start <= e.start && e.start <= span.end);
-        for item in items {
+        for (k, item) in items.iter().enumerate() {
             match item {
                 Item::Fn(f) if broken(f.span) => {}
                 Item::Entry(e) if broken(e.span) => {}
                 Item::Fn(f) => {
-                    if let Some(id) = self.function_by_span(m, f.span) {
-                        if !self.sigs[id.index()].name.is_empty() {
+                    let Some(id) = self.function_by_span(m, f.span) else { continue };
+                    if !self.sigs[id.index()].name.is_empty() {
+                        if self.modules[m].is_std && !self.all_std_bodies {
+                            let i = id.index();
+                            if self.deferred.len() <= i {
+                                self.deferred.resize(i + 1, None);
+                            }
+                            self.deferred[i] = Some((m, k));
+                        } else {
                             self.check_function(m, id, f);
                         }
                     }
                 }
                 Item::Entry(e) if is_root => self.check_entry(m, e),
                 _ => {}
+            }
+        }
+    }
+
+    /// Checks the bodies of the deferred standard-library functions that the
+    /// checked functions call, and those they call, until none is left
+    /// uncalled. The others keep an empty body and no parameters: no backend
+    /// or interpreter reaches them, since nothing calls them.
+    fn check_called(&mut self) {
+        let mut work: Vec<FunctionId> = self
+            .tir
+            .functions
+            .iter()
+            .map(|(id, _)| id)
+            .filter(|id| self.deferred.get(id.index()).is_none_or(Option::is_none))
+            .collect();
+        while let Some(id) = work.pop() {
+            let callees: Vec<FunctionId> = self.tir.functions[id].calls().map(|(callee, _)| callee).collect();
+            for callee in callees {
+                let Some((m, k)) = self.deferred.get_mut(callee.index()).and_then(Option::take) else { continue };
+                let ast = std::sync::Arc::clone(&self.modules[m].ast);
+                if let Item::Fn(f) = &ast.items[k] {
+                    self.check_function(m, callee, f);
+                }
+                work.push(callee);
             }
         }
     }
