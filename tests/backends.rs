@@ -441,9 +441,7 @@ fn reserved_words_are_nagas() {
 fn checking_called_library_bodies_only_changes_nothing() {
     let mut compared = 0;
     let mut files = programs();
-    for kind in ["err"] {
-        files.extend(ptn_files(&cases_dir().join(kind)));
-    }
+    files.extend(ptn_files(&cases_dir().join("err")));
     for path in files {
         let text = std::fs::read_to_string(&path).unwrap();
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
