@@ -223,10 +223,17 @@ fn whole_processes() {
         for (name, src) in WHOLE {
             let file = dir.join(format!("{}.ptn", name.replace(' ', "_")));
             std::fs::write(&file, src).unwrap();
-            let out = out.clone();
+            let ours_out = out.clone();
             runs.push(Box::new(move || {
                 let status = std::process::Command::new(patina)
-                    .args(["render", file.to_str().unwrap(), "--size", &size.to_string(), "-o", out.to_str().unwrap()])
+                    .args([
+                        "render",
+                        file.to_str().unwrap(),
+                        "--size",
+                        &size.to_string(),
+                        "-o",
+                        ours_out.to_str().unwrap(),
+                    ])
                     .env("RAYON_NUM_THREADS", "1")
                     .status()
                     .unwrap();
