@@ -3,14 +3,15 @@
 //! and example, and for each kernel's function over random inputs (a NaN
 //! equals any NaN: payloads are unspecified).
 //!
-//! Random inputs run the kernels twice: on the vector code the CPU has and on
-//! the portable code (`set_simd(false)`, as a CPU without AVX2 runs them).
+//! Random inputs run the kernels three times: on the widest vector code the
+//! CPU has, on AVX2 where it has AVX-512 (`set_avx512(false)`), and on the
+//! portable code (`set_simd(false)`, as a CPU without AVX2 runs them).
 //! The switches are global, so the tests here take a lock; they live in a test
 //! binary of their own so that no other test sees it flipped.
 
 #![allow(clippy::expect_used, clippy::unwrap_used)]
 
-use patina_runtime::{set_native, set_simd, Backend, Program, Request, Runtime, SceneOptions};
+use patina_runtime::{set_avx512, set_native, set_simd, Backend, Program, Request, Runtime, SceneOptions};
 use patina_tests::{cases_dir, check_file, ptn_files};
 use std::sync::Mutex;
 
@@ -101,18 +102,23 @@ fn random_points(n: usize, seed: u64) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// Evaluates `program` at `points` with the native kernels off, on, and on
-/// with the portable code (`set_simd(false)`, as on a CPU without AVX2; the
-/// first quarter of the points), and asserts that every component has the same bits.
+/// Evaluates `program` at `points` with the native kernels off, on (the
+/// widest vectors the CPU has), on with AVX2 where it has AVX-512
+/// (`set_avx512(false)`), and on with the portable code (`set_simd(false)`,
+/// as on a CPU without AVX2), the last two on a quarter of the points each,
+/// and asserts that every component has the same bits.
 fn assert_native_bits(what: &str, program: &Program, request: &Request, points: &[[f32; 3]]) {
     set_native(false);
     let off = program.eval_points(request, points).unwrap();
     set_native(true);
     let on = program.eval_points(request, points).unwrap();
+    set_avx512(false);
+    let avx2 = program.eval_points(request, &points[..points.len() / 4]);
+    set_avx512(true);
     set_simd(false);
     let portable = program.eval_points(request, &points[..points.len() / 4]);
     set_simd(true);
-    for (path, native) in [("native", on), ("native portable", portable.unwrap())] {
+    for (path, native) in [("native", on), ("native AVX2", avx2.unwrap()), ("native portable", portable.unwrap())] {
         for (k, (a, b)) in native.iter().zip(&off).enumerate() {
             assert!(
                 a.iter().zip(b).all(|(p, q)| same(*p, *q)),

@@ -77,6 +77,13 @@ pub fn set_simd(enabled: bool) {
     interp::set_simd(enabled);
 }
 
+/// Turns the native kernels' AVX-512 loops (Perlin's hash, Worley) on or off
+/// (they are on where the CPU has AVX-512; off, the kernels use AVX2). Both
+/// give the same bits; tests compare them.
+pub fn set_avx512(enabled: bool) {
+    interp::set_avx512(enabled);
+}
+
 /// Turns the interpreter's native kernels on or off for programs prepared
 /// from now on (on by default): with them, calls to the standard library's
 /// hot functions (3D perlin, simplex, fbm and Euclidean worley, and `tex::sample_level`'s

@@ -310,14 +310,16 @@ impl Quantizer {
     /// The first `K` channels of `p` (1 for a grey file), as stored.
     #[inline]
     fn pixel<T: Quantum, const K: usize>(self, p: [f32; 4]) -> [T; K] {
-        std::array::from_fn(|k| {
+        let mut out = [T::default(); K];
+        for (k, o) in out.iter_mut().enumerate() {
             let v = if self.is_color && k < 3 {
                 patina_compiler::color::linear_to_srgb(p[k])
             } else {
                 p[k].clamp(0.0, 1.0)
             };
-            T::cast(round_quantized(v * T::TOP))
-        })
+            *o = T::cast(round_quantized(v * T::TOP));
+        }
+        out
     }
 }
 

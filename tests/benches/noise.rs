@@ -14,7 +14,7 @@
 //! grey PNG, as `patina` writes a float result).
 //!
 //! Run with `cargo bench -p patina-tests --bench noise` (with `PATINA_BENCH_QUICK=1`,
-//! only the interleaved medians).
+//! only the interleaved medians; with `PATINA_BENCH_WHOLE_ONLY=1`, only the whole processes).
 
 #![allow(clippy::expect_used, clippy::unwrap_used, missing_docs)]
 
@@ -161,9 +161,13 @@ fn noise_rs_perlin3() -> f32 {
     grid(|x, y| p.get([f64::from(x), f64::from(y), 0.5]) as f32)
 }
 
-/// The noises timed as whole processes: our source, then the peers' names in `PATINA_PEER`.
-const WHOLE: [(&str, &str); 4] =
-    [("fbm6 3D", OUR_FBM3), ("perlin 3D", OUR_PERLIN3), ("simplex 3D", OUR_SIMPLEX3), ("worley 3D F1", OUR_WORLEY3)];
+/// The noises timed as whole processes: the printed name, the noise's name in `PATINA_PEER`, our source.
+const WHOLE: [(&str, &str, &str); 4] = [
+    ("fbm6 3D", "fbm", OUR_FBM3),
+    ("perlin 3D", "perlin", OUR_PERLIN3),
+    ("simplex 3D", "simplex", OUR_SIMPLEX3),
+    ("worley 3D F1", "worley", OUR_WORLEY3),
+];
 
 /// Runs as a peer's whole program when `PATINA_PEER` names one (`<noise>-<peer>`,
 /// the noise `fbm`, `perlin`, `simplex` or `worley`, the peer `fastnoise` or
@@ -174,6 +178,7 @@ fn peer_program() -> bool {
     let out = std::env::var("PATINA_PEER_OUT").unwrap();
     let n: u32 = std::env::var("PATINA_PEER_SIZE").map_or(N, |s| s.parse().unwrap());
     let (noise, peer) = which.split_once('-').unwrap();
+    assert!(WHOLE.iter().any(|w| w.1 == noise) && ["fastnoise", "noise-rs"].contains(&peer), "no peer `{which}`");
     let rs: Box<dyn NoiseFn<f64, 3>> = match noise {
         "fbm" => Box::new(noise::Fbm::<noise::Perlin>::new(0).set_octaves(6).set_frequency(1.0)),
         "perlin" => Box::new(noise::Perlin::new(0)),
@@ -220,8 +225,8 @@ fn whole_processes() {
     let me = std::env::current_exe().unwrap();
     for size in [1024u32, 2048] {
         let mut runs: Vec<Box<dyn FnMut() -> f32>> = Vec::new();
-        for (name, src) in WHOLE {
-            let file = dir.join(format!("{}.ptn", name.replace(' ', "_")));
+        for (_, noise, src) in WHOLE {
+            let file = dir.join(format!("{noise}.ptn"));
             std::fs::write(&file, src).unwrap();
             let ours_out = out.clone();
             runs.push(Box::new(move || {
@@ -240,7 +245,6 @@ fn whole_processes() {
                 assert!(status.success());
                 0.0
             }));
-            let noise = name.split(' ').next().unwrap();
             for peer in ["fastnoise", "noise-rs"] {
                 let (me, out) = (me.clone(), out.clone());
                 runs.push(Box::new(move || {
@@ -261,7 +265,7 @@ fn whole_processes() {
         println!(
             "\nwhole processes, {size}x{size} 8-bit grey PNG, one thread (medians of 5 interleaved rounds, seconds):"
         );
-        for (k, (name, _)) in WHOLE.iter().enumerate() {
+        for (k, (name, _, _)) in WHOLE.iter().enumerate() {
             let [ours, fnl, nrs] = [m[3 * k], m[3 * k + 1], m[3 * k + 2]];
             println!(
                 "  {name:13} patina {ours:.3}   fastnoise-lite {fnl:.3}   noise-rs {nrs:.3}   ratio to the faster peer {:.2}x (goal >= 1.5)",
@@ -274,6 +278,11 @@ fn whole_processes() {
 
 fn main() {
     if peer_program() {
+        return;
+    }
+    // `PATINA_BENCH_WHOLE_ONLY=1`: only the whole processes.
+    if std::env::var_os("PATINA_BENCH_WHOLE_ONLY").is_some() {
+        whole_processes();
         return;
     }
     let marble = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/marble.ptn")).unwrap();

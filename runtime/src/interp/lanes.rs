@@ -23,6 +23,23 @@ pub(super) fn simd_enabled() -> bool {
     SIMD.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+static AVX512: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Whether kernels may use AVX-512 where the CPU has it (on by default); off,
+/// they use AVX2. Both give the same bits: this switch is for tests.
+pub fn set_avx512(enabled: bool) {
+    AVX512.store(enabled, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether a kernel's AVX-512 loops run: the CPU has AVX-512F and [`set_simd`]
+/// and [`set_avx512`] leave them on.
+#[cfg(target_arch = "x86_64")]
+pub(super) fn avx512() -> bool {
+    simd_enabled()
+        && AVX512.load(std::sync::atomic::Ordering::Relaxed)
+        && std::arch::is_x86_feature_detected!("avx512f")
+}
+
 /// Whether the interpreter's AVX2 loops run: the CPU has AVX2 and [`set_simd`] leaves it on.
 #[cfg(target_arch = "x86_64")]
 pub(super) fn avx2() -> bool {

@@ -53,7 +53,7 @@ mod semantics;
 mod taps;
 
 pub use bound_lanes::set_bound_lanes;
-pub use lanes::set_simd;
+pub use lanes::{set_avx512, set_simd};
 pub use native::set_native;
 
 use crate::texture::Texture;

@@ -261,8 +261,7 @@ fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f
 /// VBMI a lookup is two 128-byte permutes and a blend.
 fn perlin3_hashes(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
     #[cfg(target_arch = "x86_64")]
-    if super::lanes::simd_enabled()
-        && std::arch::is_x86_feature_detected!("avx512f")
+    if super::lanes::avx512()
         && std::arch::is_x86_feature_detected!("avx512bw")
         && std::arch::is_x86_feature_detected!("avx512vbmi")
     {
@@ -542,6 +541,15 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
 /// `out` is the `Cells3` result: f1, f2, id, point (6 words of [`LANES`]).
 fn worley3_batch(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) {
     #[cfg(target_arch = "x86_64")]
+    if super::lanes::avx512() {
+        // SAFETY: the CPU has AVX-512F, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            worley3_batch_avx512(p, jitter, out)
+        };
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
     if super::lanes::avx2() {
         // SAFETY: the CPU has AVX2, checked just above.
         #[allow(unsafe_code)]
@@ -550,6 +558,15 @@ fn worley3_batch(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) 
         };
         return;
     }
+    worley3_batch_portable(p, jitter, out);
+}
+
+/// The same loops in 16-lane registers: every operation is exact IEEE
+/// arithmetic, a comparison or an integer operation, so the lanes' width
+/// changes no bit (nothing is fused: Rust never contracts `a * b + c`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx2")]
+fn worley3_batch_avx512(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mut [u32]) {
     worley3_batch_portable(p, jitter, out);
 }
 
@@ -577,25 +594,45 @@ fn worley3_batch_portable(p: &[[f32; LANES]; 3], jitter: &[f32; LANES], out: &mu
             r
         }
     };
-    let c: [[i32; LANES]; 3] = std::array::from_fn(|k| std::array::from_fn(|l| float_to_int(libm::floorf(p[k][l]))));
+    // Plain loops, not nested `array::from_fn`s: those were calls (6% of a
+    // render) that kept the lanes out of vector registers. `floor` is exact,
+    // libm's floorf's value; only its integer is used, so a NaN's payload never shows.
+    let mut c = [[0i32; LANES]; 3];
+    let mut corner = [[0f32; LANES]; 3];
     // Per axis, the three cells -1, 0, 1 around c, wrapped and times the axis' prime.
-    let cells: [[[i32; LANES]; 3]; 3] = std::array::from_fn(|k| {
-        std::array::from_fn(|o| {
-            std::array::from_fn(|l| wrap(c[k][l].wrapping_add(o as i32 - 1)).wrapping_mul(PRIME[k]))
-        })
-    });
-    let corner: [[f32; LANES]; 3] = std::array::from_fn(|k| std::array::from_fn(|l| 0.5 - (p[k][l] - c[k][l] as f32)));
-    let cx: [[f32; LANES]; 3] = std::array::from_fn(|o| std::array::from_fn(|l| corner[0][l] + (o as f32 - 1.0)));
-    let scale: [f32; LANES] = std::array::from_fn(|l| jitter[l] * UNIT);
+    let mut cells = [[[0i32; LANES]; 3]; 3];
+    for k in 0..3 {
+        for l in 0..LANES {
+            c[k][l] = float_to_int(p[k][l].floor());
+            corner[k][l] = 0.5 - (p[k][l] - c[k][l] as f32);
+        }
+        for (o, cell) in cells[k].iter_mut().enumerate() {
+            for l in 0..LANES {
+                cell[l] = wrap(c[k][l].wrapping_add(o as i32 - 1)).wrapping_mul(PRIME[k]);
+            }
+        }
+    }
+    let mut cx = [[0f32; LANES]; 3];
+    for (o, x) in cx.iter_mut().enumerate() {
+        for l in 0..LANES {
+            x[l] = corner[0][l] + (o as f32 - 1.0);
+        }
+    }
+    let mut scale = [0f32; LANES];
+    for l in 0..LANES {
+        scale[l] = jitter[l] * UNIT;
+    }
     let mut f1 = [[1e30f32; LANES]; 3];
     let mut f2 = [[1e30f32; LANES]; 3];
     let mut row = [[0i32; LANES]; 3];
     for k in -1i32..2 {
         for j in -1i32..2 {
-            let yz: [i32; LANES] =
-                std::array::from_fn(|l| cells[1][(j + 1) as usize][l] ^ cells[2][(k + 1) as usize][l]);
-            let dy0: [f32; LANES] = std::array::from_fn(|l| corner[1][l] + j as f32);
-            let dz0: [f32; LANES] = std::array::from_fn(|l| corner[2][l] + k as f32);
+            let (mut yz, mut dy0, mut dz0) = ([0i32; LANES], [0f32; LANES], [0f32; LANES]);
+            for l in 0..LANES {
+                yz[l] = cells[1][(j + 1) as usize][l] ^ cells[2][(k + 1) as usize][l];
+                dy0[l] = corner[1][l] + j as f32;
+                dz0[l] = corner[2][l] + k as f32;
+            }
             let slot = (k + 1) * 4 + j + 1;
             for col in 0..3 {
                 for l in 0..LANES {
