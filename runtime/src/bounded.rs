@@ -214,10 +214,10 @@ pub(crate) fn render_bounded(module: &Module, r: &Request, profile: Profile) -> 
     }
     let centres = Centres::new((w, h, d), ep.kind == EntryKind::Volume);
     let result: Result<(), interp::EvalError> = strips.into_par_iter().try_for_each(|(z, y0, row, brow, frow)| {
-        let mut inputs = centres.strip(r.time, z);
+        let mut inputs = centres.strip(r.time, z, y0);
         let mut ws = interp::Workspace::default();
         for x0 in (0..w).step_by(LANES / 2) {
-            centres.fill(&mut inputs, x0, y0);
+            centres.fill(&mut inputs, x0);
             let ib = input_bounds(&inputs, [w, h, d], profile);
             let out = interp::eval_batch_bounded(
                 &program,

@@ -169,8 +169,7 @@ impl Image {
 
     /// A PNG of the first `K` channels (1: grey, 4: RGBA) quantized to `T`.
     fn png<T: Quantum, const K: usize>(&self) -> Result<Vec<u8>, String> {
-        let q = Quantizer { is_color: self.is_color };
-        png_file(self.grid(self.pixels.par_iter().map(|p| q.pixel::<T, K>(*p)).collect(), [T::default(); K]))
+        png_file(self.grid(quantize_all::<T, K>(&self.pixels, self.is_color), [T::default(); K]))
     }
 
     /// The texels as little-endian f32 RGBA, slice after slice.
@@ -299,27 +298,26 @@ impl Quantum for u16 {
     }
 }
 
-/// How an 8- or 16-bit file stores a pixel: sRGB-encoded colour channels for
-/// a colour output, every other channel clamped to 0..1; scaled, rounded.
-#[derive(Clone, Copy)]
-struct Quantizer {
-    is_color: bool,
+/// How an 8- or 16-bit file stores the first `K` channels of a pixel (1 for a
+/// grey file): sRGB-encoded colour channels for a colour output (`COLOR`),
+/// every other channel clamped to 0..1; scaled, rounded. `COLOR` is a constant
+/// so that the loop over a batch's lanes has no branch and compiles to vector code.
+#[inline]
+fn quantize<T: Quantum, const K: usize, const COLOR: bool>(p: [f32; 4]) -> [T; K] {
+    let mut out = [T::default(); K];
+    for (k, o) in out.iter_mut().enumerate() {
+        let v = if COLOR && k < 3 { patina_compiler::color::linear_to_srgb(p[k]) } else { p[k].clamp(0.0, 1.0) };
+        *o = T::cast(round_quantized(v * T::TOP));
+    }
+    out
 }
 
-impl Quantizer {
-    /// The first `K` channels of `p` (1 for a grey file), as stored.
-    #[inline]
-    fn pixel<T: Quantum, const K: usize>(self, p: [f32; 4]) -> [T; K] {
-        let mut out = [T::default(); K];
-        for (k, o) in out.iter_mut().enumerate() {
-            let v = if self.is_color && k < 3 {
-                patina_compiler::color::linear_to_srgb(p[k])
-            } else {
-                p[k].clamp(0.0, 1.0)
-            };
-            *o = T::cast(round_quantized(v * T::TOP));
-        }
-        out
+/// `pixels` quantized as [`quantize`] does, for an output that is colour or not.
+fn quantize_all<T: Quantum, const K: usize>(pixels: &[[f32; 4]], is_color: bool) -> Vec<[T; K]> {
+    if is_color {
+        pixels.par_iter().map(|p| quantize::<T, K, true>(*p)).collect()
+    } else {
+        pixels.par_iter().map(|p| quantize::<T, K, false>(*p)).collect()
     }
 }
 
@@ -343,24 +341,29 @@ pub(crate) fn render_cpu_encoded(
     format: FileFormat,
 ) -> Result<Vec<u8>, Error> {
     let (is_color, components) = output_of(module, r)?;
-    let q = Quantizer { is_color };
-    let size = (r.width, r.height, r.slice_range().len() as u32);
-    let png = match (format, components == 1) {
-        (FileFormat::Png, true) => {
-            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u8, 1>(p))?, [0; 1]))
-        }
-        (FileFormat::Png, false) => {
-            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u8, 4>(p))?, [0; 4]))
-        }
-        (FileFormat::Png16, true) => {
-            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u16, 1>(p))?, [0; 1]))
-        }
-        (FileFormat::Png16, false) => {
-            png_file(grid(size, render_cpu_pixels(module, r, progress, |p| q.pixel::<u16, 4>(p))?, [0; 4]))
-        }
-        _ => return render_cpu_with_progress(module, r, progress)?.encode(format),
+    match (format, components == 1) {
+        (FileFormat::Png, true) => encoded_png::<u8, 1>(module, r, progress, is_color),
+        (FileFormat::Png, false) => encoded_png::<u8, 4>(module, r, progress, is_color),
+        (FileFormat::Png16, true) => encoded_png::<u16, 1>(module, r, progress, is_color),
+        (FileFormat::Png16, false) => encoded_png::<u16, 4>(module, r, progress, is_color),
+        _ => render_cpu_with_progress(module, r, progress)?.encode(format),
+    }
+}
+
+/// [`render_cpu_encoded`]'s PNG of `K` channels of type `T`.
+fn encoded_png<T: Quantum, const K: usize>(
+    module: &Module,
+    r: &Request,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    is_color: bool,
+) -> Result<Vec<u8>, Error> {
+    let pixels = if is_color {
+        render_cpu_pixels(module, r, progress, quantize::<T, K, true>)?
+    } else {
+        render_cpu_pixels(module, r, progress, quantize::<T, K, false>)?
     };
-    png.map_err(Error::Image)
+    let size = (r.width, r.height, r.slice_range().len() as u32);
+    png_file(grid(size, pixels, [T::default(); K])).map_err(Error::Image)
 }
 
 /// The texture bound to each parameter of entry point `entry`, by index: an
@@ -425,53 +428,57 @@ pub(crate) fn lane_pixel(x0: u32, y0: u32, lane: usize) -> (u32, u32) {
 
 /// The built-in inputs of a `w x h x d` render's batches: `uv` and `position`
 /// at pixel centres `(i + 0.5) / n`, `position.z` the slice's centre for a
-/// volume (0 otherwise), computed once per column and row, one batch's width
-/// and a row past the image (quads at the right and bottom edges reach beyond it).
+/// volume (0 otherwise). Each batch column's `u` lanes are laid out once per
+/// render (lanes as [`lane_pixel`] places them; quads at the right edge reach
+/// beyond the image), each strip's `v` lanes once per strip.
 pub(crate) struct Centres {
-    columns: Vec<f32>,
-    rows: Vec<f32>,
+    /// The `u` of every lane, per batch column (`x0 / (LANES / 2)`).
+    columns: Vec<[f32; LANES]>,
+    height: u32,
     depth: u32,
     volume: bool,
 }
 
+/// The centre of pixel `i` of `n`, as the GPU's fragment entry point computes it.
+fn centre(n: u32, i: u32) -> f32 {
+    (i as f32 + 0.5) / n as f32
+}
+
 impl Centres {
     pub(crate) fn new((w, h, d): (u32, u32, u32), volume: bool) -> Centres {
-        let centre = |n: u32, i: u32| (i as f32 + 0.5) / n as f32;
-        Centres {
-            columns: (0..w + LANES as u32 / 2).map(|x| centre(w, x)).collect(),
-            rows: (0..h + 1).map(|y| centre(h, y)).collect(),
-            depth: d,
-            volume,
-        }
+        let columns = (0..w.div_ceil(LANES as u32 / 2))
+            .map(|c| {
+                let x0 = c * LANES as u32 / 2;
+                std::array::from_fn(|lane| centre(w, lane_pixel(x0, 0, lane).0))
+            })
+            .collect();
+        Centres { columns, height: h, depth: d, volume }
     }
 
-    /// The inputs of a strip of slice `z` at `time`, before [`Centres::fill`] places a batch.
-    pub(crate) fn strip(&self, time: f32, z: u32) -> Inputs {
+    /// The inputs of the strip of rows `y0` and `y0 + 1` of slice `z` at
+    /// `time`, before [`Centres::fill`] places a batch in it.
+    pub(crate) fn strip(&self, time: f32, z: u32, y0: u32) -> Inputs {
         let mut inputs = Inputs { time, ..Inputs::default() };
         let wz = if self.volume { (z as f32 + 0.5) / self.depth as f32 } else { 0.0 };
         inputs.position[2] = [wz; LANES];
+        let v = std::array::from_fn(|lane| centre(self.height, lane_pixel(0, y0, lane).1));
+        inputs.uv[1] = v;
+        inputs.position[1] = v;
         inputs
     }
 
-    /// `uv` and `position.xy` of the batch at column `x0`, row `y0` (lanes as [`lane_pixel`] places them).
-    pub(crate) fn fill(&self, inputs: &mut Inputs, x0: u32, y0: u32) {
-        let columns = &self.columns[x0 as usize..x0 as usize + LANES / 2];
-        let rows = [self.rows[y0 as usize], self.rows[y0 as usize + 1]];
-        for lane in 0..LANES {
-            let (q, i) = (lane / 4, lane % 4);
-            let (u, v) = (columns[2 * q + (i & 1)], rows[i >> 1]);
-            inputs.uv[0][lane] = u;
-            inputs.uv[1][lane] = v;
-            inputs.position[0][lane] = u;
-            inputs.position[1][lane] = v;
-        }
+    /// `uv.x` and `position.x` of the batch at column `x0` of its strip.
+    pub(crate) fn fill(&self, inputs: &mut Inputs, x0: u32) {
+        let u = &self.columns[x0 as usize / (LANES / 2)];
+        inputs.uv[0] = *u;
+        inputs.position[0] = *u;
     }
 }
 
 /// Writes a batch's result (`N` words per lane) into its strip of two rows
 /// (one at the image's bottom edge) from column `x0`: each pixel widened to
 /// RGBA as the fragment entry point does, then `encode`d.
-fn scatter<const N: usize, P>(
+fn scatter<const N: usize, P: Copy>(
     out: &[u32],
     strip: &mut [MaybeUninit<P>],
     x0: u32,
@@ -485,16 +492,21 @@ fn scatter<const N: usize, P>(
         3 => [c(0, lane), c(1, lane), c(2, lane), 1.0],
         _ => [c(0, lane), c(1, lane), c(2, lane), c(3, lane)],
     };
+    // Every lane encoded in lane order (one loop the compiler can vectorise), then placed.
+    let mut encoded = [MaybeUninit::<P>::uninit(); LANES];
+    for (lane, e) in encoded.iter_mut().enumerate() {
+        e.write(encode(rgba(lane)));
+    }
     let (w, x0) = (w as usize, x0 as usize);
     let (top, bottom) = strip.split_at_mut(w);
     // Column x0 + 2q + i is lane 4q + i of the top row and 4q + 2 + i of the bottom one.
     let end = (x0 + LANES / 2).min(w);
     for (k, px) in top[x0..end].iter_mut().enumerate() {
-        px.write(encode(rgba(4 * (k / 2) + (k & 1))));
+        *px = encoded[4 * (k / 2) + (k & 1)];
     }
     if !bottom.is_empty() {
         for (k, px) in bottom[x0..end].iter_mut().enumerate() {
-            px.write(encode(rgba(4 * (k / 2) + 2 + (k & 1))));
+            *px = encoded[4 * (k / 2) + 2 + (k & 1)];
         }
     }
 }
@@ -522,7 +534,7 @@ pub(crate) fn render_cpu_with_progress(
 /// [`scatter`] widens it: slice after slice, row-major from the top-left.
 /// Every pixel is written once, by the strip that covers it; nothing is
 /// written before (no zeroed image: the first touch of its pages is the result).
-pub(crate) fn render_cpu_pixels<P: Send>(
+pub(crate) fn render_cpu_pixels<P: Copy + Send>(
     module: &Module,
     r: &Request,
     progress: &(dyn Fn(usize, usize) + Sync),
@@ -551,9 +563,9 @@ pub(crate) fn render_cpu_pixels<P: Send>(
     let result: Result<(), EvalError> = strips.into_par_iter().try_for_each_init(
         || (interp::Workspace::default(), Vec::new()),
         |(ws, out), (z, y0, row)| {
-            let mut inputs = centres.strip(r.time, z);
+            let mut inputs = centres.strip(r.time, z, y0);
             for x0 in (0..w).step_by(LANES / 2) {
-                centres.fill(&mut inputs, x0, y0);
+                centres.fill(&mut inputs, x0);
                 interp::eval_batch_into(&program, r.entry, &uniforms, &textures, &inputs, r.step_budget, ws, out)?;
                 match out_words {
                     1 => scatter::<1, P>(out, row, x0, w, &encode),
