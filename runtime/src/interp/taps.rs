@@ -310,7 +310,8 @@ fn write_lane(out: &mut [u32], l: usize, c: [f32; 4]) {
 /// level and no second (the usual magnification and level-0 case): the
 /// coordinates of every lane are computed in loops over the lanes, which
 /// compile to vector code, then each lane reads its four texels. Returns
-/// `false` (having written nothing) when the lanes need more than one level.
+/// `false` (having written nothing) when the lanes need more than one level
+/// or the texture is missing.
 #[inline(always)]
 fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32, i32), out: &mut [u32]) -> bool {
     let (first, _) = mip_levels(f32::from_bits(lod[0]), levels.top, mip);
@@ -323,6 +324,10 @@ fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32
         return false;
     }
     let view = levels.view(first);
+    // A missing texture's taps are zeros, which the per-lane path gives.
+    if view.texels.is_empty() {
+        return false;
+    }
     let (w, h) = (view.width, view.height);
     let (sx, sy) = (w as f32, h as f32);
     let (mut ix, mut iy, mut fx, mut fy) = ([0i32; LANES], [0i32; LANES], [0f32; LANES], [0f32; LANES]);
@@ -338,12 +343,45 @@ fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32
         iy[l] = float_to_int(by);
         fy[l] = sty - by;
     }
+    // The taps' columns and row offsets, wrapped and clamped as `LevelView::fetch` clamps them, a loop each.
+    // A power-of-two REPEAT is a mask (already within the level, so the clamp changes nothing): a loop without branches.
+    let (mut cols, mut rows) = ([[0usize; 2]; LANES], [[0usize; 2]; LANES]);
+    let mask = |n: i32, mode: i32| (mode == 0 && n & (n - 1) == 0).then_some(n - 1);
+    let wrapped = |i: i32, n: i32, mode: i32| wrap_index(i, n, mode).clamp(0, n - 1) as usize;
+    if let Some(m) = mask(w, modes.0) {
+        for l in 0..LANES {
+            cols[l] = [(ix[l] & m) as usize, (ix[l].wrapping_add(1) & m) as usize];
+        }
+    } else {
+        for l in 0..LANES {
+            cols[l] = [wrapped(ix[l], w, modes.0), wrapped(ix[l].wrapping_add(1), w, modes.0)];
+        }
+    }
+    let wu = w as usize;
+    if let Some(m) = mask(h, modes.1) {
+        for l in 0..LANES {
+            rows[l] = [(iy[l] & m) as usize * wu, (iy[l].wrapping_add(1) & m) as usize * wu];
+        }
+    } else {
+        for l in 0..LANES {
+            rows[l] = [wrapped(iy[l], h, modes.1) * wu, wrapped(iy[l].wrapping_add(1), h, modes.1) * wu];
+        }
+    }
+    let t = view.texels;
+    // Each lane's four channels together (one 4-wide vector of operations,
+    // the same per channel), then laid out channel by channel.
+    let mut texel = [[0f32; 4]; LANES];
     for l in 0..LANES {
-        let (x0, x1) = (wrap_index(ix[l], w, modes.0), wrap_index(ix[l].wrapping_add(1), w, modes.0));
-        let (y0, y1) = (wrap_index(iy[l], h, modes.1), wrap_index(iy[l].wrapping_add(1), h, modes.1));
-        let (a, b, d, e) = (view.fetch(x0, y0), view.fetch(x1, y0), view.fetch(x0, y1), view.fetch(x1, y1));
+        let ([x0, x1], [y0, y1]) = (cols[l], rows[l]);
+        let (a, b, d, e) = (t[y0 + x0], t[y0 + x1], t[y1 + x0], t[y1 + x1]);
+        let (fxl, fyl) = (fx[l], fy[l]);
         for k in 0..4 {
-            out[k * LANES + l] = mix(mix(a[k], b[k], fx[l]), mix(d[k], e[k], fx[l]), fy[l]).to_bits();
+            texel[l][k] = mix(mix(a[k], b[k], fxl), mix(d[k], e[k], fxl), fyl);
+        }
+    }
+    for k in 0..4 {
+        for l in 0..LANES {
+            out[k * LANES + l] = texel[l][k].to_bits();
         }
     }
     true
