@@ -137,7 +137,10 @@ impl Kernel {
     /// the Patina function instead).
     pub(super) fn takes(&self, args: &[&[u32]]) -> bool {
         match (self, args) {
-            (Kernel::Worley3, [_, metric, _]) => metric.iter().take(LANES).all(|&m| m == 0),
+            // An or over the lanes, one vector loop rather than an early exit.
+            (Kernel::Worley3, [_, metric, _]) => {
+                metric.len() >= LANES && metric[..LANES].iter().fold(0, |a, &m| a | m) == 0
+            }
             (Kernel::SampleLevel2d, _) => super::taps::takes_sample_level(args),
             _ => true,
         }

@@ -221,7 +221,8 @@ fn mix(x: f32, y: f32, t: f32) -> f32 {
 
 /// Whether the kernel computes a batch: every lane's filter (argument 3) is `NEAREST` or `BILINEAR`.
 pub(super) fn takes_sample_level(args: &[&[u32]]) -> bool {
-    args.get(3).is_some_and(|filter| filter.iter().take(LANES).all(|&f| f <= 1))
+    // A maximum over the lanes, not an early exit: one vector loop (it was half of the call's time).
+    args.get(3).is_some_and(|filter| filter.len() >= LANES && filter[..LANES].iter().fold(0, |m, &f| m.max(f)) <= 1)
 }
 
 /// `tex::sample_level(t: texture2d, uv: vec2, lod: float, filter: int, mip: int,
