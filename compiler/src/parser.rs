@@ -6,7 +6,7 @@
 //! stream is checked for the nesting limit, so that neither the parser's stack
 //! nor any later recursive pass can grow without bound.
 
-use crate::ast::{Block, Expr, ExprKind, SourceFile, Stmt, StmtKind, MAX_DEPTH};
+use crate::ast::{BinaryOp, Block, Expr, ExprKind, SourceFile, Stmt, StmtKind, MAX_DEPTH};
 use crate::diagnostic::{Code, Diagnostic};
 use crate::lexer::{self, Tok};
 use crate::span::{FileId, Span};
@@ -82,6 +82,50 @@ impl ParseCtx {
             self.too_deep(span);
         }
         Expr { kind: ExprKind::Error, span, depth: MAX_DEPTH + 1 }
+    }
+
+    /// A chain of binary operations, `first` then `(op start, op, op end,
+    /// operand)` for each operator, grouped by precedence and left to right
+    /// within a level, as the nodes one nonterminal per level would give
+    /// (the same spans and depths). Comparisons do not chain: `a < b < c` is a
+    /// syntax error at the second comparison.
+    pub fn binary(&mut self, first: Expr, rest: Vec<(usize, BinaryOp, usize, Expr)>) -> Expr {
+        if rest.is_empty() {
+            return first;
+        }
+        let mut operands = Vec::with_capacity(rest.len() + 1);
+        let mut ops: Vec<BinaryOp> = Vec::with_capacity(rest.len());
+        operands.push(first);
+        for (lo, op, hi, operand) in rest {
+            while let Some(&top) = ops.last() {
+                if precedence(top) < precedence(op) {
+                    break;
+                }
+                if precedence(top) == COMPARISON && precedence(op) == COMPARISON {
+                    self.diags.push(
+                        Diagnostic::new(Code::SyntaxError, self.file, Span::new(lo, hi), "comparisons do not chain")
+                            .with_label("a second comparison")
+                            .with_note("compare twice and join the results with `&&`, or add parentheses"),
+                    );
+                }
+                ops.pop();
+                self.reduce_binary(&mut operands, top);
+            }
+            ops.push(op);
+            operands.push(operand);
+        }
+        while let Some(op) = ops.pop() {
+            self.reduce_binary(&mut operands, op);
+        }
+        operands.pop().unwrap_or_else(|| Expr::error(Span::default()))
+    }
+
+    /// Replaces the last two operands by their operation `op`.
+    fn reduce_binary(&mut self, operands: &mut Vec<Expr>, op: BinaryOp) {
+        let (Some(r), Some(l)) = (operands.pop(), operands.pop()) else { return };
+        let span = Span::new(l.span.start as usize, r.span.end as usize);
+        let e = self.expr(ExprKind::Binary(op, Box::new(l), Box::new(r)), span);
+        operands.push(e);
     }
 
     pub fn stmt(&mut self, kind: StmtKind, span: Span) -> Stmt {
@@ -250,4 +294,22 @@ pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceF
     parse_diags.retain(|d| !(d.code == Code::SyntaxError && after_bad.contains(&(d.primary.span.start as usize))));
     diags.append(&mut parse_diags);
     ast
+}
+
+/// The precedence level of the comparisons, which do not associate.
+const COMPARISON: u8 = 4;
+
+/// How tightly a binary operator binds: higher binds tighter.
+fn precedence(op: BinaryOp) -> u8 {
+    match op {
+        BinaryOp::Mul | BinaryOp::Div | BinaryOp::Rem => 10,
+        BinaryOp::Add | BinaryOp::Sub => 9,
+        BinaryOp::Shl | BinaryOp::Shr => 8,
+        BinaryOp::BitAnd => 7,
+        BinaryOp::BitXor => 6,
+        BinaryOp::BitOr => 5,
+        BinaryOp::Eq | BinaryOp::Ne | BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge => COMPARISON,
+        BinaryOp::And => 3,
+        BinaryOp::Or => 2,
+    }
 }
