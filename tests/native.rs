@@ -76,7 +76,10 @@ fn every_case_and_example_gives_the_same_bits_with_native_kernels_on_and_off() {
 }
 
 /// Random points in a volume: small and large coordinates, negative ones,
-/// values next to integers, and a few infinities and NaNs.
+/// values next to integers, and a few infinities and NaNs. Every fifth batch
+/// of 16 points (one interpreter batch, each point a quad) lies in a small
+/// neighbourhood, so that its lanes share lattice cells as an image's do
+/// (the kernels take shortcuts for such lanes).
 fn random_points(n: usize, seed: u64) -> Vec<[f32; 3]> {
     let mut s = seed;
     let mut next = move || {
@@ -85,11 +88,19 @@ fn random_points(n: usize, seed: u64) -> Vec<[f32; 3]> {
         s ^= s << 17;
         s
     };
+    let (mut centre, mut spread) = ([0.0f32; 3], 0.0);
     (0..n)
         .map(|i| {
-            std::array::from_fn(|_| {
+            if i % 80 == 64 {
+                centre = std::array::from_fn(|_| ((next() >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 64.0);
+                spread = [0.02, 0.3][i / 80 % 2];
+            }
+            std::array::from_fn(|k| {
                 let r = next();
                 let unit = (r >> 40) as f32 / (1u64 << 24) as f32;
+                if i % 80 >= 64 {
+                    return centre[k] + (unit - 0.5) * spread;
+                }
                 match i % 16 {
                     0 => f32::from_bits(r as u32),
                     1 => (unit - 0.5) * 2.0e6,

@@ -258,6 +258,8 @@ trait Quantum: Copy + Default + Send + Sync + 'static {
     const TOP: f32;
     /// `x`, a whole number in `0..=TOP` (or outside it, saturated), as stored.
     fn cast(x: f32) -> Self;
+    /// `whole`, in `0..=TOP`, as stored.
+    fn narrow(whole: i32) -> Self;
     /// The PNG colour type of `k` channels of this depth.
     fn color(k: usize) -> image::ExtendedColorType;
     /// The channels as the PNG encoder takes them (native byte order).
@@ -268,6 +270,9 @@ impl Quantum for u8 {
     const TOP: f32 = 255.0;
     fn cast(x: f32) -> u8 {
         x as u8
+    }
+    fn narrow(whole: i32) -> u8 {
+        whole as u8
     }
     fn color(k: usize) -> image::ExtendedColorType {
         if k == 1 {
@@ -285,6 +290,9 @@ impl Quantum for u16 {
     const TOP: f32 = 65535.0;
     fn cast(x: f32) -> u16 {
         x as u16
+    }
+    fn narrow(whole: i32) -> u16 {
+        whole as u16
     }
     fn color(k: usize) -> image::ExtendedColorType {
         if k == 1 {
@@ -306,10 +314,27 @@ impl Quantum for u16 {
 fn quantize<T: Quantum, const K: usize, const COLOR: bool>(p: [f32; 4]) -> [T; K] {
     let mut out = [T::default(); K];
     for (k, o) in out.iter_mut().enumerate() {
-        let v = if COLOR && k < 3 { patina_compiler::color::linear_to_srgb(p[k]) } else { p[k].clamp(0.0, 1.0) };
-        *o = T::cast(round_quantized(v * T::TOP));
+        *o = if COLOR && k < 3 {
+            T::cast(round_quantized(patina_compiler::color::linear_to_srgb(p[k]) * T::TOP))
+        } else {
+            quantize_unit(p[k])
+        };
     }
     out
+}
+
+/// `x` clamped to 0..1 (NaN to 0), scaled and rounded as [`round_quantized`]
+/// rounds, in integer steps that vectorise (the float-to-int casts see only
+/// finite values in range, so no saturation is needed).
+#[inline]
+fn quantize_unit<T: Quantum>(x: f32) -> T {
+    // Not `clamp`, which keeps NaN: `f32::max` gives 0 for it.
+    #[allow(clippy::manual_clamp)]
+    let v = x.max(0.0).min(1.0) * T::TOP;
+    // SAFETY: `v` is finite and in 0..=65535, inside i32's range.
+    #[allow(unsafe_code)]
+    let whole: i32 = unsafe { v.to_int_unchecked() };
+    T::narrow(whole + i32::from(v - whole as f32 >= 0.5))
 }
 
 /// `pixels` quantized as [`quantize`] does, for an output that is colour or not.
@@ -324,9 +349,11 @@ fn quantize_all<T: Quantum, const K: usize>(pixels: &[[f32; 4]], is_color: bool)
 /// A PNG file of a grid of quantized pixels (grey for one channel, RGBA for four).
 fn png_file<T: Quantum, const K: usize>((w, h, pixels): (u32, u32, Vec<[T; K]>)) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
-    let mut out = Vec::new();
+    let bytes = T::bytes(pixels);
+    // Room for data that does not compress (noise): the bytes, a filter byte a row, the framing.
+    let mut out = Vec::with_capacity(bytes.len() + bytes.len() / 256 + h as usize + 4096);
     image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(&T::bytes(pixels), w, h, T::color(K))
+        .write_image(&bytes, w, h, T::color(K))
         .map_err(|e| format!("cannot encode a PNG: {e}"))?;
     Ok(out)
 }
@@ -830,6 +857,18 @@ fn round_quantized(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::round_quantized;
+
+    #[test]
+    fn quantize_unit_is_clamp_then_round() {
+        let mut xs = vec![f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, 0.0, 1.0, 2.0, -1.0];
+        xs.extend((0..0x3f90_0000u32).step_by(97).map(f32::from_bits));
+        xs.extend((0..1 << 17).map(|k| k as f32 / 131_072.0));
+        for x in xs {
+            let clamped = x.clamp(0.0, 1.0);
+            assert_eq!(super::quantize_unit::<u8>(x), round_quantized(clamped * 255.0) as u8, "{x:e}");
+            assert_eq!(super::quantize_unit::<u16>(x), round_quantized(clamped * 65535.0) as u16, "{x:e}");
+        }
+    }
 
     #[test]
     fn round_quantized_is_round_on_every_quantized_value() {

@@ -129,6 +129,11 @@ pub(crate) fn kernel_for(module: &Module, f: &Function) -> Option<Kernel> {
     let gx: [f32; 16] = floats(table("GRAD_X")?)?.try_into().ok()?;
     let gy: [f32; 16] = floats(table("GRAD_Y")?)?.try_into().ok()?;
     let gz: [f32; 16] = floats(table("GRAD_Z")?)?.try_into().ok()?;
+    // The vector kernels look the components up as bytes, which holds for these three values.
+    let unit = |g: &f32| [1.0f32, -1.0, 0.0].iter().any(|u| u.to_bits() == g.to_bits());
+    if ![gx, gy, gz].iter().flatten().all(unit) {
+        return None;
+    }
     Some(make(Box::new(PerlinTables { perm, grad: [gx, gy, gz] })))
 }
 
@@ -160,15 +165,10 @@ impl Kernel {
         };
         match (self, args) {
             (Kernel::Perlin3(t), [q]) => {
-                let mut r = [0f32; LANES];
-                perlin3_batch(t, &comp(q, 0), &comp(q, 1), &comp(q, 2), &mut r);
-                write(out, r);
+                let [qx, qy, qz] = words_of::<3>(q);
+                perlin3_batch(t, qx, qy, qz, &mut words_of_mut::<1>(out)[0]);
             }
-            (Kernel::Simplex3(t), [p]) => {
-                let mut r = [0f32; LANES];
-                simplex3_batch(t, &[comp(p, 0), comp(p, 1), comp(p, 2)], &mut r);
-                write(out, r);
-            }
+            (Kernel::Simplex3(t), [p]) => simplex3_batch(t, words_of::<3>(p), &mut words_of_mut::<1>(out)[0]),
             (Kernel::Fbm3(t), [p, octaves, lacunarity, gain]) => {
                 let mut q = [comp(p, 0), comp(p, 1), comp(p, 2)];
                 let (lac, g) = (comp(lacunarity, 0), comp(gain, 0));
@@ -179,24 +179,42 @@ impl Kernel {
                 let mut noise = [0f32; LANES];
                 for i in 0..most {
                     perlin3_batch(t, &q[0], &q[1], &q[2], &mut noise);
+                    // Selects rather than branches, so that the loop compiles to vector code.
                     for l in 0..LANES {
-                        if i < n[l] {
-                            sum[l] += amplitude[l] * noise[l];
-                            for c in &mut q {
-                                c[l] *= lac[l];
-                            }
-                            amplitude[l] *= g[l];
+                        let on = i < n[l];
+                        let pick = |next: f32, now: f32| if on { next } else { now };
+                        sum[l] = pick(sum[l] + amplitude[l] * noise[l], sum[l]);
+                        amplitude[l] = pick(amplitude[l] * g[l], amplitude[l]);
+                    }
+                    for c in &mut q {
+                        for l in 0..LANES {
+                            c[l] = if i < n[l] { c[l] * lac[l] } else { c[l] };
                         }
                     }
                 }
                 write(out, sum);
             }
-            (Kernel::Worley3, [p, _, jitter]) => {
-                worley3_batch(&[comp(p, 0), comp(p, 1), comp(p, 2)], &comp(jitter, 0), out);
-            }
+            (Kernel::Worley3, [p, _, jitter]) => worley3_batch(words_of::<3>(p), &words_of::<1>(jitter)[0], out),
             (Kernel::SampleLevel2d, _) => super::taps::sample_level_batch(textures, args, out),
             _ => {}
         }
+    }
+}
+
+/// The first `N` words of a register (`words x LANES` words, structure of
+/// arrays) as each word's floats, read in place.
+fn words_of<const N: usize>(register: &[u32]) -> &[[f32; LANES]; N] {
+    match bytemuck::cast_slice::<u32, [f32; LANES]>(&register[..N * LANES]).first_chunk() {
+        Some(words) => words,
+        None => unreachable!("N * LANES words are N words of LANES"),
+    }
+}
+
+/// [`words_of`], to write.
+fn words_of_mut<const N: usize>(register: &mut [u32]) -> &mut [[f32; LANES]; N] {
+    match bytemuck::cast_slice_mut::<u32, [f32; LANES]>(&mut register[..N * LANES]).first_chunk_mut() {
+        Some(words) => words,
+        None => unreachable!("N * LANES words are N words of LANES"),
     }
 }
 
@@ -262,7 +280,21 @@ fn perlin3_batch(t: &PerlinTables, qx: &[f32; LANES], qy: &[f32; LANES], qz: &[f
 /// (at most 511), and its sums `PERM[X] + Y` matter only modulo 256: the
 /// whole hash is byte arithmetic, 64 lanes to a vector register. With AVX-512
 /// VBMI a lookup is two 128-byte permutes and a blend.
+///
+/// A batch whose lanes all lie in one cell (noise of low frequency, where
+/// neighbouring pixels share a cell) takes one lane's hashes for all.
 fn perlin3_hashes(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
+    // An OR of differences rather than an early exit, so that the test is vector code.
+    let differs = |c: &[u8; LANES]| c.iter().fold(0u8, |acc, v| acc | (v ^ c[0])) != 0;
+    if !cells.iter().any(differs) {
+        let lane = cells.map(|c| [c[0]; 1]);
+        let mut one = [[0u8; 1]; 8];
+        perlin3_hashes_of(perm, &lane, &mut one);
+        for (o, h) in out.iter_mut().zip(one) {
+            *o = [h[0]; LANES];
+        }
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if super::lanes::avx512()
         && std::arch::is_x86_feature_detected!("avx512bw")
@@ -275,13 +307,27 @@ fn perlin3_hashes(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LA
         };
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if super::lanes::avx2() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        #[allow(unsafe_code)]
+        unsafe {
+            perlin3_hashes_avx2(perm, cells, out)
+        };
+        return;
+    }
     perlin3_hashes_portable(perm, cells, out);
 }
 
 /// [`perlin3_hashes`] one lane at a time.
 fn perlin3_hashes_portable(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
+    perlin3_hashes_of(perm, cells, out);
+}
+
+/// [`perlin3_hashes`] for `N` lanes, one at a time.
+fn perlin3_hashes_of<const N: usize>(perm: &[u8; 256], cells: &[[u8; N]; 3], out: &mut [[u8; N]; 8]) {
     let p = |i: u8| perm[i as usize];
-    for l in 0..LANES {
+    for l in 0..N {
         let (x, y, z) = (cells[0][l], cells[1][l], cells[2][l]);
         let a = p(x).wrapping_add(y);
         let b = p(x.wrapping_add(1)).wrapping_add(y);
@@ -322,6 +368,54 @@ fn perlin3_hashes_vbmi(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u
         for (k, c) in [aa, ba, ab, bb].into_iter().enumerate() {
             _mm512_storeu_si512(out[k].as_mut_ptr().cast(), look(c));
             _mm512_storeu_si512(out[k + 4].as_mut_ptr().cast(), look(_mm512_add_epi8(c, one)));
+        }
+    }
+}
+
+/// [`perlin3_hashes`] with AVX2: the permutation as sixteen 16-byte tables,
+/// a lookup of 32 lanes one `vpshufb` per table on the index's low nibble,
+/// kept where the high nibble names that table.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+fn perlin3_hashes_avx2(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
+    use std::arch::x86_64::*;
+    // SAFETY (every load and store below): each is 16 or 32 bytes inside a 64- or 256-byte array.
+    unsafe {
+        let t: [__m256i; 16] =
+            std::array::from_fn(|k| _mm256_broadcastsi128_si256(_mm_loadu_si128(perm.as_ptr().add(16 * k).cast())));
+        let nibble = _mm256_set1_epi8(0x0f);
+        // Both halves of the batch in one pass over the tables.
+        let look = |i: [__m256i; 2]| {
+            let lo = i.map(|v| _mm256_and_si256(v, nibble));
+            let hi = i.map(|v| _mm256_and_si256(_mm256_srli_epi16::<4>(v), nibble));
+            let mut r = lo.map(|l| _mm256_shuffle_epi8(t[0], l));
+            for (k, table) in t.iter().enumerate().skip(1) {
+                let key = _mm256_set1_epi8(k as i8);
+                for h in 0..2 {
+                    let hit = _mm256_cmpeq_epi8(hi[h], key);
+                    r[h] = _mm256_blendv_epi8(r[h], _mm256_shuffle_epi8(*table, lo[h]), hit);
+                }
+            }
+            r
+        };
+        let add = |a: [__m256i; 2], b: [__m256i; 2]| [_mm256_add_epi8(a[0], b[0]), _mm256_add_epi8(a[1], b[1])];
+        let one = [_mm256_set1_epi8(1); 2];
+        let load = |c: &[u8; LANES]| [0, 32].map(|o| _mm256_loadu_si256(c.as_ptr().add(o).cast()));
+        let (x, y, z) = (load(&cells[0]), load(&cells[1]), load(&cells[2]));
+        let a = add(look(x), y);
+        let b = add(look(add(x, one)), y);
+        let aa = add(look(a), z);
+        let ab = add(look(add(a, one)), z);
+        let ba = add(look(b), z);
+        let bb = add(look(add(b, one)), z);
+        let store = |o: &mut [u8; LANES], v: [__m256i; 2]| {
+            _mm256_storeu_si256(o.as_mut_ptr().cast(), v[0]);
+            _mm256_storeu_si256(o.as_mut_ptr().add(32).cast(), v[1]);
+        };
+        for (k, c) in [aa, ba, ab, bb].into_iter().enumerate() {
+            store(&mut out[k], look(c));
+            store(&mut out[k + 4], look(add(c, one)));
         }
     }
 }
@@ -382,7 +476,8 @@ fn perlin3_batch_avx2(
                 let bytes = _mm_loadl_epi64(hashes[k].as_ptr().add(base).cast());
                 _mm256_and_si256(_mm256_cvtepu8_epi32(bytes), m15)
             };
-            let grad = |k: usize, x: __m256, y: __m256, z: __m256| gradients.dot(hash(k), x, y, z);
+            // The offsets are fractions (in -1..1, or NaN), so their doubles are exact.
+            let grad = |k: usize, x: __m256, y: __m256, z: __m256| gradients.dot_doubled(hash(k), x, y, z);
             let (x, y, z) = (
                 _mm256_loadu_ps(frac[0].as_ptr().add(base)),
                 _mm256_loadu_ps(frac[1].as_ptr().add(base)),
@@ -390,6 +485,8 @@ fn perlin3_batch_avx2(
             );
             let (ux, uy, uz) = (fade(x), fade(y), fade(z));
             let (x1, y1, z1) = (_mm256_sub_ps(x, one), _mm256_sub_ps(y, one), _mm256_sub_ps(z, one));
+            let double = |v: __m256| _mm256_add_ps(v, v);
+            let (x, y, z, x1, y1, z1) = (double(x), double(y), double(z), double(x1), double(y1), double(z1));
             let near =
                 mix(mix(grad(0, x, y, z), grad(1, x1, y, z), ux), mix(grad(2, x, y1, z), grad(3, x1, y1, z), ux), uy);
             let far = mix(
@@ -497,13 +594,20 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
         let gradients = avx2::Gradients::load(&t.grad);
         let m15 = _mm256_set1_epi32(15);
         // f32::max(x, 0.0): `maxps` gives its second operand when the first is NaN.
-        let corner = |d: [__m256; 3], c: [__m256i; 3]| {
+        // `pcg(x ^ pcg(y ^ hz))`, given `hz = pcg(z)`, the innermost hash.
+        let hash = |x: __m256i, y: __m256i, hz: __m256i| {
+            _mm256_and_si256(pcg(_mm256_xor_si256(x, pcg(_mm256_xor_si256(y, hz)))), m15)
+        };
+        // Cube corner `k` = x + 2y + 4z (each 0 or 1) as lane `k` of each component.
+        let corner_x = _mm256_setr_epi32(0, 1, 0, 1, 0, 1, 0, 1);
+        let corner_y = _mm256_setr_epi32(0, 0, 1, 1, 0, 0, 1, 1);
+        let corner_z = _mm256_setr_epi32(0, 0, 0, 0, 1, 1, 1, 1);
+        let corner = |d: [__m256; 3], h: __m256i| {
             let len = _mm256_add_ps(
                 _mm256_add_ps(_mm256_mul_ps(d[0], d[0]), _mm256_mul_ps(d[1], d[1])),
                 _mm256_mul_ps(d[2], d[2]),
             );
             let tt = _mm256_max_ps(_mm256_sub_ps(six_tenths, len), zero);
-            let h = _mm256_and_si256(pcg(_mm256_xor_si256(c[0], pcg(_mm256_xor_si256(c[1], pcg(c[2]))))), m15);
             let dot = gradients.dot(h, d[0], d[1], d[2]);
             let t2 = _mm256_mul_ps(tt, tt);
             _mm256_mul_ps(_mm256_mul_ps(t2, t2), dot)
@@ -529,9 +633,45 @@ fn simplex3_batch_avx2(t: &PerlinTables, p: &[[f32; LANES]; 3], out: &mut [f32; 
             let c1 = [0, 1, 2].map(|k| _mm256_add_epi32(c[k], to_int(i1[k])));
             let c2 = [0, 1, 2].map(|k| _mm256_add_epi32(c[k], to_int(i2[k])));
             let c3 = c.map(|v| _mm256_add_epi32(v, _mm256_set1_epi32(1)));
+            let first = c.map(|v| _mm256_broadcastd_epi32(_mm256_castsi256_si128(v)));
+            let same =
+                (0..3).fold(_mm256_set1_epi32(-1), |m, k| _mm256_and_si256(m, _mm256_cmpeq_epi32(c[k], first[k])));
+            let h = if _mm256_movemask_epi8(same) == -1 {
+                // The eight lanes share a cell: hash its eight cube corners, one per
+                // lane, and give each lane its corners' hashes by a permute.
+                let at = |o: __m256i, k: usize| _mm256_add_epi32(first[k], o);
+                let cube = hash(at(corner_x, 0), at(corner_y, 1), pcg(at(corner_z, 2)));
+                // i1 and i2 hold 0 or 1 per component: the corner's number is x + 2y + 4z.
+                let number = |i: [__m256; 3]| {
+                    let [x, y, z] = i.map(to_int);
+                    _mm256_add_epi32(_mm256_add_epi32(x, _mm256_slli_epi32::<1>(y)), _mm256_slli_epi32::<2>(z))
+                };
+                [
+                    _mm256_permutevar8x32_epi32(cube, _mm256_setzero_si256()),
+                    _mm256_permutevar8x32_epi32(cube, number(i1)),
+                    _mm256_permutevar8x32_epi32(cube, number(i2)),
+                    _mm256_permutevar8x32_epi32(cube, _mm256_set1_epi32(7)),
+                ]
+            } else {
+                // Every corner's z is the cell's or the next: two hashes, chosen per lane by i1.z and i2.z (0 or 1).
+                let (hz, hz1) = (pcg(c[2]), pcg(c3[2]));
+                let choose = |i: __m256| {
+                    _mm256_castps_si256(_mm256_blendv_ps(
+                        _mm256_castsi256_ps(hz),
+                        _mm256_castsi256_ps(hz1),
+                        _mm256_cmp_ps::<_CMP_EQ_OQ>(i, one),
+                    ))
+                };
+                [
+                    hash(c[0], c[1], hz),
+                    hash(c1[0], c1[1], choose(i1[2])),
+                    hash(c2[0], c2[1], choose(i2[2])),
+                    hash(c3[0], c3[1], hz1),
+                ]
+            };
             let sum = _mm256_add_ps(
-                _mm256_add_ps(_mm256_add_ps(corner(x0, c), corner(x1, c1)), corner(x2, c2)),
-                corner(x3, c3),
+                _mm256_add_ps(_mm256_add_ps(corner(x0, h[0]), corner(x1, h[1])), corner(x2, h[2])),
+                corner(x3, h[3]),
             );
             _mm256_storeu_ps(out.as_mut_ptr().add(base), _mm256_mul_ps(thirty_two, sum));
         }
@@ -700,35 +840,64 @@ mod avx2 {
         _mm256_cvttps_epi32(_mm256_and_ps(clamped, not_nan))
     }
 
-    /// Perlin's 16 gradient directions (x, y and z components) in registers,
-    /// two halves of eight each: a lookup is a permute of each half and a
-    /// blend on bit 3 of the index, instead of a gather.
+    /// Perlin's 16 gradient directions in registers, as byte tables for
+    /// `vpshufb`: each component is 1.0, -1.0 or +0.0 (the kernel checks so),
+    /// whose halves 0.5, -0.5 and 0.0 differ only in their top byte. A lookup
+    /// shuffles that byte into place and adds the half to itself, which gives
+    /// the component exactly: one in-lane shuffle and one add where a lookup
+    /// by permutes needs two cross-lane permutes and a blend (slow on CPUs
+    /// whose vector units are 128 bits wide).
     #[derive(Clone, Copy)]
-    pub(super) struct Gradients([(__m256, __m256); 3]);
+    pub(super) struct Gradients([__m256i; 3]);
 
     impl Gradients {
         #[inline]
         #[target_feature(enable = "avx2")]
         pub(super) fn load(grad: &[[f32; 16]; 3]) -> Gradients {
-            let half = |g: &[f32; 16], at: usize| {
-                _mm256_setr_ps(g[at], g[at + 1], g[at + 2], g[at + 3], g[at + 4], g[at + 5], g[at + 6], g[at + 7])
-            };
-            Gradients(std::array::from_fn(|c| (half(&grad[c], 0), half(&grad[c], 8))))
+            Gradients(grad.map(|g| {
+                let top: [u8; 16] = std::array::from_fn(|h| ((g[h] * 0.5).to_bits() >> 24) as u8);
+                let mut both = [0u8; 32];
+                both[..16].copy_from_slice(&top);
+                both[16..].copy_from_slice(&top);
+                // SAFETY: 32 bytes read from a 32-byte array.
+                #[allow(unsafe_code)]
+                unsafe {
+                    _mm256_loadu_si256(both.as_ptr().cast())
+                }
+            }))
         }
 
         /// `GRAD_X[h] * x + GRAD_Y[h] * y + GRAD_Z[h] * z` for `h` in 0..16, in that order.
         #[inline]
         #[target_feature(enable = "avx2")]
         pub(super) fn dot(self, h: __m256i, x: __m256, y: __m256, z: __m256) -> __m256 {
-            let eight = _mm256_set1_epi32(8);
-            let upper = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(h, eight), eight));
-            let pick = |(low, high): (__m256, __m256)| {
-                _mm256_blendv_ps(_mm256_permutevar8x32_ps(low, h), _mm256_permutevar8x32_ps(high, h), upper)
+            // The index in each word's top byte; the other bytes' set bit 7 makes them zero.
+            let at = _mm256_or_si256(_mm256_slli_epi32::<24>(h), _mm256_set1_epi32(0x0080_8080));
+            let pick = |table: __m256i| {
+                let half = _mm256_castsi256_ps(_mm256_shuffle_epi8(table, at));
+                _mm256_add_ps(half, half)
             };
             let [gx, gy, gz] = self.0;
             _mm256_add_ps(
                 _mm256_add_ps(_mm256_mul_ps(pick(gx), x), _mm256_mul_ps(pick(gy), y)),
                 _mm256_mul_ps(pick(gz), z),
+            )
+        }
+
+        /// [`Gradients::dot`] of `(x, y, z)` given doubled, as `(x + x, y + y, z + z)`,
+        /// for coordinates whose doubles do not overflow: a half component times a
+        /// doubled coordinate is the component times the coordinate exactly (and a
+        /// NaN passes through either product unchanged), so the sum has `dot`'s
+        /// bits with no doubling per lookup.
+        #[inline]
+        #[target_feature(enable = "avx2")]
+        pub(super) fn dot_doubled(self, h: __m256i, x2: __m256, y2: __m256, z2: __m256) -> __m256 {
+            let at = _mm256_or_si256(_mm256_slli_epi32::<24>(h), _mm256_set1_epi32(0x0080_8080));
+            let half = |table: __m256i| _mm256_castsi256_ps(_mm256_shuffle_epi8(table, at));
+            let [gx, gy, gz] = self.0;
+            _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(half(gx), x2), _mm256_mul_ps(half(gy), y2)),
+                _mm256_mul_ps(half(gz), z2),
             )
         }
     }
@@ -751,9 +920,12 @@ mod tests {
                     state ^= state << 13;
                     state ^= state >> 17;
                     state ^= state << 5;
-                    // Every cell of the first rounds' lanes, then random ones.
+                    // Every cell of the first rounds' lanes, then random ones
+                    // (in some rounds one cell for every lane).
                     if round < 4 && c == 0 {
                         (round * LANES + l) as u8
+                    } else if round % 8 == 5 {
+                        (round * 7 + c * 31) as u8
                     } else {
                         (state >> 7) as u8
                     }
@@ -763,6 +935,17 @@ mod tests {
             perlin3_hashes(&perm, &cells, &mut vector);
             perlin3_hashes_portable(&perm, &cells, &mut portable);
             assert_eq!(vector, portable);
+            // The AVX2 path too, where AVX-512 takes the dispatch above.
+            #[cfg(target_arch = "x86_64")]
+            if crate::interp::lanes::avx2() {
+                let mut avx2 = [[0u8; LANES]; 8];
+                // SAFETY: the CPU has AVX2, checked just above.
+                #[allow(unsafe_code)]
+                unsafe {
+                    perlin3_hashes_avx2(&perm, &cells, &mut avx2)
+                };
+                assert_eq!(avx2, portable);
+            }
             for l in 0..LANES {
                 let [x, y, z] = cells.map(|c| i32::from(c[l]));
                 let p = |k: i32| doubled[k as usize];
