@@ -136,6 +136,19 @@ impl<'t> Levels<'t> {
     }
 }
 
+/// [`float_to_int`] in steps that compile to vector code: NaN to 0, then a
+/// clamp into i32's range, so that the cast needs no saturation.
+#[inline(always)]
+fn float_to_int_lanes(x: f32) -> i32 {
+    #[allow(clippy::manual_clamp)]
+    let clamped = if x.is_nan() { 0.0 } else { x.max(-2_147_483_648.0).min(2_147_483_520.0) };
+    // SAFETY: `clamped` is finite and within i32's range.
+    #[allow(unsafe_code)]
+    unsafe {
+        clamped.to_int_unchecked()
+    }
+}
+
 /// `sample_level`'s choice of levels for `lod`: the level to read, and the
 /// weight of the next level (blended only where it is above 0).
 #[inline(always)]
@@ -315,12 +328,17 @@ fn write_lane(out: &mut [u32], l: usize, c: [f32; 4]) {
 /// or the texture is missing.
 #[inline(always)]
 fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32, i32), out: &mut [u32]) -> bool {
-    let (first, _) = mip_levels(f32::from_bits(lod[0]), levels.top, mip);
-    let mut one = true;
-    for &l in &lod[..LANES] {
-        let (level, frac) = mip_levels(f32::from_bits(l), levels.top, mip);
-        one &= level == first && frac <= 0.0;
-    }
+    let (first, first_frac) = mip_levels(f32::from_bits(lod[0]), levels.top, mip);
+    // Lanes that share one level of detail (bit for bit) share its levels: one call.
+    let uniform = lod[..LANES].iter().fold(0, |acc, l| acc | (l ^ lod[0])) == 0;
+    let one = if uniform {
+        first_frac <= 0.0
+    } else {
+        lod[..LANES].iter().all(|&l| {
+            let (level, frac) = mip_levels(f32::from_bits(l), levels.top, mip);
+            level == first && frac <= 0.0
+        })
+    };
     if !one {
         return false;
     }
@@ -335,13 +353,13 @@ fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32
     for l in 0..LANES {
         let stx = f32::from_bits(uv[l]) * sx - 0.5;
         let bx = stx.floor();
-        ix[l] = float_to_int(bx);
+        ix[l] = float_to_int_lanes(bx);
         fx[l] = stx - bx;
     }
     for l in 0..LANES {
         let sty = f32::from_bits(uv[LANES + l]) * sy - 0.5;
         let by = sty.floor();
-        iy[l] = float_to_int(by);
+        iy[l] = float_to_int_lanes(by);
         fy[l] = sty - by;
     }
     // The taps' columns and row offsets, wrapped and clamped as `LevelView::fetch` clamps them, a loop each.
@@ -386,4 +404,19 @@ fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32
         }
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float_to_int_lanes_is_float_to_int() {
+        let mut xs = vec![f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, 0.0, 2_147_483_520.0];
+        xs.extend([2_147_483_648.0f32, -2_147_483_648.0, -2_147_483_904.0, 1.0e30, -1.0e30]);
+        xs.extend((0..u32::MAX).step_by(65_537).map(f32::from_bits));
+        for x in xs {
+            assert_eq!(float_to_int_lanes(x), float_to_int(x), "{x:e}");
+        }
+    }
 }
