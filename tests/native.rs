@@ -225,10 +225,12 @@ fn texture_taps_with_literal_modes_give_their_functions_bits() {
     for filter in 0..2 {
         for mip in 0..3 {
             for (wrap, wrap_v) in [(0, -1), (1, 2), (2, 4), (4, 0), (5, 1), (0, 3)] {
-                // Levels of detail: most batches read one level, some two; coordinates near the image and far out.
+                // Levels of detail: most batches read one level, some two, and clustered batches share one (0 or 1.25)
+                // bit for bit; coordinates near the image and far out.
                 let src = format!(
                     "use tex::*;\nvolume k(t: texture2d) -> vec4 {{ \
-                     sample_level(t, position.xy * select(1.0, 0.01, position.z > 0.0), select(0.0, fract(position.z) * 4.0, position.y > 0.0), \
+                     sample_level(t, position.xy * select(1.0, 0.01, position.z > 0.0), \
+                     select(select(0.0, 1.25, position.x > 0.0), fract(position.z) * 4.0, position.y > 0.0), \
                      filter = {filter}, mip = {mip}, wrap = {wrap}, wrap_v = {wrap_v}) }}"
                 );
                 let program = Program::compile("k.ptn", &src).unwrap();
