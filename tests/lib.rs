@@ -131,7 +131,7 @@ pub fn parenthesise(src: &str) -> String {
     }
     for item in &ast.items {
         if let Item::Fn(f) = item {
-            if let Some(StmtKind::Let { value: Some(v), .. }) = f.body.stmts.first().map(|s| &s.kind) {
+            if let Some(StmtKind::Let { value: Some(v), .. }) = f.body.block().0.stmts.first().map(|s| &s.kind) {
                 return show(v);
             }
         }

@@ -93,9 +93,62 @@ pub struct FnDecl {
     pub name: Ident,
     pub params: Vec<Param>,
     pub ret: TypeExpr,
-    pub body: Block,
+    pub body: Body,
     pub doc: Option<String>,
     pub span: Span,
+}
+
+/// A function's body: parsed with its file, or, in a standard-library
+/// module, deferred: kept as the span of its tokens and parsed the first time
+/// it is asked for (a program that imports `noise` checks the few functions it
+/// calls, so most bodies of a module are never parsed in a process).
+#[derive(Debug, Clone)]
+pub enum Body {
+    Parsed(Block),
+    Deferred(DeferredBody),
+}
+
+/// A body the parser skipped: the module's text, the body's span in it, and
+/// the body once parsed (shared by every clone of the module's tree).
+#[derive(Debug, Clone)]
+pub struct DeferredBody {
+    pub(crate) text: std::sync::Arc<str>,
+    pub(crate) span: Span,
+    pub(crate) parsed: std::sync::Arc<std::sync::OnceLock<(Block, bool)>>,
+}
+
+impl Body {
+    /// The body's span, braces included.
+    pub fn span(&self) -> Span {
+        match self {
+            Body::Parsed(b) => b.span,
+            Body::Deferred(d) => d.span,
+        }
+    }
+
+    /// The parsed block, parsing a deferred body now (once per process); the
+    /// flag says whether that parse reported errors, which
+    /// [`crate::parser::parse_deferred_body`] reports again for a file.
+    pub fn block(&self) -> (&Block, bool) {
+        match self {
+            Body::Parsed(b) => (b, false),
+            Body::Deferred(d) => {
+                let (b, errors) = d.parsed.get_or_init(|| {
+                    let mut diags = Vec::new();
+                    let b = crate::parser::parse_deferred_body(crate::span::FileId(0), &d.text, d.span, &mut diags);
+                    (b, diags.iter().any(crate::diagnostic::Diagnostic::is_error))
+                });
+                (b, *errors)
+            }
+        }
+    }
+}
+
+/// Bodies are equal when their blocks are (a deferred one is parsed to compare).
+impl PartialEq for Body {
+    fn eq(&self, other: &Body) -> bool {
+        self.block().0 == other.block().0
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

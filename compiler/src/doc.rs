@@ -76,7 +76,7 @@ pub fn markdown(title: &str, intro: &str, modules: &[(&str, &str)]) -> String {
                     out.push_str(&format!("\n```patina\n{}\n```\n{}\n", sig.trim_end_matches(';'), doc(&c.doc)));
                 }
                 Item::Fn(f) if f.is_pub => {
-                    let sig = text(f.span.start, f.body.span.start);
+                    let sig = text(f.span.start, f.body.span().start);
                     let sig = sig.split_whitespace().collect::<Vec<_>>().join(" ");
                     out.push_str(&format!("\n```patina\n{sig}\n```\n{}\n", doc(&f.doc)));
                 }

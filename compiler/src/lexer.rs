@@ -58,6 +58,9 @@ pub enum Tok<'a> {
     Continue,
     #[token("return")]
     Return,
+    /// A function body the parser skips, standing for its tokens (standard-library
+    /// modules only, see [`crate::parser::parse_deferring_bodies`]); no text lexes to it.
+    DeferredBody,
     /// Reserved so that `while` and `loop` get a helpful error: Patina has no unbounded loops.
     #[token("while")]
     While,
@@ -209,6 +212,7 @@ impl Tok<'_> {
             Tok::For => "for",
             Tok::In => "in",
             Tok::Max => "max",
+            Tok::DeferredBody => "{ ... }",
             Tok::Break => "break",
             Tok::Continue => "continue",
             Tok::Return => "return",
@@ -283,13 +287,80 @@ pub struct Lexed<'a> {
 
 /// Splits `source` into tokens, reporting invalid input into `diags`.
 pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Lexed<'a> {
+    lex_range(file, source, 0, source.len(), diags)
+}
+
+/// [`lex`] for the bytes `start..end` of `source` (at a token's boundary),
+/// with offsets into the whole of `source`.
+pub fn lex_range<'a>(
+    file: FileId,
+    source: &'a str,
+    start: usize,
+    end: usize,
+    diags: &mut Vec<Diagnostic>,
+) -> Lexed<'a> {
+    lex_with(file, source, start, end, false, diags)
+}
+
+/// [`lex`], with each top-level function's body (from the `{` after its `fn`
+/// to the matching `}`) as one [`Tok::DeferredBody`] token: its bytes are
+/// only scanned for braces and comments. A body whose braces do not close is
+/// lexed as usual, for the parser to report.
+pub fn lex_deferring_bodies<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Lexed<'a> {
+    lex_with(file, source, 0, source.len(), true, diags)
+}
+
+/// The offset just past the `}` that closes the `{` at `open`, skipping
+/// comments as the lexer does (line comments to the newline, block comments
+/// to the first `*/`).
+fn matching_brace(src: &[u8], open: usize) -> Option<usize> {
+    let mut depth = 0usize;
+    let mut i = open;
+    while i < src.len() {
+        match (src[i], src.get(i + 1)) {
+            (b'{', _) => depth += 1,
+            (b'}', _) => {
+                depth = depth.checked_sub(1)?;
+                if depth == 0 {
+                    return Some(i + 1);
+                }
+            }
+            (b'/', Some(b'/')) => {
+                i = src[i..].iter().position(|&b| b == b'\n').map_or(src.len(), |n| i + n);
+                continue;
+            }
+            (b'/', Some(b'*')) => {
+                i = i + 2 + src.get(i + 2..)?.windows(2).position(|w| w == b"*/")? + 2;
+                continue;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
+fn lex_with<'a>(
+    file: FileId,
+    source: &'a str,
+    start: usize,
+    end: usize,
+    defer_bodies: bool,
+    diags: &mut Vec<Diagnostic>,
+) -> Lexed<'a> {
     let mut out = Lexed::default();
+    // For deferred bodies: the nesting of all brackets, and whether a top-level `fn` awaits its body.
+    let mut nesting = 0u32;
+    let mut after_fn = false;
     let mut pending_doc: Option<String> = None;
     // `max` is a keyword only inside a `for` header, outside any parentheses
     // of it, and when it is not called like the `max` function.
     let mut for_header: Option<u32> = None;
     let mut depth = 0u32;
-    let mut lexer = Tok::lexer(source);
+    // Bounds that are not character boundaries lex the whole text.
+    let text = source.get(..end).unwrap_or(source);
+    let mut lexer = Tok::lexer(text);
+    lexer.bump(if text.is_char_boundary(start) { start } else { 0 });
     while let Some(result) = lexer.next() {
         let range = lexer.span();
         let span = Span::new(range.start, range.end);
@@ -335,6 +406,26 @@ pub fn lex<'a>(file: FileId, source: &'a str, diags: &mut Vec<Diagnostic>) -> Le
                 );
             }
             Ok(mut tok) => {
+                if defer_bodies {
+                    match tok {
+                        Tok::Fn if nesting == 0 => after_fn = true,
+                        Tok::LBrace if nesting == 0 && after_fn => {
+                            after_fn = false;
+                            if let Some(close) = matching_brace(text.as_bytes(), range.start) {
+                                if let Some(doc) = pending_doc.take() {
+                                    out.docs.insert(range.start, doc);
+                                }
+                                out.tokens.push((range.start, Tok::DeferredBody, close));
+                                lexer.bump(close - range.end);
+                                continue;
+                            }
+                            nesting += 1;
+                        }
+                        Tok::LParen | Tok::LBracket | Tok::LBrace => nesting += 1,
+                        Tok::RParen | Tok::RBracket | Tok::RBrace => nesting = nesting.saturating_sub(1),
+                        _ => {}
+                    }
+                }
                 match tok {
                     Tok::For => for_header = Some(depth),
                     Tok::LParen | Tok::LBracket => depth += 1,

@@ -6,12 +6,13 @@
 //! stream is checked for the nesting limit, so that neither the parser's stack
 //! nor any later recursive pass can grow without bound.
 
-use crate::ast::{BinaryOp, Block, Expr, ExprKind, SourceFile, Stmt, StmtKind, MAX_DEPTH};
+use crate::ast::{BinaryOp, Block, Body, DeferredBody, Expr, ExprKind, Item, SourceFile, Stmt, StmtKind, MAX_DEPTH};
 use crate::diagnostic::{Code, Diagnostic};
 use crate::lexer::{self, Tok};
 use crate::span::{FileId, Span};
 use lalrpop_util::{ErrorRecovery, ParseError};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 lalrpop_util::lalrpop_mod!(
     #[allow(
@@ -35,9 +36,17 @@ pub struct ParseCtx {
     file: FileId,
     diags: Vec<Diagnostic>,
     docs: HashMap<usize, String>,
+    /// The module's text where function bodies are deferred ([`parse_deferring_bodies`]).
+    deferred_text: Option<Arc<str>>,
 }
 
 impl ParseCtx {
+    /// A function body the lexer's output left as one token, to be parsed when first asked for.
+    pub fn deferred_body(&mut self, span: Span) -> Body {
+        let text = self.deferred_text.clone().unwrap_or_else(|| Arc::from(""));
+        Body::Deferred(DeferredBody { text, span, parsed: Arc::default() })
+    }
+
     /// Takes the doc comment that ends right before byte offset `start`.
     pub fn doc(&mut self, start: usize) -> Option<String> {
         self.docs.remove(&start)
@@ -248,6 +257,18 @@ fn check_token_nesting(tokens: &[(usize, Tok<'_>, usize)]) -> Option<Span> {
 
 /// Parses one source file. Diagnostics are appended to `diags`.
 pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceFile {
+    parse_with(file, source, diags, None)
+}
+
+/// [`parse`] for a standard-library module, whose text parses cleanly (a test
+/// checks it): each function's body becomes one token and the tree holds it
+/// as [`Body::Deferred`], parsed when first asked for. Most of a module's
+/// text is function bodies, and a program calls few of them.
+pub fn parse_deferring_bodies(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceFile {
+    parse_with(file, source, diags, Some(Arc::from(source)))
+}
+
+fn parse_with(file: FileId, source: &str, diags: &mut Vec<Diagnostic>, deferred: Option<Arc<str>>) -> SourceFile {
     let empty = SourceFile { items: Vec::new() };
     if source.len() > MAX_SOURCE_LEN {
         diags.push(
@@ -262,7 +283,48 @@ pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceF
         return empty;
     }
     let before = diags.len();
-    let lexed = lexer::lex(file, source, diags);
+    let lexed = if deferred.is_some() {
+        lexer::lex_deferring_bodies(file, source, diags)
+    } else {
+        lexer::lex(file, source, diags)
+    };
+    parse_tokens(file, lexed, before, diags, deferred).unwrap_or(empty)
+}
+
+/// Parses a body that [`parse_deferring_bodies`] skipped: `span` is its place
+/// in `source`, the module's whole text, so spans and diagnostics are the
+/// module's. The tokens are parsed as the body of a function with no
+/// parameters.
+pub fn parse_deferred_body(file: FileId, source: &str, span: Span, diags: &mut Vec<Diagnostic>) -> Block {
+    let (start, end) = (span.start as usize, span.end as usize);
+    let error = Block { stmts: vec![Stmt { kind: StmtKind::Error, span, depth: 1 }], tail: None, span, depth: 1 };
+    if end > source.len() || start > end || !source.is_char_boundary(start) || !source.is_char_boundary(end) {
+        return error;
+    }
+    let before = diags.len();
+    let mut lexed = lexer::lex_range(file, source, start, end, diags);
+    let head = [Tok::Fn, Tok::Ident("body"), Tok::LParen, Tok::RParen, Tok::Arrow, Tok::Ident("float")];
+    let body = std::mem::take(&mut lexed.tokens);
+    lexed.tokens = head.into_iter().map(|t| (start, t, start)).chain(body).collect();
+    let file_ast = parse_tokens(file, lexed, before, diags, None);
+    match file_ast.and_then(|f| f.items.into_iter().next()) {
+        Some(Item::Fn(f)) => match f.body {
+            Body::Parsed(b) => b,
+            Body::Deferred(_) => error,
+        },
+        _ => error,
+    }
+}
+
+/// Parses lexed tokens; `before` is where the lexer's diagnostics start in
+/// `diags`. `None` when the nesting limit is exceeded (reported).
+fn parse_tokens(
+    file: FileId,
+    lexed: lexer::Lexed<'_>,
+    before: usize,
+    diags: &mut Vec<Diagnostic>,
+    deferred: Option<Arc<str>>,
+) -> Option<SourceFile> {
     // The token right after an invalid character is where the parser would
     // complain about the gap; that report only repeats the lexer's.
     let after_bad: Vec<usize> = diags[before..]
@@ -279,21 +341,21 @@ pub fn parse(file: FileId, source: &str, diags: &mut Vec<Diagnostic>) -> SourceF
             )
             .with_label("too deeply nested"),
         );
-        return empty;
+        return None;
     }
-    let mut ctx = ParseCtx { file, diags: Vec::new(), docs: lexed.docs };
+    let mut ctx = ParseCtx { file, diags: Vec::new(), docs: lexed.docs, deferred_text: deferred };
     let result = grammar::FileParser::new().parse(&mut ctx, lexed.tokens.into_iter().map(Ok::<_, ()>));
     let mut parse_diags = ctx.diags;
     let ast = match result {
         Ok(ast) => ast,
         Err(e) => {
             parse_diags.push(syntax_error(file, e));
-            empty
+            SourceFile { items: Vec::new() }
         }
     };
     parse_diags.retain(|d| !(d.code == Code::SyntaxError && after_bad.contains(&(d.primary.span.start as usize))));
     diags.append(&mut parse_diags);
-    ast
+    Some(ast)
 }
 
 /// The precedence level of the comparisons, which do not associate.
@@ -311,5 +373,54 @@ fn precedence(op: BinaryOp) -> u8 {
         BinaryOp::Eq | BinaryOp::Ne | BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge => COMPARISON,
         BinaryOp::And => 3,
         BinaryOp::Or => 2,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parses `text` at once and with deferred bodies (each then parsed): the same trees and diagnostics.
+    /// Returns how many bodies were deferred and how many diagnostics there were.
+    fn same_both_ways(what: &str, text: &str) -> (usize, usize) {
+        let (mut eager_diags, mut deferred_diags) = (Vec::new(), Vec::new());
+        let eager = parse(FileId(3), text, &mut eager_diags);
+        let deferred = parse_deferring_bodies(FileId(3), text, &mut deferred_diags);
+        let mut count = 0;
+        for item in &deferred.items {
+            if let Item::Fn(f) = item {
+                if let Body::Deferred(d) = &f.body {
+                    count += 1;
+                    parse_deferred_body(FileId(3), &d.text, d.span, &mut deferred_diags);
+                }
+            }
+        }
+        assert_eq!(eager, deferred, "{what}");
+        let show = |d: &[Diagnostic]| {
+            d.iter().map(|d| format!("{:?} {:?} {}", d.code, d.primary.span, d.message)).collect::<Vec<_>>()
+        };
+        assert_eq!(show(&eager_diags), show(&deferred_diags), "{what}");
+        (count, eager_diags.len())
+    }
+
+    #[test]
+    fn deferred_bodies_parse_as_the_whole_file_does() {
+        for (name, text) in patina_stdlib::MODULES {
+            assert!(same_both_ways(name, text).0 > 0, "{name} defers no body");
+        }
+        // Braces in comments, nested blocks, `max` in a loop header, doc comments inside a body.
+        let tricky = "/// f\nfn f(a: float) -> float { // }\n /* { */ var s = 0.0; \
+                      for i in 0..4 max 8 { if a > 1.0 { s += max(a, 1.0); } }\n /// x\n let x = s; x }\n\
+                      const C: float = 1.0;\nfn g() -> vec2 { vec2(f(C), { 2.0 }) }";
+        assert_eq!(same_both_ways("tricky", tricky), (2, 0));
+        // A bad character and a syntax error inside a body: reported where they are, either way.
+        let (deferred, errors) =
+            same_both_ways("errors", "fn f() -> float { let x = 1.0 @ 2.0; x }\nfn g() -> float { let = ; }");
+        assert_eq!(deferred, 2);
+        assert!(errors >= 2, "{errors} diagnostics");
+        // A body that does not close is not deferred.
+        let (deferred, errors) = same_both_ways("unclosed", "fn f() -> float { 1.0 \nfn g() -> float { /* } */ 2.0");
+        assert_eq!(deferred, 0);
+        assert!(errors >= 1, "{errors} diagnostics");
     }
 }

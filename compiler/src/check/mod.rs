@@ -381,9 +381,11 @@ impl FnState {
     }
 }
 
-/// The parsed tree of a standard-library module, parsed once per process.
+/// The parsed tree of a standard-library module, parsed once per process,
+/// its function bodies when first checked ([`parser::parse_deferring_bodies`]).
 /// The library parses cleanly (a test checks it), so no diagnostics are kept;
-/// if it ever did not, it is parsed afresh so the diagnostics are reported.
+/// if it ever did not, it is parsed afresh so the diagnostics are reported
+/// (a body's, when it is checked: [`Checker::check_function`]).
 fn std_ast(name: &str, text: &str, file: FileId, diags: &mut Vec<Diagnostic>) -> std::sync::Arc<ast::SourceFile> {
     use std::sync::{Arc, Mutex, OnceLock};
     static CACHE: OnceLock<Mutex<HashMap<String, Arc<ast::SourceFile>>>> = OnceLock::new();
@@ -392,7 +394,7 @@ fn std_ast(name: &str, text: &str, file: FileId, diags: &mut Vec<Diagnostic>) ->
         return ast;
     }
     let mut own = Vec::new();
-    let ast = Arc::new(parser::parse(file, text, &mut own));
+    let ast = Arc::new(parser::parse_deferring_bodies(file, text, &mut own));
     if own.is_empty() {
         if let Ok(mut c) = cache.lock() {
             c.insert(name.to_string(), Arc::clone(&ast));
@@ -1670,7 +1672,15 @@ impl Checker {
             self.cur.func.params.push(l);
             self.bind_local(name, LocalRef::Local(l), p.name.span);
         }
-        self.check_body(&f.body, sig.ret);
+        let (body, errors) = f.body.block();
+        if errors {
+            // A deferred body that does not parse: its diagnostics, for this program's file.
+            if let ast::Body::Deferred(d) = &f.body {
+                let file = self.file_of(m);
+                crate::parser::parse_deferred_body(file, &d.text, d.span, &mut self.diags);
+            }
+        }
+        self.check_body(body, sig.ret);
         let state = std::mem::replace(&mut self.cur, FnState::empty(&self.t));
         let func = self.finish_function(state);
         self.tir.functions[id] = func;
