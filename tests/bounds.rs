@@ -144,6 +144,12 @@ fn indeterminate_operations_are_each_named() {
         ("smoothstep(0.5, 0.5, uv.x)", "smoothstep with edge0 >= edge1"),
         ("float(int(sqrt(uv.x - 2.0) * 0.0))", "sqrt of a negative"),
         ("atan2(uv.x * 0.0, uv.y * 0.0)", "atan2(0, 0)"),
+        // Of constants too: a GPU need not fold them as the interpreter does (lavapipe gives 3π/4 for the first).
+        ("atan2(0.0, -0.0)", "atan2(0, 0)"),
+        ("atan2(step(0.1, -0.0), atan2(-0.0, 3.75))", "atan2(0, 0)"),
+        ("smoothstep(1e-7, -2.5, 0.0)", "smoothstep with edge0 >= edge1"),
+        ("sqrt(-1.0) * 0.0 + 1.0", "sqrt of a negative"),
+        ("log(0.0) * 0.0 + 1.0", "log of zero or a negative"),
     ];
     for (expr, reason) in cases {
         let src = format!("texture t() -> float {{\n    {expr}\n}}\n");

@@ -324,6 +324,8 @@ pub struct Marks {
     /// Result words computed from compile-time constants alone: a GPU
     /// compiler folds those once, correctly rounded, so their jumps are not
     /// marked (their rounding still counts in the bounds of what uses them).
+    /// A value WGSL leaves indeterminate is marked even so: folded or not, a
+    /// GPU may give anything there (lavapipe gives 3π/4 for `atan2(0.0, -0.0)`).
     pub skip: Vec<bool>,
 }
 
@@ -331,7 +333,7 @@ impl Marks {
     /// Marks the lane of word-lane index `i` (word `i / LANES`).
     #[inline]
     pub fn mark(&mut self, i: usize, why: Why) {
-        if self.skip.get(i / LANES).copied().unwrap_or(false) {
+        if !why.is_unspecified() && self.skip.get(i / LANES).copied().unwrap_or(false) {
             return;
         }
         let lane = i % LANES;
