@@ -453,6 +453,38 @@ fn without_an_adapter_gpu_is_an_error_and_auto_falls_back() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("note: rendering on the CPU"));
 }
 
+/// An adapter that cannot render to `Rgba32Float` (OpenGL through Mesa's llvmpipe
+/// here, where EGL is installed) is passed over as if it were not there.
+#[test]
+fn an_adapter_that_cannot_render_float_targets_is_passed_over() {
+    if cfg!(target_os = "macos") {
+        return;
+    }
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let o = scratch("gl_fallback.png", b"").display().to_string();
+    let run = |backend: &str| {
+        Command::new(env!("CARGO_BIN_EXE_patina"))
+            .args(["render", &marble, "--size", "16", "--backend", backend, "-o", &o])
+            .env("WGPU_BACKEND", "gl")
+            .output()
+            .unwrap()
+    };
+    let out = run("gpu");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    if out.status.success() {
+        // A GL adapter that renders float targets (a real GPU's driver) is a fine choice.
+        return;
+    }
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("error[E1201]: no usable GPU adapter") || stderr.contains("error[E1201]: no GPU adapter found"),
+        "{stderr}"
+    );
+    let out = run("auto");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("note: rendering on the CPU"));
+}
+
 /// `docs/STDLIB.md` is what `patina doc` prints; `PATINA_BLESS=1` rewrites it.
 #[test]
 fn the_stdlib_reference_is_current_and_complete() {

@@ -103,14 +103,27 @@ fn rank(t: wgpu::DeviceType) -> u8 {
 
 impl Gpu {
     /// Opens the best adapter wgpu finds (a CPU implementation such as lavapipe
-    /// included). No adapter, or a failure to open it, is an error value.
+    /// included) that can render to `Rgba32Float`. No such adapter, or a
+    /// failure to open it, is an error value.
     pub fn new() -> Result<Gpu, String> {
         let mut found = find_adapters();
         found.sort_by_key(|a| rank(a.get_info().device_type));
-        let adapter = found.into_iter().next().ok_or_else(|| {
-            "no GPU adapter found: wgpu sees no Vulkan, Metal, DirectX 12 or OpenGL device \
-             (on Linux without a GPU, install Mesa's lavapipe: apt-get install mesa-vulkan-drivers)"
-                .to_string()
+        // Renders go into an `Rgba32Float` target, which downlevel adapters (OpenGL ES, some OpenGL) cannot render to.
+        let renders_f32 = |a: &wgpu::Adapter| {
+            let features = a.get_texture_format_features(wgpu::TextureFormat::Rgba32Float);
+            features.allowed_usages.contains(wgpu::TextureUsages::RENDER_ATTACHMENT)
+        };
+        let unusable: Vec<String> = found.iter().filter(|a| !renders_f32(a)).map(|a| a.get_info().name).collect();
+        let adapter = found.into_iter().find(renders_f32).ok_or_else(|| {
+            let lavapipe = "on Linux without a GPU, install Mesa's lavapipe: apt-get install mesa-vulkan-drivers";
+            if unusable.is_empty() {
+                format!("no GPU adapter found: wgpu sees no Vulkan, Metal, DirectX 12 or OpenGL device ({lavapipe})")
+            } else {
+                format!(
+                    "no usable GPU adapter: {} cannot render to Rgba32Float textures, which patina renders into ({lavapipe})",
+                    unusable.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+                )
+            }
         })?;
         let info = adapter.get_info();
         let desc = wgpu::DeviceDescriptor {
