@@ -429,21 +429,25 @@ fn render_on_the_gpu_writes_the_same_image_as_the_cpu() {
     assert_eq!(off, 0, "8-bit pixels differing by more than one step");
 }
 
+/// `patina render` of the marble example at 16x16 with `--backend backend`,
+/// wgpu limited to `WGPU_BACKEND=wgpu_backend`, into the scratch file `out`.
+fn render_marble_on(wgpu_backend: &str, backend: &str, out: &str) -> std::process::Output {
+    let marble = repo().join("examples/marble.ptn").display().to_string();
+    let o = scratch(out, b"").display().to_string();
+    Command::new(env!("CARGO_BIN_EXE_patina"))
+        .args(["render", &marble, "--size", "16", "--backend", backend, "-o", &o])
+        .env("WGPU_BACKEND", wgpu_backend)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn without_an_adapter_gpu_is_an_error_and_auto_falls_back() {
     // Metal exists only on Apple systems, so on others this hides every adapter.
     if cfg!(target_os = "macos") {
         return;
     }
-    let marble = repo().join("examples/marble.ptn").display().to_string();
-    let o = scratch("fallback.png", b"").display().to_string();
-    let run = |backend: &str| {
-        Command::new(env!("CARGO_BIN_EXE_patina"))
-            .args(["render", &marble, "--size", "16", "--backend", backend, "-o", &o])
-            .env("WGPU_BACKEND", "metal")
-            .output()
-            .unwrap()
-    };
+    let run = |backend: &str| render_marble_on("metal", backend, "fallback.png");
     let out = run("gpu");
     // A missing GPU is the machine's fault, not the program's or the command line's.
     assert_eq!(out.status.code(), Some(3));
@@ -460,15 +464,7 @@ fn an_adapter_that_cannot_render_float_targets_is_passed_over() {
     if cfg!(target_os = "macos") {
         return;
     }
-    let marble = repo().join("examples/marble.ptn").display().to_string();
-    let o = scratch("gl_fallback.png", b"").display().to_string();
-    let run = |backend: &str| {
-        Command::new(env!("CARGO_BIN_EXE_patina"))
-            .args(["render", &marble, "--size", "16", "--backend", backend, "-o", &o])
-            .env("WGPU_BACKEND", "gl")
-            .output()
-            .unwrap()
-    };
+    let run = |backend: &str| render_marble_on("gl", backend, "gl_fallback.png");
     let out = run("gpu");
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     if out.status.success() {

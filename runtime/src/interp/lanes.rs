@@ -7,7 +7,7 @@ use super::compile::{Fast, Inst};
 use super::machine::Regs;
 use super::semantics::{b, f, rem_mask, sdiv_lane, udiv_lane};
 use super::LANES;
-use patina_compiler::consteval::{float_to_int, float_to_uint};
+use patina_compiler::consteval::float_to_uint;
 
 static SIMD: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
@@ -195,7 +195,7 @@ pub(super) fn fast<const AVX2: bool>(consts: &[Vec<u32>], words: &mut [u32], ins
         Fast::IntToFloat(x) => map1(out, g(x), |x| b(x as i32 as f32)),
         Fast::UintToFloat(x) => map1(out, g(x), |x| b(x as f32)),
         // Rust's float-to-integer casts saturate and send NaN to 0, as the language defines.
-        Fast::FloatToInt(x) => map1(out, g(x), |x| float_to_int(f(x)) as u32),
+        Fast::FloatToInt(x) => map1(out, g(x), |x| float_to_int_lanes(f(x)) as u32),
         Fast::FloatToUint(x) => map1(out, g(x), |x| float_to_uint(f(x))),
         Fast::Copy(x) => out.copy_from_slice(g(x)),
         Fast::Broadcast(w) => out.fill(w),
@@ -286,5 +286,35 @@ fn dot_lanes(out: &mut [u32], x: &[u32], y: &[u32], n: usize) {
     }
     for (o, a) in out[..LANES].iter_mut().zip(acc) {
         *o = b(a);
+    }
+}
+
+/// [`patina_compiler::consteval::float_to_int`] in steps that compile to
+/// vector code: NaN to 0, then a clamp into i32's range, so that the cast
+/// needs no saturation.
+#[inline(always)]
+pub(super) fn float_to_int_lanes(x: f32) -> i32 {
+    #[allow(clippy::manual_clamp)]
+    let clamped = if x.is_nan() { 0.0 } else { x.max(-2_147_483_648.0).min(2_147_483_520.0) };
+    // SAFETY: `clamped` is finite and within i32's range.
+    #[allow(unsafe_code)]
+    unsafe {
+        clamped.to_int_unchecked()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use patina_compiler::consteval::float_to_int;
+
+    #[test]
+    fn float_to_int_lanes_is_float_to_int() {
+        let mut xs = vec![f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, 0.0, 2_147_483_520.0];
+        xs.extend([2_147_483_648.0f32, -2_147_483_648.0, -2_147_483_904.0, 1.0e30, -1.0e30]);
+        xs.extend((0..u32::MAX).step_by(65_537).map(f32::from_bits));
+        for x in xs {
+            assert_eq!(float_to_int_lanes(x), float_to_int(x), "{x:e}");
+        }
     }
 }

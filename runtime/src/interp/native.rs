@@ -316,15 +316,10 @@ fn perlin3_hashes(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LA
         };
         return;
     }
-    perlin3_hashes_portable(perm, cells, out);
-}
-
-/// [`perlin3_hashes`] one lane at a time.
-fn perlin3_hashes_portable(perm: &[u8; 256], cells: &[[u8; LANES]; 3], out: &mut [[u8; LANES]; 8]) {
     perlin3_hashes_of(perm, cells, out);
 }
 
-/// [`perlin3_hashes`] for `N` lanes, one at a time.
+/// [`perlin3_hashes`] for `N` lanes, one at a time (the portable code).
 fn perlin3_hashes_of<const N: usize>(perm: &[u8; 256], cells: &[[u8; N]; 3], out: &mut [[u8; N]; 8]) {
     let p = |i: u8| perm[i as usize];
     for l in 0..N {
@@ -933,7 +928,7 @@ mod tests {
             });
             let (mut vector, mut portable) = ([[0u8; LANES]; 8], [[0u8; LANES]; 8]);
             perlin3_hashes(&perm, &cells, &mut vector);
-            perlin3_hashes_portable(&perm, &cells, &mut portable);
+            perlin3_hashes_of(&perm, &cells, &mut portable);
             assert_eq!(vector, portable);
             // The AVX2 path too, where AVX-512 takes the dispatch above.
             #[cfg(target_arch = "x86_64")]

@@ -11,6 +11,7 @@
 //! same bits; `tests/native.rs` checks them over random coordinates, levels,
 //! wrap modes and borders.
 
+use super::lanes::float_to_int_lanes;
 use super::LANES;
 use crate::texture::Texture;
 use patina_compiler::consteval::float_to_int;
@@ -133,19 +134,6 @@ impl<'t> Levels<'t> {
             return LevelView::MISSING;
         }
         self.views[level.clamp(0, self.count as i32 - 1) as usize]
-    }
-}
-
-/// [`float_to_int`] in steps that compile to vector code: NaN to 0, then a
-/// clamp into i32's range, so that the cast needs no saturation.
-#[inline(always)]
-fn float_to_int_lanes(x: f32) -> i32 {
-    #[allow(clippy::manual_clamp)]
-    let clamped = if x.is_nan() { 0.0 } else { x.max(-2_147_483_648.0).min(2_147_483_520.0) };
-    // SAFETY: `clamped` is finite and within i32's range.
-    #[allow(unsafe_code)]
-    unsafe {
-        clamped.to_int_unchecked()
     }
 }
 
@@ -404,19 +392,4 @@ fn one_level(levels: &Levels<'_>, mip: i32, uv: &[u32], lod: &[u32], modes: (i32
         }
     }
     true
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn float_to_int_lanes_is_float_to_int() {
-        let mut xs = vec![f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, 0.0, 2_147_483_520.0];
-        xs.extend([2_147_483_648.0f32, -2_147_483_648.0, -2_147_483_904.0, 1.0e30, -1.0e30]);
-        xs.extend((0..u32::MAX).step_by(65_537).map(f32::from_bits));
-        for x in xs {
-            assert_eq!(float_to_int_lanes(x), float_to_int(x), "{x:e}");
-        }
-    }
 }
